@@ -1,0 +1,286 @@
+"""The one place where valve parameters are declared.
+
+A valve definition is a TOML file (``cases/*.toml``) with sections; every
+parameter is declared here once with its default, unit, bounds and meaning.
+Loading fills in defaults, checks every value, and refuses unknown keys, so
+the rest of the code can rely on ``cfg["spring"]["stiffness"]`` being a finite
+float in N/m.
+
+All quantities are SI (angles in degrees where the key ends with ``_deg``).
+Pressures are gauge [Pa] unless the key says ``absolute``.
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import ValveLutError
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+REFERENCE_VALVE = REPO_ROOT / "cases" / "reference_prv.toml"
+REFERENCE_LUT = REPO_ROOT / "luts" / "reference_prv.h5"
+
+
+@dataclass(frozen=True)
+class Param:
+    default: Any
+    unit: str
+    doc: str
+    lo: float | None = None  # inclusive lower bound
+    hi: float | None = None  # inclusive upper bound
+    positive: bool = False  # strictly > 0
+    kind: str = "float"  # float | int | str | bool | floats | choice
+    choices: tuple = field(default_factory=tuple)
+
+
+F, I, S, B, L, C = "float", "int", "str", "bool", "floats", "choice"
+
+SCHEMA: dict[str, dict[str, Param]] = {
+    "valve": {
+        "name": Param("valve", "", "short name, used for result folders", kind=S),
+        "description": Param("", "", "free text", kind=S),
+    },
+    "fluid": {
+        "density": Param(900.0, "kg/m3", "oil density", positive=True),
+        "viscosity": Param(25e-6, "m2/s", "kinematic viscosity", positive=True),
+        "bulk_modulus": Param(1.5e9, "Pa", "effective bulk modulus (lowered by entrained air)", positive=True),
+        "vapour_pressure": Param(5e3, "Pa (absolute)", "vapour pressure, for the cavitation flag", lo=0.0),
+        "atmospheric_pressure": Param(101325.0, "Pa (absolute)", "ambient pressure that gauge pressures refer to", positive=True),
+    },
+    "geometry": {
+        "seat_diameter": Param(16e-3, "m", "inlet bore = sharp seat edge diameter d; A(x) = pi d x", positive=True),
+        "cone_half_angle_deg": Param(45.0, "deg", "poppet cone half angle, measured from the axis", lo=5.0, hi=85.0),
+        "poppet_diameter": Param(22e-3, "m", "diameter of the cone base / poppet body", positive=True),
+        "stem_diameter": Param(0.0, "m", "balancing stem through the inlet (0 = plain poppet)", lo=0.0),
+        "chamber_diameter": Param(32e-3, "m", "outlet chamber diameter", positive=True),
+        "inlet_length": Param(16e-3, "m", "inlet bore length upstream of the seat plane", positive=True),
+        "chamber_length": Param(20e-3, "m", "outlet chamber length above the seat plane", positive=True),
+    },
+    "poppet": {
+        "mass": Param(0.01, "kg", "moving mass (poppet + 1/3 spring)", positive=True),
+        "stroke_min": Param(0.0, "m", "seat stop", lo=0.0),
+        "stroke_max": Param(1.0e-3, "m", "upper stop (max stroke)", positive=True),
+        "restitution": Param(0.0, "-", "coefficient of restitution at the stops", lo=0.0, hi=1.0),
+    },
+    "spring": {
+        "stiffness": Param(9150.0, "N/m", "spring rate k", lo=0.0),
+        "preload": Param(150.0, "N", "spring force at x = 0", lo=0.0),
+    },
+    "damping": {
+        "viscous": Param(50.0, "N s/m", "viscous damping coefficient c", lo=0.0),
+    },
+    "friction": {
+        "static": Param(0.0, "N", "static (breakaway) dry friction FS", lo=0.0),
+        "dynamic": Param(0.0, "N", "dynamic (sliding) dry friction FD", lo=0.0),
+    },
+    "outlet": {
+        "pressure": Param(0.0, "Pa (gauge)", "outlet/tank pressure", lo=-1e5),
+    },
+    "hydraulics": {
+        "volume": Param(1e-5, "m3", "oil volume upstream of the seat (capacity)", positive=True),
+        "leakage_area": Param(1e-9, "m2", "leak area at the closed seat", lo=0.0),
+    },
+    "sweep": {
+        "strokes": Param([0.1e-3, 0.25e-3, 0.4e-3, 0.55e-3, 0.7e-3, 0.85e-3], "m", "poppet strokes of the CFD table", kind=L),
+        "pressure_drops": Param([6e5, 9e5, 12e5, 15e5], "Pa", "pressure drops inlet-outlet of the CFD table", kind=L),
+    },
+    "mesh": {
+        "cells_across_gap": Param(10, "-", "cells across the gap at the smallest stroke (>= 10)", lo=4, kind=I),
+        "refinement": Param(1.0, "-", "global refinement factor (mesh study)", positive=True),
+        "wedge_angle_deg": Param(5.0, "deg", "wedge opening angle", lo=0.5, hi=10.0),
+    },
+    "solver": {
+        "turbulence": Param("auto", "", "laminar | kOmegaSST | auto (by gap Reynolds number)", kind=C,
+                            choices=("auto", "laminar", "kOmegaSST")),
+        "re_turbulent": Param(2000.0, "-", "gap Reynolds number 2Q/(pi d nu) above which auto picks kOmegaSST", positive=True),
+        "max_iterations": Param(3000, "-", "iteration limit per case", lo=10, kind=I),
+        "min_iterations": Param(100, "-", "iterations before convergence is judged", lo=1, kind=I),
+        "window": Param(100, "-", "iterations in the settling window", lo=5, kind=I),
+        "tolerance": Param(1e-3, "-", "relative spread of flow and force over the window to call a case settled", positive=True),
+        "max_spread": Param(0.05, "-", "relative spread above which an unsettled case is marked failed", positive=True),
+        "processes": Param(1, "-", "MPI ranks per case", lo=1, kind=I),
+    },
+}
+
+# Sections whose values change the CFD results (a change elsewhere reruns no CFD).
+CFD_SECTIONS = ("fluid", "geometry", "sweep", "mesh", "solver")
+
+
+def _check_value(section: str, key: str, p: Param, value: Any) -> Any:
+    name = f"{section}.{key}"
+    if p.kind == S:
+        if not isinstance(value, str):
+            raise ValveLutError(f"{name}: expected text, got {value!r}")
+        return value
+    if p.kind == C:
+        if value not in p.choices:
+            raise ValveLutError(f"{name}: {value!r} is not one of {', '.join(p.choices)}")
+        return value
+    if p.kind == B:
+        if not isinstance(value, bool):
+            raise ValveLutError(f"{name}: expected true/false, got {value!r}")
+        return value
+    if p.kind == L:
+        if not isinstance(value, (list, tuple)) or len(value) == 0:
+            raise ValveLutError(f"{name}: expected a non-empty list of numbers, got {value!r}")
+        out = [_check_number(f"{name}[{i}]", p, v) for i, v in enumerate(value)]
+        if any(b <= a for a, b in zip(out, out[1:])):
+            raise ValveLutError(f"{name}: values must be strictly increasing, got {out}")
+        return out
+    return _check_number(name, p, value)
+
+
+def _check_number(name: str, p: Param, value: Any) -> float | int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValveLutError(f"{name}: expected a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValveLutError(f"{name}: must be finite, got {value!r}")
+    if p.kind == I:
+        if v != int(v):
+            raise ValveLutError(f"{name}: expected an integer, got {value!r}")
+        v = int(v)
+    if p.positive and v <= 0:
+        raise ValveLutError(f"{name}: must be > 0 [{p.unit}], got {value!r}")
+    if p.lo is not None and v < p.lo:
+        raise ValveLutError(f"{name}: must be >= {p.lo:g} [{p.unit}], got {value!r}")
+    if p.hi is not None and v > p.hi:
+        raise ValveLutError(f"{name}: must be <= {p.hi:g} [{p.unit}], got {value!r}")
+    return v
+
+
+def defaults() -> dict:
+    return {s: {k: copy.deepcopy(p.default) for k, p in params.items()} for s, params in SCHEMA.items()}
+
+
+def resolve(raw: dict, source: str = "valve definition") -> dict:
+    """Defaults + ``raw``, every value checked; unknown sections/keys are errors."""
+    if not isinstance(raw, dict):
+        raise ValveLutError(f"{source}: expected a table of sections, got {type(raw).__name__}")
+    cfg = defaults()
+    for section, values in raw.items():
+        if section not in SCHEMA:
+            raise ValveLutError(f"{source}: unknown section [{section}] (known: {', '.join(SCHEMA)})")
+        if not isinstance(values, dict):
+            raise ValveLutError(f"{source}: [{section}] must be a table, got {values!r}")
+        for key, value in values.items():
+            if key not in SCHEMA[section]:
+                raise ValveLutError(f"{source}: unknown key {section}.{key}")
+            cfg[section][key] = _check_value(section, key, SCHEMA[section][key], value)
+    _check_consistency(cfg, source)
+    return cfg
+
+
+def _check_consistency(cfg: dict, source: str) -> None:
+    g, pop = cfg["geometry"], cfg["poppet"]
+    if g["poppet_diameter"] <= g["seat_diameter"]:
+        raise ValveLutError(f"{source}: geometry.poppet_diameter ({g['poppet_diameter']:g} m) must exceed "
+                            f"geometry.seat_diameter ({g['seat_diameter']:g} m)")
+    if g["chamber_diameter"] <= g["poppet_diameter"]:
+        raise ValveLutError(f"{source}: geometry.chamber_diameter ({g['chamber_diameter']:g} m) must exceed "
+                            f"geometry.poppet_diameter ({g['poppet_diameter']:g} m)")
+    if g["stem_diameter"] >= g["seat_diameter"]:
+        raise ValveLutError(f"{source}: geometry.stem_diameter ({g['stem_diameter']:g} m) must be below "
+                            f"geometry.seat_diameter ({g['seat_diameter']:g} m)")
+    if pop["stroke_max"] <= pop["stroke_min"]:
+        raise ValveLutError(f"{source}: poppet.stroke_max must exceed poppet.stroke_min")
+    for x in cfg["sweep"]["strokes"]:
+        if x <= 0 or x > pop["stroke_max"]:
+            raise ValveLutError(f"{source}: sweep.strokes value {x:g} m is outside (0, poppet.stroke_max={pop['stroke_max']:g}]")
+    for dp in cfg["sweep"]["pressure_drops"]:
+        if dp <= 0:
+            raise ValveLutError(f"{source}: sweep.pressure_drops value {dp:g} Pa must be > 0")
+    if cfg["friction"]["dynamic"] > cfg["friction"]["static"]:
+        raise ValveLutError(f"{source}: friction.dynamic ({cfg['friction']['dynamic']:g} N) must not exceed "
+                            f"friction.static ({cfg['friction']['static']:g} N)")
+
+
+def load_raw(path: str | Path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise ValveLutError(f"{path}: valve file not found")
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ValveLutError(f"{path}: malformed valve file ({exc})") from None
+
+
+def load(path: str | Path | None = None, overrides: list[str] | dict | None = None) -> dict:
+    """Load and validate a valve file (default: the reference valve), with ``--set`` overrides."""
+    path = Path(path) if path else REFERENCE_VALVE
+    raw = load_raw(path)
+    cfg = resolve(raw, str(path))
+    if overrides:
+        cfg = apply_overrides(cfg, overrides, str(path))
+    return cfg
+
+
+def parse_set(item: str) -> tuple[str, str, Any]:
+    if "=" not in item:
+        raise ValveLutError(f"--set {item!r}: expected KEY=VALUE, e.g. spring.stiffness=9150")
+    key, _, text = item.partition("=")
+    key = key.strip()
+    section, _, name = key.partition(".")
+    if section not in SCHEMA or name not in SCHEMA[section]:
+        raise ValveLutError(f"--set: unknown key {key!r}")
+    p = SCHEMA[section][name]
+    text = text.strip()
+    if p.kind in (S, C):
+        value: Any = text
+    elif p.kind == L:
+        try:
+            value = [float(t) for t in text.strip("[]").split(",")]
+        except ValueError:
+            raise ValveLutError(f"--set {key}: expected comma-separated numbers, got {text!r}") from None
+    elif p.kind == B:
+        if text.lower() not in ("true", "false"):
+            raise ValveLutError(f"--set {key}: expected true or false, got {text!r}")
+        value = text.lower() == "true"
+    else:
+        try:
+            value = float(text)
+        except ValueError:
+            raise ValveLutError(f"--set {key}: expected a number, got {text!r}") from None
+    return section, name, value
+
+
+def apply_overrides(cfg: dict, overrides: list[str] | dict, source: str = "--set") -> dict:
+    """Return a new resolved config with ``KEY=VALUE`` strings (or a {"a.b": v} dict) applied."""
+    if isinstance(overrides, dict):
+        items = []
+        for key, value in overrides.items():
+            section, _, name = key.partition(".")
+            if section not in SCHEMA or name not in SCHEMA[section]:
+                raise ValveLutError(f"--set: unknown key {key!r}")
+            items.append((section, name, value))
+    else:
+        items = [parse_set(s) for s in overrides]
+    raw = copy.deepcopy(cfg)
+    for section, name, value in items:
+        raw[section][name] = value
+    return resolve(raw, source)
+
+
+def cfd_spec(cfg: dict) -> dict:
+    """The part of a config that determines CFD results."""
+    return {s: cfg[s] for s in CFD_SECTIONS}
+
+
+def cfd_hash(cfg: dict) -> str:
+    text = json.dumps(cfd_spec(cfg), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def describe() -> list[dict]:
+    """Schema as rows (for docs and `valvelut config --schema`)."""
+    return [
+        {"key": f"{s}.{k}", "default": p.default, "unit": p.unit, "doc": p.doc}
+        for s, params in SCHEMA.items()
+        for k, p in params.items()
+    ]
