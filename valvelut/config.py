@@ -81,10 +81,15 @@ SCHEMA: dict[str, dict[str, Param]] = {
     },
     "outlet": {
         "pressure": Param(0.0, "Pa (gauge)", "outlet/tank pressure", lo=-1e5),
+        "line_resistance": Param(0.0, "Pa s2/m6", "outlet line: back pressure = line_resistance * Q^2 (effect back_pressure)", lo=0.0),
     },
     "hydraulics": {
         "volume": Param(1e-5, "m3", "oil volume upstream of the seat (capacity)", positive=True),
         "leakage_area": Param(1e-9, "m2", "leak area at the closed seat", lo=0.0),
+        "leak_coefficient": Param(0.0, "m3/(s Pa)", "laminar bypass flow = leak_coefficient * (p_in - p_out) (effect leakage)", lo=0.0),
+    },
+    "sensor": {
+        "stroke_offset": Param(0.0, "m", "reported stroke = true stroke + stroke_offset (effect stroke_offset)", lo=-1e-3, hi=1e-3),
     },
     "sweep": {
         "strokes": Param([0.1e-3, 0.25e-3, 0.4e-3, 0.55e-3, 0.7e-3, 0.85e-3], "m", "poppet strokes of the CFD table", kind=L),
