@@ -1,0 +1,130 @@
+# valvelut workflow: valve definition -> geometry -> wedge mesh -> steady OpenFOAM cases
+# -> post-processing -> HDF5 LUT -> lumped steady characteristic.
+#
+#   snakemake --cores 2                                  # reference valve
+#   snakemake --cores 2 --config valve=cases/my.toml     # another valve
+#
+# The sweep is computed in Python from the validated valve file. CFD results live under
+# results/<name>/cfd-<hash>/ where <hash> covers only the CFD-relevant sections
+# (fluid, geometry, sweep, mesh, solver): a change of spring, damping or friction reruns
+# the characteristic only, never a CFD case. Every shell line is a `valvelut` command a
+# person can copy and rerun.
+
+from pathlib import Path
+from valvelut import config as vconfig
+
+configfile: "workflow/config.yaml"
+
+VALVE = str(Path(config["valve"]))
+CFG = vconfig.load(VALVE)
+NAME = CFG["valve"]["name"]
+HASH = vconfig.cfd_hash(CFG)
+CFD = f"results/{NAME}/cfd-{HASH}"
+NX = len(CFG["sweep"]["strokes"])
+NP = len(CFG["sweep"]["pressure_drops"])
+IX = [f"{i:02d}" for i in range(NX)]
+JP = [f"{j:02d}" for j in range(NP)]
+LUT = config.get("lut") or f"luts/{NAME}.h5"
+Q_LPM = ",".join(str(q) for q in config["q_lpm"])
+
+wildcard_constraints:
+    ix=r"\d\d",
+    jp=r"\d\d",
+
+
+rule all:
+    input:
+        LUT,
+        f"results/{NAME}/characteristic.csv",
+
+
+rule geometry:
+    output:
+        f"{CFD}/x{{ix}}/geometry/geometry.json",
+    params:
+        cfd=HASH,
+    log:
+        f"{CFD}/logs/geometry_x{{ix}}.log",
+    benchmark:
+        f"{CFD}/benchmarks/geometry_x{{ix}}.tsv"
+    shell:
+        "valvelut cfd geometry --valve {VALVE} --stroke-index {wildcards.ix} "
+        "--out $(dirname {output}) > {log} 2>&1"
+
+
+rule mesh:
+    input:
+        f"{CFD}/x{{ix}}/geometry/geometry.json",
+    output:
+        f"{CFD}/x{{ix}}/mesh/mesh.json",
+    params:
+        cfd=HASH,
+    log:
+        f"{CFD}/logs/mesh_x{{ix}}.log",
+    benchmark:
+        f"{CFD}/benchmarks/mesh_x{{ix}}.tsv"
+    shell:
+        "valvelut cfd mesh --valve {VALVE} --stroke-index {wildcards.ix} "
+        "--out $(dirname {output}) > {log} 2>&1"
+
+
+rule solve:
+    input:
+        f"{CFD}/x{{ix}}/mesh/mesh.json",
+    output:
+        f"{CFD}/x{{ix}}/dp{{jp}}/solve.json",
+    params:
+        cfd=HASH,
+    threads: 1
+    log:
+        f"{CFD}/logs/solve_x{{ix}}_dp{{jp}}.log",
+    benchmark:
+        f"{CFD}/benchmarks/solve_x{{ix}}_dp{{jp}}.tsv"
+    shell:
+        "valvelut cfd solve --valve {VALVE} --mesh $(dirname {input}) --dp-index {wildcards.jp} "
+        "--out $(dirname {output}) > {log} 2>&1"
+
+
+rule post:
+    input:
+        f"{CFD}/x{{ix}}/dp{{jp}}/solve.json",
+    output:
+        f"{CFD}/x{{ix}}/dp{{jp}}/point.json",
+    params:
+        cfd=HASH,
+    log:
+        f"{CFD}/logs/post_x{{ix}}_dp{{jp}}.log",
+    benchmark:
+        f"{CFD}/benchmarks/post_x{{ix}}_dp{{jp}}.tsv"
+    shell:
+        "valvelut cfd post --valve {VALVE} --case $(dirname {input}) --out {output} > {log} 2>&1"
+
+
+rule lut:
+    input:
+        expand(f"{CFD}/x{{ix}}/dp{{jp}}/point.json", ix=IX, jp=JP),
+    output:
+        LUT,
+    params:
+        cfd=HASH,
+    log:
+        f"{CFD}/logs/lut.log",
+    benchmark:
+        f"{CFD}/benchmarks/lut.tsv"
+    shell:
+        "valvelut cfd lut --valve {VALVE} --out {output} {input} > {log} 2>&1"
+
+
+rule characteristic:
+    input:
+        lut=LUT,
+        valve=VALVE,
+    output:
+        f"results/{NAME}/characteristic.csv",
+    log:
+        f"results/{NAME}/logs/characteristic.log",
+    benchmark:
+        f"results/{NAME}/benchmarks/characteristic.tsv"
+    shell:
+        "valvelut simulate --valve {input.valve} --lut {input.lut} --q-lpm {Q_LPM} "
+        "--out {output} > {log} 2>&1"

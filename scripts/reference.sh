@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Main job: install what is missing, run the Snakemake workflow for the committed
+# reference valve (geometry -> mesh -> OpenFOAM sweep -> LUT -> lumped model), and
+# print the steady characteristic (inlet pressure and stroke against flow).
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+source "$ROOT/scripts/setup.sh"
+cd "$ROOT"
+start=$(date +%s)
+snakemake --cores "${CORES:-2}" --rerun-incomplete "$@"
+echo "[reference] workflow wall time: $(( $(date +%s) - start )) s"
+echo "[reference] steady characteristic of the reference valve (results/reference_prv/characteristic.csv):"
+column -s, -t < results/reference_prv/characteristic.csv

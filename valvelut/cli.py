@@ -1,0 +1,268 @@
+"""``valvelut`` command line.
+
+Contract (see ../shared/DESIGN.md): every error a user can cause prints one line
+on stderr naming the key/column/file and the bad value and exits with status 2,
+without a traceback and without leaving a partial output file.
+
+Subcommands live next to the code they drive; each module offers
+``register(subparsers)``:
+
+- here: ``config``, ``cfd ...`` (the steps the Snakefile runs: geometry, mesh,
+  solve, post, lut) and ``run`` (the whole workflow through Snakemake);
+- ``lumped.commands``: ``simulate``, ``transient``, ``stability``;
+- ``lumped.loop``: ``loop``;
+- ``pipeline.lut_cli``: ``inspect``, ``export``.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from . import __version__, config
+from .errors import ValveLutError
+
+COMMAND_MODULES = ("lumped.commands", "lumped.loop", "pipeline.lut_cli")
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_json(path: str | Path, data) -> None:
+    _atomic_write_text(Path(path), json.dumps(data, indent=2, sort_keys=True, default=_json_default) + "\n")
+
+
+def _json_default(obj):
+    import numpy as np
+
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def read_json(path: str | Path):
+    path = Path(path)
+    if not path.is_file():
+        raise ValveLutError(f"{path}: file not found")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValveLutError(f"{path}: not valid JSON ({exc})") from None
+
+
+# ----------------------------------------------------------------- config
+
+def cmd_config(args) -> int:
+    cfg = config.load(args.valve, args.set)
+    if args.schema:
+        print(json.dumps(config.describe(), indent=2))
+    else:
+        print(json.dumps(cfg, indent=2))
+    return 0
+
+
+# ----------------------------------------------------------------- cfd steps
+
+def _index(values: list, i: int, key: str) -> float:
+    if not 0 <= i < len(values):
+        raise ValveLutError(f"{key} index {i} outside 0..{len(values) - 1}")
+    return values[i]
+
+
+def cmd_geometry(args) -> int:
+    from pipeline import geometry
+
+    cfg = config.load(args.valve, args.set)
+    x = _index(cfg["sweep"]["strokes"], args.stroke_index, "sweep.strokes")
+    out = Path(args.out)
+    prof = geometry.profile(cfg, x)
+    surf = geometry.poppet_surface(cfg, x)
+    fluid = geometry.fluid_surface(cfg, x)
+    info = {
+        "stroke": x,
+        "gap": prof.gap,
+        "seat_area": prof.seat_area,
+        "reference_area": prof.reference_area,
+        "gap_area": prof.gap_area,
+        "poppet_watertight": bool(surf.is_watertight),
+        "poppet_projected_area": geometry.projected_area(surf),
+        "poppet_wetted_area": float(surf.area),
+        "fluid_watertight": bool(fluid.is_watertight),
+        "fluid_volume": float(fluid.volume),
+        "points": {k: list(v) for k, v in prof.points.items()},
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    surf.export(out / "poppet.stl")
+    fluid.export(out / "fluid.stl")
+    write_json(out / "geometry.json", info)
+    return 0
+
+
+def cmd_mesh(args) -> int:
+    from pipeline import mesh
+
+    cfg = config.load(args.valve, args.set)
+    x = _index(cfg["sweep"]["strokes"], args.stroke_index, "sweep.strokes")
+    info = mesh.build(cfg, x, Path(args.out))
+    print(f"mesh stroke={x * 1e3:.3f} mm cells={info['cells']} across_gap={info['cells_across_gap']} "
+          f"nonOrtho={info['max_non_orthogonality']:.1f} skew={info['max_skewness']:.2f}")
+    return 0
+
+
+def cmd_solve(args) -> int:
+    from pipeline import solve
+
+    cfg = config.load(args.valve, args.set)
+    dp = _index(cfg["sweep"]["pressure_drops"], args.dp_index, "sweep.pressure_drops")
+    case = Path(args.out)
+    solve.setup(cfg, Path(args.mesh), dp, case)
+    info = solve.run(cfg, case)
+    print(f"solve {case.name}: status={info.get('status')} iterations={info.get('iterations')} "
+          f"wall={info.get('wall_time', float('nan')):.1f}s")
+    return 0
+
+
+def cmd_post(args) -> int:
+    from pipeline import post
+
+    cfg = config.load(args.valve, args.set)
+    pt = post.point(cfg, Path(args.case))
+    if args.out:
+        write_json(args.out, pt)
+    print(f"post {Path(args.case).name}: status={pt['status']} Q={pt['flow_rate'] * 6e4:.2f} l/min "
+          f"cd={pt['cd']:.4f} F={pt['force_axial']:.2f} N")
+    return 0
+
+
+def cmd_lut(args) -> int:
+    from pipeline import lut
+
+    cfg = config.load(args.valve, args.set)
+    points = [read_json(p) for p in args.points]
+    lut.write(args.out, points, cfg)
+    failed = [f"x={p['stroke'] * 1e3:.3f}mm dp={p['pressure_drop'] / 1e5:.2f}bar" for p in points
+              if not p.get("converged")]
+    print(f"lut {args.out}: {len(points)} points, {len(failed)} failed" + (f": {', '.join(failed)}" if failed else ""))
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    """Print the sweep and the CFD hash (what the Snakefile computes)."""
+    cfg = config.load(args.valve, args.set)
+    print(json.dumps({"name": cfg["valve"]["name"], "cfd_hash": config.cfd_hash(cfg),
+                      "strokes": cfg["sweep"]["strokes"], "pressure_drops": cfg["sweep"]["pressure_drops"]}, indent=2))
+    return 0
+
+
+def cmd_run(args) -> int:
+    """Run the whole workflow (geometry -> LUT -> characteristic) through Snakemake."""
+    root = config.REPO_ROOT
+    valve = Path(args.valve).resolve() if args.valve else config.REFERENCE_VALVE
+    config.load(valve)  # validate before starting
+    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(root / "Snakefile"), "--directory", str(root),
+           "--cores", str(args.cores), "--config", f"valve={valve}", "--rerun-incomplete"]
+    if args.lut:
+        cmd.append(f"lut={Path(args.lut).resolve()}")
+    if args.dry_run:
+        cmd.append("-n")
+    cmd += args.snakemake_args
+    return subprocess.call(cmd)
+
+
+def _add_valve(p):
+    p.add_argument("--valve", help="valve definition TOML (default: cases/reference_prv.toml)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="valvelut", description=__doc__.split("\n")[0])
+    ap.add_argument("--version", action="version", version=f"valvelut {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("config", help="print the fully resolved valve parameters as JSON")
+    _add_valve(p)
+    p.add_argument("--schema", action="store_true", help="print every parameter with default, unit and meaning")
+    p.set_defaults(func=cmd_config)
+
+    p = sub.add_parser("run", help="run the whole workflow (Snakemake) for a valve")
+    p.add_argument("--valve")
+    p.add_argument("--lut", help="where to write the LUT (default luts/<name>.h5)")
+    p.add_argument("--cores", type=int, default=2)
+    p.add_argument("-n", "--dry-run", action="store_true")
+    p.add_argument("snakemake_args", nargs="*", help="extra arguments for snakemake (after --)")
+    p.set_defaults(func=cmd_run)
+
+    cfd = sub.add_parser("cfd", help="single CFD workflow steps (what the Snakefile runs)")
+    csub = cfd.add_subparsers(dest="step", required=True)
+    p = csub.add_parser("sweep", help="print the sweep and CFD hash")
+    _add_valve(p)
+    p.set_defaults(func=cmd_sweep)
+    p = csub.add_parser("geometry", help="profile checks and trimesh surfaces for one stroke")
+    _add_valve(p)
+    p.add_argument("--stroke-index", type=int, required=True)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_geometry)
+    p = csub.add_parser("mesh", help="blockMesh wedge + checkMesh for one stroke")
+    _add_valve(p)
+    p.add_argument("--stroke-index", type=int, required=True)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_mesh)
+    p = csub.add_parser("solve", help="set up and run one steady case")
+    _add_valve(p)
+    p.add_argument("--mesh", required=True)
+    p.add_argument("--dp-index", type=int, required=True)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_solve)
+    p = csub.add_parser("post", help="integrate forces and flows of one case")
+    _add_valve(p)
+    p.add_argument("--case", required=True)
+    p.add_argument("--out")
+    p.set_defaults(func=cmd_post)
+    p = csub.add_parser("lut", help="collect point files into an HDF5 LUT")
+    _add_valve(p)
+    p.add_argument("--out", "-o", required=True)
+    p.add_argument("points", nargs="+")
+    p.set_defaults(func=cmd_lut)
+
+    for name in COMMAND_MODULES:
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as exc:  # a module still being written in this checkout
+            if exc.name != name:
+                raise
+            continue
+        mod.register(sub)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ValveLutError as exc:
+        print(f"valvelut: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("valvelut: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,7 @@
+# Workflow configuration (override with: snakemake --config valve=cases/other.toml)
+# valve: the valve definition (TOML, validated by valvelut.config)
+valve: cases/reference_prv.toml
+# lut: where the LUT is written; empty = luts/<valve name>.h5
+lut: ""
+# q_lpm: flows [l/min] of the steady characteristic printed at the end
+q_lpm: [9.96, 29.96, 49.6, 64.97]
