@@ -1,0 +1,63 @@
+"""``valvelut inspect LUT`` and ``valvelut export LUT --format mat|csv -o FILE``.
+
+``valvelut/cli.py`` calls :func:`register` with its argparse sub-parsers object; each
+sub-command sets ``func`` to a handler taking the parsed arguments and returning the exit
+status. Errors are raised as ValveLutError (the CLI prints one line, exit 2).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from valvelut.errors import ValveLutError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("inspect", help="summarise a LUT file (axes, tables, convergence, provenance)",
+                              description="Summarise a LUT file: axes with ranges and units, tables with "
+                                          "min/max, converged and failed points, uncertainty, provenance.")
+    p.add_argument("lut", metavar="LUT", help="LUT file (HDF5)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=cmd_inspect)
+
+    p = subparsers.add_parser("export", help="export a LUT as CSV (long form) or MAT (Simulink n-D Lookup Table)",
+                              description="Export a LUT. csv: one row per grid point, units in the column "
+                                          "names. mat: breakpoints bp_stroke, bp_pressure_drop, tables "
+                                          "(n_stroke, n_dp) named as in the LUT, struct units.")
+    p.add_argument("lut", metavar="LUT", help="LUT file (HDF5)")
+    p.add_argument("--format", required=True, choices=("mat", "csv"), dest="format", help="output format")
+    p.add_argument("-o", "--out", required=True, metavar="FILE", help="output file")
+    p.add_argument("--fill", choices=("nearest", "linear", "none"), default=None,
+                   help="fill failed points along stroke (nearest|linear), or keep them as NaN (none); "
+                        "without it a LUT with failed points is refused")
+    p.set_defaults(func=cmd_export)
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    from pipeline import lut as L
+
+    table = L.read(args.lut, allow_holes=True)
+    if getattr(args, "json", False):
+        print(json.dumps(L.summary_dict(table), indent=2, sort_keys=False))
+    else:
+        print(L.summary(table))
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from pipeline import lut as L
+
+    fill = getattr(args, "fill", None)
+    if args.format not in ("mat", "csv"):
+        raise ValveLutError(f"--format {args.format!r}: expected mat or csv")
+    if fill == "none":
+        table = L.read(args.lut, allow_holes=True)
+    else:
+        table = L.read(args.lut, fill=fill)
+    out = L.export(table, args.format, args.out)
+    msg = f"wrote {out} ({args.format}, {table.shape[0]} x {table.shape[1]} points"
+    if table.filled:
+        msg += f", {len(table.filled)} filled ({table.fill})"
+    print(msg + ")", file=sys.stderr)
+    return 0
