@@ -11,7 +11,8 @@ Named key points (``Profile.points``, (r, z) in m)::
 
     A0  inlet on the axis (or on the stem, r = R_st)      (R_st, -L_in)
     A1  inlet at the bore wall                            (R_s,  -L_in)
-    W   bore wall at the height of the cone tip           (R_s,  z_T)
+    W   bore wall at (or, for beta > 45 deg, below) the cone tip height: the line T-W is
+        tilted down by max(0, beta - 45 deg) so it meets the cone at >= 45 deg (mesh blocks)
     T   cone tip on the axis (or cone/stem corner)        (R_st, z_T)
     S   sharp seat edge                                   (R_s,  0)
     G   foot of the normal from S on the cone (gap line S-G)
@@ -158,6 +159,10 @@ def profile(cfg: dict, stroke: float, cfd: bool = True) -> Profile:
         val = 2 * rst if rst > 0 else beta_deg
         raise ValveLutError(f"{which} {_fmt(val)}: the cone/stem corner at stroke {_fmt(x)} m is at "
                             f"z={_fmt(z_tip)} m, above the seat plane (poppet leaves the bore)")
+    z_w = z_tip - (rs - rst) * math.tan(max(0.0, beta - math.radians(45.0)))
+    if z_w <= -lin + MIN_INLET_CLEARANCE * rs:
+        raise ValveLutError(f"geometry.inlet_length {_fmt(lin)} m is too short for the cone "
+                            f"(geometry.cone_half_angle_deg={_fmt(beta_deg)}): needs more than {_fmt(-z_w)} m")
     # gap line: foot of the normal from S on the cone
     gr, gz = rs - h * cb, h * sb
     if gr <= rst:
@@ -168,7 +173,7 @@ def profile(cfg: dict, stroke: float, cfd: bool = True) -> Profile:
     reference_area = math.pi * 2 * rs * x
     gap_area = math.pi * (rs + gr) * h  # frustum: pi (r1 + r2) * slant length
     pts = {
-        "A0": (rst, -lin), "A1": (rs, -lin), "W": (rs, z_tip), "T": (rst, z_tip),
+        "A0": (rst, -lin), "A1": (rs, -lin), "W": (rs, z_w), "T": (rst, z_tip),
         "S": (rs, 0.0), "G": (gr, gz), "H": (rp, 0.0), "B": (rp, z_base),
         "E": (rc, 0.0), "F": (rc, z_base), "Bt": (rp, lch), "Ft": (rc, lch),
     }
