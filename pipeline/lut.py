@@ -295,16 +295,26 @@ def file_attrs(cfg: dict, extra_attrs: dict | None = None) -> dict[str, str]:
         "openfoam_version": foam_version,
         "lut_format_version": str(LUT_FORMAT_VERSION),
         "valve_name": str(name),
-        "valve": json.dumps(cfg, sort_keys=True),
-        "sweep": json.dumps(cfg["sweep"], sort_keys=True),
+        "valve": json.dumps(cfg, sort_keys=True, default=_json_default),
+        "sweep": json.dumps(cfg["sweep"], sort_keys=True, default=_json_default),
         "git_commit": commit,
         "git_dirty": dirty,
         "cfd_hash": cfd_hash(cfg),
         "date_created": now,
     }
     for k, v in extra.items():
-        attrs[str(k)] = v if isinstance(v, str) else json.dumps(v, sort_keys=True)
+        attrs[str(k)] = v if isinstance(v, str) else json.dumps(v, sort_keys=True, default=_json_default)
     return attrs
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
 def _atomic(out: str | Path, writer: Callable[[Path], None]) -> Path:
@@ -474,7 +484,7 @@ def read(path: str | Path, fill: str | None = None, allow_holes: bool = False) -
             _fill(lut, fill)
         elif not allow_holes:
             raise ValveLutError(f"{path}: {len(holes)} failed/missing point(s) {_fmt_pts(holes)}; "
-                                f"rerun them or read with fill='nearest' or 'linear'")
+                                f"rerun them, or fill them along stroke (fill='nearest' or 'linear'; CLI --fill)")
     return lut
 
 
@@ -667,13 +677,13 @@ def summary(lut: Lut) -> str:
     for n, t in d["tables"].items():
         lines.append(f"  {n:<22} {_g(t['min']):>12} .. {_g(t['max']):<12} [{t['units']}]")
     counts = ", ".join(f"{k} {v}" for k, v in d["status_counts"].items())
-    lines.append(f"points         {d['converged']}/{d['points']} converged ({counts})")
+    lines.append(f"points                 {d['converged']}/{d['points']} converged ({counts})")
     if d["failed_points"]:
         lines.append(f"  failed/missing: {_fmt_pts([(q['stroke'], q['pressure_drop']) for q in d['failed_points']], 50)}")
     if d["filled_points"]:
         lines.append(f"  filled ({d['fill']}): {len(d['filled_points'])} point(s)")
     for n, u in d["uncertainty"].items():
-        lines.append(f"{n:<15}{_g(u['min'], 100)} .. {_g(u['max'], 100)} % (median {_g(u['median'], 100)} %)")
+        lines.append(f"{n:<22} {_g(u['min'], 100)} .. {_g(u['max'], 100)} % (median {_g(u['median'], 100)} %)")
     return "\n".join(lines)
 
 

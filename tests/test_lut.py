@@ -625,3 +625,28 @@ def test_cli_export(lut_file, holey_file, tmp_path):
 def test_cli_export_needs_format(lut_file, tmp_path):
     with pytest.raises(SystemExit):
         parser().parse_args(["export", str(lut_file), "--format", "xls", "-o", str(tmp_path / "a")])
+
+
+def test_through_valvelut_cli(holey_file, tmp_path, capsys):
+    cli = pytest.importorskip("valvelut.cli")
+    try:
+        cli.build_parser()
+    except ImportError as exc:  # another module of the CLI still being written
+        pytest.skip(f"valvelut.cli not importable yet: {exc}")
+    assert cli.main(["inspect", str(holey_file)]) == 0
+    assert "22/24 converged" in capsys.readouterr().out
+    assert cli.main(["export", str(holey_file), "--format", "csv", "-o", str(tmp_path / "o.csv")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "holey.h5" in err and "--fill" in err
+    assert not (tmp_path / "o.csv").exists()
+    assert cli.main(["inspect", str(tmp_path / "none.h5")]) == 2
+
+
+def test_numpy_values_in_cfg_and_points(tmp_path, cfg):
+    cfg2 = json.loads(json.dumps(cfg))
+    cfg2["fluid"]["density"] = np.float64(900.0)
+    pts = make_points(cfg)
+    pts[0] = {k: (np.float64(v) if isinstance(v, float) else v) for k, v in pts[0].items()}
+    pts[0]["iterations"] = np.int64(321)
+    L.write(tmp_path / "n.h5", pts, cfg2, EXTRA)
+    assert L.read(tmp_path / "n.h5").valve["fluid"]["density"] == 900.0
