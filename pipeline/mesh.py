@@ -228,6 +228,7 @@ def parse_check_mesh(text: str) -> dict:
         "max_non_orthogonality": num(r"Mesh non-orthogonality Max:\s*([-+0-9.eE]+)"),
         "max_skewness": num(r"Max skewness\s*=\s*([-+0-9.eE]+)"),
         "max_aspect_ratio": num(r"Max aspect ratio\s*=\s*([-+0-9.eE]+)"),
+        "total_volume": num(r"Total volume\s*=\s*([-+0-9.eE]+)"),
         "check_mesh_ok": bool(re.search(r"^\s*Mesh OK\.", text, re.M)),
         "failed_checks": [ln.strip() for ln in text.splitlines() if ln.strip().startswith("***")],
     }
@@ -259,6 +260,7 @@ def build(cfg: dict, stroke: float, case_dir: str | Path) -> dict:
         "stroke": float(stroke),
         "gap": summary["gap"],
         "refinement": cfg["mesh"]["refinement"],
+        "wedge_volume": res["total_volume"],
         "counts": summary["counts"],
         "failed_checks": res["failed_checks"],
     }
