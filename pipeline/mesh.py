@@ -225,10 +225,10 @@ def parse_check_mesh(text: str) -> dict:
     cells = int(m.group(1)) if m else None
     return {
         "cells": cells,
-        "max_non_orthogonality": num(r"Mesh non-orthogonality Max:\s*([-+0-9.eE]+)"),
-        "max_skewness": num(r"Max skewness\s*=\s*([-+0-9.eE]+)"),
-        "max_aspect_ratio": num(r"Max aspect ratio\s*=\s*([-+0-9.eE]+)"),
-        "total_volume": num(r"Total volume\s*=\s*([-+0-9.eE]+)"),
+        "max_non_orthogonality": num(r"Mesh non-orthogonality Max:\s*([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)"),
+        "max_skewness": num(r"Max skewness\s*=\s*([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)"),
+        "max_aspect_ratio": num(r"Max aspect ratio\s*=\s*([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)"),
+        "total_volume": num(r"Total volume\s*=\s*([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)"),
         "check_mesh_ok": bool(re.search(r"^\s*Mesh OK\.", text, re.M)),
         "failed_checks": [ln.strip() for ln in text.splitlines() if ln.strip().startswith("***")],
     }
