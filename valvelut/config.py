@@ -52,6 +52,7 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "bulk_modulus": Param(1.5e9, "Pa", "effective bulk modulus (lowered by entrained air)", positive=True),
         "vapour_pressure": Param(5e3, "Pa (absolute)", "vapour pressure, for the cavitation flag", lo=0.0),
         "atmospheric_pressure": Param(101325.0, "Pa (absolute)", "ambient pressure that gauge pressures refer to", positive=True),
+        "air_fraction": Param(0.0, "-", "entrained (undissolved) air volume fraction at atmospheric pressure; lowers the effective bulk modulus (isothermal)", lo=0.0, hi=0.5),
     },
     "geometry": {
         "seat_diameter": Param(16e-3, "m", "inlet bore = sharp seat edge diameter d; A(x) = pi d x", positive=True),
@@ -87,6 +88,15 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "volume": Param(1e-5, "m3", "oil volume upstream of the seat (capacity)", positive=True),
         "leakage_area": Param(1e-9, "m2", "leak area at the closed seat", lo=0.0),
         "leak_coefficient": Param(0.0, "m3/(s Pa)", "laminar bypass flow = leak_coefficient * (p_in - p_out) (effect leakage)", lo=0.0),
+        "leak_discharge_coefficient": Param(0.61, "-", "discharge coefficient of the closed-seat leak area (orifice law)", positive=True),
+    },
+    "forces": {
+        "discharge_coefficient": Param(0.61, "-", "analytic force model: constant Cd referred to A(x) = pi d x (seed eq. 1)", positive=True, hi=1.0),
+        "jet_angle_deg": Param(69.0, "deg", "analytic force model: constant jet angle to the axis (seed eqs. 4-5)", lo=0.0, hi=90.0),
+        "jet_angle_model": Param("constant", "", "analytic force model: constant | von_mises (Simscape fit of the jet angle vs opening)", kind=C,
+                                 choices=("constant", "von_mises")),
+        "clearance": Param(1e-5, "m", "radial clearance c of the von Mises jet-angle fit alpha = 0.3663 + 0.8373 (1 - exp(-h / (1.848 c)))", positive=True),
+        "switch_stroke": Param(0.2e-3, "m", "stroke where the flow force switches from seed eq. (4) to the momentum form", lo=0.0),
     },
     "sensor": {
         "stroke_offset": Param(0.0, "m", "reported stroke = true stroke + stroke_offset (effect stroke_offset)", lo=-1e-3, hi=1e-3),
@@ -110,6 +120,13 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "tolerance": Param(1e-3, "-", "relative spread of flow and force over the window to call a case settled", positive=True),
         "max_spread": Param(0.05, "-", "relative spread above which an unsettled case is marked failed", positive=True),
         "processes": Param(1, "-", "MPI ranks per case", lo=1, kind=I),
+        "relax_U": Param(0.9, "-", "SIMPLEC under-relaxation factor of the U equation", positive=True, hi=2.0),
+        "relax_p": Param(1.0, "-", "SIMPLEC relaxation factor of the p field", positive=True, hi=2.0),
+        "relax_turbulence": Param(0.7, "-", "under-relaxation factor of the k and omega equations", positive=True, hi=2.0),
+        "turbulence_intensity": Param(0.05, "-", "kOmegaSST inlet turbulence intensity", positive=True, hi=1.0),
+        "turbulence_length_fraction": Param(0.07, "-", "kOmegaSST inlet mixing length as a fraction of seat_diameter", positive=True, hi=1.0),
+        "ramp_iterations": Param(50, "-", "iterations over which the inlet pressure ramps from 1 % to dp (a sudden start from rest blows up SIMPLEC into a spurious state); 0 = no ramp", lo=0, kind=I),
+        "max_imbalance": Param(0.5, "-", "relative flow imbalance |in-out|/in that, still growing over a window past min_iterations, marks divergence", positive=True),
     },
 }
 

@@ -1,0 +1,334 @@
+"""Force models of the poppet: the CFD look-up table or the seed paper's formulas.
+
+Public API (stable; used by ``lumped.steady``, ``lumped.dynamics``, ``lumped.loop``)::
+
+    model.flow(x, dp)            -> Q  [m3/s]  flow through the seat (no leak, no bypass)
+    model.force(x, dp)           -> F  [N]     net axial fluid force on the poppet, + opens,
+                                               relative to the outlet pressure
+    model.area_effective(x, dp)  -> dF/d(dp) at fixed x [m2]
+    model.coefficients(x, dp)    -> (cd, cf)   Cd referred to A(x) = pi d x and the force
+                                               coefficient cf = F / (dp * A_seat)
+    model.partials(x, dp)        -> (Q, F, dQ/dx, dQ/ddp, dF/dx, dF/ddp)
+    model.x_range, model.dp_range     tabulated ranges (tuples, m and Pa)
+    model.clamp (bool), model.clamped (int: number of clamped query points so far)
+    model.seat_area [m2], model.seat_diameter [m], model.density [kg/m3], model.viscosity [m2/s]
+    model.with_fluid(density=None, viscosity=None) -> a copy for another oil (see below)
+    adapt(model, cfg)            -> the model for the fluid of ``cfg`` (steady/dynamics call it)
+
+All functions are vectorised (numpy broadcasting); x [m] >= 0, dp [Pa] = p_in - p_out.
+``flow`` is odd in dp (reverse flow for dp < 0) and uses a regularised square root
+dp / (dp^2 + dp_t^2)^(1/4) with dp_t = 10 Pa so that dQ/d(dp) stays finite at dp = 0 (relative
+change at 1 bar: 2.5e-9).  ``force`` uses |dp| in the coefficients.
+
+Implementations
+---------------
+:class:`LutForceModel` interpolates **Cd and cf** (smooth, bicubic spline through the grid
+points - exact on data linear in x and dp, linear when an axis has two points), never Q and F
+directly.  ``LutForceModel.from_arrays(stroke, dp, cd, force, cfg_of_lut)`` is the core
+constructor; ``LutForceModel(lut)`` wraps a ``pipeline.lut.Lut``.
+
+* A query outside the table raises :class:`~valvelut.errors.OutOfTableError` naming the value
+  and the range, unless ``clamp=True``: then the coefficients are taken at the nearest table
+  edge and every clamped point is counted in ``model.clamped`` (callers report it).
+* Strokes between the seat (x = 0) and the first tabulated stroke x_1 are **not** an
+  extrapolation of the table: at x = 0 the seat is closed and the force is exactly
+  dp * A_seat (cf = 1), so cf is interpolated linearly between 1 at x = 0 and the table's row at
+  x_1, and Cd is held at its x_1 value (flow -> 0 with A(x)).  Queries in that band are counted
+  in ``model.seat_band`` (informational).  ``seat_extension=False`` makes them out-of-table.
+* Another oil (``with_fluid``/``adapt``): at the same stroke, Cd and cf are functions of the gap
+  Reynolds number Re ~ sqrt(dp/rho) x / nu, so they are looked up at the **equivalent pressure
+  drop** dp' = dp * (rho_lut/rho) * (nu_lut/nu)^2 (for equal densities dp' = dp (nu_lut/nu)^2)
+  and applied with the real dp and rho.  This is how the ``viscosity`` effect acts; dp' must
+  lie in the table (or is clamped/counted).
+
+:class:`AnalyticForceModel` is the seed paper's direct model: eq. (1)-(2) Q = Cd pi d x
+sqrt(2 dp/rho); eq. (3) F = dp A_seat - F_flow; small strokes (x < switch_stroke) eq. (4)
+F_flow = 2 Cd dp cos(theta) A(x); larger strokes the momentum form rho Q^2 cos(theta)/(Cd A(x)),
+which equals eq. (4) when Q obeys eq. (1), so the two branches join at the switch.  The printed
+eq. (5) rho Cd^2 Q^2 cos(theta)/A(x) (= 2 Cd^4 A dp cos(theta), a jump at the switch) is
+available with ``seed_eq5=True`` for comparison only.  The jet angle theta is constant
+(``forces.jet_angle_deg``) or the von Mises fit used by Simscape,
+theta = 0.3663 + 0.8373 (1 - exp(-h / (1.848 c))) rad, h = x sin(beta) the gap normal to the cone,
+c = ``forces.clearance``.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from valvelut.errors import OutOfTableError, ValveLutError
+
+DP_REG = 10.0  # Pa, regularisation of sqrt(dp) at dp -> 0
+
+
+def sqrt_reg(dp):
+    """Signed, regularised square root: dp / (dp^2 + DP_REG^2)^(1/4) [Pa^0.5]."""
+    dp = np.asarray(dp, dtype=float)
+    return dp / (dp * dp + DP_REG * DP_REG) ** 0.25
+
+
+def seat_area_of(cfg: dict) -> float:
+    """A_seat = pi/4 (d^2 - d_stem^2) [m2] from a resolved config."""
+    g = cfg["geometry"]
+    return math.pi / 4.0 * (g["seat_diameter"] ** 2 - g["stem_diameter"] ** 2)
+
+
+@runtime_checkable
+class ForceModel(Protocol):
+    """What the steady and dynamic solvers need from a force model (see module doc)."""
+
+    x_range: tuple
+    dp_range: tuple
+    clamp: bool
+    clamped: int
+    seat_area: float
+    seat_diameter: float
+    density: float
+    viscosity: float
+
+    def flow(self, x, dp, clamp=None): ...
+
+    def force(self, x, dp, clamp=None): ...
+
+    def area_effective(self, x, dp): ...
+
+
+class _Base:
+    """Shared helpers: flow/force from coefficients, numerical partials, fluid change."""
+
+    seat_area: float
+    seat_diameter: float
+    density: float
+    viscosity: float
+    clamp: bool = False
+    clamped: int = 0
+
+    def coefficients(self, x, dp, clamp=None):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def flow(self, x, dp, clamp=None):
+        """Seat flow Q [m3/s] at stroke x [m] and pressure drop dp [Pa] (odd in dp)."""
+        x = np.asarray(x, dtype=float)
+        cd, _ = self.coefficients(x, dp, clamp)
+        return cd * math.pi * self.seat_diameter * x * math.sqrt(2.0 / self.density) * sqrt_reg(dp)
+
+    def force(self, x, dp, clamp=None):
+        """Net axial fluid force F [N] (+ opens) = cf * dp * A_seat."""
+        _, cf = self.coefficients(x, dp, clamp)
+        return cf * np.asarray(dp, dtype=float) * self.seat_area
+
+    def partials(self, x, dp, clamp="quiet"):
+        """(Q, F, dQ/dx, dQ/ddp, dF/dx, dF/ddp) by central differences (scalar or array)."""
+        x = np.asarray(x, dtype=float)
+        dp = np.asarray(dp, dtype=float)
+        hx = 1e-7 * np.maximum(np.abs(x), 1e-4)
+        hp = 1e-6 * np.maximum(np.abs(dp), 1e4)
+        xm = np.maximum(x - hx, 0.0)
+        xp = x + hx
+        q = self.flow(x, dp, clamp)
+        f = self.force(x, dp, clamp)
+        dqdx = (self.flow(xp, dp, clamp) - self.flow(xm, dp, clamp)) / (xp - xm)
+        dfdx = (self.force(xp, dp, clamp) - self.force(xm, dp, clamp)) / (xp - xm)
+        dqdp = (self.flow(x, dp + hp, clamp) - self.flow(x, dp - hp, clamp)) / (2 * hp)
+        dfdp = (self.force(x, dp + hp, clamp) - self.force(x, dp - hp, clamp)) / (2 * hp)
+        return q, f, dqdx, dqdp, dfdx, dfdp
+
+    def area_effective(self, x, dp):
+        """Effective area dF/d(dp) at fixed stroke [m2]."""
+        return self.partials(x, dp)[5]
+
+    def with_fluid(self, density: float | None = None, viscosity: float | None = None):
+        """Copy of the model for another oil (see module doc for the Reynolds mapping)."""
+        m = copy.copy(self)
+        if density is not None:
+            m.density = float(density)
+        if viscosity is not None:
+            m.viscosity = float(viscosity)
+        return m
+
+
+def adapt(model, cfg: dict):
+    """Return ``model`` for the fluid of ``cfg`` (density, kinematic viscosity)."""
+    fl = cfg["fluid"]
+    if (abs(fl["density"] - model.density) > 1e-12 * model.density
+            or abs(fl["viscosity"] - model.viscosity) > 1e-12 * model.viscosity):
+        return model.with_fluid(fl["density"], fl["viscosity"])
+    return model
+
+
+class LutForceModel(_Base):
+    """Force model interpolating a CFD table (see module doc).
+
+    ``LutForceModel(lut, clamp=False, method="cubic")`` with ``lut`` from ``pipeline.lut.read``.
+    """
+
+    def __init__(self, lut, clamp: bool = False, method: str = "cubic", seat_extension: bool = True):
+        other = LutForceModel.from_arrays(lut.axes["stroke"], lut.axes["pressure_drop"], lut.tables["cd"],
+                                          lut.tables["force_axial"], lut.valve, clamp=clamp, method=method,
+                                          seat_extension=seat_extension)
+        self.__dict__.update(other.__dict__)
+        self.lut = lut
+
+    @classmethod
+    def from_arrays(cls, stroke, dp, cd, force, cfg_of_lut: dict, clamp: bool = False, method: str = "cubic",
+                    seat_extension: bool = True) -> "LutForceModel":
+        """Core constructor.
+
+        stroke [m] (n_s,), dp [Pa] (n_dp,) strictly increasing; cd [-] and force [N, + opens] on
+        the grid (n_s, n_dp); ``cfg_of_lut`` is the resolved config of the CFD valve (geometry and
+        fluid the table was computed for).
+        """
+        from scipy.interpolate import RectBivariateSpline
+
+        self = cls.__new__(cls)
+        xs = np.asarray(stroke, dtype=float)
+        ps = np.asarray(dp, dtype=float)
+        cd = np.asarray(cd, dtype=float)
+        force = np.asarray(force, dtype=float)
+        if xs.ndim != 1 or ps.ndim != 1 or cd.shape != (xs.size, ps.size) or force.shape != cd.shape:
+            raise ValveLutError(f"LUT: tables must be shaped (n_stroke, n_dp) = ({xs.size}, {ps.size}), "
+                                f"got cd {cd.shape}, force {force.shape}")
+        if xs.size < 2 or ps.size < 2 or np.any(np.diff(xs) <= 0) or np.any(np.diff(ps) <= 0):
+            raise ValveLutError("LUT: stroke and pressure_drop axes need >= 2 strictly increasing values")
+        if xs[0] <= 0 or ps[0] <= 0:
+            raise ValveLutError(f"LUT: axes must be > 0 (stroke from {xs[0]:g} m, dp from {ps[0]:g} Pa)")
+        if not (np.all(np.isfinite(cd)) and np.all(np.isfinite(force))):
+            raise ValveLutError("LUT: cd/force tables hold non-finite values (failed points not filled)")
+        if method not in ("cubic", "linear"):
+            raise ValveLutError(f"LUT interpolation method {method!r} is not cubic or linear")
+        self.valve = cfg_of_lut
+        self.seat_diameter = float(cfg_of_lut["geometry"]["seat_diameter"])
+        self.seat_area = seat_area_of(cfg_of_lut)
+        self.density = self.density_lut = float(cfg_of_lut["fluid"]["density"])
+        self.viscosity = self.viscosity_lut = float(cfg_of_lut["fluid"]["viscosity"])
+        cf = force / (ps[None, :] * self.seat_area)
+        k = 3 if method == "cubic" else 1
+        kx, ky = min(k, xs.size - 1), min(k, ps.size - 1)
+        self._cd = RectBivariateSpline(xs, ps, cd, kx=kx, ky=ky, s=0)
+        self._cf = RectBivariateSpline(xs, ps, cf, kx=kx, ky=ky, s=0)
+        self.stroke_axis, self.dp_axis = xs, ps
+        self.x_range = (float(xs[0]), float(xs[-1]))
+        self.dp_range = (float(ps[0]), float(ps[-1]))
+        self.clamp = bool(clamp)
+        self.clamped = 0
+        self.seat_band = 0
+        self.seat_extension = bool(seat_extension)
+        self.method = method
+        return self
+
+    def _dp_scale(self) -> float:
+        return (self.density_lut / self.density) * (self.viscosity_lut / self.viscosity) ** 2
+
+    def coefficients(self, x, dp, clamp=None):
+        """(cd, cf) at stroke x [m] and pressure drop dp [Pa] (looked up at dp' of module doc)."""
+        clamp = self.clamp if clamp is None else clamp
+        x = np.asarray(x, dtype=float)
+        dpa = np.abs(np.asarray(dp, dtype=float))
+        x, dpa = np.broadcast_arrays(x, dpa)
+        dpl = dpa * self._dp_scale()
+        x0, x1 = self.x_range
+        p0, p1 = self.dp_range
+        lo = 0.0 if self.seat_extension else x0
+        bad_x = (x < lo * (1 - 1e-12)) | (x > x1 * (1 + 1e-12))
+        closed = x <= 0.0
+        bad_p = ((dpl < p0 * (1 - 1e-12)) | (dpl > p1 * (1 + 1e-12))) & ~closed & (dpa > 0)
+        nbad = int(np.count_nonzero(bad_x | bad_p))
+        if nbad:
+            if not clamp:
+                i = int(np.flatnonzero((bad_x | bad_p).ravel())[0])
+                xi, pi_ = float(x.ravel()[i]), float(dpl.ravel()[i])
+                if bad_x.ravel()[i]:
+                    raise OutOfTableError(f"LUT query: stroke {xi * 1e3:.6g} mm outside the table range "
+                                          f"{lo * 1e3:g}..{x1 * 1e3:g} mm")
+                extra = "" if abs(self._dp_scale() - 1) < 1e-12 else \
+                    f" (equivalent dp at the LUT's viscosity/density, actual dp {dpa.ravel()[i] / 1e5:.6g} bar)"
+                raise OutOfTableError(f"LUT query: pressure drop {pi_ / 1e5:.6g} bar{extra} outside the table "
+                                      f"range {p0 / 1e5:g}..{p1 / 1e5:g} bar at stroke {xi * 1e3:.6g} mm")
+            if clamp != "quiet":
+                self.clamped += nbad
+        xq = np.clip(x, x0, x1)
+        pq = np.clip(dpl, p0, p1)
+        cd = self._cd.ev(xq.ravel(), pq.ravel()).reshape(x.shape)
+        cf = self._cf.ev(xq.ravel(), pq.ravel()).reshape(x.shape)
+        band = x < x0
+        if np.any(band):
+            if clamp != "quiet":
+                self.seat_band += int(np.count_nonzero(band))
+            w = np.clip(x / x0, 0.0, 1.0)
+            cf = np.where(band, 1.0 + w * (cf - 1.0), cf)
+        if cd.ndim == 0:
+            return float(cd), float(cf)
+        return cd, cf
+
+
+class AnalyticForceModel(_Base):
+    """Seed paper's direct force model, eqs. (1)-(5) (see module doc).
+
+    ``AnalyticForceModel(cfg, cd=None, jet_angle_deg=None, switch_stroke=None, seed_eq5=False)``;
+    ``jet_angle_deg`` is a number or ``"von_mises"``; defaults come from ``cfg["forces"]``.
+    """
+
+    def __init__(self, cfg: dict, cd: float | None = None, jet_angle_deg=None, switch_stroke: float | None = None,
+                 seed_eq5: bool = False, clamp: bool = False):
+        fc = cfg["forces"]
+        self.cd = float(fc["discharge_coefficient"] if cd is None else cd)
+        if jet_angle_deg is None:
+            jet_angle_deg = "von_mises" if fc["jet_angle_model"] == "von_mises" else fc["jet_angle_deg"]
+        if isinstance(jet_angle_deg, str):
+            if jet_angle_deg != "von_mises":
+                raise ValveLutError(f"jet angle {jet_angle_deg!r}: expected degrees or 'von_mises'")
+            self.jet_angle = "von_mises"
+        else:
+            self.jet_angle = math.radians(float(jet_angle_deg))
+        self.clearance = float(fc["clearance"])
+        self.sin_beta = math.sin(math.radians(cfg["geometry"]["cone_half_angle_deg"]))
+        self.switch_stroke = float(fc["switch_stroke"] if switch_stroke is None else switch_stroke)
+        self.seed_eq5 = bool(seed_eq5)
+        self.seat_diameter = float(cfg["geometry"]["seat_diameter"])
+        self.seat_area = seat_area_of(cfg)
+        self.density = float(cfg["fluid"]["density"])
+        self.viscosity = float(cfg["fluid"]["viscosity"])
+        self.x_range = (0.0, math.inf)
+        self.dp_range = (0.0, math.inf)
+        self.clamp = clamp
+        self.clamped = 0
+
+    def theta(self, x):
+        """Jet angle to the axis [rad] at stroke x [m]."""
+        x = np.asarray(x, dtype=float)
+        if self.jet_angle == "von_mises":
+            h = x * self.sin_beta
+            return 0.3663 + 0.8373 * (1.0 - np.exp(-h / (1.848 * self.clearance)))
+        return np.full_like(x, self.jet_angle)
+
+    def coefficients(self, x, dp, clamp=None):
+        x = np.asarray(x, dtype=float)
+        dp = np.asarray(dp, dtype=float)
+        x, dp = np.broadcast_arrays(x, dp)
+        if np.any(x < 0):
+            raise OutOfTableError(f"stroke {float(np.min(x)) * 1e3:.6g} mm is below the seat (0 mm)")
+        cd = np.full(x.shape, self.cd)
+        area = math.pi * self.seat_diameter * x
+        ct = np.cos(self.theta(x))
+        dpa = np.abs(dp)
+        small = 2.0 * self.cd * dpa * ct * area  # eq. (4)
+        q = self.cd * area * math.sqrt(2.0 / self.density) * np.sqrt(dpa)  # eq. (1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if self.seed_eq5:
+                large = self.density * self.cd ** 2 * q * q * ct / area  # eq. (5) as printed
+            else:
+                large = self.density * q * q * ct / (self.cd * area)  # momentum form
+        ffl = np.where(x < self.switch_stroke, small, np.where(area > 0, large, 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cf = np.where(dpa > 0, 1.0 - ffl / np.where(dpa > 0, dpa * self.seat_area, 1.0),
+                          1.0 - 2.0 * self.cd * ct * area / self.seat_area)
+        if cd.ndim == 0:
+            return float(cd), float(cf)
+        return cd, cf
+
+    def flow_force(self, x, dp):
+        """Flow force F_flow [N] (eqs. 4/5), so that force = dp A_seat - F_flow (eq. 3)."""
+        return np.asarray(dp, dtype=float) * self.seat_area - self.force(x, dp)

@@ -1,0 +1,239 @@
+"""Steady operating points of the relief valve (force balance + flow equation).
+
+Public API (stable)::
+
+    solve(cfg, model, q, direction="up", method="direct", **opts) -> SteadyPoint
+    characteristic(cfg, model, q_array, direction="up", method="direct", **opts) -> Characteristic
+    orifice_pressure(cfg, model, q, x) -> p      (held stroke, no spring; vectorised)
+    outflow(cfg, model, x, dp) -> Q_out          (seat + seat leak + laminar bypass)
+    leak_flow(cfg, dp) -> Q_leak + Q_bypass
+    outlet_pressure(cfg, q_out) -> p_out
+
+Units: q [m3/s] inlet flow, x [m] true stroke, p [Pa gauge] inlet pressure, dp = p - p_out [Pa].
+
+Equations (steady, all the inlet flow leaves through the valve, Q_out = q):
+
+* outlet: p_out = outlet.pressure + outlet.line_resistance * q^2 (back pressure of the line);
+* flow: q = model.flow(x, dp) + Cd_l A_l sqrt(2 dp/rho) + K dp, with A_l =
+  hydraulics.leakage_area (seat leak, so that x = 0 is defined), Cd_l =
+  hydraulics.leak_discharge_coefficient, K = hydraulics.leak_coefficient (laminar bypass);
+* force: model.force(x, dp) = spring.preload + spring.stiffness * x + s * friction.dynamic,
+  s = +1 for ``direction="up"`` (approached from lower flow: the poppet slides open, friction
+  pushes down), s = -1 for ``"down"``.  So the up branch with friction F is the frictionless
+  branch with the preload raised by F.  The sliding friction friction.dynamic is used: it is
+  the force on a poppet that creeps along the branch (friction.static only matters for stick-slip
+  in transients, see ``lumped.dynamics``).
+* stops: if the balance cannot be met in [poppet.stroke_min, poppet.stroke_max] the point is
+  ``closed`` (at stroke_min, the seat carries the rest) or ``saturated`` (at stroke_max).
+
+The fluid of ``cfg`` is applied to the model by ``lumped.forces.adapt`` (viscosity through the
+gap Reynolds number), so ``--set fluid.viscosity=...`` acts here.
+
+``method="direct"``: nested root finding (flow equation for dp at a given x, then the force
+balance for x with Brent's method, tolerance ~1e-12 relative).  ``method="pseudo-dynamic"``:
+the seed paper's scheme (``lumped.dynamics.pseudo_dynamic``: fixed-step integration of the
+dynamic equations with the branch friction as a constant force, damping only used to converge).
+
+:class:`SteadyPoint` fields: ``q, x (true stroke), x_sensor (= x + sensor.stroke_offset), p, dp,
+p_out, status ("open" | "closed" | "saturated"), direction, method, residual`` (force balance
+residual [N], 0 for stops).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+from scipy.optimize import brentq
+
+from valvelut.errors import ValveLutError
+
+from .forces import adapt, sqrt_reg
+
+LPM = 1.0 / 60000.0  # m3/s per l/min
+BAR = 1.0e5
+MM = 1.0e-3
+
+DIRECTIONS = ("up", "down")
+METHODS = ("direct", "pseudo-dynamic")
+
+
+@dataclass
+class SteadyPoint:
+    q: float  # m3/s inlet flow
+    x: float  # m true stroke
+    p: float  # Pa gauge inlet pressure
+    dp: float  # Pa, p - p_out
+    status: str  # open | closed | saturated
+    p_out: float = 0.0  # Pa gauge outlet pressure (incl. back pressure)
+    x_sensor: float = 0.0  # m, reported stroke = x + sensor.stroke_offset
+    direction: str = "up"
+    method: str = "direct"
+    residual: float = 0.0  # N
+
+
+@dataclass
+class Characteristic:
+    """Arrays over the requested flows (same names as :class:`SteadyPoint`)."""
+
+    q: np.ndarray
+    x: np.ndarray
+    p: np.ndarray
+    dp: np.ndarray
+    status: list
+    p_out: np.ndarray
+    x_sensor: np.ndarray
+    direction: str = "up"
+    method: str = "direct"
+    residual: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    points: list = field(default_factory=list)
+
+    def rows(self) -> list[dict]:
+        """CSV rows in CLI units: q_lpm, p_bar, x_mm (sensor), x_true_mm, dp_bar, p_out_bar, ..."""
+        return [{"q_lpm": pt.q / LPM, "p_bar": pt.p / BAR, "x_mm": pt.x_sensor / MM, "x_true_mm": pt.x / MM,
+                 "dp_bar": pt.dp / BAR, "p_out_bar": pt.p_out / BAR, "direction": pt.direction,
+                 "method": pt.method, "status": pt.status} for pt in self.points]
+
+
+# ------------------------------------------------------------------ hydraulics
+
+def outlet_pressure(cfg: dict, q_out):
+    """Outlet gauge pressure [Pa] = outlet.pressure + line_resistance * q_out^2."""
+    o = cfg["outlet"]
+    q_out = np.asarray(q_out, dtype=float)
+    return o["pressure"] + o["line_resistance"] * q_out * np.abs(q_out)
+
+
+def leak_flow(cfg: dict, dp):
+    """Seat leak (orifice law on hydraulics.leakage_area) + laminar bypass K dp [m3/s]."""
+    h = cfg["hydraulics"]
+    c = h["leak_discharge_coefficient"] * h["leakage_area"] * math.sqrt(2.0 / cfg["fluid"]["density"])
+    return c * sqrt_reg(dp) + h["leak_coefficient"] * np.asarray(dp, dtype=float)
+
+
+def outflow(cfg: dict, model, x, dp, clamp=None):
+    """Total flow leaving the inlet volume through the valve [m3/s] at stroke x and drop dp."""
+    return model.flow(x, dp, clamp) + leak_flow(cfg, dp)
+
+
+def dp_for_flow(cfg: dict, model, x: float, q: float, clamp="quiet") -> float:
+    """Pressure drop [Pa] that pushes total outflow q through the valve held at stroke x."""
+    if q <= 0:
+        return 0.0
+    h = cfg["hydraulics"]
+    if x <= 0 and h["leakage_area"] <= 0 and h["leak_coefficient"] <= 0:
+        return math.inf
+
+    def resid(u):
+        return float(outflow(cfg, model, x, u * u, clamp)) - q
+
+    # fixed-point start (exact for a pure orifice with constant Cd), then secant on u = sqrt(dp)
+    u0 = 1.0e3
+    r0 = resid(u0)
+    u1 = u0 * q / (r0 + q) if r0 + q > 0 else u0 * 10.0
+    for _ in range(60):
+        r1 = resid(u1)
+        if abs(r1) <= 1e-13 * q:
+            return u1 * u1
+        if r1 == r0:
+            break
+        u2 = u1 - r1 * (u1 - u0) / (r1 - r0)
+        if not (u2 > 0 and math.isfinite(u2)):
+            u2 = 0.5 * u1 if r1 > 0 else 2.0 * u1
+        u0, r0, u1 = u1, r1, u2
+    # fallback: bracket and Brent
+    hi = 1.0e3
+    while resid(hi) < 0:
+        hi *= 4.0
+        if hi > 1e12:
+            raise ValveLutError(f"no pressure drop pushes {q / LPM:g} l/min through stroke {x / MM:g} mm")
+    u = brentq(resid, 0.0, hi, xtol=1e-14, rtol=1e-14)
+    return u * u
+
+
+def orifice_pressure(cfg: dict, model, q, x):
+    """Inlet gauge pressure [Pa] for inlet flow q [m3/s] at a held stroke x [m] (no spring).
+
+    This is the bench of seed (a): the stroke is set by a screw.  Vectorised over q and x.
+    """
+    model = adapt(model, cfg)
+    q_arr, x_arr = np.broadcast_arrays(np.asarray(q, dtype=float), np.asarray(x, dtype=float))
+    out = np.empty(q_arr.shape)
+    for i, (qi, xi) in enumerate(zip(q_arr.ravel(), x_arr.ravel())):
+        if xi < 0:
+            raise ValveLutError(f"stroke {xi / MM:g} mm is negative")
+        dp = dp_for_flow(cfg, model, float(xi), float(qi))
+        model.flow(xi, dp)  # strict check of the final query (raises OutOfTableError / counts a clamp)
+        out.ravel()[i] = float(outlet_pressure(cfg, qi)) + dp
+    return float(out) if out.ndim == 0 else out
+
+
+# ------------------------------------------------------------------ steady solve
+
+def _check(q, direction, method):
+    if direction not in DIRECTIONS:
+        raise ValveLutError(f"direction {direction!r} is not up or down")
+    if method not in METHODS:
+        raise ValveLutError(f"method {method!r} is not direct or pseudo-dynamic")
+    if not (math.isfinite(q) and q >= 0):
+        raise ValveLutError(f"flow {q / LPM:g} l/min must be >= 0")
+
+
+def branch_friction(cfg: dict, direction: str) -> float:
+    """Friction force on the branch [N], + pushes closed (up branch)."""
+    return (1.0 if direction == "up" else -1.0) * cfg["friction"]["dynamic"]
+
+
+def solve(cfg: dict, model, q: float, direction: str = "up", method: str = "direct", **opts) -> SteadyPoint:
+    """Steady point at inlet flow q [m3/s] (see module doc). ``opts`` go to the pseudo-dynamic scheme."""
+    q = float(q)
+    _check(q, direction, method)
+    model = adapt(model, cfg)
+    if method == "pseudo-dynamic":
+        from .dynamics import pseudo_dynamic
+
+        return pseudo_dynamic(cfg, model, q, direction=direction, **opts)
+    return _solve_direct(cfg, model, q, direction)
+
+
+def _solve_direct(cfg, model, q, direction) -> SteadyPoint:
+    sp, pop = cfg["spring"], cfg["poppet"]
+    f0, k = sp["preload"], sp["stiffness"]
+    fr = branch_friction(cfg, direction)
+    x_lo, x_hi = pop["stroke_min"], pop["stroke_max"]
+    p_out = float(outlet_pressure(cfg, q))
+    off = cfg["sensor"]["stroke_offset"]
+
+    def g(x):
+        dp = dp_for_flow(cfg, model, x, q)
+        if not math.isfinite(dp):
+            return math.inf
+        return float(model.force(x, dp, "quiet")) - (f0 + k * x) - fr
+
+    def point(x, status, res=0.0):
+        dp = dp_for_flow(cfg, model, x, q)
+        if q > 0 and math.isfinite(dp):
+            model.force(x, dp)  # strict query at the answer: OutOfTableError or a counted clamp
+            model.flow(x, dp)
+        return SteadyPoint(q=q, x=x, p=p_out + dp, dp=dp, status=status, p_out=p_out, x_sensor=x + off,
+                           direction=direction, method="direct", residual=res)
+
+    if q == 0:
+        return point(x_lo, "closed")
+    g_lo = g(x_lo)
+    if g_lo <= 0:
+        return point(x_lo, "closed")
+    g_hi = g(x_hi)
+    if g_hi >= 0:
+        return point(x_hi, "saturated")
+    x = brentq(g, x_lo, x_hi, xtol=1e-16, rtol=1e-13, maxiter=200)
+    return point(x, "open", g(x))
+
+
+def characteristic(cfg: dict, model, q_array, direction: str = "up", method: str = "direct",
+                   **opts) -> Characteristic:
+    """Steady points at each flow of ``q_array`` [m3/s] (see :func:`solve`)."""
+    pts = [solve(cfg, model, float(q), direction, method, **opts) for q in np.atleast_1d(q_array)]
+    arr = {f.name: np.array([getattr(p, f.name) for p in pts], dtype=float)
+           for f in fields(SteadyPoint) if f.name in ("q", "x", "p", "dp", "p_out", "x_sensor", "residual")}
+    return Characteristic(status=[p.status for p in pts], direction=direction, method=method, points=pts, **arr)

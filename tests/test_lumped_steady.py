@@ -1,0 +1,202 @@
+"""Steady force balance, force models and the ``simulate`` command (issue A)."""
+import csv
+import io
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from lumped import forces, steady
+from lumped.forces import AnalyticForceModel, LutForceModel
+from valvelut import config
+from valvelut.errors import OutOfTableError, ValveLutError
+
+LPM = steady.LPM
+
+
+@pytest.fixture
+def cfg():
+    return config.load(overrides={"hydraulics.leakage_area": 0.0})
+
+
+def table(cfg, cd_fun, cf_fun, xs=None, ps=None):
+    xs = np.asarray(cfg["sweep"]["strokes"] if xs is None else xs)
+    ps = np.asarray(cfg["sweep"]["pressure_drops"] if ps is None else ps)
+    X, P = np.meshgrid(xs, ps, indexing="ij")
+    a = forces.seat_area_of(cfg)
+    return xs, ps, cd_fun(X, P), cf_fun(X, P) * P * a
+
+
+def test_force_balance_known_answer(cfg):
+    """Constant Cd and cf: x* chosen, q* from the closed form, solve must return x* and dp*."""
+    cd0, cf0 = 0.7, 0.9
+    xs, ps, cd, f = table(cfg, lambda X, P: cd0 + 0 * X, lambda X, P: cf0 + 0 * X)
+    m = LutForceModel.from_arrays(xs, ps, cd, f, cfg)
+    a, d, rho = forces.seat_area_of(cfg), cfg["geometry"]["seat_diameter"], cfg["fluid"]["density"]
+    f0, k = cfg["spring"]["preload"], cfg["spring"]["stiffness"]
+    for xstar in (0.3e-3, 0.5e-3, 0.8e-3):
+        dp = (f0 + k * xstar) / (cf0 * a)
+        q = cd0 * math.pi * d * xstar * math.sqrt(2 * dp / rho)
+        pt = steady.solve(cfg, m, q)
+        assert pt.status == "open"
+        assert pt.x == pytest.approx(xstar, rel=1e-9)
+        assert pt.dp == pytest.approx(dp, rel=1e-9)
+        assert pt.p == pytest.approx(dp, rel=1e-9)  # outlet at 0 gauge
+
+
+def test_interpolation_exact_on_linear_data(cfg):
+    cdf = lambda X, P: 0.5 + 120.0 * X + 3e-8 * P  # noqa: E731
+    cff = lambda X, P: 1.0 - 90.0 * X - 1e-8 * P  # noqa: E731
+    xs, ps, cd, f = table(cfg, cdf, cff)
+    m = LutForceModel.from_arrays(xs, ps, cd, f, cfg)
+    rng = np.random.default_rng(1)
+    x = rng.uniform(xs[0], xs[-1], 200)
+    p = rng.uniform(ps[0], ps[-1], 200)
+    c, cf = m.coefficients(x, p)
+    np.testing.assert_allclose(c, cdf(x, p), rtol=1e-12)
+    np.testing.assert_allclose(cf, cff(x, p), rtol=1e-12)
+    a, d, rho = forces.seat_area_of(cfg), cfg["geometry"]["seat_diameter"], cfg["fluid"]["density"]
+    np.testing.assert_allclose(m.force(x, p), cff(x, p) * p * a, rtol=1e-12)
+    np.testing.assert_allclose(m.flow(x, p), cdf(x, p) * math.pi * d * x * np.sqrt(2 * p / rho), rtol=1e-8)
+    # the linear method too
+    ml = LutForceModel.from_arrays(xs, ps, cd, f, cfg, method="linear")
+    np.testing.assert_allclose(ml.coefficients(x, p)[0], cdf(x, p), rtol=1e-12)
+
+
+def test_out_of_table_error_and_counted_clamp(cfg):
+    xs, ps, cd, f = table(cfg, lambda X, P: 0.7 + 0 * X, lambda X, P: 0.9 + 0 * X)
+    m = LutForceModel.from_arrays(xs, ps, cd, f, cfg)
+    with pytest.raises(OutOfTableError, match=r"stroke 0\.9 mm outside the table range 0\.\.0\.85 mm"):
+        m.force(0.9e-3, 10e5)
+    with pytest.raises(OutOfTableError, match=r"pressure drop 20 bar outside the table range 6\.\.15 bar"):
+        m.flow(0.5e-3, 20e5)
+    assert issubclass(OutOfTableError, ValveLutError)
+    mc = LutForceModel.from_arrays(xs, ps, cd, f, cfg, clamp=True)
+    mc.force(np.array([0.9e-3, 0.5e-3, 0.5e-3]), np.array([10e5, 20e5, 10e5]))
+    assert mc.clamped == 2
+    # seat band: between x = 0 and the first stroke, cf goes linearly to 1 (closed seat)
+    assert m.force(0.0, 10e5) == pytest.approx(10e5 * forces.seat_area_of(cfg), rel=1e-12)
+    _, cfh = m.coefficients(0.05e-3, 10e5)
+    assert cfh == pytest.approx(0.95, rel=1e-12)
+    # a steady solution outside the table is an error, not silent extrapolation
+    with pytest.raises(OutOfTableError):
+        steady.solve(cfg, m, 200 * LPM)
+
+
+def test_viscosity_maps_through_gap_reynolds(cfg):
+    cdf = lambda X, P: 0.5 + 2e-8 * P  # noqa: E731
+    xs, ps, cd, f = table(cfg, cdf, lambda X, P: 0.9 - 1e-8 * P)
+    m = LutForceModel.from_arrays(xs, ps, cd, f, cfg)
+    m2 = forces.adapt(m, config.apply_overrides(cfg, {"fluid.viscosity": cfg["fluid"]["viscosity"] * 2}))
+    # nu doubled: lookup at dp' = dp / 4
+    assert m2.coefficients(0.4e-3, 40e5)[0] == pytest.approx(cdf(0, 10e5), rel=1e-12)
+    assert m.coefficients(0.4e-3, 10e5)[0] == pytest.approx(cdf(0, 10e5), rel=1e-12)
+    with pytest.raises(OutOfTableError, match="equivalent dp"):
+        m2.flow(0.4e-3, 10e5)
+
+
+def test_analytic_branches_join_at_switch(cfg):
+    for jet in (69.0, "von_mises"):
+        m = AnalyticForceModel(cfg, jet_angle_deg=jet)
+        xs = m.switch_stroke
+        dp = 10e5
+        below, above = m.force(xs * (1 - 1e-12), dp), m.force(xs, dp)
+        assert above == pytest.approx(below, rel=1e-9)
+        # eq. (4) check by hand
+        th = float(m.theta(xs))
+        ffl = 2 * m.cd * dp * math.cos(th) * math.pi * m.seat_diameter * xs
+        assert m.flow_force(xs, dp) == pytest.approx(ffl, rel=1e-9)
+    # the printed eq. (5) jumps by the factor Cd^3
+    m5 = AnalyticForceModel(cfg, seed_eq5=True)
+    f4 = m5.flow_force(m5.switch_stroke * (1 - 1e-12), 10e5)
+    f5 = m5.flow_force(m5.switch_stroke, 10e5)
+    assert f5 / f4 == pytest.approx(m5.cd ** 3, rel=1e-6)
+    # von Mises angle -> 69 deg at large opening, 21 deg at zero
+    mv = AnalyticForceModel(cfg, jet_angle_deg="von_mises")
+    assert math.degrees(float(mv.theta(0.0))) == pytest.approx(20.99, abs=0.01)
+    assert math.degrees(float(mv.theta(1e-3))) == pytest.approx(68.96, abs=0.01)
+
+
+def test_area_effective(cfg):
+    m = AnalyticForceModel(cfg)
+    x = 0.5e-3
+    exact = m.seat_area - 2 * m.cd * math.cos(math.radians(69)) * math.pi * m.seat_diameter * x
+    assert m.area_effective(x, 10e5) == pytest.approx(exact, rel=1e-6)
+
+
+def test_friction_up_branch_equals_raised_preload():
+    cfg = config.load()
+    m = AnalyticForceModel(cfg)
+    F = 7.0
+    cf_ = config.apply_overrides(cfg, {"friction.static": F, "friction.dynamic": F})
+    cp = config.apply_overrides(cfg, {"spring.preload": cfg["spring"]["preload"] + F})
+    cm = config.apply_overrides(cfg, {"spring.preload": cfg["spring"]["preload"] - F})
+    for q in (10 * LPM, 40 * LPM):
+        up, ref = steady.solve(cf_, m, q, "up"), steady.solve(cp, m, q)
+        dn, refd = steady.solve(cf_, m, q, "down"), steady.solve(cm, m, q)
+        assert up.x == pytest.approx(ref.x, rel=1e-10) and up.p == pytest.approx(ref.p, rel=1e-10)
+        assert dn.x == pytest.approx(refd.x, rel=1e-10) and dn.p == pytest.approx(refd.p, rel=1e-10)
+        assert up.p > dn.p
+
+
+def test_stops_back_pressure_sensor_offset():
+    cfg = config.load(overrides={"outlet.line_resistance": 1e11, "sensor.stroke_offset": 0.02e-3,
+                                 "outlet.pressure": 1e5})
+    m = AnalyticForceModel(cfg)
+    q = 30 * LPM
+    pt = steady.solve(cfg, m, q)
+    assert pt.p_out == pytest.approx(1e5 + 1e11 * q * q)
+    assert pt.x_sensor == pytest.approx(pt.x + 0.02e-3)
+    # closed below cracking: pressure from the seat leak only
+    pc = steady.solve(config.load(), m, 1e-9)
+    assert pc.status == "closed" and pc.x == 0.0
+    # saturated at the upper stop
+    ps = steady.solve(config.load(overrides={"poppet.stroke_max": 0.3e-3, "sweep.strokes": [0.1e-3, 0.3e-3]}), m, 60 * LPM)
+    assert ps.status == "saturated" and ps.x == pytest.approx(0.3e-3)
+    assert steady.orifice_pressure(config.load(), m, ps.q, ps.x) == pytest.approx(ps.p, rel=1e-10)
+
+
+def test_characteristic_vectorised_and_bypass():
+    cfg = config.load(overrides={"hydraulics.leak_coefficient": 1e-11})
+    m = AnalyticForceModel(cfg)
+    ch = steady.characteristic(cfg, m, np.array([10, 20, 30]) * LPM)
+    assert ch.x.shape == (3,) and np.all(np.diff(ch.p) > 0) and ch.status == ["open"] * 3
+    # flow conservation at the answer
+    for pt in ch.points:
+        assert float(steady.outflow(cfg, m, pt.x, pt.dp)) == pytest.approx(pt.q, rel=1e-11)
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "valvelut.cli", *args], capture_output=True, text=True)
+
+
+def test_simulate_cli(tmp_path):
+    out = tmp_path / "c.csv"
+    r = run_cli("simulate", "--model", "analytic", "--q-lpm", "10,20,30", "--out", str(out),
+                "--set", "spring.preload=120")
+    assert r.returncode == 0, r.stderr
+    rows = list(csv.DictReader(io.StringIO(out.read_text())))
+    assert [float(r["q_lpm"]) for r in rows] == [10, 20, 30]
+    assert {"q_lpm", "p_bar", "x_mm"} <= set(rows[0])
+    r = run_cli("simulate", "--model", "analytic", "--q-lpm", "10")
+    assert r.returncode == 0 and r.stdout.startswith("q_lpm,p_bar,x_mm")
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--set", "spring.bogus=1"], "spring.bogus"),
+    (["--set", "poppet.mass=-1"], "poppet.mass"),
+    (["--set", "friction.static=abc"], "friction.static"),
+    (["--q-lpm", "10,-3"], "--q-lpm"),
+])
+def test_simulate_user_errors(tmp_path, args, needle):
+    out = tmp_path / "x.csv"
+    base = ["simulate", "--model", "analytic", "--out", str(out)]
+    if "--q-lpm" not in args:
+        base += ["--q-lpm", "10"]
+    r = run_cli(*base, *args)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in r.stderr
+    assert not out.exists()
