@@ -262,6 +262,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("valvelut: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `valvelut inspect X | head`
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":
