@@ -13,6 +13,10 @@ cells are graded toward the gap so the cells at the gap are ``GAP_CELL_ASPECT`` 
 long. ``mesh.refinement`` scales every count. The wedge is ``mesh.wedge_angle_deg`` about the
 z axis, symmetric about the x-z plane (front at -y, back at +y), one cell thick; on-axis
 vertices are shared by front and back, so the ``axis`` patch ends with no faces.
+
+Wedge vertices sit at (r cos(a/2), -+r sin(a/2), z): volumes, face areas and so flows and forces of
+the wedge are sin(a)/(2 pi) of the 360 deg values, i.e. 360/a scaling is low by 1 - sin(a)/a
+(0.13 % at 5 deg); ``mesh.json`` carries the exact factor as ``scale_to_360`` = 2 pi / sin(a).
 """
 from __future__ import annotations
 
@@ -34,6 +38,9 @@ BASE_COUNTS = {
     "chamber_radial": 40,  # blocks 4, 5, r from R_p to R_c
     "chamber_axial": 70,  # block 5, z from the cone base to the outlet
 }
+# Patch name -> type in every mesh (docs/architecture.md).
+PATCHES = {"inlet": "patch", "outlet": "patch", "poppet": "wall", "seat": "wall", "chamber": "wall",
+           "front": "wedge", "back": "wedge", "axis": "empty"}
 GAP_CELL_ASPECT = 3.0  # along-flow length of the cells at the gap, in gap-cell sizes (h / n_gap)
 
 
@@ -164,14 +171,14 @@ def block_mesh_dict(cfg: dict, stroke: float) -> tuple[str, dict]:
     poppet_faces = [face("T", "G"), face("G", "B"), face("B", "Bt")] + ([face("A0", "T")] if stem else [])
     axis_faces = [] if stem else [face("A0", "T")]
     patches = [
-        ("inlet", "patch", [face("A0", "A1")]),
-        ("outlet", "patch", [face("Bt", "Ft")]),
-        ("poppet", "wall", poppet_faces),
-        ("seat", "wall", [face("A1", "W"), face("W", "S"), face("S", "H"), face("H", "E")]),
-        ("chamber", "wall", [face("E", "F"), face("F", "Ft")]),
-        ("front", "wedge", [fb(q, "front") for q in quads]),
-        ("back", "wedge", [fb(q, "back") for q in quads]),
-        ("axis", "empty", axis_faces),
+        ("inlet", PATCHES["inlet"], [face("A0", "A1")]),
+        ("outlet", PATCHES["outlet"], [face("Bt", "Ft")]),
+        ("poppet", PATCHES["poppet"], poppet_faces),
+        ("seat", PATCHES["seat"], [face("A1", "W"), face("W", "S"), face("S", "H"), face("H", "E")]),
+        ("chamber", PATCHES["chamber"], [face("E", "F"), face("F", "Ft")]),
+        ("front", PATCHES["front"], [fb(q, "front") for q in quads]),
+        ("back", PATCHES["back"], [fb(q, "back") for q in quads]),
+        ("axis", PATCHES["axis"], axis_faces),
     ]
 
     lines = [foam.FOAM_HEADER.format(cls="dictionary", location="system", obj="blockMeshDict"),
@@ -261,6 +268,7 @@ def build(cfg: dict, stroke: float, case_dir: str | Path) -> dict:
         "gap": summary["gap"],
         "refinement": cfg["mesh"]["refinement"],
         "wedge_volume": res["total_volume"],
+        "scale_to_360": 2 * math.pi / math.sin(math.radians(cfg["mesh"]["wedge_angle_deg"])),
         "counts": summary["counts"],
         "failed_checks": res["failed_checks"],
     }

@@ -96,7 +96,8 @@ def test_patches_and_types(built, x):
     case, _ = built[x]
     b = read_boundary(case)
     assert set(b) == {"inlet", "outlet", "poppet", "seat", "chamber", "front", "back", "axis"}
-    want = {"inlet": "patch", "outlet": "patch", "poppet": "wall", "seat": "wall", "chamber": "wall",
+    want = mesh.PATCHES
+    assert want == {"inlet": "patch", "outlet": "patch", "poppet": "wall", "seat": "wall", "chamber": "wall",
             "front": "wedge", "back": "wedge", "axis": "empty"}
     for name, typ in want.items():
         assert b[name]["type"] == typ, name
@@ -182,3 +183,10 @@ def test_check_mesh_failure_is_case_failed(cfg, tmp_path, monkeypatch):
     monkeypatch.setattr(foam, "run", fake_run)
     with pytest.raises(CaseFailedError, match="skewness"):
         mesh.build(cfg, 0.1e-3, tmp_path)
+
+
+@pytest.mark.parametrize("x", STROKES)
+def test_exact_full_circle_scale(cfg, built, x):
+    _, res = built[x]
+    v360 = res["wedge_volume"] * res["scale_to_360"]
+    assert v360 == pytest.approx(geometry.profile(cfg, x).fluid_volume, rel=1e-4)
