@@ -1,0 +1,713 @@
+"""One CFD point: set up a steady pressure-driven simpleFoam case on a valve wedge and run it under
+a convergence monitor.
+
+``setup(cfg, mesh_dir, dp, case_dir)`` copies ``constant/polyMesh`` (and ``mesh.json``) from
+``mesh_dir`` and writes ``0/``, ``constant/`` and ``system/`` through :func:`pipeline.foam.write_dict`.
+``run(cfg, case_dir)`` starts simpleFoam, follows the function-object ``.dat`` files while they grow,
+stops the run cleanly once the integrals have settled, and writes ``case_dir/solve.json``.
+
+Boundary conditions (kinematic pressure p/rho, incompressible): inlet p fixed at
+(outlet.pressure + dp)/rho with U ``pressureInletOutletVelocity``; outlet p fixed at
+outlet.pressure/rho with U ``inletOutlet``; walls (poppet, seat, chamber) no-slip; front/back wedge;
+axis empty.  The forces function object uses ``rho rhoInf; rhoInf = fluid.density`` and
+``pRef = outlet.pressure``, so forces are in N and gauge with respect to the outlet.
+
+Numerics (measured on this machine, see shared/DESIGN.md): SIMPLEC (``consistent yes``), p
+relaxation ``solver.relax_p`` (1), U ``solver.relax_U`` (0.9), linearUpwind for U, GAMG for p.
+
+Turbulence rule (``solver.turbulence``):
+    ``laminar`` / ``kOmegaSST`` are used as given.  ``auto`` estimates the flow from the orifice law
+    with Cd = 0.7 on the seed paper's reference area A = pi d x,
+        Q_est = 0.7 * pi d x * sqrt(2 dp / rho),
+    and the gap Reynolds number Re = 2 Q_est / (pi d nu) = 1.4 x sqrt(2 dp/rho) / nu; it picks
+    ``kOmegaSST`` when Re > ``solver.re_turbulent`` and ``laminar`` otherwise.  The choice and the
+    estimate are stored in ``case_dir/case.json``.  kOmegaSST inlet values come from a turbulence
+    intensity ``solver.turbulence_intensity`` and mixing length ``solver.turbulence_length_fraction``
+    * d (``turbulentIntensityKineticEnergyInlet``, ``turbulentMixingLengthFrequencyInlet``); walls
+    use kqR/omega/nutk wall functions.
+
+Convergence (judged on integrals, not residuals: laminar residuals stall near 1e-4 while the
+integrals are steady): past ``solver.min_iterations``, when the inlet flow, the area-averaged
+inlet-outlet pressure difference and the axial poppet force each have a relative max-min spread
+below ``solver.tolerance`` over the last ``solver.window`` iterations, the monitor sets
+``stopAt writeNow`` in controlDict (OpenFOAM re-reads it, ``runTimeModifiable``) -> ``converged``.
+At ``solver.max_iterations`` without settling the last window is averaged: ``averaged`` when every
+spread is below ``solver.max_spread``, else ``failed``.  Divergence -> ``failed`` with a reason:
+NaN/inf in a monitored value, a solver crash (floating point exception, non-zero exit), a flow
+imbalance |in-out|/in above ``solver.max_imbalance`` that keeps growing, or an absurd force
+(|F| > 100 * dp * chamber cross-section) or pressure (|p| > 1000 * (dp + |p_out|)).
+A failed case is a recorded outcome, not an exception; a missing mesh or case is a ValveLutError.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pipeline import foam
+from valvelut.errors import ValveLutError
+
+CD_ESTIMATE = 0.7  # orifice-law Cd used to estimate the gap Reynolds number for solver.turbulence = auto
+C_MU = 0.09
+FORCE_LIMIT_FACTOR = 100.0  # |F| above this * dp * chamber cross-section is divergence
+PRESSURE_LIMIT_FACTOR = 1000.0  # |p| above this * (dp + |p_out|) is divergence
+STOP_GRACE = 60.0  # s to wait for simpleFoam to honour stopAt writeNow before terminating it
+POLL = 0.2  # s between reads of the .dat files
+
+# function object name -> (file, column) ; the monitor's series names
+FO_FORCES = "forces"
+SERIES = {
+    "flow_in": ("flowInlet", "surfaceFieldValue.dat", "sum(phi)", -1.0),
+    "flow_out": ("flowOutlet", "surfaceFieldValue.dat", "sum(phi)", 1.0),
+    "p_in": ("pInlet", "surfaceFieldValue.dat", "areaAverage(p)", 1.0),
+    "p_out": ("pOutlet", "surfaceFieldValue.dat", "areaAverage(p)", 1.0),
+    "force_z": (FO_FORCES, "force.dat", "total_z", 1.0),
+    "force_pressure_z": (FO_FORCES, "force.dat", "pressure_z", 1.0),
+    "force_viscous_z": (FO_FORCES, "force.dat", "viscous_z", 1.0),
+    "p_min": ("pMinMax", "fieldMinMax.dat", "min(p)", 1.0),
+    "p_max": ("pMinMax", "fieldMinMax.dat", "max(p)", 1.0),
+}
+REQUIRED = ("flow_in", "flow_out", "p_in", "p_out", "force_z")
+
+
+# ------------------------------------------------------------------------------------ helpers
+
+def gap_reynolds_estimate(cfg: dict, stroke: float, dp: float) -> tuple[float, float]:
+    """(Q_est [m3/s], Re_gap [-]) from the orifice law with Cd = 0.7 on A = pi d x."""
+    d = cfg["geometry"]["seat_diameter"]
+    rho, nu = cfg["fluid"]["density"], cfg["fluid"]["viscosity"]
+    q = CD_ESTIMATE * math.pi * d * stroke * math.sqrt(2.0 * max(dp, 0.0) / rho)
+    return q, 2.0 * q / (math.pi * d * nu)
+
+
+def choose_turbulence(cfg: dict, stroke: float, dp: float) -> tuple[str, float]:
+    """The turbulence model for this point (see the module docstring) and the estimated Re_gap."""
+    _, re_gap = gap_reynolds_estimate(cfg, stroke, dp)
+    choice = cfg["solver"]["turbulence"]
+    if choice == "auto":
+        choice = "kOmegaSST" if re_gap > cfg["solver"]["re_turbulent"] else "laminar"
+    return choice, re_gap
+
+
+def read_boundary(case_dir: str | Path) -> dict[str, dict]:
+    """Patches of constant/polyMesh/boundary: name -> {"type": .., "nFaces": ..}."""
+    path = Path(case_dir) / "constant" / "polyMesh" / "boundary"
+    if not path.is_file():
+        raise ValveLutError(f"{path}: mesh boundary file not found (run the mesh step first)")
+    text = re.sub(r"/\*.*?\*/", "", path.read_text(), flags=re.S)
+    text = re.sub(r"//[^\n]*", "", text)
+    text = text[text.index("}") + 1:] if "FoamFile" in text else text  # drop the header
+    out = {}
+    for m in re.finditer(r"(\w+)\s*\{([^{}]*)\}", text):
+        body = m.group(2)
+        typ = re.search(r"\btype\s+(\w+)\s*;", body)
+        nf = re.search(r"\bnFaces\s+(\d+)\s*;", body)
+        out[m.group(1)] = {"type": typ.group(1) if typ else "patch", "nFaces": int(nf.group(1)) if nf else 0}
+    return out
+
+
+def _mesh_info(mesh_dir: Path) -> dict:
+    path = mesh_dir / "mesh.json"
+    if not path.is_file():
+        raise ValveLutError(f"{path}: mesh.json not found (pipeline.mesh.build writes it)")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValveLutError(f"{path}: malformed mesh.json ({exc})") from None
+
+
+def _clean_results(case_dir: Path) -> None:
+    """Remove results of an earlier run (time folders > 0, postProcessing, logs, json outputs)."""
+    for p in case_dir.iterdir():
+        if p.is_dir():
+            try:
+                t = float(p.name)
+            except ValueError:
+                t = None
+            if (t is not None and t > 0) or p.name in ("postProcessing",) or p.name.startswith("processor"):
+                shutil.rmtree(p)
+        elif p.name in ("solve.json", "point.json", "log.simpleFoam"):
+            p.unlink()
+
+
+# ------------------------------------------------------------------------------------ set-up
+
+def setup(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path) -> dict:
+    """Write a ready-to-run simpleFoam case for pressure drop ``dp`` [Pa] on the mesh in ``mesh_dir``.
+
+    Returns (and writes ``case_dir/case.json``) the case description: dp, stroke, turbulence model,
+    estimated gap Reynolds number, wedge angle, cells.
+    """
+    mesh_dir, case_dir = Path(mesh_dir), Path(case_dir)
+    src = mesh_dir / "constant" / "polyMesh"
+    for name in ("points", "faces", "owner", "neighbour", "boundary"):
+        if not (src / name).is_file() and not (src / (name + ".gz")).is_file():
+            raise ValveLutError(f"{src}: mesh incomplete ({name} missing); run the mesh step first")
+    if not (dp > 0 and math.isfinite(dp)):
+        raise ValveLutError(f"pressure drop must be a finite value > 0 Pa, got {dp!r}")
+    info = _mesh_info(mesh_dir)
+    if "stroke" not in info:
+        raise ValveLutError(f"{mesh_dir / 'mesh.json'}: no 'stroke' entry")
+    case_dir.mkdir(parents=True, exist_ok=True)
+    if case_dir.resolve() != mesh_dir.resolve():
+        dst = case_dir / "constant" / "polyMesh"
+        if dst.exists():
+            shutil.rmtree(dst)
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copytree(src, dst)
+        shutil.copy2(mesh_dir / "mesh.json", case_dir / "mesh.json")
+    _clean_results(case_dir)
+    if (case_dir / "0").exists():
+        shutil.rmtree(case_dir / "0")
+
+    patches = read_boundary(case_dir)
+    for name in ("inlet", "outlet", "poppet"):
+        if name not in patches:
+            raise ValveLutError(f"{case_dir}: mesh has no '{name}' patch (patches: {', '.join(patches)})")
+
+    stroke = float(info["stroke"])
+    wedge = float(info.get("wedge_angle_deg", cfg["mesh"]["wedge_angle_deg"]))
+    rho, nu = cfg["fluid"]["density"], cfg["fluid"]["viscosity"]
+    p_out = cfg["outlet"]["pressure"]
+    turbulence, re_est = choose_turbulence(cfg, stroke, dp)
+    case = {
+        "pressure_drop": float(dp), "stroke": stroke, "gap": info.get("gap"), "turbulence": turbulence,
+        "re_gap_estimate": re_est, "wedge_angle_deg": wedge, "wedge_scale": 360.0 / wedge,
+        "cells": info.get("cells"), "density": rho, "viscosity": nu, "outlet_pressure": p_out,
+        "p_inlet_kinematic": (p_out + dp) / rho, "p_outlet_kinematic": p_out / rho,
+        "patches": {k: v["type"] for k, v in patches.items()},
+    }
+    _write_fields(cfg, case_dir, patches, case, stroke, dp)
+    _write_constant(cfg, case_dir, turbulence)
+    write_control_dict(cfg, case_dir)
+    _write_schemes(case_dir, turbulence)
+    _write_solution(cfg, case_dir, turbulence)
+    (case_dir / "case.json").write_text(json.dumps(case, indent=1))
+    return case
+
+
+def _bc(patches: dict, special: dict, wall: dict) -> dict:
+    out = {}
+    for name, p in patches.items():
+        if p["type"] in ("wedge", "empty", "symmetry", "symmetryPlane", "cyclic"):
+            out[name] = {"type": p["type"]}
+        elif name in special:
+            out[name] = special[name]
+        else:
+            out[name] = dict(wall)
+    return out
+
+
+def _write_fields(cfg, case_dir, patches, case, stroke, dp) -> None:
+    pin, pout = case["p_inlet_kinematic"], case["p_outlet_kinematic"]
+    zero = "uniform (0 0 0)"
+    ramp = int(cfg["solver"]["ramp_iterations"])
+    if ramp > 0:  # inlet pressure from p_out + 1 % dp to p_out + dp over `ramp` iterations (time = iteration)
+        p0 = pout + 0.01 * (pin - pout)
+        inlet_p = {"type": "uniformFixedValue", "uniformValue": f"table ((0 {p0:.10g}) ({ramp} {pin:.10g}))",
+                   "value": f"uniform {p0:.10g}"}
+    else:
+        inlet_p = {"type": "fixedValue", "value": f"uniform {pin:.10g}"}
+    U = {"dimensions": "[0 1 -1 0 0 0 0]", "internalField": zero,
+         "boundaryField": _bc(patches,
+                              {"inlet": {"type": "pressureInletOutletVelocity", "value": zero},
+                               "outlet": {"type": "inletOutlet", "inletValue": zero, "value": zero}},
+                              {"type": "noSlip"})}
+    p = {"dimensions": "[0 2 -2 0 0 0 0]", "internalField": f"uniform {pout:.10g}",
+         "boundaryField": _bc(patches,
+                              {"inlet": inlet_p,
+                               "outlet": {"type": "fixedValue", "value": f"uniform {pout:.10g}"}},
+                              {"type": "zeroGradient"})}
+    foam.write_dict(case_dir / "0" / "U", U, cls="volVectorField")
+    foam.write_dict(case_dir / "0" / "p", p, cls="volScalarField")
+    if case["turbulence"] != "kOmegaSST":
+        return
+    s = cfg["solver"]
+    g = cfg["geometry"]
+    q_est, _ = gap_reynolds_estimate(cfg, stroke, dp)
+    a_in = math.pi / 4 * (g["seat_diameter"] ** 2 - g["stem_diameter"] ** 2)
+    u0 = max(q_est / a_in, 1e-6)
+    inten = s["turbulence_intensity"]
+    length = s["turbulence_length_fraction"] * g["seat_diameter"]
+    k0 = 1.5 * (inten * u0) ** 2
+    w0 = math.sqrt(k0) / (C_MU ** 0.25 * length)
+    case.update({"k_inlet": k0, "omega_inlet": w0, "mixing_length": length, "intensity": inten})
+    k = {"dimensions": "[0 2 -2 0 0 0 0]", "internalField": f"uniform {k0:.6g}",
+         "boundaryField": _bc(patches,
+                              {"inlet": {"type": "turbulentIntensityKineticEnergyInlet", "intensity": inten,
+                                         "value": f"uniform {k0:.6g}"},
+                               "outlet": {"type": "inletOutlet", "inletValue": f"uniform {k0:.6g}",
+                                          "value": f"uniform {k0:.6g}"}},
+                              {"type": "kqRWallFunction", "value": f"uniform {k0:.6g}"})}
+    om = {"dimensions": "[0 0 -1 0 0 0 0]", "internalField": f"uniform {w0:.6g}",
+          "boundaryField": _bc(patches,
+                               {"inlet": {"type": "turbulentMixingLengthFrequencyInlet", "mixingLength": length,
+                                          "value": f"uniform {w0:.6g}"},
+                                "outlet": {"type": "inletOutlet", "inletValue": f"uniform {w0:.6g}",
+                                           "value": f"uniform {w0:.6g}"}},
+                               {"type": "omegaWallFunction", "value": f"uniform {w0:.6g}"})}
+    nut = {"dimensions": "[0 2 -1 0 0 0 0]", "internalField": "uniform 0",
+           "boundaryField": _bc(patches,
+                                {"inlet": {"type": "calculated", "value": "uniform 0"},
+                                 "outlet": {"type": "calculated", "value": "uniform 0"}},
+                                {"type": "nutkWallFunction", "value": "uniform 0"})}
+    foam.write_dict(case_dir / "0" / "k", k, cls="volScalarField")
+    foam.write_dict(case_dir / "0" / "omega", om, cls="volScalarField")
+    foam.write_dict(case_dir / "0" / "nut", nut, cls="volScalarField")
+
+
+def _write_constant(cfg, case_dir, turbulence) -> None:
+    nu = cfg["fluid"]["viscosity"]
+    foam.write_dict(case_dir / "constant" / "transportProperties",
+                    {"transportModel": "Newtonian", "nu": f"[0 2 -1 0 0 0 0] {nu:.10g}"})
+    if turbulence == "kOmegaSST":
+        tp = {"simulationType": "RAS", "RAS": {"RASModel": "kOmegaSST", "turbulence": "on", "printCoeffs": "off"}}
+    else:
+        tp = {"simulationType": "laminar"}
+    foam.write_dict(case_dir / "constant" / "turbulenceProperties", tp)
+
+
+def _function_objects(cfg: dict) -> dict:
+    rho, p_out = cfg["fluid"]["density"], cfg["outlet"]["pressure"]
+    every = {"writeControl": "timeStep", "writeInterval": 1}
+    fos = {
+        FO_FORCES: {"type": "forces", "libs": ['"libforces.so"'], **every, "log": "false",
+                    "patches": ["poppet"], "rho": "rhoInf", "rhoInf": rho, "pRef": p_out, "CofR": "(0 0 0)"},
+        "solverInfo": {"type": "solverInfo", "libs": ['"libutilityFunctionObjects.so"'], **every,
+                       "fields": ["U", "p"], "writeResidualFields": "no"},
+        "pMinMax": {"type": "fieldMinMax", "libs": ['"libfieldFunctionObjects.so"'], **every, "log": "false",
+                    "fields": ["p"], "mode": "magnitude", "location": "false"},
+    }
+    for name, patch, op, fld in (("flowInlet", "inlet", "sum", "phi"), ("flowOutlet", "outlet", "sum", "phi"),
+                                 ("pInlet", "inlet", "areaAverage", "p"), ("pOutlet", "outlet", "areaAverage", "p")):
+        fos[name] = {"type": "surfaceFieldValue", "libs": ['"libfieldFunctionObjects.so"'], **every, "log": "false",
+                     "writeFields": "false", "regionType": "patch", "name": patch, "operation": op, "fields": [fld]}
+    return fos
+
+
+def write_control_dict(cfg: dict, case_dir: str | Path, stop_at: str = "endTime") -> Path:
+    n = int(cfg["solver"]["max_iterations"])
+    cd = {"application": "simpleFoam", "startFrom": "startTime", "startTime": 0, "stopAt": stop_at,
+          "endTime": n, "deltaT": 1, "writeControl": "timeStep", "writeInterval": n, "purgeWrite": 0,
+          "writeFormat": "ascii", "writePrecision": 10, "writeCompression": "off", "timeFormat": "general",
+          "timePrecision": 8, "runTimeModifiable": "true", "functions": _function_objects(cfg)}
+    return foam.write_dict(Path(case_dir) / "system" / "controlDict", cd)
+
+
+def _write_schemes(case_dir, turbulence) -> None:
+    div = {"default": "none",
+           "div(phi,U)": "bounded Gauss linearUpwind grad(U)",
+           "div((nuEff*dev2(T(grad(U)))))": "Gauss linear"}
+    if turbulence == "kOmegaSST":
+        div["div(phi,k)"] = "bounded Gauss upwind"
+        div["div(phi,omega)"] = "bounded Gauss upwind"
+    foam.write_dict(case_dir / "system" / "fvSchemes", {
+        "ddtSchemes": {"default": "steadyState"},
+        "gradSchemes": {"default": "Gauss linear", "grad(U)": "cellLimited Gauss linear 1"},
+        "divSchemes": {f'"{k}"' if "(" in k else k: v for k, v in div.items()},
+        "laplacianSchemes": {"default": "Gauss linear limited corrected 0.5"},
+        "interpolationSchemes": {"default": "linear"},
+        "snGradSchemes": {"default": "limited corrected 0.5"},
+        "wallDist": {"method": "meshWave"},
+    })
+
+
+def _write_solution(cfg, case_dir, turbulence) -> None:
+    s = cfg["solver"]
+    sym = {"solver": "smoothSolver", "smoother": "symGaussSeidel", "tolerance": 1e-10, "relTol": 0.1}
+    eqs = {"U": s["relax_U"]}
+    if turbulence == "kOmegaSST":
+        eqs['"(k|omega)"'] = s["relax_turbulence"]
+    foam.write_dict(case_dir / "system" / "fvSolution", {
+        "solvers": {"p": {"solver": "GAMG", "smoother": "GaussSeidel", "tolerance": 1e-9, "relTol": 0.05},
+                    '"(U|k|omega)"': sym},
+        "SIMPLE": {"nNonOrthogonalCorrectors": 0, "consistent": "yes"},
+        "relaxationFactors": {"fields": {"p": s["relax_p"]}, "equations": eqs},
+    })
+
+
+# ------------------------------------------------------------------------------------ .dat files
+
+class DatFile:
+    """Incremental reader of an OpenFOAM function-object .dat file; columns by header name."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.offset = 0
+        self.columns: list[str] | None = None
+        self.rows: list[list[float]] = []
+
+    def update(self) -> int:
+        """Read complete new lines; returns the number of new rows."""
+        if not self.path.is_file():
+            return 0
+        with open(self.path, "rb") as fh:
+            fh.seek(self.offset)
+            data = fh.read()
+        end = data.rfind(b"\n")
+        if end < 0:
+            return 0
+        self.offset += end + 1
+        new = 0
+        for line in data[:end].decode(errors="replace").splitlines():
+            s = line.strip()
+            if not s:
+                continue
+            if s.startswith("#"):
+                toks = [_strip_group(t) for t in s.lstrip("#").split()]
+                if toks and toks[0] == "Time":
+                    self.columns = toks
+                continue
+            vals = []
+            for t in s.split():
+                try:
+                    vals.append(float(_strip_group(t)))
+                except ValueError:
+                    vals.append(float("nan"))
+            self.rows.append(vals)
+            new += 1
+        return new
+
+    def column(self, name: str) -> np.ndarray:
+        if self.columns is None or name not in self.columns:
+            raise KeyError(f"{self.path}: no column {name!r} (header {self.columns})")
+        i = self.columns.index(name)
+        return np.array([r[i] if i < len(r) else np.nan for r in self.rows], dtype=float)
+
+    def times(self) -> np.ndarray:
+        return np.array([r[0] for r in self.rows], dtype=float)
+
+
+def _strip_group(tok: str) -> str:
+    """'(total_x' -> 'total_x', 'total_z)' -> 'total_z', 'sum(phi)' unchanged (v1912 vector groups)."""
+    while tok.startswith("(") and tok.count("(") > tok.count(")"):
+        tok = tok[1:]
+    while tok.endswith(")") and tok.count(")") > tok.count("("):
+        tok = tok[:-1]
+    return tok
+
+
+def _fo_file(case_dir: Path, fo: str, fname: str) -> Path:
+    """postProcessing/<fo>/<startTime>/<fname> (the newest start-time folder)."""
+    base = case_dir / "postProcessing" / fo
+    if base.is_dir():
+        dirs = sorted((d for d in base.iterdir() if d.is_dir()), key=lambda d: _num(d.name))
+        if dirs:
+            return dirs[-1] / fname
+    return base / "0" / fname
+
+
+def _num(s: str) -> float:
+    try:
+        return float(s)
+    except ValueError:
+        return -1.0
+
+
+class CaseReader:
+    """All monitored series of a running or finished case, aligned on iteration number."""
+
+    def __init__(self, case_dir: str | Path, scale: float = 1.0):
+        self.case_dir = Path(case_dir)
+        self.scale = scale
+        self.files: dict[tuple[str, str], DatFile] = {}
+
+    def _file(self, fo: str, fname: str) -> DatFile:
+        key = (fo, fname)
+        f = self.files.get(key)
+        if f is None or not f.path.is_file():
+            path = _fo_file(self.case_dir, fo, fname)
+            if f is None or path != f.path:
+                f = DatFile(path)
+                self.files[key] = f
+        return f
+
+    def update(self) -> None:
+        for fo, fname, _, _ in SERIES.values():
+            self._file(fo, fname)
+        self._file("solverInfo", "solverInfo.dat")
+        for f in self.files.values():
+            f.update()
+
+    def series(self) -> dict[str, np.ndarray]:
+        """Iteration-aligned arrays: 'iteration' + SERIES names (flows with sign: in > 0, out > 0)."""
+        cols, times = {}, {}
+        for name, (fo, fname, col, sign) in SERIES.items():
+            f = self._file(fo, fname)
+            try:
+                cols[name] = sign * f.column(col)
+                times[name] = f.times()
+            except KeyError:
+                if name in REQUIRED:
+                    return {}
+        n = min(len(v) for v in cols.values()) if cols else 0
+        out = {"iteration": times["flow_in"][:n] if n else np.array([])}
+        for name, v in cols.items():
+            out[name] = v[:n]
+        return out
+
+    def residuals(self) -> dict[str, float]:
+        f = self._file("solverInfo", "solverInfo.dat")
+        out = {}
+        if f.columns and f.rows:
+            last = f.rows[-1]
+            for i, c in enumerate(f.columns):
+                if c.endswith("_initial") and i < len(last):
+                    out[c[: -len("_initial")]] = last[i]
+        return out
+
+
+# ------------------------------------------------------------------------------------ monitor
+
+def spread(a: np.ndarray) -> float:
+    """Relative max-min spread of a series (inf when its mean is 0 but it varies)."""
+    a = np.asarray(a, dtype=float)
+    if a.size == 0 or not np.all(np.isfinite(a)):
+        return float("inf")
+    rng = float(a.max() - a.min())
+    m = abs(float(a.mean()))
+    if m == 0.0:
+        return 0.0 if rng == 0.0 else float("inf")
+    return rng / m
+
+
+@dataclass
+class Verdict:
+    action: str  # continue | stop (settled) | fail
+    status: str = "running"
+    reason: str = ""
+    spreads: dict = field(default_factory=dict)
+
+
+@dataclass
+class Limits:
+    min_iterations: int
+    window: int
+    tolerance: float
+    max_spread: float
+    max_imbalance: float = 0.5
+    ramp: int = 0  # iterations of the inlet pressure ramp (nothing is judged settled before ramp + window)
+    force_limit: float = float("inf")  # N in the wedge's own units (unscaled)
+    pressure_limit: float = float("inf")  # kinematic
+
+    @classmethod
+    def from_cfg(cls, cfg: dict, case: dict | None = None) -> "Limits":
+        s = cfg["solver"]
+        lim = cls(int(s["min_iterations"]), int(s["window"]), float(s["tolerance"]), float(s["max_spread"]),
+                  float(s["max_imbalance"]), int(s["ramp_iterations"]))
+        if case:
+            dp = case["pressure_drop"]
+            rc = cfg["geometry"]["chamber_diameter"] / 2
+            lim.force_limit = FORCE_LIMIT_FACTOR * dp * math.pi * rc ** 2 / case.get("wedge_scale", 1.0)
+            lim.pressure_limit = PRESSURE_LIMIT_FACTOR * (dp + abs(case.get("outlet_pressure", 0.0))) / case["density"]
+        return lim
+
+
+def window_spreads(s: dict[str, np.ndarray], window: int) -> dict[str, float]:
+    w = slice(-window, None)
+    dp = s["p_in"][w] - s["p_out"][w]
+    out = {"flow": spread(s["flow_in"][w]), "dp": spread(dp), "force": spread(s["force_z"][w])}
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cd = s["flow_in"][w] / np.sqrt(np.abs(dp))
+    out["cd"] = spread(cd)
+    return out
+
+
+def judge(s: dict[str, np.ndarray], lim: Limits) -> Verdict:
+    """Verdict on a running case from its iteration-aligned series (see the module docstring)."""
+    if not s or len(s.get("iteration", [])) == 0:
+        return Verdict("continue")
+    it = s["iteration"]
+    for name, v in s.items():
+        if name == "iteration":
+            continue
+        bad = ~np.isfinite(v)
+        if bad.any():
+            i = int(np.argmax(bad))
+            return Verdict("fail", "failed", f"non-finite {name} at iteration {it[i]:g} (diverged)")
+    f_abs = np.abs(s["force_z"])
+    if f_abs.max() > lim.force_limit:
+        i = int(np.argmax(f_abs > lim.force_limit))
+        return Verdict("fail", "failed", f"absurd poppet force {s['force_z'][i]:.3g} N (wedge) at iteration "
+                                         f"{it[i]:g} > limit {lim.force_limit:.3g} N (diverged)")
+    for name in ("p_min", "p_max"):
+        if name in s and np.abs(s[name]).max() > lim.pressure_limit:
+            i = int(np.argmax(np.abs(s[name]) > lim.pressure_limit))
+            return Verdict("fail", "failed", f"absurd pressure {name}={s[name][i]:.3g} m2/s2 at iteration "
+                                             f"{it[i]:g} (diverged)")
+    n = len(it)
+    if it[-1] >= max(lim.min_iterations, lim.ramp + lim.window) and n >= lim.window:
+        w = slice(-lim.window, None)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            imb = np.abs((s["flow_in"][w] - s["flow_out"][w]) / s["flow_in"][w])
+        if np.all(imb > lim.max_imbalance) and imb[-1] > imb[0]:
+            return Verdict("fail", "failed", f"flow imbalance {imb[-1]:.3g} growing at iteration {it[-1]:g} "
+                                             f"(diverged)")
+        sp = window_spreads(s, lim.window)
+        if max(sp["flow"], sp["dp"], sp["force"]) < lim.tolerance:
+            return Verdict("stop", "converged", "", sp)
+        return Verdict("continue", "running", "", sp)
+    return Verdict("continue")
+
+
+def final_verdict(s: dict[str, np.ndarray], lim: Limits) -> Verdict:
+    """Verdict when the iteration budget is used up (no divergence found)."""
+    v = judge(s, lim)
+    if v.action in ("fail", "stop"):
+        return v
+    if not s or len(s["iteration"]) < lim.window:
+        n = len(s["iteration"]) if s else 0
+        return Verdict("fail", "failed", f"only {n} iterations written (< window {lim.window})")
+    sp = window_spreads(s, lim.window)
+    worst = max(sp["flow"], sp["dp"], sp["force"])
+    if worst < lim.tolerance:
+        return Verdict("stop", "converged", "", sp)
+    if worst < lim.max_spread:
+        return Verdict("stop", "averaged", f"not settled; window-averaged (max spread {worst:.3g})", sp)
+    return Verdict("fail", "failed", f"did not settle: max spread {worst:.3g} over the last {lim.window} "
+                                     f"iterations >= solver.max_spread {lim.max_spread:g}", sp)
+
+
+def window_means(s: dict[str, np.ndarray], window: int) -> dict[str, float]:
+    w = slice(-window, None)
+    out = {k: float(np.mean(v[w])) for k, v in s.items() if k != "iteration" and len(v)}
+    if "p_min" in s and len(s["p_min"]):
+        out["p_min_window"] = float(np.min(s["p_min"][w]))
+    return out
+
+
+# ------------------------------------------------------------------------------------ run
+
+def request_stop(case_dir: str | Path) -> None:
+    """Set ``stopAt writeNow`` in the case's controlDict (simpleFoam re-reads it and stops cleanly)."""
+    path = Path(case_dir) / "system" / "controlDict"
+    text = path.read_text()
+    new = re.sub(r"\bstopAt\s+\w+\s*;", "stopAt writeNow;", text, count=1)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(new)
+    tmp.replace(path)
+
+
+def run(cfg: dict, case_dir: str | Path) -> dict:
+    """Run simpleFoam on a case made by :func:`setup` under the convergence monitor.
+
+    Returns (and writes ``case_dir/solve.json``) status (converged / averaged / failed), reason,
+    iterations, wall_time, final initial residuals, window spreads and window means.
+    """
+    case_dir = Path(case_dir)
+    cpath = case_dir / "case.json"
+    if not cpath.is_file() or not (case_dir / "system" / "controlDict").is_file():
+        raise ValveLutError(f"{case_dir}: not a case made by pipeline.solve.setup (case.json/controlDict missing)")
+    if not (case_dir / "constant" / "polyMesh" / "boundary").is_file():
+        raise ValveLutError(f"{case_dir}: mesh missing (constant/polyMesh/boundary)")
+    case = json.loads(cpath.read_text())
+    _clean_results(case_dir)
+    write_control_dict(cfg, case_dir)
+    # timeStampMaster with fileModificationSkew 10 s: age the file so the later edit is seen at once
+    old = time.time() - 3600
+    os.utime(case_dir / "system" / "controlDict", (old, old))
+    lim = Limits.from_cfg(cfg, case)
+    reader = CaseReader(case_dir)
+    nproc = int(cfg["solver"]["processes"])
+    if nproc > 1:
+        _decompose(case_dir, nproc)
+    t0 = time.time()
+    proc, log = foam.popen("simpleFoam", case_dir, parallel=nproc)
+    verdict = Verdict("continue")
+    stop_requested = None
+    killed = False
+    try:
+        while proc.poll() is None:
+            time.sleep(POLL)
+            reader.update()
+            if stop_requested is not None:
+                if time.time() - stop_requested > STOP_GRACE:
+                    proc.terminate()
+                    killed = True
+                continue
+            v = judge(reader.series(), lim)
+            if v.action == "stop":
+                verdict = v
+                request_stop(case_dir)
+                stop_requested = time.time()
+            elif v.action == "fail":
+                verdict = v
+                proc.terminate()
+                killed = True
+                break
+        try:
+            proc.wait(timeout=30)
+        except Exception:
+            proc.kill()
+            proc.wait()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        foam.close_popen(proc)
+    wall = time.time() - t0
+    reader.update()
+    s = reader.series()
+    rc = proc.returncode
+    if verdict.action != "fail":
+        if rc != 0 and not killed:
+            verdict = Verdict("fail", "failed", f"simpleFoam crashed (exit {rc}): {foam._last_error(log)}")
+            # a crash can come with a last row of finite numbers: still failed
+        elif verdict.action == "stop":
+            fv = judge(s, lim)  # re-judge with the rows written while stopping
+            if fv.action == "fail":
+                verdict = fv
+            else:
+                verdict.spreads = window_spreads(s, lim.window) if len(s.get("iteration", [])) >= lim.window \
+                    else verdict.spreads
+        else:
+            verdict = final_verdict(s, lim)
+    if verdict.status in ("converged", "averaged") and s:
+        means = window_means(s, lim.window)
+        imb = (means["flow_in"] - means["flow_out"]) / means["flow_in"] if means["flow_in"] else float("inf")
+        if not abs(imb) < 0.05:
+            verdict = Verdict("fail", "failed", f"flow imbalance {imb:.3g} of the window means >= 0.05",
+                              verdict.spreads)
+    n_it = int(s["iteration"][-1]) if s and len(s["iteration"]) else 0
+    window = min(lim.window, len(s["iteration"])) if s else 0
+    means = window_means(s, window) if window else {}
+    res = reader.residuals()
+    # U: the (r, z) components (Ux, Uz); the tangential Uy of a wedge is ~0 and its normalised residual is noise
+    res_u = [v for k, v in res.items() if k in ("Ux", "Uz")] or [v for k, v in res.items() if k.startswith("U")]
+    out = {
+        "status": verdict.status, "converged": verdict.status != "failed", "reason": verdict.reason,
+        "iterations": n_it, "wall_time": wall, "returncode": rc, "stopped_by_monitor": stop_requested is not None,
+        "residual_p": res.get("p", float("nan")), "residual_U": max(res_u) if res_u else float("nan"),
+        "residuals": res, "window": window,
+        "spread_flow": verdict.spreads.get("flow", float("nan")),
+        "spread_dp": verdict.spreads.get("dp", float("nan")),
+        "spread_force": verdict.spreads.get("force", float("nan")),
+        "spread_cd": verdict.spreads.get("cd", float("nan")),
+        "means": means, "turbulence": case["turbulence"], "pressure_drop": case["pressure_drop"],
+        "stroke": case["stroke"], "latest_time": _latest_time(case_dir),
+    }
+    if nproc > 1 and out["status"] != "failed":
+        foam.run("reconstructPar", case_dir, ["-latestTime"], check=False)
+        out["latest_time"] = _latest_time(case_dir)
+    (case_dir / "solve.json").write_text(json.dumps(out, indent=1, default=float))
+    return out
+
+
+def _decompose(case_dir: Path, n: int) -> None:
+    # Debian's scotch/metis are stubs here: simple decomposition along x (radial)
+    foam.write_dict(case_dir / "system" / "decomposeParDict",
+                    {"numberOfSubdomains": n, "method": "simple",
+                     "simpleCoeffs": {"n": f"({n} 1 1)", "delta": 0.001}})
+    foam.run("decomposePar", case_dir, ["-force"])
+
+
+def _latest_time(case_dir: Path) -> float:
+    times = [_num(p.name) for p in case_dir.iterdir() if p.is_dir() and _num(p.name) >= 0]
+    return max(times) if times else 0.0
