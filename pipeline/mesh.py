@@ -53,7 +53,7 @@ def counts(cfg: dict) -> dict:
 
 def _ratio(length: float, n: int, first: float) -> float:
     """blockMesh expansion ratio (last/first cell) for ``n`` geometric cells over ``length`` whose
-    first cell is ``first`` long (clamped to a uniform mesh when first >= length/n... both ways)."""
+    first cell is ``first`` long (< 1 when ``first`` exceeds the uniform size length/n)."""
     if n <= 1:
         return 1.0
     target = first / length
@@ -126,8 +126,7 @@ def block_mesh_dict(cfg: dict, stroke: float) -> tuple[str, dict]:
     # block 1 axial: last cell matches block 2's first cell on the bore wall
     first_b2, _ = _geometric_sizes(L_wall, nb, g_wall)
     L_in = P["W"][1] - P["A1"][1]
-    g_in = 1.0 / _ratio(L_in, n["inlet_axial"], min(first_b2, L_in / n["inlet_axial"])) \
-        if first_b2 < L_in / n["inlet_axial"] else 1.0
+    g_in = 1.0 / _ratio(L_in, n["inlet_axial"], min(first_b2, L_in / n["inlet_axial"]))
     # block 5 axial: first cell matches block 4's vertical cells
     dz4 = P["B"][1] / ng
     L5 = P["Bt"][1] - P["B"][1]
