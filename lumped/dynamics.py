@@ -92,7 +92,7 @@ def pseudo_dynamic(cfg: dict, model, q: float, direction: str = "up", dt: float 
     p = p_out
     n = int(round(t_end / dt))
     quiet = 0
-    coeffs = model.coefficients
+    coeffs = model.coeffs1
     dref = math.pi * model.seat_diameter * math.sqrt(2.0 / model.density)
     status = "failed"
     for i in range(n):

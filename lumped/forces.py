@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import copy
 import math
+from bisect import bisect_right
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -120,6 +121,16 @@ class _Base:
         _, cf = self.coefficients(x, dp, clamp)
         return cf * np.asarray(dp, dtype=float) * self.seat_area
 
+    def qf1(self, x: float, dp: float, clamp=None) -> tuple[float, float]:
+        """Scalar fast path: (Q [m3/s], F [N]) at stroke x and drop dp (same as flow/force)."""
+        cd, cf = self.coeffs1(x, dp, clamp)
+        q = cd * math.pi * self.seat_diameter * math.sqrt(2.0 / self.density) * x * dp / (dp * dp + DP_REG * DP_REG) ** 0.25
+        return q, cf * dp * self.seat_area
+
+    def coeffs1(self, x: float, dp: float, clamp=None) -> tuple[float, float]:
+        """Scalar (cd, cf); default: the vectorised path."""
+        return self.coefficients(float(x), float(dp), clamp)
+
     def partials(self, x, dp, clamp="quiet"):
         """(Q, F, dQ/dx, dQ/ddp, dF/dx, dF/ddp) by central differences (scalar or array)."""
         x = np.asarray(x, dtype=float)
@@ -159,6 +170,70 @@ def adapt(model, cfg: dict):
     return model
 
 
+class TensorSpline:
+    """Tensor-product interpolating spline on a rectangular grid, stored as per-cell polynomials.
+
+    Same interpolant as ``RectBivariateSpline(s=0)`` (not-a-knot splines of degree
+    min(k, n-1) per axis; exact on data of that degree), but evaluated cheaply: ``ev`` for arrays
+    and ``ev1`` for scalars (pure Python Horner, ~2 us).  Outside the grid the end polynomials
+    would extrapolate: callers clip first.
+    """
+
+    def __init__(self, xs, ps, z, k: int = 3):
+        xs, ps, z = np.asarray(xs, float), np.asarray(ps, float), np.asarray(z, float)
+        cp = self._coeffs(ps, z.T, k)  # (ky+1, np-1, ns)
+        ky = cp.shape[0] - 1
+        cx = self._coeffs(xs, cp.reshape(-1, xs.size).T, k)  # (kx+1, ns-1, (ky+1)(np-1))
+        kx = cx.shape[0] - 1
+        self.c = cx.reshape(kx + 1, xs.size - 1, ky + 1, ps.size - 1)  # [a, i, b, j]
+        self.kx, self.ky = kx, ky
+        self.xs, self.ps = xs, ps
+        self.xl, self.pl = xs.tolist(), ps.tolist()
+        # nested python lists for the scalar path: cells[i][j][a][b]
+        self.cells = [[self.c[:, i, :, j].tolist() for j in range(ps.size - 1)] for i in range(xs.size - 1)]
+
+    @staticmethod
+    def _coeffs(nodes, y, k):
+        """Piecewise-polynomial coefficients (highest power first) of the interpolant along axis 0."""
+        if k == 1 or nodes.size == 2:
+            slope = np.diff(y, axis=0) / np.diff(nodes).reshape((-1,) + (1,) * (y.ndim - 1))
+            return np.stack([slope, y[:-1]])
+        from scipy.interpolate import CubicSpline
+
+        return CubicSpline(nodes, y, axis=0, bc_type="not-a-knot").c  # n=3: the parabola
+
+    def ev(self, x, p):
+        x = np.asarray(x, float)
+        p = np.asarray(p, float)
+        i = np.clip(np.searchsorted(self.xs, x, side="right") - 1, 0, self.xs.size - 2)
+        j = np.clip(np.searchsorted(self.ps, p, side="right") - 1, 0, self.ps.size - 2)
+        dx = x - self.xs[i]
+        dp = p - self.ps[j]
+        out = np.zeros(np.broadcast(x, p).shape)
+        for a in range(self.kx + 1):
+            row = np.zeros_like(out)
+            for b in range(self.ky + 1):
+                row = row * dp + self.c[a, i, b, j]
+            out = out * dx + row
+        return out
+
+    def ev1(self, x: float, p: float) -> float:
+        xl, pl = self.xl, self.pl
+        i = bisect_right(xl, x) - 1
+        i = 0 if i < 0 else (len(xl) - 2 if i > len(xl) - 2 else i)
+        j = bisect_right(pl, p) - 1
+        j = 0 if j < 0 else (len(pl) - 2 if j > len(pl) - 2 else j)
+        dx = x - xl[i]
+        dp = p - pl[j]
+        out = 0.0
+        for coef in self.cells[i][j]:
+            row = 0.0
+            for cb in coef:
+                row = row * dp + cb
+            out = out * dx + row
+        return out
+
+
 class LutForceModel(_Base):
     """Force model interpolating a CFD table (see module doc).
 
@@ -181,8 +256,6 @@ class LutForceModel(_Base):
         the grid (n_s, n_dp); ``cfg_of_lut`` is the resolved config of the CFD valve (geometry and
         fluid the table was computed for).
         """
-        from scipy.interpolate import RectBivariateSpline
-
         self = cls.__new__(cls)
         xs = np.asarray(stroke, dtype=float)
         ps = np.asarray(dp, dtype=float)
@@ -206,9 +279,8 @@ class LutForceModel(_Base):
         self.viscosity = self.viscosity_lut = float(cfg_of_lut["fluid"]["viscosity"])
         cf = force / (ps[None, :] * self.seat_area)
         k = 3 if method == "cubic" else 1
-        kx, ky = min(k, xs.size - 1), min(k, ps.size - 1)
-        self._cd = RectBivariateSpline(xs, ps, cd, kx=kx, ky=ky, s=0)
-        self._cf = RectBivariateSpline(xs, ps, cf, kx=kx, ky=ky, s=0)
+        self._cd = TensorSpline(xs, ps, cd, k)
+        self._cf = TensorSpline(xs, ps, cf, k)
         self.stroke_axis, self.dp_axis = xs, ps
         self.x_range = (float(xs[0]), float(xs[-1]))
         self.dp_range = (float(ps[0]), float(ps[-1]))
@@ -221,6 +293,31 @@ class LutForceModel(_Base):
 
     def _dp_scale(self) -> float:
         return (self.density_lut / self.density) * (self.viscosity_lut / self.viscosity) ** 2
+
+    def coeffs1(self, x: float, dp: float, clamp=None) -> tuple[float, float]:
+        """Scalar fast path of :meth:`coefficients` (same checks, clamping and counting)."""
+        clamp = self.clamp if clamp is None else clamp
+        dpa = dp if dp >= 0 else -dp
+        dpl = dpa * self._dp_scale()
+        x0, x1 = self.x_range
+        p0, p1 = self.dp_range
+        lo = 0.0 if self.seat_extension else x0
+        if (x < lo * (1 - 1e-12) or x > x1 * (1 + 1e-12)
+                or (x > 0 and dpa > 0 and (dpl < p0 * (1 - 1e-12) or dpl > p1 * (1 + 1e-12)))):
+            if not clamp:
+                return self.coefficients(x, dp, clamp)  # raises with the full message
+            if clamp != "quiet":
+                self.clamped += 1
+        xq = x0 if x < x0 else (x1 if x > x1 else x)
+        pq = p0 if dpl < p0 else (p1 if dpl > p1 else dpl)
+        cd = self._cd.ev1(xq, pq)
+        cf = self._cf.ev1(xq, pq)
+        if x < x0:
+            if clamp != "quiet":
+                self.seat_band += 1
+            w = x / x0 if x > 0 else 0.0
+            cf = 1.0 + w * (cf - 1.0)
+        return cd, cf
 
     def coefficients(self, x, dp, clamp=None):
         """(cd, cf) at stroke x [m] and pressure drop dp [Pa] (looked up at dp' of module doc)."""
@@ -303,6 +400,24 @@ class AnalyticForceModel(_Base):
             h = x * self.sin_beta
             return 0.3663 + 0.8373 * (1.0 - np.exp(-h / (1.848 * self.clearance)))
         return np.full_like(x, self.jet_angle)
+
+    def coeffs1(self, x: float, dp: float, clamp=None) -> tuple[float, float]:
+        """Scalar fast path of :meth:`coefficients`."""
+        if x < 0:
+            return self.coefficients(x, dp, clamp)  # raises
+        if self.jet_angle == "von_mises":
+            th = 0.3663 + 0.8373 * (1.0 - math.exp(-x * self.sin_beta / (1.848 * self.clearance)))
+        else:
+            th = self.jet_angle
+        ct = math.cos(th)
+        area = math.pi * self.seat_diameter * x
+        dpa = abs(dp)
+        if x < self.switch_stroke or not self.seed_eq5:
+            ffl_per_dp = 2.0 * self.cd * ct * area  # eq. (4) == momentum form
+        else:
+            ffl_per_dp = 2.0 * self.cd ** 4 * ct * area  # printed eq. (5)
+        del dpa
+        return self.cd, 1.0 - ffl_per_dp / self.seat_area
 
     def coefficients(self, x, dp, clamp=None):
         x = np.asarray(x, dtype=float)

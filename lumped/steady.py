@@ -48,7 +48,7 @@ from scipy.optimize import brentq
 
 from valvelut.errors import ValveLutError
 
-from .forces import adapt, sqrt_reg
+from .forces import DP_REG, adapt, sqrt_reg
 
 LPM = 1.0 / 60000.0  # m3/s per l/min
 BAR = 1.0e5
@@ -124,8 +124,13 @@ def dp_for_flow(cfg: dict, model, x: float, q: float, clamp="quiet") -> float:
     if x <= 0 and h["leakage_area"] <= 0 and h["leak_coefficient"] <= 0:
         return math.inf
 
+    cl = h["leak_discharge_coefficient"] * h["leakage_area"] * math.sqrt(2.0 / cfg["fluid"]["density"])
+    kb = h["leak_coefficient"]
+    qf1 = model.qf1
+
     def resid(u):
-        return float(outflow(cfg, model, x, u * u, clamp)) - q
+        dp = u * u
+        return qf1(x, dp, clamp)[0] + cl * dp / (dp * dp + DP_REG * DP_REG) ** 0.25 + kb * dp - q
 
     # fixed-point start (exact for a pure orifice with constant Cd), then secant on u = sqrt(dp)
     u0 = 1.0e3
@@ -201,25 +206,30 @@ def _solve_direct(cfg, model, q, direction) -> SteadyPoint:
     f0, k = sp["preload"], sp["stiffness"]
     fr = branch_friction(cfg, direction)
     x_lo, x_hi = pop["stroke_min"], pop["stroke_max"]
-    p_out = float(outlet_pressure(cfg, q))
+    p_out = cfg["outlet"]["pressure"] + cfg["outlet"]["line_resistance"] * q * q
     off = cfg["sensor"]["stroke_offset"]
 
     def g(x):
         dp = dp_for_flow(cfg, model, x, q)
         if not math.isfinite(dp):
             return math.inf
-        return float(model.force(x, dp, "quiet")) - (f0 + k * x) - fr
+        return model.qf1(x, dp, "quiet")[1] - (f0 + k * x) - fr
 
-    def point(x, status, res=0.0):
-        dp = dp_for_flow(cfg, model, x, q)
+    def point(x, status, res=None, dp=None):
+        if dp is None:
+            dp = dp_for_flow(cfg, model, x, q)
+        if res is None:
+            res = model.qf1(x, dp, "quiet")[1] - (f0 + k * x) - fr if status == "open" else 0.0
         if q > 0 and math.isfinite(dp):
-            model.force(x, dp)  # strict query at the answer: OutOfTableError or a counted clamp
-            model.flow(x, dp)
+            model.coeffs1(x, dp)  # strict query at the answer: OutOfTableError or a counted clamp
         return SteadyPoint(q=q, x=x, p=p_out + dp, dp=dp, status=status, p_out=p_out, x_sensor=x + off,
                            direction=direction, method="direct", residual=res)
 
     if q == 0:
         return point(x_lo, "closed")
+    xn = _newton(cfg, model, q, f0, k, fr, x_lo, x_hi)
+    if xn is not None:
+        return point(xn[0], "open", dp=xn[1])
     g_lo = g(x_lo)
     if g_lo <= 0:
         return point(x_lo, "closed")
@@ -227,7 +237,68 @@ def _solve_direct(cfg, model, q, direction) -> SteadyPoint:
     if g_hi >= 0:
         return point(x_hi, "saturated")
     x = brentq(g, x_lo, x_hi, xtol=1e-16, rtol=1e-13, maxiter=200)
-    return point(x, "open", g(x))
+    return point(x, "open")
+
+
+def _newton(cfg, model, q, f0, k, fr, x_lo, x_hi):
+    """2-D Newton on (x, u = sqrt(dp)) for the open valve; None if it does not converge inside
+    the stroke limits (the caller then brackets with Brent's method, which also finds stops)."""
+    h = cfg["hydraulics"]
+    cl = h["leak_discharge_coefficient"] * h["leakage_area"] * math.sqrt(2.0 / cfg["fluid"]["density"])
+    kb = h["leak_coefficient"]
+    qf1 = model.qf1
+    fscale = f0 + k * x_hi + abs(fr) + 1e-9
+
+    def res(x, u):
+        dp = u * u
+        qs, f = qf1(x, dp, "quiet")
+        return (qs + cl * dp / (dp * dp + DP_REG * DP_REG) ** 0.25 + kb * dp) / q - 1.0, \
+            (f - f0 - k * x - fr) / fscale
+
+    # start: constant-coefficient estimate at mid stroke
+    x = 0.5 * (x_lo + x_hi)
+    if x <= 0:
+        return None
+    for _ in range(3):
+        cd, cf = model.coeffs1(x, 1e6, "quiet")
+        dp = max((f0 + k * x + fr) / (max(cf, 1e-3) * model.seat_area), 1.0)
+        qs1 = qf1(1.0, dp, "quiet")[0] / cd if cd > 0 else 0.0
+        if qs1 <= 0:
+            return None
+        x = min(max(q / (cd * qs1), x_lo + 1e-3 * (x_hi - x_lo)), x_hi)
+    u = math.sqrt(dp)
+    r1, r2 = res(x, u)
+    for _ in range(30):
+        hx = 1e-7 * max(x, 1e-5)
+        hu = 1e-7 * u
+        a1, a2 = res(x + hx, u)
+        b1, b2 = res(x, u + hu)
+        j11, j21 = (a1 - r1) / hx, (a2 - r2) / hx
+        j12, j22 = (b1 - r1) / hu, (b2 - r2) / hu
+        det = j11 * j22 - j12 * j21
+        if det == 0 or not math.isfinite(det):
+            return None
+        dx = (r1 * j22 - r2 * j12) / det
+        du = (j11 * r2 - j21 * r1) / det
+        lam = 1.0
+        while lam > 1e-3:
+            xn, un = x - lam * dx, u - lam * du
+            if un > 0 and xn > 0:
+                n1, n2 = res(xn, un)
+                if abs(n1) + abs(n2) < abs(r1) + abs(r2) or abs(n1) + abs(n2) < 1e-14:
+                    break
+            lam *= 0.5
+        else:
+            return None
+        x, u, r1, r2 = xn, un, n1, n2
+        if abs(r1) < 1e-14 and abs(r2) < 1e-14 and abs(lam * dx) < 1e-13 * x:
+            break
+    else:
+        if not (abs(r1) < 1e-11 and abs(r2) < 1e-11):
+            return None
+    if not (x_lo < x < x_hi):
+        return None
+    return x, u * u
 
 
 def characteristic(cfg: dict, model, q_array, direction: str = "up", method: str = "direct",
