@@ -1,0 +1,289 @@
+"""Library of physical effects the closed loop can add to the lumped model.
+
+An effect is *not* a correction term: it is a named set of **declared model parameters**
+(``valvelut.config.SCHEMA`` keys) with bounds, a prior, the modes in which the data can identify
+it, and the residual signature it produces. Applying an effect means writing those parameters
+into the valve config; the model itself (``lumped.steady`` / ``lumped.dynamics``, owned by the
+lumped-model code) honours them. So a fitted effect is a real part of the model: the valve file
+written by ``valvelut loop --write-valve`` carries it, and ``valvelut simulate`` uses it.
+
+| effect | parameters | physics |
+|---|---|---|
+| dry_friction | friction.static = friction.dynamic = F | Coulomb friction of the poppet guide: the force balance differs by +-F between the opening (up) and closing (down) branch, a loop of width 2F/A_eff in p (seed b) |
+| back_pressure | outlet.line_resistance R | the outlet line/tank return is not at 0 bar: p_out = R Q^2 (turbulent line), so the inlet pressure rises with Q^2 |
+| stroke_offset | sensor.stroke_offset s | the stroke sensor (seed a: screw turns x pitch) is not zeroed where flow starts: reported x = true x + s |
+| preload_error | spring.preload F0 | the spring preload (set by a screw) is not the declared one: cracking pressure and the whole characteristic shift |
+| leakage | hydraulics.leak_coefficient c | laminar bypass past the seat/guide: Q_leak = c (p_in - p_out), the seat passes Q - Q_leak |
+| viscosity | fluid.viscosity nu | oil at another temperature: Cd changes through the gap Reynolds number 2Q/(pi d nu) of the LUT |
+| entrained_air | fluid.bulk_modulus B | air in the oil lowers the effective bulk modulus: the upstream capacity V/B grows, the pressure builds up slower after a flow step (seed a, Fig. 13) |
+| damping | damping.viscous c | viscous damping of the poppet (squeeze film, dashpot) other than declared: overshoot and decay of a step response (seed a, Table 1) |
+
+Parameters are fitted in scaled coordinates ``u`` (``value = declared + scale*u`` for additive
+parameters, ``value = declared * exp(scale*u)`` for log parameters); the prior is a Gaussian in
+``u`` around 0 (= the declared value) with standard deviation ``prior_sd``, wide enough to matter
+only when the data cannot decide.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from valvelut import config as vconfig
+
+MODES = ("spring", "held-stroke", "time")
+
+
+@dataclass(frozen=True)
+class EffectParam:
+    key: str  # "section.name" in valvelut.config.SCHEMA
+    unit: str
+    transform: str = "add"  # "add": declared + scale*u ; "log": declared * exp(scale*u)
+    lo: float | None = None  # absolute bounds of the physical value (SI)
+    hi: float | None = None
+    prior_sd: float = 10.0  # prior standard deviation in u
+    also: tuple = ()  # further config keys set to the same value (e.g. friction.dynamic)
+
+    def section_name(self):
+        s, _, n = self.key.partition(".")
+        return s, n
+
+    def declared(self, cfg: dict) -> float:
+        s, n = self.section_name()
+        return float(cfg[s][n])
+
+
+@dataclass(frozen=True)
+class Effect:
+    name: str
+    params: tuple
+    modes: tuple  # modes in which the data can identify it
+    needs_branches: bool = False
+    signature: str = ""
+    physics: str = ""
+    unit_label: str = ""  # how to print the size, e.g. "mm"
+    label_factor: float = 1.0
+
+    @property
+    def keys(self) -> list[str]:
+        return [p.key for p in self.params]
+
+    def scales(self, cfg: dict, ctx: dict) -> np.ndarray:
+        """Typical sizes (one unit of u) from the data context, see :func:`scale_context`."""
+        return np.array([_scale(self.name, p, cfg, ctx) for p in self.params])
+
+    def values(self, cfg: dict, u, ctx: dict) -> dict:
+        """Physical parameter values {config key: value} for scaled coordinates ``u``."""
+        u = np.atleast_1d(np.asarray(u, float))
+        sc = self.scales(cfg, ctx)
+        out = {}
+        for p, ui, si in zip(self.params, u, sc):
+            base = p.declared(cfg)
+            if p.transform == "log":
+                v = base * float(np.exp(si * ui))
+            else:
+                v = base + si * ui
+            if p.lo is not None:
+                v = max(v, p.lo)
+            if p.hi is not None:
+                v = min(v, p.hi)
+            out[p.key] = v
+            for k in p.also:
+                out[k] = v
+        return out
+
+    def bounds_u(self, cfg: dict, ctx: dict) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds in u equivalent to the physical bounds (and at most +-200 units)."""
+        sc = self.scales(cfg, ctx)
+        lo, hi = [], []
+        for p, si in zip(self.params, sc):
+            base = p.declared(cfg)
+            if p.transform == "log":
+                a = np.log(p.lo / base) / si if p.lo else -200.0
+                b = np.log(p.hi / base) / si if p.hi else 200.0
+            else:
+                a = (p.lo - base) / si if p.lo is not None else -200.0
+                b = (p.hi - base) / si if p.hi is not None else 200.0
+            lo.append(max(a, -200.0))
+            hi.append(min(b, 200.0))
+        return np.array(lo), np.array(hi)
+
+    def apply(self, cfg: dict, u, ctx: dict) -> dict:
+        """A new resolved config with the effect's parameters at ``u``."""
+        vals = self.values(cfg, u, ctx)
+        if "friction.static" in vals and "friction.dynamic" not in vals:
+            vals["friction.dynamic"] = min(vals["friction.static"], cfg["friction"]["dynamic"])
+        return vconfig.apply_overrides(cfg, vals, f"effect {self.name}")
+
+    def prior_sd(self) -> np.ndarray:
+        return np.array([p.prior_sd for p in self.params])
+
+    def identifiable(self, mode: str, has_branches: bool) -> tuple[bool, str]:
+        if mode not in self.modes:
+            if self.modes == ("time",):
+                return False, ("changes only the transient (hydraulic capacity / poppet damping): static data carry "
+                               "no information on it")
+            why = {
+                "held-stroke": "acts on the spring/poppet force balance, but in held-stroke (orifice) data the "
+                               "stroke is imposed by a spacer, so no spring force enters the prediction",
+                "spring": "changes only the transient, and static data carry no information on it",
+                "time": "not identified from a single step response (use static data)",
+            }[mode]
+            return False, why
+        if self.needs_branches and not has_branches:
+            return False, ("needs both branches of a loop (direction up and down): on a single branch a dry "
+                           "friction force is indistinguishable from a preload error")
+        return True, ""
+
+    def describe_change(self, cfg0: dict, vals: dict) -> dict:
+        """Change of every parameter against the declared model: {key: {declared, fitted, change}}."""
+        out = {}
+        for p in self.params:
+            d = p.declared(cfg0)
+            v = vals[p.key]
+            out[p.key] = {"declared": d, "fitted": v, "change": v - d,
+                          "ratio": (v / d) if d else None, "unit": p.unit}
+        return out
+
+
+def scale_context(q, p, x) -> dict:
+    """Data-based typical sizes used to scale the effect parameters."""
+    q = np.asarray(q, float)
+    p = np.asarray(p, float)
+    x = np.asarray(x, float)
+    pos = lambda a, fb: float(np.median(a[a > 0])) if np.any(a > 0) else fb  # noqa: E731
+    return {"q_max": float(np.max(q)) if len(q) and np.max(q) > 0 else 1e-4,
+            "q_med": pos(q, 1e-4), "p_med": pos(p, 1e6), "x_med": pos(x, 1e-4)}
+
+
+def _scale(name: str, p: EffectParam, cfg: dict, ctx: dict) -> float:
+    """One unit of u: about 1 % of the data's level (0.1 for log parameters)."""
+    if p.transform == "log":
+        return 0.1
+    if p.key == "outlet.line_resistance":
+        return 0.01 * ctx["p_med"] / ctx["q_max"] ** 2
+    if p.key == "sensor.stroke_offset":
+        return 0.01 * ctx["x_med"]
+    if p.key == "spring.preload":
+        return max(0.01 * p.declared(cfg), 0.1)
+    if p.key == "hydraulics.leak_coefficient":
+        return 0.01 * ctx["q_med"] / ctx["p_med"]
+    if p.key == "friction.static":
+        return max(0.005 * cfg["spring"]["preload"], 0.05)
+    if p.key == "damping.viscous":
+        return max(0.1 * p.declared(cfg), 1.0)
+    return max(abs(p.declared(cfg)) * 0.01, 1e-12)
+
+
+LIBRARY: dict[str, Effect] = {}
+
+
+def _add(e: Effect) -> None:
+    LIBRARY[e.name] = e
+
+
+_add(Effect(
+    name="dry_friction",
+    params=(EffectParam("friction.static", "N", lo=0.0, hi=500.0, prior_sd=200.0, also=("friction.dynamic",)),),
+    modes=("spring", "time"), needs_branches=True, unit_label="N",
+    signature="branch-dependent: the up branch lies above the model and the down branch below it by about "
+              "+-F/A_eff in pressure (a hysteresis loop of width 2F/A_eff, seed b); single-branch data show it only "
+              "as a preload shift",
+    physics="Coulomb friction of the poppet guide opposes the motion: opening needs F more, closing F less "
+            "(friction.static = friction.dynamic = F)"))
+_add(Effect(
+    name="back_pressure",
+    params=(EffectParam("outlet.line_resistance", "Pa s2/m6", lo=0.0, prior_sd=1000.0),),
+    modes=("spring", "held-stroke", "time"), unit_label="bar/(l/min)^2", label_factor=1e-5 / 6e4 ** 2,
+    signature="inlet pressure above the model by an amount growing with Q^2 (zero at no flow); in spring mode the "
+              "stroke is nearly unchanged",
+    physics="the outlet line to the tank has a turbulent resistance: the valve's outlet sits at R Q^2 above the "
+            "tank, which adds to the measured inlet gauge pressure"))
+_add(Effect(
+    name="stroke_offset",
+    params=(EffectParam("sensor.stroke_offset", "m", lo=-1e-3, hi=1e-3, prior_sd=100.0),),
+    modes=("spring", "held-stroke", "time"), unit_label="mm", label_factor=1e3,
+    signature="a constant stroke difference in mm: the relative x error falls like 1/x with flow; in held-stroke "
+              "mode the predicted pressure error is largest at the smallest stroke (dp ~ 1/(x - s)^2)",
+    physics="the stroke reading is not zeroed at the stroke where flow starts (seat contact, screw pitch count "
+            "from a wrong zero): reported x = true x + s"))
+_add(Effect(
+    name="preload_error",
+    params=(EffectParam("spring.preload", "N", lo=0.0, prior_sd=100.0),),
+    modes=("spring", "time"), unit_label="N",
+    signature="pressure shifted by about dF0/A_seat at every flow (nearly constant relative p error), stroke shifted "
+              "the other way by a small amount",
+    physics="the spring preload (screw setting) differs from the declared one, which moves the cracking pressure"))
+_add(Effect(
+    name="leakage",
+    params=(EffectParam("hydraulics.leak_coefficient", "m3/(s Pa)", lo=0.0, prior_sd=1000.0),),
+    modes=("spring", "held-stroke", "time"), unit_label="(l/min)/bar", label_factor=6e4 * 1e5,
+    signature="the seat passes less than the metered flow: stroke (spring mode) or pressure (held-stroke) below the "
+              "model, relatively most at small flow where the bypass c dp is a larger share of Q",
+    physics="laminar flow bypassing the seat through the guide clearance or a damaged seat, growing linearly with "
+            "the pressure difference"))
+_add(Effect(
+    name="viscosity",
+    params=(EffectParam("fluid.viscosity", "m2/s", transform="log", lo=1e-6, hi=1e-3, prior_sd=20.0),),
+    modes=("spring", "held-stroke", "time"), unit_label="cSt", label_factor=1e6,
+    signature="error follows the Cd(Re) slope of the table: it changes with flow through the gap Reynolds number, "
+              "most at small flow (low Re); no effect where Cd does not depend on Re",
+    physics="oil at another temperature than declared: the gap Reynolds number 2Q/(pi d nu) and so Cd and the "
+            "flow force change"))
+_add(Effect(
+    name="entrained_air",
+    params=(EffectParam("fluid.bulk_modulus", "Pa", transform="log", lo=1e6, hi=5e9, prior_sd=40.0),),
+    modes=("time",), unit_label="GPa", label_factor=1e-9,
+    signature="after a flow step the pressure rises slower than the model (capacity V/B larger) and the poppet "
+              "oscillation, if any, is slower; the static end points are unchanged",
+    physics="entrained air bubbles lower the effective bulk modulus of the oil upstream of the seat (seed a, "
+            "'1st order hydraulic capacity')"))
+_add(Effect(
+    name="damping",
+    params=(EffectParam("damping.viscous", "N s/m", lo=0.0, hi=1e5, prior_sd=1000.0),),
+    modes=("time",), unit_label="N s/m",
+    signature="after a flow step the overshoot and decay of stroke and pressure differ from the model; static end "
+              "points unchanged",
+    physics="viscous damping of the poppet (oil film in the guide, squeeze film, dashpot) differs from declared"))
+
+STATIC_EFFECTS = ("dry_friction", "back_pressure", "stroke_offset", "preload_error", "leakage", "viscosity")
+TIME_EFFECTS = ("entrained_air", "damping")
+
+
+def candidates(mode: str, has_branches: bool, names=None) -> tuple[list[Effect], list[dict]]:
+    """Effects the data of this mode can identify, and the excluded ones with the reason."""
+    names = list(names) if names else list(LIBRARY)
+    ok, excluded = [], []
+    for n in names:
+        if n not in LIBRARY:
+            from valvelut.errors import ValveLutError
+            raise ValveLutError(f"--effects: unknown effect {n!r} (known: {', '.join(LIBRARY)})")
+        e = LIBRARY[n]
+        good, why = e.identifiable(mode, has_branches)
+        if good:
+            ok.append(e)
+        else:
+            excluded.append({"effect": n, "reason": why})
+    return ok, excluded
+
+
+@dataclass
+class Combined:
+    """Several effects applied together (used for refits and time-series identification)."""
+
+    effects: list = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        return "+".join(e.name for e in self.effects)
+
+    @property
+    def params(self):
+        return tuple(p for e in self.effects for p in e.params)
+
+    def split(self, u):
+        out, k = [], 0
+        for e in self.effects:
+            out.append(np.asarray(u[k:k + len(e.params)]))
+            k += len(e.params)
+        return out

@@ -1,0 +1,1115 @@
+"""The closed loop: measured data -> residual -> effect the model lacks -> refit -> report.
+
+``valvelut loop --measured FILE [--valve FILE] [--lut FILE | --model analytic] [--report FILE]
+[--plots DIR] [--mode auto|spring|held-stroke|time] [--write-valve FILE] [--effects a,b]
+[--accuracy 0.002] [--set KEY=VALUE ...]`` (see docs/closed_loop.md).
+
+Steps (each uses the lumped model of ``lumped.steady`` / ``lumped.transient``; the loop never has
+a force balance or orifice law of its own — an effect is a change of declared config parameters,
+see :mod:`lumped.effects`):
+
+1. **Mode**: ``spring`` (the poppet floats on its spring: predict p and x from the measured Q),
+   ``held-stroke`` (the stroke is imposed, seed (a)'s spacer bench: predict p from the measured Q
+   and x through the orifice relation, no spring; the model's stroke for the measured Q and p is
+   found by inverting the same relation), ``time`` (a measured time series, the measured Q(t) is
+   the input). ``auto``: ``time`` if the file has ``t_s``; otherwise ``held-stroke`` when the
+   fluid force implied by the measured (x, p) changes far more than a spring could balance.
+2. **Baseline**: the declared model at the measured conditions; percent errors
+   100 |model - measured| / measured per point, RMS and max.
+3. **Noise**: the instrument accuracy (default 0.2 % of reading on Q, p and x, seed (b)),
+   propagated to each residual through the model's sensitivities; with enough points per branch
+   (>= 12) the scatter of the residual about a smooth curve (difference-based estimator of
+   Gasser et al. 1986, robust) replaces it.
+4. **Diagnosis**: every identifiable candidate effect is fitted with the full model
+   (``scipy.optimize.least_squares`` in scaled parameters, weak prior), scored by AICc (chi^2
+   with the noise level + 2k + small-sample term) or, for small data sets (<= 12 points), by the
+   leave-one-out chi^2; the linear "signature match" (share of the baseline residual pattern the
+   effect's first-order signature can absorb) says which residual pattern pointed to it.
+5. **Decision**: the best candidate is selected when it beats the declared model by at least
+   ``SELECT_MARGIN`` in the score *and* removes >= 90 % of the residual above the noise; the data
+   need nothing (``selected: null``) when no candidate earns its parameter; ``unexplained: true``
+   when the remaining residual is well above the noise (normalised RMS > 2 and chi^2 p < 1e-3).
+6. **Refit and report**: final errors, leave-one-out errors (small data sets), plots, and the
+   fitted valve file (``--write-valve``), which ``valvelut simulate`` reads like any valve.
+"""
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from valvelut import config as vconfig
+from valvelut.errors import ValveLutError
+
+from . import effects as fx
+from .measured import BAR, LPM, MM, Measured, atomic_write_text, read_csv
+
+DEFAULT_ACCURACY = 0.002  # relative standard uncertainty of each reading (seed b: 0.2 %)
+SELECT_MARGIN = 10.0  # score units (chi^2) a candidate must gain over the declared model
+EXPLAINED_MIN = 0.9  # share of the excess residual (above noise) the winner must remove
+NOISE_FACTOR = 2.0  # "well above the noise": normalised RMS above this ...
+P_UNEXPLAINED = 1e-3  # ... and chi^2 tail probability below this
+LOO_MAX = 12  # data sets up to this many points are scored by leave-one-out
+DATA_NOISE_MIN = 12  # points per branch needed to estimate the noise from the data
+AMBIGUOUS = 2.0  # score difference below which two candidates are called indistinguishable
+TS_FLOOR = 0.05  # time series: percent errors refer to max(|measured|, 5 % of the series maximum)
+
+
+# ----------------------------------------------------------------------------------- mode
+
+def detect_mode(data: Measured, cfg: dict, model) -> tuple[str, str]:
+    """(mode, reason): ``time`` / ``held-stroke`` / ``spring`` (see module doc)."""
+    from . import steady
+    from .forces import adapt
+
+    if data.is_time_series:
+        return "time", "the file has a t_s column (time series)"
+    m = adapt(model, cfg)
+    xt = np.maximum(data.x - cfg["sensor"]["stroke_offset"], 0.0)
+    dp = np.maximum(data.p - steady.outlet_pressure(cfg, data.q), 1.0)
+    f = np.asarray(m.force(xt, dp, "quiet"), float)
+    k = cfg["spring"]["stiffness"]
+    fs = cfg["spring"]["preload"] + k * xt
+    spreads = []
+    for b in ("up", "down"):
+        sel = data.directions() == b
+        if np.count_nonzero(sel) >= 2:
+            spreads.append((float(np.ptp(f[sel])), float(k * np.ptp(xt[sel]))))
+    if not spreads:
+        return "spring", "a single point: assumed to float on the spring"
+    df = max(s[0] for s in spreads)
+    ds = max(s[1] for s in spreads)
+    tol = 3.0 * ds + 0.05 * float(np.mean(fs))
+    if df > tol:
+        return "held-stroke", (f"the fluid force implied by the measured strokes and pressures changes by {df:.1f} N "
+                               f"over the data, the spring force only by {ds:.1f} N (k = {k:g} N/m): no spring "
+                               f"equilibrium, the stroke was held (orifice mode: p from Q and x, no spring)")
+    return "spring", (f"the fluid force implied by the data changes by {df:.1f} N, the spring force by {ds:.1f} N: "
+                      f"consistent with a spring equilibrium")
+
+
+# ----------------------------------------------------------------------------------- problem
+
+@dataclass
+class Problem:
+    """Measured data + model + mode: predictions and normalised residuals for any config."""
+
+    data: Measured
+    model: object
+    mode: str
+    cfg0: dict
+    accuracy: float = DEFAULT_ACCURACY
+    sigma_p: np.ndarray | None = None  # relative standard deviation of each p residual
+    sigma_x: np.ndarray | None = None
+    ctx: dict = field(default_factory=dict)
+    evals: int = 0
+    fit_outputs: tuple = ("p", "x")
+    time_opts: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self._memo = {}
+        self.ctx = fx.scale_context(self.data.q, self.data.p, self.data.x)
+        if self.mode == "held-stroke":
+            self.fit_outputs = ("p",)
+        n = self.data.n
+        if self.sigma_p is None:
+            self.sigma_p = np.full(n, self.accuracy)
+        if self.sigma_x is None:
+            self.sigma_x = np.full(n, self.accuracy)
+        d = self.data.directions()
+        self.branches = [(b, np.flatnonzero(d == b)) for b in ("up", "down") if np.any(d == b)]
+
+    # ---- predictions
+    def predict(self, cfg: dict, idx=None, want_x: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Model p [Pa] and reported stroke x [m] at the measured points ``idx`` (default all)."""
+        from . import steady
+
+        idx = np.arange(self.data.n) if idx is None else np.asarray(idx)
+        key = (json.dumps(cfg, sort_keys=True), tuple(idx.tolist()), bool(want_x))
+        hit = self._memo.get(key)
+        if hit is None and not want_x:
+            hit = self._memo.get((key[0], key[1], True))
+        if hit is not None:
+            return hit[0].copy(), hit[1].copy()
+        out = self._predict(cfg, idx, want_x)
+        if len(self._memo) > 64:
+            self._memo.pop(next(iter(self._memo)))
+        self._memo[key] = out
+        return out[0].copy(), out[1].copy()
+
+    def _predict(self, cfg, idx, want_x):
+        from . import steady
+
+        self.evals += 1
+        q = self.data.q[idx]
+        if self.mode == "time":
+            return self._predict_time(cfg, idx)
+        if self.mode == "held-stroke":
+            off = cfg["sensor"]["stroke_offset"]
+            xt = np.maximum(self.data.x[idx] - off, 0.0)
+            p = np.atleast_1d(steady.orifice_pressure(cfg, self.model, q, xt))
+            x = self._invert_stroke(cfg, q, self.data.p[idx], xt) + off if want_x else np.full(len(idx), np.nan)
+            return p, x
+        p = np.empty(len(idx))
+        x = np.empty(len(idx))
+        d = self.data.directions()[idx]
+        for b in ("up", "down"):
+            sel = np.flatnonzero(d == b)
+            if len(sel):
+                ch = steady.characteristic(cfg, self.model, q[sel], direction=b)
+                p[sel] = ch.p
+                x[sel] = ch.x_sensor
+        return p, x
+
+    def _invert_stroke(self, cfg, q, p_meas, x0) -> np.ndarray:
+        """True stroke at which the held-stroke model passes q at the measured p (secant in 1/sqrt(dp))."""
+        from . import steady
+
+        pout = np.asarray(steady.outlet_pressure(cfg, q), float)
+        dpm = np.maximum(p_meas - pout, 1.0)
+        x = np.maximum(np.asarray(x0, float), 1e-7)
+        pa = np.atleast_1d(steady.orifice_pressure(cfg, self.model, q, x))
+        # orifice law dp ~ 1/x^2 gives the first step; then secant steps on g(x) = dp(x)^-1/2 - dpm^-1/2
+        xb = np.maximum(x * np.sqrt(np.maximum(pa - pout, 1.0) / dpm), 1e-7)
+        ga = 1 / np.sqrt(np.maximum(pa - pout, 1.0)) - 1 / np.sqrt(dpm)
+        for _ in range(12):
+            pb = np.atleast_1d(steady.orifice_pressure(cfg, self.model, q, xb))
+            gb = 1 / np.sqrt(np.maximum(pb - pout, 1.0)) - 1 / np.sqrt(dpm)
+            if np.all(np.abs(pb - p_meas) <= 1e-9 * p_meas):
+                break
+            den = gb - ga
+            step = np.where(np.abs(den) > 0, gb * (xb - x) / np.where(den == 0, 1.0, den), 0.0)
+            xn = np.maximum(xb - step, 0.5 * xb)
+            x, ga, xb = xb, gb, xn
+        return xb
+
+    def _predict_time(self, cfg, idx):
+        p, x = simulate_time(cfg, self.model, self.data, **self.time_opts)
+        return p[idx], x[idx]
+
+    # ---- residuals
+    def rel_errors(self, p, x, idx=None):
+        """Signed relative errors (model - measured)/measured of p and x (time series: floored)."""
+        idx = np.arange(self.data.n) if idx is None else np.asarray(idx)
+        pm, xm = self.data.p[idx], self.data.x[idx]
+        if self.mode == "time":
+            pm_d = np.maximum(np.abs(pm), TS_FLOOR * np.max(np.abs(self.data.p)))
+            xm_d = np.maximum(np.abs(xm), TS_FLOOR * np.max(np.abs(self.data.x)))
+        else:
+            pm_d, xm_d = pm, xm
+        return (p - pm) / pm_d, (x - xm) / xm_d
+
+    def residuals(self, cfg, idx=None) -> np.ndarray:
+        """Normalised residual vector (relative error / noise) of the fitted outputs."""
+        idx = np.arange(self.data.n) if idx is None else np.asarray(idx)
+        p, x = self.predict(cfg, idx, want_x="x" in self.fit_outputs)
+        ep, ex = self.rel_errors(p, x, idx)
+        parts = [ep / self.sigma_p[idx]]
+        if "x" in self.fit_outputs:
+            parts.append(ex / self.sigma_x[idx])
+        r = np.concatenate(parts)
+        return np.where(np.isfinite(r), r, 1e3)
+
+    def point_residuals(self, r: np.ndarray, n_idx: int) -> np.ndarray:
+        """Per-point sum of squares of a residual vector laid out as in :meth:`residuals`."""
+        k = len(self.fit_outputs)
+        return (r.reshape(k, n_idx) ** 2).sum(axis=0)
+
+
+# ----------------------------------------------------------------------------------- time series
+
+def step_input(q0_lpm: float = 20.0, q1_lpm: float = 40.0, t_step: float = 0.005, t_end: float = 0.04,
+               n: int = 400):
+    """Sample times [s] and inlet flow [m3/s] of a flow step (for synthetic step responses)."""
+    t = np.linspace(0.0, t_end, n)
+    q = np.where(t < t_step, q0_lpm, q1_lpm) * LPM
+    return t, q
+
+
+def simulate_time(cfg: dict, model, data: Measured, **opts):
+    """Model p(t), reported x(t) for the measured inlet flow history (lumped.transient)."""
+    raise ValveLutError("time series: the transient simulator (lumped.transient) is not available yet")
+
+
+# ----------------------------------------------------------------------------------- noise
+
+def _diff_noise(y: np.ndarray, s: np.ndarray) -> tuple[float, int]:
+    """Robust difference-based noise estimate of y sampled at s (Gasser, Sroka, Jennen-Steinmetz 1986)."""
+    if len(y) < 3:
+        return math.nan, 0
+    e = []
+    for i in range(1, len(y) - 1):
+        h = s[i + 1] - s[i - 1]
+        a = (s[i + 1] - s[i]) / h if h > 0 else 0.5
+        b = 1.0 - a
+        e.append((a * y[i - 1] + b * y[i + 1] - y[i]) / math.sqrt(a * a + b * b + 1.0))
+    e = np.asarray(e)
+    return float(1.4826 * np.median(np.abs(e - np.median(e)))), len(e)
+
+
+def estimate_noise(prob: Problem, cfg: dict, p0: np.ndarray, x0: np.ndarray) -> dict:
+    """Noise level of the p and x residuals (relative), from the instruments and from the data."""
+    from . import steady
+
+    a = prob.accuracy
+    data = prob.data
+    h = 1e-3
+    # sensitivities of the model outputs to the measured inputs (instrument noise propagation)
+    if prob.mode == "held-stroke":
+        off = cfg["sensor"]["stroke_offset"]
+        xt = np.maximum(data.x - off, 1e-9)
+        pq = np.atleast_1d(steady.orifice_pressure(cfg, prob.model, data.q * (1 + h), xt))
+        px = np.atleast_1d(steady.orifice_pressure(cfg, prob.model, data.q, xt * (1 + h)))
+        s_pq = (pq / p0 - 1) / h
+        s_px = (px / p0 - 1) / h * (data.x / xt)
+        sig_p = a * np.sqrt(1 + s_pq ** 2 + s_px ** 2)
+        # inverted stroke: x depends on q and p through the same relation: dlnx = -(s_pq dlnq + dlnp)/s_px
+        sig_x = a * np.sqrt(1 + (1 + s_pq ** 2) / np.maximum(s_px ** 2, 1e-6))
+        sens = {"dlnp_dlnq": s_pq, "dlnp_dlnx": s_px}
+    elif prob.mode == "spring":
+        pq, xq = Problem(data=_scaled_q(data, 1 + h), model=prob.model, mode="spring", cfg0=cfg).predict(cfg)
+        s_pq = (pq / p0 - 1) / h
+        s_xq = (xq / x0 - 1) / h
+        sig_p = a * np.sqrt(1 + s_pq ** 2)
+        sig_x = a * np.sqrt(1 + s_xq ** 2)
+        sens = {"dlnp_dlnq": s_pq, "dlnx_dlnq": s_xq}
+    else:  # time series: the input is the flow history; take the reading accuracy of the outputs
+        sig_p = np.full(data.n, a * math.sqrt(2.0))
+        sig_x = np.full(data.n, a * math.sqrt(2.0))
+        sens = {}
+    ep, ex = prob.rel_errors(p0, x0)
+    est = {}
+    for name, e in (("p", ep), ("x", ex)):
+        vals, ns = [], []
+        if prob.mode == "time":
+            groups = [np.arange(data.n)]
+            coord = data.t
+        else:
+            groups = [sel for _, sel in prob.branches]
+            coord = data.q
+        for sel in groups:
+            if len(sel) >= DATA_NOISE_MIN:
+                order = sel[np.argsort(coord[sel], kind="stable")]
+                v, nn = _diff_noise(e[order], coord[order])
+                if nn and math.isfinite(v):
+                    vals.append(v * v * nn)
+                    ns.append(nn)
+        est[name] = math.sqrt(sum(vals) / sum(ns)) if ns else None
+        est[name + "_n"] = int(sum(ns))
+    out = {"accuracy": a, "instrument_p_pct": 100 * float(np.sqrt(np.mean(sig_p ** 2))),
+           "instrument_x_pct": 100 * float(np.sqrt(np.mean(sig_x ** 2))),
+           "data_p_pct": None if est["p"] is None else 100 * est["p"],
+           "data_x_pct": None if est["x"] is None else 100 * est["x"],
+           "source": "data" if est["p"] is not None else "instrument",
+           "sensitivities": {k: [float(v) for v in np.atleast_1d(s)] for k, s in sens.items()}}
+    if est["p"] is not None:
+        # guard against a degenerate estimate (e.g. noise-free synthetic data): not below 1/10 of the instrument
+        sig_p = np.full(data.n, max(est["p"], 0.1 * float(np.min(sig_p))))
+        if est["x"] is not None:
+            sig_x = np.full(data.n, max(est["x"], 0.1 * float(np.min(sig_x))))
+    out["sigma_p"] = sig_p
+    out["sigma_x"] = sig_x
+    out["p_pct"] = 100 * float(np.sqrt(np.mean(sig_p ** 2)))
+    out["x_pct"] = 100 * float(np.sqrt(np.mean(sig_x ** 2)))
+    out["explanation"] = (
+        f"instrument accuracy {100 * a:g} % of reading on Q, p and x, propagated through the model's sensitivities"
+        + ("; replaced by the scatter of the residuals about a smooth curve (difference-based, robust), "
+           f"estimated from {est['p_n']} points" if est["p"] is not None else
+           f"; too few points per branch (< {DATA_NOISE_MIN}) to estimate the scatter from the data"))
+    return out
+
+
+def _scaled_q(data: Measured, f: float) -> Measured:
+    d = copy.copy(data)
+    d.q = data.q * f
+    return d
+
+
+# ----------------------------------------------------------------------------------- fitting
+
+@dataclass
+class Fit:
+    effects: list
+    u: np.ndarray
+    cfg: dict
+    chi2: float
+    r: np.ndarray
+    n_res: int
+    success: bool = True
+    message: str = ""
+    nfev: int = 0
+
+    @property
+    def k(self) -> int:
+        return len(self.u)
+
+    def values(self, prob: Problem, cfg_base: dict) -> dict:
+        return _values(self.effects, cfg_base, self.u, prob.ctx)
+
+
+def _values(effects, cfg_base, u, ctx) -> dict:
+    vals, k = {}, 0
+    for e in effects:
+        n = len(e.params)
+        vals.update(e.values(cfg_base, u[k:k + n], ctx))
+        k += n
+    return vals
+
+
+def apply_effects(effects, cfg_base, u, ctx) -> dict:
+    vals = _values(effects, cfg_base, np.asarray(u, float), ctx)
+    if not vals:
+        return cfg_base
+    if "friction.static" in vals and "friction.dynamic" not in vals:
+        vals["friction.dynamic"] = min(vals["friction.static"], cfg_base["friction"]["dynamic"])
+    return vconfig.apply_overrides(cfg_base, vals, "effect " + "+".join(e.name for e in effects))
+
+
+def _bounds(effects, cfg_base, ctx):
+    lo, hi, sd = [], [], []
+    for e in effects:
+        a, b = e.bounds_u(cfg_base, ctx)
+        lo += list(a)
+        hi += list(b)
+        sd += list(e.prior_sd())
+    return np.array(lo), np.array(hi), np.array(sd)
+
+
+def fit_effects(prob: Problem, effects: list, cfg_base: dict, idx=None, starts=None, max_nfev: int = 25,
+                J0=None, known: dict | None = None) -> Fit:
+    """Least-squares fit of the effects' scaled parameters with the full model (weak Gaussian prior).
+
+    Levenberg-Marquardt with Broyden updates of the Jacobian (one model evaluation per step; the
+    Jacobian is re-evaluated by finite differences when a step fails twice), projected on the
+    bounds. ``J0``: a starting Jacobian of the data residuals (e.g. the signature); ``known``:
+    already computed residuals {tuple(u): r}.
+    """
+    lo, hi, sd = _bounds(effects, cfg_base, prob.ctx)
+    k = len(lo)
+    cache = dict(known or {})
+    nfev = [0]
+
+    def data_res(u):
+        key = tuple(np.round(u, 12))
+        if key not in cache:
+            nfev[0] += 1
+            try:
+                cfg = apply_effects(effects, cfg_base, u, prob.ctx)
+                cache[key] = prob.residuals(cfg, idx)
+            except ValveLutError:
+                n = (prob.data.n if idx is None else len(idx)) * len(prob.fit_outputs)
+                cache[key] = np.full(n, 1e3)
+        return cache[key]
+
+    def obj(u, r):
+        return float(r @ r + np.sum((u / sd) ** 2))
+
+    cands = [np.zeros(k)] if starts is None else [np.clip(np.asarray(s, float), lo, hi) for s in starts]
+    u = min(cands, key=lambda c: obj(c, data_res(c)))
+    r = data_res(u)
+    if k == 0:
+        return Fit(effects, u, cfg_base, float(r @ r), r, len(r))
+
+    def fd_jac(u, r):
+        cols = []
+        for j in range(k):
+            h = max(0.02 * abs(u[j]), 0.3)
+            if u[j] + h > hi[j]:
+                h = -h
+            uj = u.copy()
+            uj[j] += h
+            cols.append((data_res(uj) - r) / h)
+        return np.array(cols).T
+
+    J = np.asarray(J0, float) if J0 is not None and np.shape(J0) == (len(r), k) else fd_jac(u, r)
+    F = obj(u, r)
+    lam = 1e-3
+    fails = 0
+    msg = "max evaluations"
+    while nfev[0] < max_nfev:
+        A = J.T @ J + np.diag(1.0 / sd ** 2)
+        g = J.T @ r + u / sd ** 2
+        try:
+            step = -np.linalg.solve(A + lam * np.diag(np.diag(A)), g)
+        except np.linalg.LinAlgError:
+            msg = "singular"
+            break
+        un = np.clip(u + step, lo, hi)
+        du = un - u
+        if np.max(np.abs(du)) < 1e-5:
+            msg = "converged (step)"
+            break
+        rn = data_res(un)
+        Fn = obj(un, rn)
+        J = J + np.outer(rn - r - J @ du, du) / float(du @ du)
+        if Fn < F:
+            rel = (F - Fn) / max(F, 1e-300)
+            u, r, F = un, rn, Fn
+            lam = max(lam / 3.0, 1e-9)
+            fails = 0
+            if rel < 1e-7:
+                msg = "converged (objective)"
+                break
+        else:
+            lam *= 4.0
+            fails += 1
+            if fails == 2:
+                J = fd_jac(u, r)
+            if fails > 5:
+                msg = "converged (no further decrease)"
+                break
+    cfg = apply_effects(effects, cfg_base, u, prob.ctx)
+    return Fit(effects, u, cfg, float(r @ r), r, len(r), True, msg, nfev[0])
+
+
+def signature(prob: Problem, effect, cfg_base: dict, r0: np.ndarray) -> dict:
+    """First-order residual signature of an effect (finite difference of the full model) vs r0."""
+    lo, hi, _ = _bounds([effect], cfg_base, prob.ctx)
+    u = np.zeros(len(lo))
+    cols = []
+    known = {}
+    for j in range(len(lo)):
+        step = 3.0 if hi[j] >= 3.0 else -3.0
+        uj = u.copy()
+        uj[j] = step
+        try:
+            rj = prob.residuals(apply_effects([effect], cfg_base, uj, prob.ctx))
+        except ValveLutError:
+            rj = r0
+        cols.append((rj - r0) / step)
+        known[tuple(np.round(uj, 12))] = rj
+    J = np.array(cols).T
+    if not np.any(J):
+        return {"match": 0.0, "u_linear": np.zeros(len(lo)), "J": J, "known": known}
+    ulin, *_ = np.linalg.lstsq(J, -r0, rcond=None)
+    ulin = np.clip(ulin, lo, hi)
+    pred = J @ ulin
+    rr = float(r0 @ r0)
+    match = 1.0 - float((r0 + pred) @ (r0 + pred)) / rr if rr > 0 else 0.0
+    return {"match": max(match, 0.0), "u_linear": ulin, "J": J, "known": known}
+
+
+def aicc(chi2: float, k: int, n: int) -> float:
+    d = n - k - 1
+    return chi2 + 2 * k + (2 * k * (k + 1) / d if d > 0 else math.inf)
+
+
+def bic(chi2: float, k: int, n: int) -> float:
+    return chi2 + k * math.log(max(n, 1))
+
+
+def leave_one_out(prob: Problem, effects: list, cfg_base: dict, u_full: np.ndarray) -> dict:
+    """Refit without each point in turn and predict it: normalised and percent LOO errors."""
+    n = prob.data.n
+    chi2 = 0.0
+    ep, ex, us = np.empty(n), np.empty(n), []
+    for i in range(n):
+        keep = np.array([j for j in range(n) if j != i])
+        if effects:
+            f = fit_effects(prob, effects, cfg_base, idx=keep, starts=[u_full], max_nfev=20)
+            cfg, u = f.cfg, f.u
+        else:
+            cfg, u = cfg_base, np.zeros(0)
+        us.append(u)
+        r = prob.residuals(cfg, [i])
+        chi2 += float(r @ r)
+        p, x = prob.predict(cfg, [i])
+        e1, e2 = prob.rel_errors(p, x, [i])
+        ep[i], ex[i] = e1[0], e2[0]
+    return {"chi2": chi2, "ep": ep, "ex": ex, "u": us}
+
+
+def summary(ep, ex) -> dict:
+    ep = 100 * np.abs(np.asarray(ep, float))
+    ex = 100 * np.abs(np.asarray(ex, float))
+
+    def rms(a):
+        a = a[np.isfinite(a)]
+        return float(np.sqrt(np.mean(a ** 2))) if len(a) else None
+
+    def mx(a):
+        a = a[np.isfinite(a)]
+        return float(np.max(a)) if len(a) else None
+
+    return {"p_rms_pct": rms(ep), "p_max_pct": mx(ep), "x_rms_pct": rms(ex), "x_max_pct": mx(ex)}
+
+
+# ----------------------------------------------------------------------------------- the loop
+
+def _chi2_sf(chi2: float, dof: int) -> float:
+    from scipy.stats import chi2 as c2
+
+    return float(c2.sf(chi2, max(dof, 1)))
+
+
+def _norm_rms(chi2: float, dof: int) -> float:
+    return math.sqrt(chi2 / max(dof, 1))
+
+
+def _fit_candidate(prob: Problem, e, cfg0: dict, r0: np.ndarray, use_loo: bool) -> dict:
+    sig = signature(prob, e, cfg0, r0)
+    lo, hi, _ = _bounds([e], cfg0, prob.ctx)
+    ulin = sig["u_linear"]
+    known = {tuple(np.zeros(len(lo))): r0, **sig["known"]}
+    if not np.any(sig["J"]):  # the data do not see this effect at all
+        f = fit_effects(prob, [e], cfg0, starts=[np.zeros(len(lo))], max_nfev=0, J0=sig["J"], known=known)
+        return {"fit": f, "signature": sig, "pred": prob.predict(f.cfg), **({"loo": leave_one_out(prob, [], cfg0, f.u)} if use_loo else {})}
+    starts = [np.zeros(len(lo)), ulin]
+    f = fit_effects(prob, [e], cfg0, starts=starts, J0=sig["J"], known=known)
+    out = {"fit": f, "signature": {k: v for k, v in sig.items() if k != "known"}}
+    out["pred"] = prob.predict(f.cfg)
+    if use_loo:
+        out["loo"] = leave_one_out(prob, [e], cfg0, f.u)
+    return out
+
+
+def _worker(args):
+    prob, name, cfg0, r0, use_loo = args
+    e = fx.LIBRARY[name]
+    t = time.perf_counter()
+    out = _fit_candidate(prob, e, cfg0, r0, use_loo)
+    out["seconds"] = time.perf_counter() - t
+    out["fit"].effects = [name]  # keep it picklable and light
+    return name, out
+
+
+def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: float = DEFAULT_ACCURACY,
+             effect_names=None, loo: str = "auto", workers: int | None = None, time_opts: dict | None = None,
+             log=None) -> dict:
+    """The whole loop; returns a dict with the report and the objects needed for plots/valve file."""
+    log = log or (lambda msg: None)
+    t0 = time.perf_counter()
+    if mode == "auto":
+        mode, mode_reason = detect_mode(data, cfg0, model)
+    else:
+        if mode == "time" and not data.is_time_series:
+            raise ValveLutError(f"{data.source}: --mode time needs a t_s column")
+        if mode != "time" and data.is_time_series:
+            raise ValveLutError(f"{data.source}: the file has a t_s column (a time series); use --mode time or auto")
+        mode_reason = "given by --mode"
+    log(f"mode: {mode} ({mode_reason})")
+    if hasattr(model, "clamp"):
+        model.clamp = True  # fits may wander outside the table; the final evaluation reports clamps
+    prob = Problem(data=data, model=model, mode=mode, cfg0=cfg0, accuracy=accuracy, time_opts=time_opts or {})
+    n = data.n
+
+    # baseline
+    p0, x0 = prob.predict(cfg0)
+    ep0, ex0 = prob.rel_errors(p0, x0)
+    noise = estimate_noise(prob, cfg0, p0, x0)
+    prob.sigma_p, prob.sigma_x = noise.pop("sigma_p"), noise.pop("sigma_x")
+    r0 = prob.residuals(cfg0)
+    n_res = len(r0)
+    chi2_0 = float(r0 @ r0)
+    use_loo = (loo == "on") or (loo == "auto" and n <= LOO_MAX)
+    criterion = "LOO" if use_loo else "AICc"
+    score0 = chi2_0 if use_loo else aicc(chi2_0, 0, n_res)
+    log(f"baseline: p rms {100 * np.sqrt(np.mean(ep0 ** 2)):.3f} %, x rms {100 * np.sqrt(np.mean(ex0 ** 2)):.3f} %, "
+        f"noise p {noise['p_pct']:.3f} % x {noise['x_pct']:.3f} %")
+
+    cands, excluded = fx.candidates(mode, data.has_branches, effect_names)
+    results = {}
+    jobs = [(prob, e.name, cfg0, r0, use_loo) for e in cands]
+    nworkers = workers if workers is not None else min(len(jobs), os.cpu_count() or 1, 4)
+    if nworkers > 1 and len(jobs) > 1 and mode != "held-stroke":
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=nworkers, mp_context=mp.get_context("fork")) as ex:
+            for name, out in ex.map(_worker, jobs):
+                results[name] = out
+    else:
+        for j in jobs:
+            name, out = _worker(j)
+            results[name] = out
+
+    rows = []
+    for e in cands:
+        out = results[e.name]
+        f = out["fit"]
+        f.effects = [e]
+        pe, xe = out["pred"]
+        epe, exe = prob.rel_errors(pe, xe)
+        s = summary(epe, exe)
+        k = f.k
+        row = {"effect": e.name, "params": f.values(prob, cfg0), "score": None,
+               "p_rms_pct": s["p_rms_pct"], "p_max_pct": s["p_max_pct"],
+               "x_rms_pct": s["x_rms_pct"], "x_max_pct": s["x_max_pct"],
+               "chi2": f.chi2, "k": k, "aicc": aicc(f.chi2, k, n_res), "bic": bic(f.chi2, k, n_res),
+               "signature_match": out["signature"]["match"], "signature": e.signature, "physics": e.physics,
+               "change": e.describe_change(cfg0, f.values(prob, cfg0)),
+               "size": _size_label(e, cfg0, f.values(prob, cfg0)), "fit_evaluations": f.nfev,
+               "seconds": out.get("seconds")}
+        if use_loo:
+            lo_ = out["loo"]
+            row["loo_chi2"] = lo_["chi2"]
+            row["loo"] = summary(lo_["ep"], lo_["ex"])
+            row["score"] = lo_["chi2"]
+        else:
+            row["score"] = row["aicc"]
+        row["delta_score"] = score0 - row["score"]
+        row["_fit"] = f
+        row["_loo"] = out.get("loo")
+        rows.append(row)
+    rows.sort(key=lambda r: r["score"])
+
+    dof0 = n_res
+    excess0 = chi2_0 - dof0
+    base_ok = not (_norm_rms(chi2_0, dof0) > NOISE_FACTOR and _chi2_sf(chi2_0, dof0) < P_UNEXPLAINED)
+    selected, reason, unexplained, best_partial = None, "", False, None
+    final_fit = None
+    if rows:
+        best = rows[0]
+        f = best["_fit"]
+        explained = 1.0 - (f.chi2 - (n_res - f.k)) / excess0 if excess0 > 0 else 0.0
+        best["explained"] = explained
+        decisive = best["delta_score"] >= SELECT_MARGIN
+        if decisive and explained >= EXPLAINED_MIN:
+            selected = best["effect"]
+            final_fit = f
+        elif decisive:
+            best_partial = best["effect"]
+    for r in rows:
+        if "explained" not in r:
+            f = r["_fit"]
+            r["explained"] = 1.0 - (f.chi2 - (n_res - f.k)) / excess0 if excess0 > 0 else 0.0
+
+    ambiguous = []
+    if selected:
+        ambiguous = [r["effect"] for r in rows[1:] if rows[0]["score"] - r["score"] > -AMBIGUOUS]
+    # final model
+    cfg_final = final_fit.cfg if final_fit else cfg0
+    if hasattr(model, "clamped"):
+        model.clamped = 0
+    p1, x1 = prob.predict(cfg_final)
+    clamped = int(getattr(model, "clamped", 0))
+    ep1, ex1 = prob.rel_errors(p1, x1)
+    r1 = prob.residuals(cfg_final)
+    chi2_1 = float(r1 @ r1)
+    k1 = final_fit.k if final_fit else 0
+    dof1 = n_res - k1
+    left_rms = _norm_rms(chi2_1, dof1)
+    left_p = _chi2_sf(chi2_1, dof1)
+    if left_rms > NOISE_FACTOR and left_p < P_UNEXPLAINED:
+        unexplained = True
+
+    # the argument
+    if selected:
+        b = rows[0]
+        reason = (f"{selected}: {b['physics']}. Signature: {b['signature']}. Fitted {b['size']}; it lowers the "
+                  f"{criterion} score by {b['delta_score']:.1f} (needed {SELECT_MARGIN:g}) and removes "
+                  f"{100 * b['explained']:.0f} % of the residual above the noise; its first-order signature matches "
+                  f"{100 * b['signature_match']:.0f} % of the baseline residual pattern.")
+        if len(rows) > 1:
+            r2 = rows[1]
+            reason += f" Runner-up {r2['effect']} (score {r2['score']:.1f} vs {b['score']:.1f})."
+        if ambiguous:
+            reason += f" Not distinguishable from {', '.join(ambiguous)} with these data (score within {AMBIGUOUS:g})."
+        if unexplained:
+            reason += " A residual well above the noise remains after it: something else is missing too."
+    elif best_partial:
+        reason = (f"no candidate explains the residual: the best, {best_partial}, lowers the score by "
+                  f"{rows[0]['delta_score']:.1f} but removes only {100 * rows[0]['explained']:.0f} % of the residual "
+                  f"above the noise (needed {100 * EXPLAINED_MIN:.0f} %)")
+    elif base_ok:
+        reason = ("the declared model agrees with the data within the noise; no candidate lowers the score by "
+                  f"{SELECT_MARGIN:g} or more")
+    else:
+        reason = (f"the residual is above the noise (normalised RMS {_norm_rms(chi2_0, dof0):.2f}) but no candidate "
+                  f"lowers the score by {SELECT_MARGIN:g} or more")
+
+    report = {
+        "baseline": summary(ep0, ex0),
+        "candidates": [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows],
+        "selected": selected,
+        "final": summary(ep1, ex1),
+        "unexplained": bool(unexplained),
+        "mode": mode,
+        "mode_reason": mode_reason,
+        "criterion": criterion,
+        "selected_reason": reason,
+        "best_partial": best_partial,
+        "ambiguous_with": ambiguous,
+        "excluded": excluded,
+        "noise": noise,
+        "n_points": n,
+        "n_residuals": n_res,
+        "fit_outputs": list(prob.fit_outputs),
+        "baseline_chi2": chi2_0,
+        "baseline_norm_rms": _norm_rms(chi2_0, dof0),
+        "baseline_score": score0,
+        "final_chi2": chi2_1,
+        "final_norm_rms": left_rms,
+        "final_chi2_p": left_p,
+        "final_clamped_queries": clamped,
+        "thresholds": {"select_margin": SELECT_MARGIN, "explained_min": EXPLAINED_MIN, "noise_factor": NOISE_FACTOR,
+                       "p_unexplained": P_UNEXPLAINED, "loo_max_points": LOO_MAX},
+        "data": {"source": data.source, "notes": data.notes, "has_branches": data.has_branches},
+    }
+    if mode == "held-stroke":
+        report["mode_note"] = ("held-stroke (orifice) mode: the stroke is imposed, p is predicted from the measured Q and x "
+                               "through the model's orifice relation, and the model stroke is the one that passes the "
+                               "measured Q at the measured p. Effects acting on the spring force balance (preload_error, "
+                               "dry_friction) cannot be identified in this mode and are not candidates.")
+    if use_loo:
+        if final_fit:
+            lf = rows[0]["_loo"]
+            report["final_loo"] = summary(lf["ep"], lf["ex"])
+        else:
+            report["final_loo"] = summary(ep1, ex1)
+    report["per_point"] = _per_point(prob, ep0, ex0, ep1, ex1, p0, x0, p1, x1,
+                                     rows[0]["_loo"] if (use_loo and final_fit) else None)
+    if final_fit:
+        report["final_params"] = final_fit.values(prob, cfg0)
+    report["seconds"] = time.perf_counter() - t0
+    return {"report": report, "prob": prob, "cfg_final": cfg_final, "cfg0": cfg0,
+            "pred0": (p0, x0), "pred1": (p1, x1), "rows": rows}
+
+
+def _size_label(e, cfg0, vals) -> str:
+    parts = []
+    for p in e.params:
+        v = vals[p.key]
+        d = p.declared(cfg0)
+        if e.name == "viscosity":
+            parts.append(f"nu = {v * 1e6:.4g} cSt (declared {d * 1e6:.4g} cSt)")
+        elif e.name == "entrained_air":
+            parts.append(f"B_eff = {v / 1e9:.4g} GPa (declared {d / 1e9:.4g} GPa)")
+        elif e.name == "stroke_offset":
+            parts.append(f"stroke offset {v * 1e3:+.4f} mm")
+        elif e.name == "back_pressure":
+            parts.append(f"line resistance {v:.4g} Pa s2/m6 ({v * (60e-3 / 60) ** 2 / 1e5:.4g} bar at 60 l/min)")
+        elif e.name == "leakage":
+            parts.append(f"leak coefficient {v:.4g} m3/(s Pa) ({v * 1e6 * 6e4:.4g} l/min at 10 bar)")
+        elif e.name == "preload_error":
+            parts.append(f"preload {v:.4g} N (declared {d:.4g} N, {v - d:+.3g} N)")
+        elif e.name == "dry_friction":
+            parts.append(f"friction {v:.4g} N")
+        elif e.name == "damping":
+            parts.append(f"damping {v:.4g} N s/m (declared {d:.4g})")
+        else:
+            parts.append(f"{p.key} = {v:.6g} {p.unit}")
+    return ", ".join(parts)
+
+
+def _per_point(prob, ep0, ex0, ep1, ex1, p0, x0, p1, x1, loo) -> list:
+    d = prob.data
+    if d.n > 500:
+        return []
+    out = []
+    for i in range(d.n):
+        row = {"row": int(d.rows[i]), "q_lpm": d.q[i] / LPM, "p_bar": d.p[i] / BAR, "x_mm": d.x[i] / MM,
+               "p_model0_bar": p0[i] / BAR, "x_model0_mm": x0[i] / MM,
+               "p_err0_pct": 100 * ep0[i], "x_err0_pct": 100 * ex0[i],
+               "p_model_bar": p1[i] / BAR, "x_model_mm": x1[i] / MM,
+               "p_err_pct": 100 * ep1[i], "x_err_pct": 100 * ex1[i]}
+        if d.direction is not None:
+            row["direction"] = d.direction[i]
+        if d.t is not None:
+            row["t_s"] = float(d.t[i])
+        if loo is not None:
+            row["p_err_loo_pct"] = 100 * loo["ep"][i]
+            row["x_err_loo_pct"] = 100 * loo["ex"][i]
+        out.append(row)
+    return out
+
+
+# ----------------------------------------------------------------------------------- outputs
+
+def _jsonable(o):
+    if isinstance(o, dict):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return [_jsonable(v) for v in o.tolist()]
+    if isinstance(o, (np.floating, float)):
+        v = float(o)
+        return v if math.isfinite(v) else None
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    return o
+
+
+def write_report(path, report: dict) -> None:
+    atomic_write_text(path, json.dumps(_jsonable(report), indent=2) + "\n")
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return json.dumps(str(v))
+
+
+def valve_toml(cfg: dict, header: list[str]) -> str:
+    lines = [f"# {h}" for h in header] + [""]
+    for section, vals in cfg.items():
+        lines.append(f"[{section}]")
+        for k, v in vals.items():
+            lines.append(f"{k} = {_toml_value(v)}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_valve(path, cfg: dict, header: list[str]) -> None:
+    text = valve_toml(cfg, header)
+    vconfig.resolve(__import__("tomllib").loads(text), str(path))  # must load back
+    atomic_write_text(path, text)
+
+
+def _savefig(fig, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_plots(result: dict, outdir, title: str = "") -> list[str]:
+    """residuals.png, characteristic.png (static) or timeseries.png (time series)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    outdir = Path(outdir)
+    prob: Problem = result["prob"]
+    rep = result["report"]
+    d = prob.data
+    ep0, ex0 = prob.rel_errors(*result["pred0"])
+    ep1, ex1 = prob.rel_errors(*result["pred1"])
+    sel = rep["selected"] or "nothing added"
+    files = []
+    xcoord = d.t if prob.mode == "time" else d.q / LPM
+    xlabel = "t [s]" if prob.mode == "time" else "Q [l/min]"
+    dirs = d.directions()
+    marks = {"up": ("o", "^"), "down": ("s", "v")}
+
+    fig, axes = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
+    for ax, e0, e1, name, sig in ((axes[0], ep0, ep1, "p", prob.sigma_p), (axes[1], ex0, ex1, "x", prob.sigma_x)):
+        for b in ("up", "down"):
+            s = dirs == b
+            if not np.any(s):
+                continue
+            lab = f" ({b})" if d.has_branches else ""
+            ms = 3 if d.n > 60 else 6
+            ax.plot(xcoord[s], 100 * e0[s], marks[b][0], mfc="none", color="tab:red", ms=ms,
+                    label=f"declared model{lab}")
+            ax.plot(xcoord[s], 100 * e1[s], marks[b][1], color="tab:blue", ms=ms, label=f"+ {sel}{lab}")
+        order = np.argsort(xcoord)
+        ax.fill_between(xcoord[order], -200 * sig[order], 200 * sig[order], color="0.85", label="2 sigma noise")
+        ax.axhline(0, color="k", lw=0.6)
+        ax.set_ylabel(f"{name}: (model - measured)/measured [%]")
+        if name == "p" and prob.mode == "held-stroke":
+            ax.set_title("held-stroke mode: p from measured Q, x", fontsize=9)
+        ax.legend(fontsize=7, loc="best")
+        ax.grid(alpha=0.3)
+    axes[1].set_xlabel(xlabel)
+    fig.suptitle(title or f"closed loop residuals ({prob.mode} mode)", fontsize=10)
+    fig.tight_layout()
+    _savefig(fig, outdir / "residuals.png")
+    plt.close(fig)
+    files.append(str(outdir / "residuals.png"))
+
+    fig, axes = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
+    p0, x0 = result["pred0"]
+    p1, x1 = result["pred1"]
+    if prob.mode == "time":
+        axes[0].plot(d.t, d.p / BAR, ".", color="k", ms=2, label="measured")
+        axes[0].plot(d.t, p0 / BAR, "-", color="tab:red", label="declared model")
+        axes[0].plot(d.t, p1 / BAR, "-", color="tab:blue", label=f"+ {sel}")
+        axes[1].plot(d.t, d.x / MM, ".", color="k", ms=2, label="measured")
+        axes[1].plot(d.t, x0 / MM, "-", color="tab:red")
+        axes[1].plot(d.t, x1 / MM, "-", color="tab:blue")
+        name = "timeseries.png"
+    else:
+        curves = _model_curves(prob, result["cfg0"], result["cfg_final"])
+        for b in ("up", "down"):
+            s = dirs == b
+            if not np.any(s):
+                continue
+            lab = f" ({b})" if d.has_branches else ""
+            axes[0].plot(d.q[s] / LPM, d.p[s] / BAR, marks[b][0], color="k", mfc="none", label=f"measured{lab}")
+            axes[1].plot(d.q[s] / LPM, d.x[s] / MM, marks[b][0], color="k", mfc="none")
+            for key, color, what in (("base", "tab:red", "declared model"), ("final", "tab:blue", f"+ {sel}")):
+                if (key, b) in curves:
+                    qq, pp, xx = curves[(key, b)]
+                    ls = "-" if b == "up" else "--"
+                    axes[0].plot(qq / LPM, pp / BAR, ls, color=color, label=f"{what}{lab}")
+                    axes[1].plot(qq / LPM, xx / MM, ls, color=color)
+        name = "characteristic.png"
+        if prob.mode == "held-stroke":
+            axes[0].set_title("held stroke: model along the measured (Q, x) path; x: stroke passing Q at measured p",
+                              fontsize=8)
+    axes[0].set_ylabel("inlet pressure p [bar]")
+    axes[1].set_ylabel("stroke x [mm]")
+    axes[1].set_xlabel(xlabel)
+    axes[0].legend(fontsize=7)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle(title or f"characteristic and data ({prob.mode} mode)", fontsize=10)
+    fig.tight_layout()
+    _savefig(fig, outdir / name)
+    plt.close(fig)
+    files.append(str(outdir / name))
+    return files
+
+
+def _model_curves(prob: Problem, cfg0, cfg1) -> dict:
+    from . import steady
+
+    d = prob.data
+    out = {}
+    dirs = d.directions()
+    for b in ("up", "down"):
+        s = np.flatnonzero(dirs == b)
+        if not len(s):
+            continue
+        qlo, qhi = d.q[s].min(), d.q[s].max()
+        qq = np.linspace(qlo, qhi, 40 if prob.mode == "spring" else 60)
+        for key, cfg in (("base", cfg0), ("final", cfg1)):
+            if key == "final" and cfg is cfg0:
+                continue
+            try:
+                if prob.mode == "spring":
+                    ch = steady.characteristic(cfg, prob.model, qq, direction=b)
+                    out[(key, b)] = (qq, ch.p, ch.x_sensor)
+                else:
+                    order = s[np.argsort(d.q[s])]
+                    xs = np.interp(qq, d.q[order], d.x[order])
+                    off = cfg["sensor"]["stroke_offset"]
+                    pp = np.atleast_1d(steady.orifice_pressure(cfg, prob.model, qq, np.maximum(xs - off, 0)))
+                    out[(key, b)] = (qq, pp, xs)
+            except ValveLutError:
+                pass
+    return out
+
+
+# ----------------------------------------------------------------------------------- CLI
+
+def _print_summary(rep: dict) -> None:
+    def fmt(s):
+        f = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
+        return (f"p rms {f(s['p_rms_pct'])} % max {f(s['p_max_pct'])} % | "
+                f"x rms {f(s['x_rms_pct'])} % max {f(s['x_max_pct'])} %")
+
+    print(f"mode: {rep['mode']} - {rep['mode_reason']}")
+    print(f"noise: p {rep['noise']['p_pct']:.3f} %, x {rep['noise']['x_pct']:.3f} % ({rep['noise']['source']})")
+    print(f"baseline: {fmt(rep['baseline'])}")
+    print(f"{'effect':16s} {'score':>10s} {'d_score':>9s} {'p_rms%':>8s} {'x_rms%':>8s} {'sig.match':>9s}  size")
+    for c in rep["candidates"]:
+        xr = "n/a" if c["x_rms_pct"] is None else f"{c['x_rms_pct']:.3f}"
+        print(f"{c['effect']:16s} {c['score']:10.2f} {c['delta_score']:9.2f} {c['p_rms_pct']:8.3f} {xr:>8s} "
+              f"{c['signature_match']:9.2f}  {c['size']}")
+    for e in rep["excluded"]:
+        print(f"{e['effect']:16s} not a candidate: {e['reason']}")
+    print(f"selected: {rep['selected']}   unexplained: {str(rep['unexplained']).lower()}")
+    print(f"why: {rep['selected_reason']}")
+    print(f"final: {fmt(rep['final'])}")
+    if "final_loo" in rep:
+        print(f"final, leave-one-out: {fmt(rep['final_loo'])}")
+
+
+def cmd_loop(args) -> int:
+    from .commands import load_model
+
+    cfg = vconfig.load(args.valve, args.set)
+    data = read_csv(args.measured)
+    if not (0 < args.accuracy < 0.5):
+        raise ValveLutError(f"--accuracy {args.accuracy:g}: expected a relative accuracy in (0, 0.5), e.g. 0.002")
+    model = load_model(args, cfg)
+    names = [s.strip() for s in args.effects.split(",") if s.strip()] if args.effects else None
+    log = (lambda m: print(m, file=sys.stderr)) if args.verbose else None
+    res = run_loop(data, model, cfg, mode=args.mode, accuracy=args.accuracy, effect_names=names, loo=args.loo,
+                   workers=args.workers, log=log)
+    rep = res["report"]
+    rep["inputs"] = {"measured": str(args.measured), "valve": str(args.valve or vconfig.REFERENCE_VALVE),
+                     "force_model": "analytic" if getattr(args, "model", "lut") == "analytic" else
+                     str(args.lut or vconfig.REFERENCE_LUT), "set": list(args.set)}
+    if args.write_valve:
+        head = [f"valve fitted by `valvelut loop --measured {args.measured}`",
+                f"selected effect: {rep['selected']}; {rep['selected_reason'][:200]}"]
+        if rep["selected"]:
+            for k, v in rep["final_params"].items():
+                head.append(f"{k} = {v:.6g} (fitted)")
+        write_valve(args.write_valve, res["cfg_final"], head)
+        rep["valve_written"] = str(args.write_valve)
+    if args.plots:
+        rep["plots"] = write_plots(res, args.plots)
+    if args.report:
+        write_report(args.report, rep)
+    _print_summary(rep)
+    return 0
+
+
+def cmd_synth(args) -> int:
+    from . import synth
+    from .commands import load_model
+
+    cfg = vconfig.load(args.valve, args.set)
+    model = load_model(args, cfg)
+    q = [float(v) * LPM for v in args.q_lpm.split(",")] if args.q_lpm else None
+    data, truth = synth.generate(cfg, model, effect=args.effect, size=args.size, truth_set=args.truth_set,
+                                 mode=args.mode, q=q, n=args.n, branches=args.branches, noise=args.noise,
+                                 seed=args.seed)
+    data.write_csv(args.out)
+    print(json.dumps(_jsonable(truth)))
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("loop", help="closed loop: compare with measured data, find and add the missing effect")
+    p.add_argument("--measured", required=True, help="measured CSV (q_lpm,p_bar,x_mm[,direction][,t_s])")
+    p.add_argument("--valve", help="valve definition TOML (default: cases/reference_prv.toml)")
+    p.add_argument("--lut", help="LUT HDF5 (default: luts/reference_prv.h5)")
+    p.add_argument("--model", choices=("lut", "analytic"), default="lut",
+                   help="force model: CFD table (default) or the seed paper's formulas")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)")
+    p.add_argument("--report", help="write the report JSON here")
+    p.add_argument("--plots", help="write PNG plots into this folder")
+    p.add_argument("--mode", choices=("auto", "spring", "held-stroke", "time"), default="auto")
+    p.add_argument("--write-valve", help="write the valve file with the selected effect's fitted parameters")
+    p.add_argument("--effects", help="comma-separated candidate effects (default: the whole library)")
+    p.add_argument("--accuracy", type=float, default=DEFAULT_ACCURACY,
+                   help="relative instrument accuracy of Q, p, x readings (default 0.002)")
+    p.add_argument("--loo", choices=("auto", "on", "off"), default="auto",
+                   help=f"leave-one-out scoring (auto: data sets up to {LOO_MAX} points)")
+    p.add_argument("--workers", type=int, default=None, help="processes for the candidate fits (default: cores)")
+    p.add_argument("--verbose", "-v", action="store_true")
+    p.set_defaults(func=cmd_loop, clamp=False)
+
+    p = subparsers.add_parser("synth", help="synthetic measured data: the model plus one effect plus noise")
+    p.add_argument("--valve")
+    p.add_argument("--lut")
+    p.add_argument("--model", choices=("lut", "analytic"), default="lut")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--effect", help="effect of the library to add (see lumped/effects.py)")
+    p.add_argument("--size", type=float, help="the effect's parameter value (SI, its config key)")
+    p.add_argument("--truth-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="any other parameter change in the 'true' valve (e.g. an effect outside the library)")
+    p.add_argument("--mode", choices=("spring", "held-stroke", "time"), default="spring")
+    p.add_argument("--q-lpm", help="flows [l/min], comma-separated (default: --n points 10..65 l/min)")
+    p.add_argument("--n", type=int, default=50)
+    p.add_argument("--branches", action="store_true", help="up and down branch (a loop)")
+    p.add_argument("--noise", type=float, default=0.002, help="relative noise on Q, p, x (default 0.002)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_synth, clamp=False)

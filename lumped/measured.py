@@ -1,0 +1,260 @@
+"""Measured data for the closed loop: CSV reading, validation, units.
+
+Contract (../shared/DESIGN.md): columns ``q_lpm`` [l/min], ``p_bar`` [bar gauge, inlet],
+``x_mm`` [mm]; optional ``direction`` (``up``/``down``, the branch of a hysteresis loop) and
+``t_s`` [s] (time series). Other columns are carried along as text.
+
+Rules (each violation raises :class:`ValveLutError` with one line naming the file, the data row
+(1-based line number in the file), the column and the value):
+
+- a header line is required and must hold ``q_lpm``, ``p_bar`` and ``x_mm`` (any order, case and
+  surrounding blanks ignored); a column may appear only once;
+- blank lines and lines starting with ``#`` are skipped; a UTF-8 byte-order mark is tolerated;
+- every row must have as many fields as the header;
+- values must be numbers (``nan``, ``inf`` and empty cells are refused) and not negative;
+  in *static* data (no ``t_s``) flow, pressure and stroke must be > 0 as well, because the
+  percent error of a closed-valve point (x = 0) is undefined;
+- ``direction`` must be ``up`` or ``down`` (case ignored);
+- ``t_s``: times must be distinct (two samples at one time are refused).
+
+Order and duplicates (documented behaviour):
+
+- static rows are sorted by branch (``up`` first) and by flow within a branch; the original line
+  numbers are kept in :attr:`Measured.rows` and used in every message and in the report;
+- duplicated static points (same flow and branch) are **kept** as repeat measurements: each one is
+  a point of the fit, and their scatter is used in the noise estimate; a note is recorded;
+- time series are sorted by time.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from valvelut.errors import ValveLutError
+
+LPM = 1.0 / 60000.0  # m3/s per l/min
+BAR = 1.0e5  # Pa per bar
+MM = 1.0e-3  # m per mm
+
+REQUIRED = ("q_lpm", "p_bar", "x_mm")
+OPTIONAL = ("direction", "t_s")
+DIRECTIONS = ("up", "down")
+
+
+@dataclass
+class Measured:
+    """Measured points in SI units, sorted (see module doc)."""
+
+    q: np.ndarray  # m3/s
+    p: np.ndarray  # Pa gauge (inlet)
+    x: np.ndarray  # m
+    direction: np.ndarray | None = None  # array of "up"/"down", or None (single branch)
+    t: np.ndarray | None = None  # s, time series
+    rows: np.ndarray | None = None  # 1-based line numbers in the source file
+    extra: dict = field(default_factory=dict)  # other columns (text), same order
+    source: str = "<memory>"
+    notes: list = field(default_factory=list)
+
+    def __post_init__(self):
+        self.q = np.asarray(self.q, float)
+        self.p = np.asarray(self.p, float)
+        self.x = np.asarray(self.x, float)
+        if self.direction is not None:
+            self.direction = np.asarray(self.direction, dtype=object)
+        if self.t is not None:
+            self.t = np.asarray(self.t, float)
+        if self.rows is None:
+            self.rows = np.arange(2, 2 + len(self.q))
+        self.rows = np.asarray(self.rows, int)
+
+    @property
+    def n(self) -> int:
+        return int(len(self.q))
+
+    @property
+    def has_branches(self) -> bool:
+        return self.direction is not None and len(set(self.direction.tolist())) > 1
+
+    @property
+    def is_time_series(self) -> bool:
+        return self.t is not None
+
+    def directions(self) -> np.ndarray:
+        """Branch of every point ("up" when the file has no ``direction`` column)."""
+        if self.direction is None:
+            return np.array(["up"] * self.n, dtype=object)
+        return self.direction
+
+    def subset(self, idx) -> "Measured":
+        idx = np.asarray(idx)
+        return Measured(
+            q=self.q[idx], p=self.p[idx], x=self.x[idx],
+            direction=None if self.direction is None else self.direction[idx],
+            t=None if self.t is None else self.t[idx],
+            rows=self.rows[idx],
+            extra={k: [v[i] for i in np.atleast_1d(np.arange(self.n)[idx])] for k, v in self.extra.items()},
+            source=self.source, notes=list(self.notes),
+        )
+
+    def to_csv_text(self) -> str:
+        buf = io.StringIO()
+        cols = ["q_lpm", "p_bar", "x_mm"]
+        if self.direction is not None:
+            cols.append("direction")
+        if self.t is not None:
+            cols.insert(0, "t_s")
+        cols += list(self.extra)
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(cols)
+        for i in range(self.n):
+            row = []
+            for c in cols:
+                if c == "q_lpm":
+                    row.append(f"{self.q[i] / LPM:.6g}")
+                elif c == "p_bar":
+                    row.append(f"{self.p[i] / BAR:.6g}")
+                elif c == "x_mm":
+                    row.append(f"{self.x[i] / MM:.6g}")
+                elif c == "direction":
+                    row.append(self.direction[i])
+                elif c == "t_s":
+                    row.append(f"{self.t[i]:.9g}")
+                else:
+                    row.append(self.extra[c][i])
+            w.writerow(row)
+        return buf.getvalue()
+
+    def write_csv(self, path: str | Path) -> None:
+        atomic_write_text(path, self.to_csv_text())
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write a text file through a temporary file and ``os.replace`` (never half-written)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _number(text: str, src: str, line: int, col: str) -> float:
+    s = text.strip()
+    if s == "":
+        raise ValveLutError(f"{src}: line {line}: column {col} is empty")
+    try:
+        v = float(s)
+    except ValueError:
+        raise ValveLutError(f"{src}: line {line}: column {col}: {s!r} is not a number") from None
+    if not math.isfinite(v):
+        raise ValveLutError(f"{src}: line {line}: column {col}: {s!r} is not a finite number")
+    if v < 0:
+        raise ValveLutError(f"{src}: line {line}: column {col}: {s} is negative")
+    return v
+
+
+def read_csv(path: str | Path) -> Measured:
+    """Read and validate a measured CSV file (see module doc for the rules)."""
+    path = Path(path)
+    src = str(path)
+    if not path.is_file():
+        raise ValveLutError(f"{src}: measured data file not found")
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ValveLutError(f"{src}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+    return parse_csv(text, src)
+
+
+def parse_csv(text: str, src: str = "<text>") -> Measured:
+    lines = [(i + 1, ln) for i, ln in enumerate(text.lstrip("\ufeff").splitlines())]
+    lines = [(i, ln) for i, ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise ValveLutError(f"{src}: empty file (expected a header with {', '.join(REQUIRED)})")
+    header_line, header_text = lines[0]
+    header = [h.strip().lower() for h in next(csv.reader([header_text]))]
+    seen = set()
+    for h in header:
+        if h in seen:
+            raise ValveLutError(f"{src}: line {header_line}: column {h!r} appears twice in the header")
+        seen.add(h)
+    missing = [c for c in REQUIRED if c not in header]
+    if missing:
+        raise ValveLutError(f"{src}: missing column {missing[0]} (header: {header_text.strip()!r}; "
+                            f"required: {', '.join(REQUIRED)})")
+    body = lines[1:]
+    if not body:
+        raise ValveLutError(f"{src}: no data rows after the header")
+    col = {h: k for k, h in enumerate(header)}
+    is_ts = "t_s" in col
+    has_dir = "direction" in col
+    q, p, x, d, t, rows = [], [], [], [], [], []
+    extra_cols = [h for h in header if h not in REQUIRED + OPTIONAL]
+    extra = {h: [] for h in extra_cols}
+    for line, ln in body:
+        fields = next(csv.reader([ln]))
+        if len(fields) != len(header):
+            raise ValveLutError(f"{src}: line {line}: {len(fields)} fields, the header has {len(header)}")
+        vals = {}
+        for c in REQUIRED:
+            v = _number(fields[col[c]], src, line, c)
+            if not is_ts and v == 0:
+                raise ValveLutError(f"{src}: line {line}: column {c} is 0 (a static point needs flow, "
+                                    f"pressure and stroke > 0; the percent error of a closed valve is undefined)")
+            vals[c] = v
+        q.append(vals["q_lpm"] * LPM)
+        p.append(vals["p_bar"] * BAR)
+        x.append(vals["x_mm"] * MM)
+        if has_dir:
+            s = fields[col["direction"]].strip().lower()
+            if s not in DIRECTIONS:
+                raise ValveLutError(f"{src}: line {line}: column direction: {fields[col['direction']].strip()!r} "
+                                    f"is not up or down")
+            d.append(s)
+        if is_ts:
+            t.append(_number(fields[col["t_s"]], src, line, "t_s"))
+        for h in extra_cols:
+            extra[h].append(fields[col[h]].strip())
+        rows.append(line)
+
+    m = Measured(q=np.array(q), p=np.array(p), x=np.array(x),
+                 direction=np.array(d, dtype=object) if has_dir else None,
+                 t=np.array(t) if is_ts else None, rows=np.array(rows), extra=extra, source=src)
+    return _order(m)
+
+
+def _order(m: Measured) -> Measured:
+    """Sort as documented, refuse duplicate times, note duplicate static points."""
+    src = m.source
+    if m.is_time_series:
+        order = np.argsort(m.t, kind="stable")
+        out = m.subset(order)
+        dt = np.diff(out.t)
+        if np.any(dt == 0):
+            k = int(np.argmax(dt == 0))
+            raise ValveLutError(f"{src}: line {out.rows[k + 1]}: column t_s: time {out.t[k + 1]:g} s repeats "
+                                f"line {out.rows[k]}")
+        if not np.all(np.diff(order) > 0):
+            out.notes.append("rows were not in time order; sorted by t_s")
+        return out
+    branch = np.array([0 if s == "up" else 1 for s in m.directions()])
+    order = np.lexsort((m.q, branch))
+    out = m.subset(order)
+    if not np.all(np.diff(order) > 0):
+        out.notes.append("rows sorted by branch (up first) and by flow within a branch")
+    b = np.array([0 if s == "up" else 1 for s in out.directions()])
+    dup = np.nonzero((np.diff(out.q) == 0) & (np.diff(b) == 0))[0]
+    if len(dup):
+        pairs = ", ".join(f"lines {out.rows[k]}/{out.rows[k + 1]}" for k in dup[:5])
+        out.notes.append(f"{len(dup)} repeated point(s) at the same flow and branch kept as repeat "
+                         f"measurements ({pairs})")
+    return out

@@ -1,0 +1,94 @@
+"""Synthetic measured data: the declared model plus one effect (or any parameter change) plus noise.
+
+The "true" valve is the declared config with the effect's parameter(s) set to ``size`` (and any
+``truth_set`` changes, e.g. a Cd or spring-rate error outside the effect library); the lumped model
+(``lumped.steady`` / ``lumped.transient``) computes what the bench would see, and every reading
+(Q, p, x) gets independent Gaussian noise of relative standard deviation ``noise`` (default 0.2 %,
+the instrument accuracy of seed b).
+
+Modes: ``spring`` (the poppet on its spring; optional up and down branches), ``held-stroke`` (seed
+a's bench: the stroke is set by a screw, rising with the flow from ``x_lo`` to ``x_hi``), ``time``
+(a flow step, sampled in time).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from valvelut import config as vconfig
+from valvelut.errors import ValveLutError
+
+from . import effects as fx
+from .measured import LPM, Measured
+
+
+def true_config(cfg: dict, effect: str | None = None, size: float | None = None, truth_set=()) -> dict:
+    """The declared config with the effect's parameter(s) at ``size`` and the ``truth_set`` changes."""
+    vals = {}
+    if effect:
+        if effect not in fx.LIBRARY:
+            raise ValveLutError(f"--effect: unknown effect {effect!r} (known: {', '.join(fx.LIBRARY)})")
+        if size is None:
+            raise ValveLutError(f"--effect {effect}: give its size with --size (SI value of "
+                                f"{fx.LIBRARY[effect].params[0].key})")
+        for p in fx.LIBRARY[effect].params:
+            vals[p.key] = float(size)
+            for k in p.also:
+                vals[k] = float(size)
+    out = vconfig.apply_overrides(cfg, vals, "synthetic truth") if vals else cfg
+    if truth_set:
+        out = vconfig.apply_overrides(out, truth_set if isinstance(truth_set, dict) else list(truth_set),
+                                      "--truth-set")
+    return out
+
+
+def generate(cfg: dict, model, effect: str | None = None, size: float | None = None, truth_set=(),
+             mode: str = "spring", q=None, n: int = 50, branches: bool = False, noise: float = 0.002,
+             seed: int = 0, q_range=(10.0, 65.0), x_lo: float = 0.2e-3, x_hi: float = 0.8e-3,
+             time_opts: dict | None = None):
+    """(Measured, truth): synthetic data set and what was put in."""
+    from . import steady
+
+    truth_cfg = true_config(cfg, effect, size, truth_set)
+    rng = np.random.default_rng(seed)
+    if q is None:
+        q = np.linspace(q_range[0], q_range[1], n) * LPM
+    q = np.asarray(q, float)
+    truth = {"effect": effect, "size": size, "truth_set": truth_set if isinstance(truth_set, dict) else list(truth_set),
+             "noise": noise, "seed": seed, "mode": mode, "n": int(len(q))}
+    if effect:
+        truth["key"] = fx.LIBRARY[effect].params[0].key
+    direction = None
+    t = None
+    if mode == "spring":
+        if branches:
+            qu = q[::2]
+            qd = q[1::2][::-1]
+            up = steady.characteristic(truth_cfg, model, qu, direction="up")
+            dn = steady.characteristic(truth_cfg, model, qd, direction="down")
+            qt = np.concatenate([qu, qd])
+            p = np.concatenate([up.p, dn.p])
+            x = np.concatenate([up.x_sensor, dn.x_sensor])
+            direction = np.array(["up"] * len(qu) + ["down"] * len(qd), dtype=object)
+        else:
+            ch = steady.characteristic(truth_cfg, model, q, direction="up")
+            qt, p, x = q, ch.p, ch.x_sensor
+    elif mode == "held-stroke":
+        qt = q
+        xt = np.linspace(x_lo, x_hi, len(q))
+        p = np.atleast_1d(steady.orifice_pressure(truth_cfg, model, q, xt))
+        x = xt + truth_cfg["sensor"]["stroke_offset"]
+    elif mode == "time":
+        from . import loop
+
+        t, qt = loop.step_input(**(time_opts or {}))
+        data_t = Measured(q=qt, p=np.ones_like(qt), x=np.ones_like(qt), t=t)
+        p, x = loop.simulate_time(truth_cfg, model, data_t)
+        x = np.maximum(x, 0.0)
+    else:
+        raise ValveLutError(f"synthetic mode {mode!r} is not spring, held-stroke or time")
+    if mode != "time" and np.any(x <= 0):
+        raise ValveLutError("synthetic data: the valve is closed at some flows (x <= 0); raise the flows")
+    e = rng.standard_normal((3, len(qt))) * noise
+    data = Measured(q=qt * (1 + e[0]), p=p * (1 + e[1]), x=x * (1 + e[2]), direction=direction, t=t,
+                    source=f"synthetic({effect or 'none'})")
+    return data, truth
