@@ -5,7 +5,8 @@ window means of the function-object integrals) and ``mesh.json``, and the last w
 (pyvista's POpenFOAMReader) for the jet angle; it writes ``case_dir/point.json`` with exactly the
 keys of the point-dict table of docs/architecture.md (``POINT_KEYS``).
 
-Definitions (all 360 deg: wedge integrals times 360/wedge_angle; forces are already in N through
+Definitions (all 360 deg: wedge integrals times the exact wedge factor 2 pi/sin(wedge_angle), see
+:func:`pipeline.solve.wedge_scale`, ~360/wedge_angle; forces are already in N through
 ``rhoInf`` and gauge w.r.t. the outlet through ``pRef``):
 
 - ``flow_rate`` Q: window-mean flux through the inlet; ``flow_imbalance`` = (Q_in - Q_out)/Q_in.
@@ -70,7 +71,7 @@ def point(cfg: dict, case_dir: str | Path) -> dict:
     rho, nu = cfg["fluid"]["density"], cfg["fluid"]["viscosity"]
     d = cfg["geometry"]["seat_diameter"]
     stroke = float(case["stroke"])
-    scale = float(case.get("wedge_scale", 360.0 / cfg["mesh"]["wedge_angle_deg"]))
+    scale = float(case.get("wedge_scale") or 2 * math.pi / math.sin(math.radians(cfg["mesh"]["wedge_angle_deg"])))
     m = solve.get("means") or {}
     status = solve.get("status", "failed")
 

@@ -96,6 +96,18 @@ def choose_turbulence(cfg: dict, stroke: float, dp: float) -> tuple[str, float]:
     return choice, re_gap
 
 
+def wedge_scale(mesh_info: dict, wedge_deg: float) -> float:
+    """Factor from wedge integrals (flows, forces) to 360 deg.
+
+    Wedge vertices sit at (r cos(a/2), +-r sin(a/2), z), so wedge areas are sin(a)/(2 pi) of the full
+    ones: the exact factor is 2 pi / sin(a) (360/a is low by 0.13 % at 5 deg).  mesh.json's
+    ``scale_to_360`` is used when present.
+    """
+    if mesh_info.get("scale_to_360"):
+        return float(mesh_info["scale_to_360"])
+    return 2.0 * math.pi / math.sin(math.radians(wedge_deg))
+
+
 def read_boundary(case_dir: str | Path) -> dict[str, dict]:
     """Patches of constant/polyMesh/boundary: name -> {"type": .., "nFaces": ..}."""
     path = Path(case_dir) / "constant" / "polyMesh" / "boundary"
@@ -179,7 +191,7 @@ def setup(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path) -> d
     turbulence, re_est = choose_turbulence(cfg, stroke, dp)
     case = {
         "pressure_drop": float(dp), "stroke": stroke, "gap": info.get("gap"), "turbulence": turbulence,
-        "re_gap_estimate": re_est, "wedge_angle_deg": wedge, "wedge_scale": 360.0 / wedge,
+        "re_gap_estimate": re_est, "wedge_angle_deg": wedge, "wedge_scale": wedge_scale(info, wedge),
         "cells": info.get("cells"), "density": rho, "viscosity": nu, "outlet_pressure": p_out,
         "p_inlet_kinematic": (p_out + dp) / rho, "p_outlet_kinematic": p_out / rho,
         "patches": {k: v["type"] for k, v in patches.items()},
@@ -676,6 +688,7 @@ def run(cfg: dict, case_dir: str | Path) -> dict:
             verdict = Verdict("fail", "failed", f"flow imbalance {imb:.3g} of the window means >= 0.05",
                               verdict.spreads)
     n_it = int(s["iteration"][-1]) if s and len(s["iteration"]) else 0
+    n_it = max(n_it, _last_log_time(log))  # .dat rows are buffered: a crash can lose the last ones
     window = min(lim.window, len(s["iteration"])) if s else 0
     means = window_means(s, window) if window else {}
     res = reader.residuals()
@@ -706,6 +719,17 @@ def _decompose(case_dir: Path, n: int) -> None:
                     {"numberOfSubdomains": n, "method": "simple",
                      "simpleCoeffs": {"n": f"({n} 1 1)", "delta": 0.001}})
     foam.run("decomposePar", case_dir, ["-force"])
+
+
+def _last_log_time(log: Path) -> int:
+    try:
+        with open(log, "rb") as fh:
+            fh.seek(max(0, Path(log).stat().st_size - 20000))
+            tail = fh.read().decode(errors="replace")
+    except OSError:
+        return 0
+    times = re.findall(r"^Time = ([0-9.eE+-]+)\s*$", tail, flags=re.M)
+    return int(float(times[-1])) if times else 0
 
 
 def _latest_time(case_dir: Path) -> float:

@@ -110,3 +110,225 @@ def make_disc_mesh(cfg: dict, stroke: float, case_dir: Path, n_gap: int = 6, sca
             "gap": stroke}
     (case_dir / "mesh.json").write_text(json.dumps(info, indent=1))
     return info
+
+
+@pytest.fixture(scope="module")
+def disc_mesh(tmp_path_factory):
+    if not foam.available():
+        pytest.skip("OpenFOAM not installed")
+    cfg = disc_cfg()
+    d = tmp_path_factory.mktemp("disc_mesh")
+    make_disc_mesh(cfg, 0.4e-3, d)
+    return cfg, d
+
+
+# ------------------------------------------------------------------ .dat reading (v1912 formats)
+
+FORCE_DAT = """# Force
+# CofR            : (0.0000000000e+00 0.0000000000e+00 0.0000000000e+00)
+#
+# Time            \t(total_x total_y total_z)\t(pressure_x pressure_y pressure_z)\t(viscous_x viscous_y viscous_z)
+1                 \t(-9.77e-04 -8.89e-18 3.3796811546e+00)\t(-3.70e-02 0.0 3.3673333144e+00)\t(3.61e-02 -8.89e-18 1.2347840246e-02)
+2                 \t(-9.77e-04 -8.89e-18 3.5e+00)\t(-3.70e-02 0.0 3.4e+00)\t(3.61e-02 -8.89e-18 0.1)
+"""
+SFV_DAT = """# Region type :   patch inlet
+# Faces           : 14
+# Area            : 2.7889837679e-06
+# Scale factor    : 1.0000000000e+00
+# Time            \tsum(phi)
+1                 \t-6.7281851530e-04
+2                 \t-1.05813"""  # last line incomplete (being written)
+
+
+def test_datfile_reads_v1912_columns_by_header(tmp_path):
+    f = tmp_path / "force.dat"
+    f.write_text(FORCE_DAT)
+    d = solve.DatFile(f)
+    assert d.update() == 2
+    assert d.columns[:4] == ["Time", "total_x", "total_y", "total_z"]
+    np.testing.assert_allclose(d.column("total_z"), [3.3796811546, 3.5])
+    np.testing.assert_allclose(d.column("viscous_z"), [1.2347840246e-02, 0.1])
+    np.testing.assert_allclose(d.times(), [1, 2])
+
+
+def test_datfile_incremental_and_partial_lines(tmp_path):
+    f = tmp_path / "surfaceFieldValue.dat"
+    f.write_text(SFV_DAT)
+    d = solve.DatFile(f)
+    assert d.update() == 1  # the unterminated row is not read yet
+    assert d.columns == ["Time", "sum(phi)"]
+    with open(f, "a") as fh:
+        fh.write("e-03\n3 -9.5e-04\n")
+    assert d.update() == 2
+    np.testing.assert_allclose(d.column("sum(phi)"), [-6.7281851530e-04, -1.05813e-03, -9.5e-04])
+    with pytest.raises(KeyError):
+        d.column("areaAverage(p)")
+
+
+# ------------------------------------------------------------------ monitor on synthetic series
+
+def _series(n, flow, force, dp=1333.0, flow_out=None):
+    it = np.arange(1, n + 1, dtype=float)
+    flow = np.broadcast_to(np.asarray(flow, float), it.shape).copy()
+    force = np.broadcast_to(np.asarray(force, float), it.shape).copy()
+    return {"iteration": it, "flow_in": flow, "flow_out": flow.copy() if flow_out is None else flow_out,
+            "p_in": np.full(n, dp), "p_out": np.zeros(n), "force_z": force,
+            "force_pressure_z": force, "force_viscous_z": 0.01 * force,
+            "p_min": np.full(n, -300.0), "p_max": np.full(n, dp)}
+
+
+LIM = solve.Limits(min_iterations=100, window=50, tolerance=1e-3, max_spread=0.05, max_imbalance=0.5, ramp=20,
+                   force_limit=1e3, pressure_limit=1e6)
+
+
+def test_monitor_settled_series_stops_converged():
+    it = np.arange(1, 301)
+    s = _series(300, 1e-5 * (1 + 0.5 * np.exp(-it / 20)), 3.0 * (1 - 0.3 * np.exp(-it / 25)))
+    # not judged before min_iterations, even though the tail is flat
+    early = {k: v[:90] for k, v in s.items()}
+    assert solve.judge(early, LIM).action == "continue"
+    v = solve.judge(s, LIM)
+    assert v.action == "stop" and v.status == "converged"
+    assert v.spreads["flow"] < 1e-3 and v.spreads["force"] < 1e-3 and v.spreads["dp"] == 0.0
+    # nothing is judged settled during the inlet-pressure ramp + one window
+    lim = solve.Limits(**{**LIM.__dict__, "ramp": 280})
+    assert solve.judge(s, lim).action == "continue"
+
+
+def test_monitor_oscillating_series_is_averaged_or_failed():
+    it = np.arange(1, 1001)
+    small = _series(1000, 1e-5 * (1 + 0.01 * np.sin(it / 3)), 3.0 * (1 + 0.004 * np.cos(it / 3)))
+    assert solve.judge(small, LIM).action == "continue"  # never settles within tolerance
+    v = solve.final_verdict(small, LIM)
+    assert v.status == "averaged" and 0.019 < v.spreads["flow"] < 0.021
+    big = _series(1000, 1e-5 * (1 + 0.2 * np.sin(it / 3)), 3.0)
+    v = solve.final_verdict(big, LIM)
+    assert v.status == "failed" and "did not settle" in v.reason
+    means = solve.window_means(small, 50)
+    assert means["flow_in"] == pytest.approx(1e-5, rel=2e-3)
+
+
+def test_monitor_diverging_series_fail():
+    it = np.arange(1, 201, dtype=float)
+    grow = _series(200, 1e-5 * np.exp(it / 10), 3.0 * np.exp(it / 10))
+    grow["force_z"][-1] = np.nan
+    v = solve.judge(grow, LIM)
+    assert v.action == "fail" and "non-finite" in v.reason
+    absurd = _series(200, 1e-5, 3.0)
+    absurd["force_z"][150] = 5e3
+    v = solve.judge(absurd, LIM)
+    assert v.action == "fail" and "absurd poppet force" in v.reason
+    press = _series(200, 1e-5, 3.0)
+    press["p_min"][120] = -2e6
+    assert "absurd pressure" in solve.judge(press, LIM).reason
+    imb = _series(200, 1e-5, 3.0, flow_out=1e-5 * (1.6 + 0.01 * it))
+    v = solve.judge(imb, LIM)
+    assert v.action == "fail" and "imbalance" in v.reason
+
+
+def test_spread_edge_cases():
+    assert solve.spread(np.zeros(5)) == 0.0
+    assert solve.spread(np.array([0.0, 1.0, -1.0])) == float("inf")
+    assert solve.spread(np.array([1.0, np.nan])) == float("inf")
+    assert solve.spread(np.array([2.0, 2.2])) == pytest.approx(0.2 / 2.1)
+
+
+# ------------------------------------------------------------------ turbulence rule
+
+def test_turbulence_rule_by_gap_reynolds_number():
+    cfg = valvelut.config.load()
+    rho, nu = cfg["fluid"]["density"], cfg["fluid"]["viscosity"]
+    x, dp = 0.4e-3, 12e5
+    q, re = solve.gap_reynolds_estimate(cfg, x, dp)
+    assert q == pytest.approx(0.7 * math.pi * 16e-3 * x * math.sqrt(2 * dp / rho))
+    assert re == pytest.approx(2 * q / (math.pi * 16e-3 * nu))
+    assert solve.choose_turbulence(cfg, x, dp)[0] == "laminar"  # Re ~ 1160 < 2000
+    assert solve.choose_turbulence(cfg, 0.85e-3, 15e5)[0] == "kOmegaSST"  # Re ~ 2750
+    lam = valvelut.config.apply_overrides(cfg, {"solver.turbulence": "laminar"})
+    assert solve.choose_turbulence(lam, 0.85e-3, 15e5)[0] == "laminar"
+    low = valvelut.config.apply_overrides(cfg, {"solver.re_turbulent": 500.0})
+    assert solve.choose_turbulence(low, x, dp)[0] == "kOmegaSST"
+
+
+# ------------------------------------------------------------------ set-up and errors
+
+def test_setup_missing_mesh_is_user_error(tmp_path):
+    cfg = disc_cfg()
+    with pytest.raises(ValveLutError, match="mesh"):
+        solve.setup(cfg, tmp_path / "nothing", 12e5, tmp_path / "case")
+    with pytest.raises(ValveLutError, match="not a case"):
+        solve.run(cfg, tmp_path / "nothing")
+
+
+@pytest.mark.cfd
+def test_setup_writes_case(disc_mesh, tmp_path):
+    cfg, mesh_dir = disc_mesh
+    cfg = valvelut.config.apply_overrides(cfg, {"outlet.pressure": 2e5})
+    case = solve.setup(cfg, mesh_dir, 12e5, tmp_path / "c")
+    c = tmp_path / "c"
+    for f in ("0/U", "0/p", "constant/polyMesh/boundary", "constant/transportProperties",
+              "constant/turbulenceProperties", "system/controlDict", "system/fvSchemes", "system/fvSolution",
+              "mesh.json", "case.json"):
+        assert (c / f).is_file(), f
+    assert case["turbulence"] == "laminar" and not (c / "0" / "k").exists()
+    assert case["p_inlet_kinematic"] == pytest.approx((2e5 + 12e5) / 900)
+    assert case["wedge_scale"] == pytest.approx(2 * math.pi / math.sin(math.radians(5.0)))
+    cd = foam.read_dict(c / "system" / "controlDict")
+    fo = cd["functions"]["forces"]
+    assert fo["rhoInf"] == 900 and fo["pRef"] == 2e5 and fo["rho"] == "rhoInf"
+    assert cd["endTime"] == cfg["solver"]["max_iterations"]
+    sol = foam.read_dict(c / "system" / "fvSolution")
+    assert sol["SIMPLE"]["consistent"] in (True, "yes", "on")
+    assert sol["relaxationFactors"]["fields"]["p"] == 1.0 and sol["relaxationFactors"]["equations"]["U"] == 0.9
+    assert "GAMG" in str(sol["solvers"]["p"]["solver"])
+    nu = foam.read_dict(c / "constant" / "transportProperties")["nu"]
+    assert "2.5e-05" in str(nu)
+    turb = valvelut.config.apply_overrides(cfg, {"solver.turbulence": "kOmegaSST"})
+    case = solve.setup(turb, mesh_dir, 12e5, tmp_path / "t")
+    assert case["turbulence"] == "kOmegaSST" and case["k_inlet"] > 0 and case["omega_inlet"] > 0
+    for f in ("k", "omega", "nut"):
+        assert (tmp_path / "t" / "0" / f).is_file()
+    tp = foam.read_dict(tmp_path / "t" / "constant" / "turbulenceProperties")
+    assert tp["RAS"]["RASModel"] == "kOmegaSST"
+    assert json.loads((tmp_path / "t" / "case.json").read_text())["turbulence"] == "kOmegaSST"
+
+
+# ------------------------------------------------------------------ real runs on the disc valve
+
+@pytest.mark.cfd
+def test_run_disc_valve_converges(disc_mesh, tmp_path):
+    cfg, mesh_dir = disc_mesh
+    solve.setup(cfg, mesh_dir, 12e5, tmp_path / "c")
+    r = solve.run(cfg, tmp_path / "c")
+    assert r["status"] == "converged", r["reason"]
+    assert r["stopped_by_monitor"] and r["iterations"] < cfg["solver"]["max_iterations"]
+    assert r["spread_flow"] < 1e-3 and r["spread_force"] < 1e-3
+    assert r["latest_time"] == pytest.approx(r["iterations"], abs=2)  # fields written by writeNow
+    m = r["means"]
+    assert abs(m["flow_in"] - m["flow_out"]) / m["flow_in"] < 5e-3
+    assert m["p_in"] * 900 == pytest.approx(12e5, rel=1e-6)
+    saved = json.loads((tmp_path / "c" / "solve.json").read_text())
+    assert saved["status"] == "converged" and saved["iterations"] == r["iterations"]
+    assert 0 < r["residual_p"] < 1e-2
+
+
+@pytest.mark.cfd
+def test_run_turbulent_disc_valve(disc_mesh, tmp_path):
+    cfg, mesh_dir = disc_mesh
+    cfg = valvelut.config.apply_overrides(cfg, {"solver.turbulence": "kOmegaSST", "solver.max_iterations": 600})
+    solve.setup(cfg, mesh_dir, 12e5, tmp_path / "t")
+    r = solve.run(cfg, tmp_path / "t")
+    assert r["status"] in ("converged", "averaged"), r["reason"]
+    assert r["turbulence"] == "kOmegaSST"
+
+
+@pytest.mark.cfd
+def test_diverged_case_is_reported_failed_not_raised(disc_mesh, tmp_path):
+    cfg, mesh_dir = disc_mesh
+    bad = valvelut.config.apply_overrides(cfg, {"solver.ramp_iterations": 0, "solver.relax_U": 1.5,
+                                                "solver.relax_p": 2.0, "solver.max_iterations": 400})
+    solve.setup(bad, mesh_dir, 12e5, tmp_path / "bad")
+    r = solve.run(bad, tmp_path / "bad")
+    assert r["status"] == "failed" and not r["converged"]
+    assert r["reason"]
+    assert json.loads((tmp_path / "bad" / "solve.json").read_text())["status"] == "failed"
