@@ -53,9 +53,10 @@ from .measured import BAR, LPM, MM, Measured, atomic_write_text, read_csv
 
 DEFAULT_ACCURACY = 0.002  # relative standard uncertainty of each reading (seed b: 0.2 %)
 SELECT_MARGIN = 10.0  # score units (chi^2) a candidate must gain over the declared model
-EXPLAINED_MIN = 0.9  # share of the excess residual (above noise) the winner must remove
-NOISE_FACTOR = 2.0  # "well above the noise": normalised RMS above this ...
-P_UNEXPLAINED = 1e-3  # ... and chi^2 tail probability below this
+EXPLAINED_MIN = 0.97  # share of the excess residual (above noise) a winner that leaves more than noise must remove
+NOISE_MIN = 1.2  # "well above the noise": normalised RMS above this, chi^2 tail probability below
+P_UNEXPLAINED = 1e-3  # this, and chi^2/dof - 1 above 3 standard deviations (incl. the noise estimate's)
+INSTRUMENT_VAR = 0.25  # relative variance of sigma^2 when the noise level is the nominal instrument accuracy
 LOO_MAX = 12  # data sets up to this many points are scored by leave-one-out
 DATA_NOISE_MIN = 12  # points per branch needed to estimate the noise from the data
 AMBIGUOUS = 2.0  # score difference below which two candidates are called indistinguishable
@@ -241,7 +242,13 @@ def simulate_time(cfg: dict, model, data: Measured, **opts):
 # ----------------------------------------------------------------------------------- noise
 
 def _diff_noise(y: np.ndarray, s: np.ndarray) -> tuple[float, int]:
-    """Robust difference-based noise estimate of y sampled at s (Gasser, Sroka, Jennen-Steinmetz 1986)."""
+    """Difference-based noise estimate of y sampled at s (Gasser, Sroka, Jennen-Steinmetz 1986).
+
+    Pseudo-residuals e_i = a y_{i-1} + b y_{i+1} - y_i (a, b the linear-interpolation weights),
+    normalised by sqrt(a^2 + b^2 + 1), remove any smooth trend; their mean square, after dropping
+    outliers beyond 4 robust (MAD) standard deviations (kinks, steps), estimates sigma^2.
+    Returns (sigma, number of pseudo-residuals used).
+    """
     if len(y) < 3:
         return math.nan, 0
     e = []
@@ -251,7 +258,11 @@ def _diff_noise(y: np.ndarray, s: np.ndarray) -> tuple[float, int]:
         b = 1.0 - a
         e.append((a * y[i - 1] + b * y[i + 1] - y[i]) / math.sqrt(a * a + b * b + 1.0))
     e = np.asarray(e)
-    return float(1.4826 * np.median(np.abs(e - np.median(e)))), len(e)
+    mad = 1.4826 * float(np.median(np.abs(e - np.median(e))))
+    keep = np.abs(e) <= 4.0 * mad if mad > 0 else np.ones(len(e), bool)
+    if np.count_nonzero(keep) < 2:
+        return mad, len(e)
+    return float(np.sqrt(np.mean(e[keep] ** 2))), int(np.count_nonzero(keep))
 
 
 def estimate_noise(prob: Problem, cfg: dict, p0: np.ndarray, x0: np.ndarray) -> dict:
@@ -314,6 +325,9 @@ def estimate_noise(prob: Problem, cfg: dict, p0: np.ndarray, x0: np.ndarray) -> 
         sig_p = np.full(data.n, max(est["p"], 0.1 * float(np.min(sig_p))))
         if est["x"] is not None:
             sig_x = np.full(data.n, max(est["x"], 0.1 * float(np.min(sig_x))))
+    n_pseudo = est["p_n"] + (est["x_n"] if "x" in prob.fit_outputs else 0)
+    # difference-based estimator: efficiency about 18/35 of a known-mean variance estimate
+    out["rel_var"] = (2.0 * 35.0 / 18.0 / n_pseudo) if (est["p"] is not None and n_pseudo) else INSTRUMENT_VAR
     out["sigma_p"] = sig_p
     out["sigma_x"] = sig_x
     out["p_pct"] = 100 * float(np.sqrt(np.mean(sig_p ** 2)))
@@ -553,6 +567,20 @@ def _norm_rms(chi2: float, dof: int) -> float:
     return math.sqrt(chi2 / max(dof, 1))
 
 
+def _within_noise(chi2: float, dof: int, noise_var: float = 0.0) -> bool:
+    """False when the residual is significantly above the noise.
+
+    Significant: chi^2 tail probability < P_UNEXPLAINED, normalised RMS > NOISE_MIN, and chi^2/dof - 1
+    more than 3 standard deviations of chi^2/dof, counting the uncertainty of the noise level
+    itself (relative variance of sigma^2, ``noise_var``).
+    """
+    if dof <= 0:
+        return True
+    ratio = chi2 / dof
+    sd = math.sqrt(2.0 / dof + noise_var)
+    return not (_chi2_sf(chi2, dof) < P_UNEXPLAINED and math.sqrt(ratio) > NOISE_MIN and ratio - 1.0 > 3.0 * sd)
+
+
 def _fit_candidate(prob: Problem, e, cfg0: dict, r0: np.ndarray, use_loo: bool) -> dict:
     sig = signature(prob, e, cfg0, r0)
     lo, hi, _ = _bounds([e], cfg0, prob.ctx)
@@ -662,7 +690,8 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
 
     dof0 = n_res
     excess0 = chi2_0 - dof0
-    base_ok = not (_norm_rms(chi2_0, dof0) > NOISE_FACTOR and _chi2_sf(chi2_0, dof0) < P_UNEXPLAINED)
+    nv = noise["rel_var"]
+    base_ok = _within_noise(chi2_0, dof0, nv)
     selected, reason, unexplained, best_partial = None, "", False, None
     final_fit = None
     if rows:
@@ -671,7 +700,8 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
         explained = 1.0 - (f.chi2 - (n_res - f.k)) / excess0 if excess0 > 0 else 0.0
         best["explained"] = explained
         decisive = best["delta_score"] >= SELECT_MARGIN
-        if decisive and explained >= EXPLAINED_MIN:
+        fits_noise = _within_noise(f.chi2, n_res - f.k, nv)
+        if decisive and (fits_noise or explained >= EXPLAINED_MIN):
             selected = best["effect"]
             final_fit = f
         elif decisive:
@@ -688,6 +718,7 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     cfg_final = final_fit.cfg if final_fit else cfg0
     if hasattr(model, "clamped"):
         model.clamped = 0
+    prob._memo.clear()
     p1, x1 = prob.predict(cfg_final)
     clamped = int(getattr(model, "clamped", 0))
     ep1, ex1 = prob.rel_errors(p1, x1)
@@ -697,8 +728,7 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     dof1 = n_res - k1
     left_rms = _norm_rms(chi2_1, dof1)
     left_p = _chi2_sf(chi2_1, dof1)
-    if left_rms > NOISE_FACTOR and left_p < P_UNEXPLAINED:
-        unexplained = True
+    unexplained = not _within_noise(chi2_1, dof1, nv)
 
     # the argument
     if selected:
@@ -716,8 +746,10 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
             reason += " A residual well above the noise remains after it: something else is missing too."
     elif best_partial:
         reason = (f"no candidate explains the residual: the best, {best_partial}, lowers the score by "
-                  f"{rows[0]['delta_score']:.1f} but removes only {100 * rows[0]['explained']:.0f} % of the residual "
-                  f"above the noise (needed {100 * EXPLAINED_MIN:.0f} %)")
+                  f"{rows[0]['delta_score']:.1f} but leaves a residual well above the noise (normalised RMS "
+                  f"{_norm_rms(rows[0]['chi2'], n_res - rows[0]['k']):.2f}) and removes only "
+                  f"{100 * rows[0]['explained']:.0f} % of the residual above the noise (a main effect must bring "
+                  f"the residual to the noise or remove {100 * EXPLAINED_MIN:.0f} % of it)")
     elif base_ok:
         reason = ("the declared model agrees with the data within the noise; no candidate lowers the score by "
                   f"{SELECT_MARGIN:g} or more")
@@ -749,7 +781,7 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
         "final_norm_rms": left_rms,
         "final_chi2_p": left_p,
         "final_clamped_queries": clamped,
-        "thresholds": {"select_margin": SELECT_MARGIN, "explained_min": EXPLAINED_MIN, "noise_factor": NOISE_FACTOR,
+        "thresholds": {"select_margin": SELECT_MARGIN, "explained_min": EXPLAINED_MIN, "noise_min": NOISE_MIN, "instrument_noise_var": INSTRUMENT_VAR,
                        "p_unexplained": P_UNEXPLAINED, "loo_max_points": LOO_MAX},
         "data": {"source": data.source, "notes": data.notes, "has_branches": data.has_branches},
     }
