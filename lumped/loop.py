@@ -645,7 +645,9 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     cands, excluded = fx.candidates(mode, data.has_branches, effect_names)
     results = {}
     jobs = [(prob, e.name, cfg0, r0, use_loo) for e in cands]
-    nworkers = workers if workers is not None else min(len(jobs), os.cpu_count() or 1, 4)
+    # candidate fits are independent: spread them over processes for large data sets only
+    auto = min(len(jobs), os.cpu_count() or 1, 4) if n * len(jobs) > 3000 else 1
+    nworkers = workers if workers is not None else auto
     if nworkers > 1 and len(jobs) > 1 and mode != "held-stroke":
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor

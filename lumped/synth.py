@@ -92,3 +92,22 @@ def generate(cfg: dict, model, effect: str | None = None, size: float | None = N
     data = Measured(q=qt * (1 + e[0]), p=p * (1 + e[1]), x=x * (1 + e[2]), direction=direction, t=t,
                     source=f"synthetic({effect or 'none'})")
     return data, truth
+
+
+def reynolds_table_model(cfg: dict, cd_scale: float = 1.0, clamp: bool = False):
+    """A small LutForceModel built from analytic arrays with a Reynolds-dependent Cd.
+
+    For tests and benchmarks until the CFD table exists: Cd = cd_scale (0.72 - 0.2 exp(-Re_h/400))
+    with the gap Reynolds number Re_h = x sqrt(2 dp/rho)/nu (so the viscosity effect acts through the
+    table's equivalent-pressure mapping), the force from the analytic seed model. Strokes
+    0.02..1 mm, pressure drops 1..40 bar (geometric), 12 x 12 points.
+    """
+    from .forces import AnalyticForceModel, LutForceModel
+
+    am = AnalyticForceModel(cfg)
+    xs = np.linspace(0.02e-3, 1.0e-3, 12)
+    ps = np.geomspace(1e5, 40e5, 12)
+    X, P = np.meshgrid(xs, ps, indexing="ij")
+    reh = X * np.sqrt(2 * P / cfg["fluid"]["density"]) / cfg["fluid"]["viscosity"]
+    cd = cd_scale * (0.72 - 0.2 * np.exp(-reh / 400.0))
+    return LutForceModel.from_arrays(xs, ps, cd, am.force(X, P), cfg, clamp=clamp)

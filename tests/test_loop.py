@@ -1,0 +1,163 @@
+"""Closed loop on synthetic data with an undeclared effect (model + one effect + 0.2 % noise).
+
+For each effect of the library: the loop selects it, recovers its size within 20 % and brings
+the error down to the noise; noise-only data select nothing; effects outside the library (a Cd
+scale error, a spring-rate error) are reported as unexplained. Static data with and without
+branches, and held-stroke (orifice) data. Time series: tests/test_loop_time.py.
+"""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from lumped import effects as fx
+from lumped import loop, steady, synth
+from valvelut import config
+
+NOISE = 0.002
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return config.load()
+
+
+@pytest.fixture(scope="module")
+def model(cfg):
+    # a LUT-type model built from analytic arrays with a Reynolds-dependent Cd (the CFD table may not exist yet)
+    return synth.reynolds_table_model(cfg)
+
+
+def run(cfg, model, effect=None, size=None, mode="spring", branches=False, truth_set=(), n=40, seed=0,
+        truth_model=None):
+    data, _ = synth.generate(cfg, truth_model or model, effect, size, truth_set=truth_set, mode=mode,
+                             branches=branches, n=n, noise=NOISE, seed=seed)
+    return loop.run_loop(data, model, cfg, mode="auto")
+
+
+def recovered(rep, cfg, effect, size):
+    """Fitted size / true size of the effect (its change from the declared value)."""
+    key = fx.LIBRARY[effect].params[0].key
+    s, k = key.split(".")
+    declared = cfg[s][k]
+    fitted = rep["final_params"][key]
+    return (fitted - declared) / (size - declared)
+
+
+CASES = [
+    # mode, branches, effect, true value of its parameter (SI)
+    ("spring", False, "back_pressure", 3e10),
+    ("spring", False, "stroke_offset", 0.03e-3),
+    ("spring", False, "preload_error", 160.0),
+    ("spring", False, "leakage", 3.3e-11),
+    ("spring", False, "viscosity", 40e-6),
+    ("spring", True, "dry_friction", 3.0),
+    ("spring", True, "back_pressure", 3e10),
+    ("spring", True, "stroke_offset", -0.02e-3),
+    ("held-stroke", False, "stroke_offset", 0.03e-3),
+    ("held-stroke", False, "back_pressure", 3e10),
+    ("held-stroke", False, "leakage", 3.3e-11),
+    ("held-stroke", False, "viscosity", 40e-6),
+]
+
+
+@pytest.mark.parametrize("mode,branches,effect,size", CASES)
+def test_loop_finds_the_undeclared_effect(cfg, model, mode, branches, effect, size):
+    res = run(cfg, model, effect, size, mode=mode, branches=branches)
+    rep = res["report"]
+    assert rep["mode"] == mode  # auto detection
+    assert rep["selected"] == effect, rep["selected_reason"]
+    assert rep["unexplained"] is False
+    assert recovered(rep, cfg, effect, size) == pytest.approx(1.0, abs=0.2)
+    # error brought down to the noise: the residual left is consistent with the estimated noise
+    assert rep["final_norm_rms"] < 1.3
+    assert rep["final"]["p_rms_pct"] <= 1.3 * rep["noise"]["p_pct"]
+    if mode == "spring":
+        assert rep["final"]["x_rms_pct"] <= 1.3 * rep["noise"]["x_pct"]
+    # and the error before was well above it
+    assert rep["baseline_norm_rms"] > 3
+    # the report names the signature that pointed to it
+    win = rep["candidates"][0]
+    assert win["effect"] == effect and win["signature_match"] > 0.3 and win["signature"]
+
+
+@pytest.mark.parametrize("mode,branches", [("spring", False), ("spring", True), ("held-stroke", False)])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_noise_only_selects_nothing(cfg, model, mode, branches, seed):
+    rep = run(cfg, model, mode=mode, branches=branches, seed=seed)["report"]
+    assert rep["selected"] is None and rep["unexplained"] is False
+    assert rep["final"] == rep["baseline"]
+    # the noise estimated from the data is the 0.2 % put in (p in held-stroke mode carries Q and x noise too)
+    assert 0.6 * 100 * NOISE < rep["noise"]["x_pct"] < 1.6 * 100 * NOISE
+
+
+def test_cd_scale_error_is_unexplained(cfg, model):
+    truth = synth.reynolds_table_model(cfg, cd_scale=1.05)
+    for mode in ("spring", "held-stroke"):
+        rep = run(cfg, model, mode=mode, truth_model=truth)["report"]
+        assert rep["selected"] is None and rep["unexplained"] is True, (mode, rep["selected_reason"])
+        assert rep["best_partial"] is not None  # something helps, but nothing explains it
+
+
+@pytest.mark.parametrize("branches", [False, True])
+def test_spring_rate_error_is_unexplained(cfg, model, branches):
+    rep = run(cfg, model, truth_set={"spring.stiffness": 13000.0}, branches=branches)["report"]
+    assert rep["selected"] is None and rep["unexplained"] is True, rep["selected_reason"]
+
+
+def test_candidate_set_depends_on_mode(cfg, model):
+    rep = run(cfg, model, "stroke_offset", 0.03e-3, mode="held-stroke", n=12)["report"]
+    excl = {e["effect"] for e in rep["excluded"]}
+    assert {"preload_error", "dry_friction"} <= excl
+    assert "held-stroke" in rep["mode_note"]
+    single = run(cfg, model, n=12)["report"]
+    assert "dry_friction" in {e["effect"] for e in single["excluded"]}  # needs both branches
+
+
+def test_small_data_use_leave_one_out(cfg, model):
+    res = run(cfg, model, "back_pressure", 6e10, mode="held-stroke", n=6)
+    rep = res["report"]
+    assert rep["criterion"] == "LOO" and rep["selected"] == "back_pressure"
+    assert "final_loo" in rep and rep["final_loo"]["p_rms_pct"] >= rep["final"]["p_rms_pct"] * 0.99
+    assert all("p_err_loo_pct" in r for r in rep["per_point"])
+
+
+def test_report_contract_keys(cfg, model):
+    rep = run(cfg, model, "preload_error", 160.0, n=12)["report"]
+    for k in ("baseline", "candidates", "selected", "final", "unexplained"):
+        assert k in rep
+    for s in (rep["baseline"], rep["final"]):
+        assert set(s) >= {"p_rms_pct", "p_max_pct", "x_rms_pct", "x_max_pct"}
+    for c in rep["candidates"]:
+        assert set(c) >= {"effect", "params", "p_rms_pct", "x_rms_pct", "score"}
+    assert set(fx.STATIC_EFFECTS) <= set(fx.LIBRARY)
+    json.dumps(loop._jsonable(rep))  # serialisable
+
+
+def test_percent_error_definition(cfg, model):
+    data, _ = synth.generate(cfg, model, n=5, noise=0.0)
+    data.p = data.p * 1.01  # measured 1 % above the model
+    res = loop.run_loop(data, model, cfg, mode="spring")
+    ep = [r["p_err0_pct"] for r in res["report"]["per_point"]]
+    assert np.allclose(ep, 100 * (1 / 1.01 - 1))  # 100 (model - measured) / measured
+    assert res["report"]["baseline"]["p_max_pct"] == pytest.approx(100 * (1 - 1 / 1.01))
+
+
+def test_fitted_effect_is_part_of_the_model(cfg, model, tmp_path):
+    """The written valve carries the effect; the steady model (what `simulate` runs) reproduces the data."""
+    res = run(cfg, model, "back_pressure", 3e10, n=20)
+    path = tmp_path / "fitted.toml"
+    head = ["test"]
+    loop.write_valve(path, res["cfg_final"], head)
+    fitted = config.load(path)
+    assert fitted["outlet"]["line_resistance"] == pytest.approx(3e10, rel=0.2)
+    d = res["prob"].data
+    ch = steady.characteristic(fitted, model, d.q)
+    assert np.sqrt(np.mean((ch.p / d.p - 1) ** 2)) < 2 * NOISE
+
+
+def test_unknown_effect_name(cfg, model):
+    data, _ = synth.generate(cfg, model, n=5)
+    with pytest.raises(Exception, match="unknown effect"):
+        loop.run_loop(data, model, cfg, effect_names=["gremlins"])

@@ -1,0 +1,75 @@
+"""`valvelut loop` / `valvelut synth` command line: report contract, plots, fitted valve, errors."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from valvelut import config
+from valvelut.cli import main
+
+SEED = "/work/shared/data/prv_static_dalla_vedova.csv"
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "valvelut.cli", *args], capture_output=True, text=True)
+
+
+def test_synth_loop_simulate_round_trip(tmp_path, capsys):
+    csv = tmp_path / "bench.csv"
+    assert main(["synth", "--model", "analytic", "--effect", "back_pressure", "--size", "3e10", "--n", "30",
+                 "--out", str(csv)]) == 0
+    truth = json.loads(capsys.readouterr().out)
+    assert truth["effect"] == "back_pressure"
+    rep_path, plots, valve = tmp_path / "r" / "report.json", tmp_path / "plots", tmp_path / "fitted.toml"
+    assert main(["loop", "--measured", str(csv), "--model", "analytic", "--report", str(rep_path), "--plots",
+                 str(plots), "--write-valve", str(valve)]) == 0
+    out = capsys.readouterr().out
+    assert "selected: back_pressure" in out
+    rep = json.loads(rep_path.read_text())
+    assert rep["selected"] == "back_pressure" and rep["unexplained"] is False
+    assert {"baseline", "candidates", "selected", "final", "unexplained"} <= set(rep)
+    assert (plots / "residuals.png").stat().st_size > 10000
+    assert (plots / "characteristic.png").stat().st_size > 10000
+    assert not list(tmp_path.rglob(".*tmp*"))  # no temporary files left
+    fitted = config.load(valve)
+    assert fitted["outlet"]["line_resistance"] == pytest.approx(3e10, rel=0.2)
+    # simulate runs the fitted valve like any other
+    assert main(["simulate", "--valve", str(valve), "--model", "analytic", "--q-lpm", "20,40"]) == 0
+    sim = capsys.readouterr().out.splitlines()
+    assert sim[0].startswith("q_lpm,p_bar,x_mm") and len(sim) == 3
+
+
+def test_seed_table_auto_detects_held_stroke(tmp_path, capsys):
+    rep_path = tmp_path / "rep.json"
+    assert main(["loop", "--measured", SEED, "--model", "analytic", "--report", str(rep_path)]) == 0
+    rep = json.loads(rep_path.read_text())
+    assert rep["mode"] == "held-stroke"
+    assert {e["effect"] for e in rep["excluded"]} >= {"preload_error", "dry_friction"}
+    assert rep["criterion"] == "LOO" and "final_loo" in rep
+
+
+@pytest.mark.parametrize("body,needle", [
+    ("q_lpm,p_bar,x_mm\n10,8,0.3\n20,abc,0.4\n", "line 3: column p_bar: 'abc'"),
+    ("q_lpm,p_bar\n10,8\n", "missing column x_mm"),
+    ("q_lpm,p_bar,x_mm\n10,-8,0.3\n", "column p_bar: -8 is negative"),
+])
+def test_bad_measured_file_one_line_exit_2_no_report(tmp_path, body, needle):
+    csv = tmp_path / "bad.csv"
+    csv.write_text(body)
+    rep = tmp_path / "rep.json"
+    r = run("loop", "--measured", str(csv), "--model", "analytic", "--report", str(rep))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and str(csv) in lines[0]
+    assert "Traceback" not in r.stderr
+    assert not rep.exists()
+
+
+def test_mode_flag_and_errors(tmp_path):
+    r = run("loop", "--measured", SEED, "--model", "analytic", "--mode", "time")
+    assert r.returncode == 2 and "t_s" in r.stderr
+    r = run("loop", "--measured", SEED, "--model", "analytic", "--effects", "gremlins")
+    assert r.returncode == 2 and "gremlins" in r.stderr
+    r = run("loop", "--measured", str(tmp_path / "none.csv"), "--model", "analytic")
+    assert r.returncode == 2 and "none.csv" in r.stderr

@@ -1,0 +1,71 @@
+"""Measured CSV contract: columns, units, one-line errors naming file/line/column/value, ordering."""
+import numpy as np
+import pytest
+
+from lumped.measured import parse_csv, read_csv
+from valvelut.errors import ValveLutError
+
+SEED = "/work/shared/data/prv_static_dalla_vedova.csv"
+
+
+def test_seed_table_reads_in_si_units():
+    d = read_csv(SEED)
+    assert d.n == 4 and not d.is_time_series and d.direction is None
+    # sorted by flow, original line numbers kept
+    assert np.all(np.diff(d.q) > 0)
+    assert list(d.rows) == [5, 4, 3, 2]
+    assert d.q[0] == pytest.approx(9.96 / 60000)
+    assert d.p[0] == pytest.approx(8.40e5)
+    assert d.x[0] == pytest.approx(0.2903e-3)
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("q_lpm,p_bar\n1,2\n", "missing column x_mm"),
+    ("q_lpm,p_bar,x_mm\n1,abc,0.3\n", "line 2: column p_bar: 'abc' is not a number"),
+    ("q_lpm,p_bar,x_mm\n1,nan,0.3\n", "line 2: column p_bar: 'nan' is not a finite number"),
+    ("q_lpm,p_bar,x_mm\n1,2,0.3\n-1,2,0.3\n", "line 3: column q_lpm: -1 is negative"),
+    ("q_lpm,p_bar,x_mm\n1,2,\n", "line 2: column x_mm is empty"),
+    ("q_lpm,p_bar,x_mm\n1,2\n", "line 2: 2 fields, the header has 3"),
+    ("q_lpm,p_bar,x_mm\n1,2,0\n", "line 2: column x_mm is 0"),
+    ("q_lpm,p_bar,x_mm,direction\n1,2,0.3,sideways\n", "column direction: 'sideways' is not up or down"),
+    ("q_lpm,p_bar,x_mm,t_s\n1,2,0.3,0\n1,2,0.3,0\n", "column t_s: time 0 s repeats line 2"),
+    ("q_lpm,p_bar,x_mm,q_lpm\n1,2,0.3,1\n", "appears twice"),
+    ("", "empty file"),
+    ("q_lpm,p_bar,x_mm\n", "no data rows"),
+    ("q_lpm,p_bar,x_mm\n1,inf,0.3\n", "not a finite number"),
+])
+def test_bad_rows_are_refused_with_one_line(text, needle):
+    with pytest.raises(ValveLutError) as ei:
+        parse_csv(text, "bench.csv")
+    msg = str(ei.value)
+    assert needle in msg and "bench.csv" in msg and "\n" not in msg
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ValveLutError, match="not found"):
+        read_csv(tmp_path / "nope.csv")
+
+
+def test_unsorted_branches_duplicates_comments_extra_columns():
+    text = ("# bench run 3\nQ_LPM , p_bar, x_mm, direction, note\n"
+            "30,10,0.4,down,a\n10,8,0.2,UP,b\n\n30,10.1,0.41,up,c\n10,8.1,0.21,up,d\n20,9,0.3,down,e\n")
+    d = parse_csv(text, "x.csv")
+    assert list(d.direction) == ["up", "up", "up", "down", "down"]
+    assert list(d.q * 60000) == pytest.approx([10, 10, 30, 20, 30])
+    assert d.has_branches
+    assert d.extra["note"] == ["b", "d", "c", "e", "a"]
+    assert any("repeated point" in n for n in d.notes)  # two points at 10 l/min up: kept
+    assert any("sorted" in n for n in d.notes)
+
+
+def test_time_series_sorted_by_time_zero_allowed():
+    d = parse_csv("t_s,q_lpm,p_bar,x_mm\n0.002,20,9,0.1\n0,20,0,0\n0.001,20,5,0\n", "ts.csv")
+    assert d.is_time_series and list(d.t) == [0, 0.001, 0.002]
+    assert d.x[0] == 0
+
+
+def test_csv_round_trip(tmp_path):
+    d = parse_csv("q_lpm,p_bar,x_mm,direction\n10,8,0.2,up\n20,9,0.3,down\n", "a.csv")
+    d.write_csv(tmp_path / "b.csv")
+    e = read_csv(tmp_path / "b.csv")
+    assert np.allclose(e.q, d.q) and np.allclose(e.p, d.p) and list(e.direction) == list(d.direction)
