@@ -87,12 +87,10 @@ def point(cfg: dict, case_dir: str | Path) -> dict:
     seat_area, prof = _seat_area(cfg, stroke)
     p_min = _f(m.get("p_min_window", m.get("p_min"))) * rho
 
-    jet = NAN
-    if status != "failed":
-        try:
-            jet = jet_angle(cfg, case_dir, stroke)
-        except Exception:  # noqa: BLE001 - a missing field file leaves the angle undefined, not the point
-            jet = NAN
+    try:  # from the last written fields (also for a failed case; the LUT masks it)
+        jet = jet_angle(cfg, case_dir, stroke)
+    except Exception:  # noqa: BLE001 - missing/unreadable fields leave the angle undefined, not the point
+        jet = NAN
 
     spread_force, spread_cd = _f(solve.get("spread_force")), _f(solve.get("spread_cd"))
     out = {

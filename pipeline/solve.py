@@ -340,7 +340,7 @@ def _write_solution(cfg, case_dir, turbulence) -> None:
     foam.write_dict(case_dir / "system" / "fvSolution", {
         "solvers": {"p": {"solver": "GAMG", "smoother": "GaussSeidel", "tolerance": 1e-9, "relTol": 0.05},
                     '"(U|k|omega)"': sym},
-        "SIMPLE": {"nNonOrthogonalCorrectors": 0, "consistent": "yes"},
+        "SIMPLE": {"nNonOrthogonalCorrectors": int(s["non_orthogonal_correctors"]), "consistent": "yes"},
         "relaxationFactors": {"fields": {"p": s["relax_p"]}, "equations": eqs},
     })
 
