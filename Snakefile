@@ -13,7 +13,7 @@
 from pathlib import Path
 from valvelut import config as vconfig
 
-configfile: "workflow/config.yaml"
+configfile: str(Path(workflow.basedir) / "workflow" / "config.yaml")
 
 VALVE = str(Path(config["valve"]))
 CFG = vconfig.load(VALVE)
