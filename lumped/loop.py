@@ -434,7 +434,7 @@ def fit_effects(prob: Problem, effects: list, cfg_base: dict, idx=None, starts=N
     def fd_jac(u, r):
         cols = []
         for j in range(k):
-            h = max(0.02 * abs(u[j]), 0.3)
+            h = max(0.002 * abs(u[j]), 0.05)
             if u[j] + h > hi[j]:
                 h = -h
             uj = u.copy()
@@ -444,39 +444,50 @@ def fit_effects(prob: Problem, effects: list, cfg_base: dict, idx=None, starts=N
 
     J = np.asarray(J0, float) if J0 is not None and np.shape(J0) == (len(r), k) else fd_jac(u, r)
     F = obj(u, r)
-    lam = 1e-3
+    delta = max(10.0, 2.0 * float(np.max(np.abs(u))))  # trust radius in u
     fails = 0
+    fresh = J0 is None
     msg = "max evaluations"
     while nfev[0] < max_nfev:
         A = J.T @ J + np.diag(1.0 / sd ** 2)
         g = J.T @ r + u / sd ** 2
-        try:
-            step = -np.linalg.solve(A + lam * np.diag(np.diag(A)), g)
-        except np.linalg.LinAlgError:
-            msg = "singular"
-            break
+        # active set: parameters at a bound with the gradient pushing outwards stay there
+        free = ~(((u <= lo + 1e-12) & (g > 0)) | ((u >= hi - 1e-12) & (g < 0)))
+        step = np.zeros(k)
+        if np.any(free):
+            step[free] = -np.linalg.lstsq(A[np.ix_(free, free)], g[free], rcond=None)[0]
+        nrm = float(np.max(np.abs(step)))
+        if nrm > delta:
+            step *= delta / nrm
         un = np.clip(u + step, lo, hi)
         du = un - u
         if np.max(np.abs(du)) < 1e-5:
-            msg = "converged (step)"
+            if not fresh:  # the secant Jacobian may be stale: one finite-difference refresh
+                J, fresh = fd_jac(u, r), True
+                continue
+            msg = "converged (step)" if nrm < 1e-5 else "converged (trust region collapsed)"
             break
         rn = data_res(un)
         Fn = obj(un, rn)
-        J = J + np.outer(rn - r - J @ du, du) / float(du @ du)
         if Fn < F:
+            pred = -(2 * g @ du + du @ A @ du)
+            ratio = (F - Fn) / pred if pred > 0 else 0.0
+            J = J + np.outer(rn - r - J @ du, du) / float(du @ du)  # Broyden update on accepted steps
+            fresh = False
             rel = (F - Fn) / max(F, 1e-300)
             u, r, F = un, rn, Fn
-            lam = max(lam / 3.0, 1e-9)
             fails = 0
+            if ratio > 0.5:
+                delta = max(delta, 2.0 * float(np.max(np.abs(du))))
             if rel < 1e-7:
                 msg = "converged (objective)"
                 break
         else:
-            lam *= 4.0
+            delta = float(np.max(np.abs(du))) / 4.0
             fails += 1
-            if fails == 2:
-                J = fd_jac(u, r)
-            if fails > 5:
+            if fails >= 2 and not fresh:
+                J, fresh = fd_jac(u, r), True
+            if fails > 10:
                 msg = "converged (no further decrease)"
                 break
     cfg = apply_effects(effects, cfg_base, u, prob.ctx)
@@ -589,7 +600,7 @@ def _fit_candidate(prob: Problem, e, cfg0: dict, r0: np.ndarray, use_loo: bool) 
     if not np.any(sig["J"]):  # the data do not see this effect at all
         f = fit_effects(prob, [e], cfg0, starts=[np.zeros(len(lo))], max_nfev=0, J0=sig["J"], known=known)
         return {"fit": f, "signature": sig, "pred": prob.predict(f.cfg), **({"loo": leave_one_out(prob, [], cfg0, f.u)} if use_loo else {})}
-    starts = [np.zeros(len(lo)), ulin]
+    starts = [np.zeros(len(lo)), ulin, 0.5 * ulin]
     f = fit_effects(prob, [e], cfg0, starts=starts, J0=sig["J"], known=known)
     out = {"fit": f, "signature": {k: v for k, v in sig.items() if k != "known"}}
     out["pred"] = prob.predict(f.cfg)
@@ -610,7 +621,7 @@ def _worker(args):
 
 def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: float = DEFAULT_ACCURACY,
              effect_names=None, loo: str = "auto", workers: int | None = None, time_opts: dict | None = None,
-             log=None) -> dict:
+             max_effects: int = 2, log=None) -> dict:
     """The whole loop; returns a dict with the report and the objects needed for plots/valve file."""
     log = log or (lambda msg: None)
     t0 = time.perf_counter()
@@ -716,6 +727,48 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     ambiguous = []
     if selected:
         ambiguous = [r["effect"] for r in rows[1:] if rows[0]["score"] - r["score"] > -AMBIGUOUS]
+    # further effects (greedy forward selection): only after a main effect, only while a significant
+    # residual remains, and each must pass the same test against the model with the effects so far
+    chain = [fx.LIBRARY[selected]] if selected else []
+    chain_loo = rows[0]["_loo"] if (selected and use_loo) else None
+    second_round = []
+    chain_score = rows[0]["score"] if selected else score0
+    while (final_fit is not None and len(chain) < max_effects
+           and not _within_noise(final_fit.chi2, n_res - final_fit.k, nv)):
+        r_cur = final_fit.r
+        excess_cur = final_fit.chi2 - (n_res - final_fit.k)
+        trials = []
+        for e in cands:
+            if e in chain:
+                continue
+            sig = signature(prob, e, final_fit.cfg, r_cur)
+            if not np.any(sig["J"]):
+                continue
+            starts = [np.concatenate([final_fit.u, z]) for z in (np.zeros(len(sig["u_linear"])), sig["u_linear"],
+                                                                 0.5 * sig["u_linear"])]
+            f2 = fit_effects(prob, chain + [e], cfg0, starts=starts)
+            lo2 = leave_one_out(prob, chain + [e], cfg0, f2.u) if use_loo else None
+            sc = lo2["chi2"] if use_loo else aicc(f2.chi2, f2.k, n_res)
+            pe, xe = prob.predict(f2.cfg)
+            s2 = summary(*prob.rel_errors(pe, xe))
+            trials.append({"effects": [c.name for c in chain + [e]], "effect": e.name, "score": sc,
+                           "delta_score": chain_score - sc, "chi2": f2.chi2, "k": f2.k,
+                           "explained": 1.0 - (f2.chi2 - (n_res - f2.k)) / excess_cur if excess_cur > 0 else 0.0,
+                           "params": f2.values(prob, cfg0), "signature_match": sig["match"],
+                           "size": _size_label(e, cfg0, f2.values(prob, cfg0)), **s2,
+                           **({"loo": summary(lo2["ep"], lo2["ex"])} if lo2 else {}), "_fit": f2, "_loo": lo2})
+        if not trials:
+            break
+        trials.sort(key=lambda t: t["score"])
+        second_round.append([{k: v for k, v in t.items() if not k.startswith("_")} for t in trials])
+        t = trials[0]
+        ok = t["delta_score"] >= SELECT_MARGIN and (_within_noise(t["chi2"], n_res - t["k"], nv)
+                                                    or t["explained"] >= EXPLAINED_MIN)
+        if not ok:
+            break
+        chain.append(fx.LIBRARY[t["effect"]])
+        final_fit, chain_loo, chain_score = t["_fit"], t["_loo"], t["score"]
+
     # final model
     cfg_final = final_fit.cfg if final_fit else cfg0
     if hasattr(model, "clamped"):
@@ -744,8 +797,14 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
             reason += f" Runner-up {r2['effect']} (score {r2['score']:.1f} vs {b['score']:.1f})."
         if ambiguous:
             reason += f" Not distinguishable from {', '.join(ambiguous)} with these data (score within {AMBIGUOUS:g})."
+        if len(chain) > 1:
+            for c in chain[1:]:
+                t = next(t for rnd in second_round for t in rnd if t["effect"] == c.name
+                         and t["effects"] == [e.name for e in chain[:chain.index(c) + 1]])
+                reason += (f" A significant residual remained, and adding {c.name} ({c.physics}; fitted "
+                           f"{t['size']}) lowered the score by a further {t['delta_score']:.1f}.")
         if unexplained:
-            reason += " A residual well above the noise remains after it: something else is missing too."
+            reason += " A residual well above the noise remains: something else is missing too."
     elif best_partial:
         reason = (f"no candidate explains the residual: the best, {best_partial}, lowers the score by "
                   f"{rows[0]['delta_score']:.1f} but leaves a residual well above the noise (normalised RMS "
@@ -769,6 +828,8 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
         "mode_reason": mode_reason,
         "criterion": criterion,
         "selected_reason": reason,
+        "selected_effects": [c.name for c in chain],
+        "further_rounds": second_round,
         "best_partial": best_partial,
         "ambiguous_with": ambiguous,
         "excluded": excluded,
@@ -794,14 +855,13 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
                                "dry_friction) cannot be identified in this mode and are not candidates.")
     if use_loo:
         if final_fit:
-            lf = rows[0]["_loo"]
-            report["final_loo"] = summary(lf["ep"], lf["ex"])
+            report["final_loo"] = summary(chain_loo["ep"], chain_loo["ex"])
         else:
             report["final_loo"] = summary(ep1, ex1)
     report["per_point"] = _per_point(prob, ep0, ex0, ep1, ex1, p0, x0, p1, x1,
-                                     rows[0]["_loo"] if (use_loo and final_fit) else None)
+                                     chain_loo if (use_loo and final_fit) else None)
     if final_fit:
-        report["final_params"] = final_fit.values(prob, cfg0)
+        report["final_params"] = _values(chain, cfg0, final_fit.u, prob.ctx)
     report["seconds"] = time.perf_counter() - t0
     return {"report": report, "prob": prob, "cfg_final": cfg_final, "cfg0": cfg0,
             "pred0": (p0, x0), "pred1": (p1, x1), "rows": rows}
@@ -1055,7 +1115,14 @@ def _print_summary(rep: dict) -> None:
               f"{c['signature_match']:9.2f}  {c['size']}")
     for e in rep["excluded"]:
         print(f"{e['effect']:16s} not a candidate: {e['reason']}")
-    print(f"selected: {rep['selected']}   unexplained: {str(rep['unexplained']).lower()}")
+    for i, rnd in enumerate(rep.get("further_rounds", [])):
+        print(f"round {i + 2} (added to {', '.join(rep['selected_effects'][:i + 1])}):")
+        for c in rnd:
+            print(f"  + {c['effect']:14s} {c['score']:10.2f} {c['delta_score']:9.2f} {c['p_rms_pct']:8.3f} "
+                  f"{'n/a' if c['x_rms_pct'] is None else format(c['x_rms_pct'], '.3f'):>8s}  {c['size']}")
+    extra = rep.get("selected_effects", [])[1:]
+    print(f"selected: {rep['selected']}" + (f" (+ {', '.join(extra)})" if extra else "")
+          + f"   unexplained: {str(rep['unexplained']).lower()}")
     print(f"why: {rep['selected_reason']}")
     print(f"final: {fmt(rep['final'])}")
     if "final_loo" in rep:
@@ -1072,8 +1139,10 @@ def cmd_loop(args) -> int:
     model = load_model(args, cfg)
     names = [s.strip() for s in args.effects.split(",") if s.strip()] if args.effects else None
     log = (lambda m: print(m, file=sys.stderr)) if args.verbose else None
+    if args.max_effects < 1:
+        raise ValveLutError(f"--max-effects {args.max_effects}: must be >= 1")
     res = run_loop(data, model, cfg, mode=args.mode, accuracy=args.accuracy, effect_names=names, loo=args.loo,
-                   workers=args.workers, log=log)
+                   workers=args.workers, max_effects=args.max_effects, log=log)
     rep = res["report"]
     rep["inputs"] = {"measured": str(args.measured), "valve": str(args.valve or vconfig.REFERENCE_VALVE),
                      "force_model": "analytic" if getattr(args, "model", "lut") == "analytic" else
@@ -1126,6 +1195,8 @@ def register(subparsers) -> None:
                    help="relative instrument accuracy of Q, p, x readings (default 0.002)")
     p.add_argument("--loo", choices=("auto", "on", "off"), default="auto",
                    help=f"leave-one-out scoring (auto: data sets up to {LOO_MAX} points)")
+    p.add_argument("--max-effects", type=int, default=2,
+                   help="effects added at most (greedy; a further one only while a significant residual remains)")
     p.add_argument("--workers", type=int, default=None, help="processes for the candidate fits (default: cores)")
     p.add_argument("--verbose", "-v", action="store_true")
     p.set_defaults(func=cmd_loop, clamp=False)
