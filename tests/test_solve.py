@@ -26,7 +26,8 @@ def disc_cfg(**overrides) -> dict:
     """Reference valve with a nearly flat poppet (the disc mesh below is a flat disc; 85 deg is the
     schema's largest cone angle and puts post's gap line inside the gap) and a short iteration budget."""
     base = {"geometry.cone_half_angle_deg": 85.0, "solver.max_iterations": 1500,
-            "solver.min_iterations": 60, "solver.window": 60, "solver.tolerance": 1e-3}
+            "solver.min_iterations": 60, "solver.window": 60, "solver.tolerance": 1e-3,
+            "solver.non_orthogonal_correctors": 0}  # the disc mesh is orthogonal
     base.update(overrides)
     return valvelut.config.load(overrides=base)
 
