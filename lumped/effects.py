@@ -127,7 +127,8 @@ class Effect:
                 "held-stroke": "acts on the spring/poppet force balance, but in held-stroke (orifice) data the "
                                "stroke is imposed by a spacer, so no spring force enters the prediction",
                 "spring": "changes only the transient, and static data carry no information on it",
-                "time": "not identified from a single step response (use static data)",
+                "time": "a static effect: identify it from static data (a step response is used for the "
+                        "hydraulic capacity and the damping)",
             }[mode]
             return False, why
         if self.needs_branches and not has_branches:
@@ -185,7 +186,7 @@ def _add(e: Effect) -> None:
 _add(Effect(
     name="dry_friction",
     params=(EffectParam("friction.static", "N", lo=0.0, hi=500.0, prior_sd=200.0, also=("friction.dynamic",)),),
-    modes=("spring", "time"), needs_branches=True, unit_label="N",
+    modes=("spring",), needs_branches=True, unit_label="N",
     signature="branch-dependent: the up branch lies above the model and the down branch below it by about "
               "+-F/A_eff in pressure (a hysteresis loop of width 2F/A_eff, seed b); single-branch data show it only "
               "as a preload shift",
@@ -194,7 +195,7 @@ _add(Effect(
 _add(Effect(
     name="back_pressure",
     params=(EffectParam("outlet.line_resistance", "Pa s2/m6", lo=0.0, prior_sd=1000.0),),
-    modes=("spring", "held-stroke", "time"), unit_label="bar/(l/min)^2", label_factor=1e-5 / 6e4 ** 2,
+    modes=("spring", "held-stroke"), unit_label="bar/(l/min)^2", label_factor=1e-5 / 6e4 ** 2,
     signature="inlet pressure above the model by an amount growing with Q^2 (zero at no flow); in spring mode the "
               "stroke is nearly unchanged",
     physics="the outlet line to the tank has a turbulent resistance: the valve's outlet sits at R Q^2 above the "
@@ -202,7 +203,7 @@ _add(Effect(
 _add(Effect(
     name="stroke_offset",
     params=(EffectParam("sensor.stroke_offset", "m", lo=-1e-3, hi=1e-3, prior_sd=100.0),),
-    modes=("spring", "held-stroke", "time"), unit_label="mm", label_factor=1e3,
+    modes=("spring", "held-stroke"), unit_label="mm", label_factor=1e3,
     signature="a constant stroke difference in mm: the relative x error falls like 1/x with flow; in held-stroke "
               "mode the predicted pressure error is largest at the smallest stroke (dp ~ 1/(x - s)^2)",
     physics="the stroke reading is not zeroed at the stroke where flow starts (seat contact, screw pitch count "
@@ -210,14 +211,14 @@ _add(Effect(
 _add(Effect(
     name="preload_error",
     params=(EffectParam("spring.preload", "N", lo=0.0, prior_sd=100.0),),
-    modes=("spring", "time"), unit_label="N",
+    modes=("spring",), unit_label="N",
     signature="pressure shifted by about dF0/A_seat at every flow (nearly constant relative p error), stroke shifted "
               "the other way by a small amount",
     physics="the spring preload (screw setting) differs from the declared one, which moves the cracking pressure"))
 _add(Effect(
     name="leakage",
     params=(EffectParam("hydraulics.leak_coefficient", "m3/(s Pa)", lo=0.0, prior_sd=1000.0),),
-    modes=("spring", "held-stroke", "time"), unit_label="(l/min)/bar", label_factor=6e4 * 1e5,
+    modes=("spring", "held-stroke"), unit_label="(l/min)/bar", label_factor=6e4 * 1e5,
     signature="the seat passes less than the metered flow: stroke (spring mode) or pressure (held-stroke) below the "
               "model, relatively most at small flow where the bypass c dp is a larger share of Q",
     physics="laminar flow bypassing the seat through the guide clearance or a damaged seat, growing linearly with "
@@ -225,7 +226,7 @@ _add(Effect(
 _add(Effect(
     name="viscosity",
     params=(EffectParam("fluid.viscosity", "m2/s", transform="log", lo=1e-6, hi=1e-3, prior_sd=20.0),),
-    modes=("spring", "held-stroke", "time"), unit_label="cSt", label_factor=1e6,
+    modes=("spring", "held-stroke"), unit_label="cSt", label_factor=1e6,
     signature="error follows the Cd(Re) slope of the table: it changes with flow through the gap Reynolds number, "
               "most at small flow (low Re); no effect where Cd does not depend on Re",
     physics="oil at another temperature than declared: the gap Reynolds number 2Q/(pi d nu) and so Cd and the "

@@ -234,9 +234,62 @@ def step_input(q0_lpm: float = 20.0, q1_lpm: float = 40.0, t_step: float = 0.005
     return t, q
 
 
+def _simplify(t: np.ndarray, y: np.ndarray, tol: float) -> np.ndarray:
+    """Indices of a Ramer-Douglas-Peucker simplification of the polyline (t, y) within tol in y."""
+    keep = np.zeros(len(t), bool)
+    keep[0] = keep[-1] = True
+    stack = [(0, len(t) - 1)]
+    while stack:
+        a, b = stack.pop()
+        if b - a < 2:
+            continue
+        tt, yy = t[a + 1:b], y[a + 1:b]
+        line = y[a] + (y[b] - y[a]) * (tt - t[a]) / (t[b] - t[a]) if t[b] > t[a] else np.full(len(tt), y[a])
+        d = np.abs(yy - line)
+        i = int(np.argmax(d))
+        if d[i] > tol:
+            k = a + 1 + i
+            keep[k] = True
+            stack += [(a, k), (k, b)]
+    return np.flatnonzero(keep)
+
+
+def flow_input(data: Measured):
+    """The measured inlet flow history as the simulator's input: a piecewise-linear signal through
+    the readings, simplified within 4 noise standard deviations (so the noise of the flow meter does
+    not become a thousand input breakpoints)."""
+    from .inputs import PiecewiseLinear
+
+    q = data.q
+    if len(q) > 2:
+        noise = 1.4826 * float(np.median(np.abs(np.diff(q) - np.median(np.diff(q))))) / math.sqrt(2.0)
+    else:
+        noise = 0.0
+    tol = max(4.0 * noise, 1e-3 * float(np.max(np.abs(q))) if len(q) else 0.0)
+    idx = _simplify(data.t, q, tol)
+    return PiecewiseLinear(data.t[idx], q[idx]), len(idx)
+
+
 def simulate_time(cfg: dict, model, data: Measured, **opts):
-    """Model p(t), reported x(t) for the measured inlet flow history (lumped.transient)."""
-    raise ValveLutError("time series: the transient simulator (lumped.transient) is not available yet")
+    """Model p(t) [Pa] and reported x(t) [m] at the measured times for the measured inlet flow history.
+
+    Runs the hybrid transient simulator (``lumped.dynamics.simulate``) from the steady state at the
+    first flow reading, with uniform output at the smallest sampling interval, interpolated onto the
+    measured times.
+    """
+    from . import dynamics
+
+    if not hasattr(dynamics, "simulate"):
+        raise ValveLutError("time series: the transient simulator (lumped.dynamics.simulate) is not available")
+    t = data.t
+    if len(t) < 3:
+        raise ValveLutError(f"{data.source}: a time series needs at least 3 samples")
+    qin, _ = flow_input(data)
+    dt = float(np.min(np.diff(t)))
+    tr = dynamics.simulate(cfg, model, float(t[-1]), q_in=qin, t0=float(t[0]), dt_out=dt, **opts)
+    p = np.interp(t, tr.t, tr.p)
+    x = np.interp(t, tr.t, tr.x_sensor)
+    return p, x
 
 
 # ----------------------------------------------------------------------------------- noise
@@ -862,9 +915,44 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
                                      chain_loo if (use_loo and final_fit) else None)
     if final_fit:
         report["final_params"] = _values(chain, cfg0, final_fit.u, prob.ctx)
+    if mode == "time":
+        report["dynamics_identified"] = identify_dynamics(prob, cfg0, nv)
     report["seconds"] = time.perf_counter() - t0
     return {"report": report, "prob": prob, "cfg_final": cfg_final, "cfg0": cfg0,
             "pred0": (p0, x0), "pred1": (p1, x1), "rows": rows}
+
+
+def identify_dynamics(prob: Problem, cfg0: dict, noise_var: float) -> dict:
+    """Step response: joint fit of the hydraulic capacity (effective bulk modulus) and the damping.
+
+    Reported whatever the selection says, with approximate standard errors from the Jacobian
+    (scaled by the residual when it is above the noise).
+    """
+    effs = [fx.LIBRARY["entrained_air"], fx.LIBRARY["damping"]]
+    f = fit_effects(prob, effs, cfg0, starts=[np.zeros(2)], max_nfev=30)
+    vals = _values(effs, cfg0, f.u, prob.ctx)
+    out = {"fluid.bulk_modulus": vals["fluid.bulk_modulus"], "damping.viscous": vals["damping.viscous"],
+           "capacity_m3_per_Pa": cfg0["hydraulics"]["volume"] / vals["fluid.bulk_modulus"],
+           "chi2": f.chi2, "norm_rms": _norm_rms(f.chi2, f.n_res - 2),
+           "within_noise": _within_noise(f.chi2, f.n_res - 2, noise_var)}
+    # standard errors by finite differences at the optimum
+    try:
+        lo, hi, sd = _bounds(effs, cfg0, prob.ctx)
+        cols = []
+        for j in range(2):
+            h = 0.5 if f.u[j] + 0.5 <= hi[j] else -0.5
+            uj = f.u.copy()
+            uj[j] += h
+            cols.append((prob.residuals(apply_effects(effs, cfg0, uj, prob.ctx)) - f.r) / h)
+        J = np.array(cols).T
+        cov = np.linalg.pinv(J.T @ J) * max(f.chi2 / max(f.n_res - 2, 1), 1.0)
+        su = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        sc = np.concatenate([e.scales(cfg0, prob.ctx) for e in effs])
+        out["bulk_modulus_rel_se"] = float(sc[0] * su[0])  # log parameter: relative error
+        out["damping_se"] = float(sc[1] * su[1])
+    except (ValveLutError, np.linalg.LinAlgError):
+        pass
+    return out
 
 
 def _size_label(e, cfg0, vals) -> str:
