@@ -68,6 +68,7 @@ def point(cfg: dict, case_dir: str | Path) -> dict:
     case = _load(case_dir / "case.json", "case.json (run pipeline.solve.setup first)")
     solve = _load(case_dir / "solve.json", "solve.json (run pipeline.solve.run first)")
     mesh = _load(case_dir / "mesh.json", "mesh.json") if (case_dir / "mesh.json").is_file() else {}
+    _check_same(cfg, case, case_dir)
     rho, nu = cfg["fluid"]["density"], cfg["fluid"]["viscosity"]
     d = cfg["geometry"]["seat_diameter"]
     stroke = float(case["stroke"])
@@ -124,6 +125,19 @@ def point(cfg: dict, case_dir: str | Path) -> dict:
     assert tuple(out) == POINT_KEYS
     (case_dir / "point.json").write_text(json.dumps(out, indent=1))
     return out
+
+
+def _check_same(cfg: dict, case: dict, case_dir: Path) -> None:
+    """The case must have been set up with this config's geometry and fluid (Cd, forces depend on them)."""
+    pairs = [(f"geometry.{k}", v, cfg["geometry"].get(k)) for k, v in (case.get("geometry") or {}).items()]
+    pairs += [("fluid.density", case.get("density"), cfg["fluid"]["density"]),
+              ("fluid.viscosity", case.get("viscosity"), cfg["fluid"]["viscosity"])]
+    for key, was, now in pairs:
+        if was is None or now is None:
+            continue
+        if isinstance(was, (int, float)) and not math.isclose(float(was), float(now), rel_tol=1e-9, abs_tol=1e-15):
+            raise ValveLutError(f"{case_dir}: case was set up with {key}={was:g}, config has {now:g}; "
+                                f"rerun the case (mesh + setup) for this valve")
 
 
 def _seat_area(cfg: dict, stroke: float):

@@ -195,6 +195,7 @@ def setup(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path) -> d
         "cells": info.get("cells"), "density": rho, "viscosity": nu, "outlet_pressure": p_out,
         "p_inlet_kinematic": (p_out + dp) / rho, "p_outlet_kinematic": p_out / rho,
         "patches": {k: v["type"] for k, v in patches.items()},
+        "geometry": dict(cfg["geometry"]),
     }
     _write_fields(cfg, case_dir, patches, case, stroke, dp)
     _write_constant(cfg, case_dir, turbulence)

@@ -85,7 +85,8 @@ def _fake_case(tmp_path: Path, status: str = "converged") -> tuple[dict, Path]:
     (c / "case.json").write_text(json.dumps({"stroke": 0.4e-3, "pressure_drop": 12e5, "turbulence": "laminar",
                                              "wedge_scale": scale, "cells": 1000}))
     (c / "mesh.json").write_text(json.dumps({"cells": 1000, "stroke": 0.4e-3}))
-    means = {"flow_in": 1e-5, "flow_out": 0.999e-5, "p_in": 12e5 / 900, "p_out": 0.0, "force_z": 3.0,
+    rho = cfg["fluid"]["density"]
+    means = {"flow_in": 1e-5, "flow_out": 0.999e-5, "p_in": 12e5 / rho, "p_out": 0.0, "force_z": 3.0,
              "force_pressure_z": 2.95, "force_viscous_z": 0.05, "p_min": -300.0, "p_min_window": -310.0}
     (c / "solve.json").write_text(json.dumps({"status": status, "iterations": 500, "wall_time": 3.0, "means": means,
                                               "residual_p": 1e-5, "residual_U": 1e-4, "spread_flow": 2e-4,
@@ -102,12 +103,13 @@ def test_point_formulas_on_a_synthetic_case(tmp_path):
     assert pt["flow_rate"] == pytest.approx(q)
     assert pt["flow_imbalance"] == pytest.approx(1e-3)
     assert pt["pressure_drop_actual"] == pytest.approx(12e5)
-    assert pt["cd"] == pytest.approx(q / (math.pi * 16e-3 * 0.4e-3 * math.sqrt(2 * 12e5 / 900)))
+    d = cfg["geometry"]["seat_diameter"]
+    assert pt["cd"] == pytest.approx(q / (math.pi * d * 0.4e-3 * math.sqrt(2 * 12e5 / cfg["fluid"]["density"])))
     assert pt["force_axial"] == pytest.approx(3.0 * scale)
     assert pt["force_pressure"] + pt["force_viscous"] == pytest.approx(pt["force_axial"])
-    assert pt["flow_force"] == pytest.approx(12e5 * math.pi * 8e-3 ** 2 - 3.0 * scale)
-    assert pt["p_min"] == pytest.approx(-310.0 * 900)
-    assert pt["re_gap"] == pytest.approx(2 * q / (math.pi * 16e-3 * 25e-6))
+    assert pt["flow_force"] == pytest.approx(12e5 * math.pi * (d / 2) ** 2 - 3.0 * scale)
+    assert pt["p_min"] == pytest.approx(-310.0 * cfg["fluid"]["density"])
+    assert pt["re_gap"] == pytest.approx(2 * q / (math.pi * d * cfg["fluid"]["viscosity"]))
     assert pt["uncertainty_cd"] == 2e-4 and pt["uncertainty_force"] == 3e-4
     assert pt["converged"] and pt["status"] == "converged"
     assert math.isnan(pt["jet_angle"])  # no fields written
@@ -135,7 +137,7 @@ def test_jet_line_is_the_gap_line_shifted_downstream():
     assert math.hypot(rb - ra, zb - za) == pytest.approx(h)
     assert (rb - ra) * tr + (zb - za) * tz == pytest.approx(0.0, abs=1e-12)  # across the flow
     # the end point lies on the cone z = x + (r - R_s)/tan(beta)
-    assert zb == pytest.approx(x + (rb - 8e-3) / math.tan(math.radians(45)))
+    assert zb == pytest.approx(x + (rb - cfg["geometry"]["seat_diameter"] / 2) / math.tan(math.radians(45)))
     assert za > 0  # above the seat face
 
 
@@ -153,3 +155,14 @@ def test_point_on_a_real_disc_case(tmp_path):
     assert 60.0 < pt["jet_angle"] < 100.0  # a flat disc turns the jet radial
     assert pt["p_min"] < 12e5 and np.isfinite(pt["p_min"])
     assert pt["iterations"] == r["iterations"] and pt["cells"] == 508
+
+
+def test_point_refuses_a_case_of_another_valve(tmp_path):
+    from valvelut.errors import ValveLutError
+
+    cfg, c = _fake_case(tmp_path)
+    case = json.loads((c / "case.json").read_text())
+    case["geometry"] = dict(cfg["geometry"], seat_diameter=cfg["geometry"]["seat_diameter"] * 1.1)
+    (c / "case.json").write_text(json.dumps(case))
+    with pytest.raises(ValveLutError, match="geometry.seat_diameter"):
+        post.point(cfg, c)

@@ -23,9 +23,12 @@ needs_foam = pytest.mark.skipif(not foam.available(), reason="OpenFOAM not insta
 # ------------------------------------------------------------------ a small flat-disc wedge valve
 
 def disc_cfg(**overrides) -> dict:
-    """Reference valve with a nearly flat poppet (the disc mesh below is a flat disc; 85 deg is the
-    schema's largest cone angle and puts post's gap line inside the gap) and a short iteration budget."""
-    base = {"geometry.cone_half_angle_deg": 85.0, "solver.max_iterations": 1500,
+    """Reference valve with fixed dimensions (independent of cases/reference_prv.toml) and a nearly flat
+    poppet (the disc mesh below is a flat disc; 85 deg is the schema's largest cone angle and puts
+    post's gap line inside the gap), and a short iteration budget."""
+    base = {"geometry.cone_half_angle_deg": 85.0, "geometry.seat_diameter": 16e-3, "geometry.poppet_diameter": 22e-3,
+            "geometry.chamber_diameter": 32e-3, "geometry.inlet_length": 16e-3, "geometry.chamber_length": 20e-3,
+            "solver.max_iterations": 1500,
             "solver.min_iterations": 60, "solver.window": 60, "solver.tolerance": 1e-3,
             "solver.non_orthogonal_correctors": 0}  # the disc mesh is orthogonal
     base.update(overrides)
@@ -241,8 +244,10 @@ def test_turbulence_rule_by_gap_reynolds_number():
     rho, nu = cfg["fluid"]["density"], cfg["fluid"]["viscosity"]
     x, dp = 0.4e-3, 12e5
     q, re = solve.gap_reynolds_estimate(cfg, x, dp)
-    assert q == pytest.approx(0.7 * math.pi * 16e-3 * x * math.sqrt(2 * dp / rho))
-    assert re == pytest.approx(2 * q / (math.pi * 16e-3 * nu))
+    d = cfg["geometry"]["seat_diameter"]
+    assert q == pytest.approx(0.7 * math.pi * d * x * math.sqrt(2 * dp / rho))
+    assert re == pytest.approx(2 * q / (math.pi * d * nu))
+    assert re == pytest.approx(1.4 * x * math.sqrt(2 * dp / rho) / nu)  # independent of d
     assert solve.choose_turbulence(cfg, x, dp)[0] == "laminar"  # Re ~ 1160 < 2000
     assert solve.choose_turbulence(cfg, 0.85e-3, 15e5)[0] == "kOmegaSST"  # Re ~ 2750
     lam = valvelut.config.apply_overrides(cfg, {"solver.turbulence": "laminar"})
@@ -272,11 +277,11 @@ def test_setup_writes_case(disc_mesh, tmp_path):
               "mesh.json", "case.json"):
         assert (c / f).is_file(), f
     assert case["turbulence"] == "laminar" and not (c / "0" / "k").exists()
-    assert case["p_inlet_kinematic"] == pytest.approx((2e5 + 12e5) / 900)
+    assert case["p_inlet_kinematic"] == pytest.approx((2e5 + 12e5) / cfg["fluid"]["density"])
     assert case["wedge_scale"] == pytest.approx(2 * math.pi / math.sin(math.radians(5.0)))
     cd = foam.read_dict(c / "system" / "controlDict")
     fo = cd["functions"]["forces"]
-    assert fo["rhoInf"] == 900 and fo["pRef"] == 2e5 and fo["rho"] == "rhoInf"
+    assert fo["rhoInf"] == cfg["fluid"]["density"] and fo["pRef"] == 2e5 and fo["rho"] == "rhoInf"
     assert cd["endTime"] == cfg["solver"]["max_iterations"]
     sol = foam.read_dict(c / "system" / "fvSolution")
     assert sol["SIMPLE"]["consistent"] in (True, "yes", "on")
@@ -307,7 +312,7 @@ def test_run_disc_valve_converges(disc_mesh, tmp_path):
     assert r["latest_time"] == pytest.approx(r["iterations"], abs=2)  # fields written by writeNow
     m = r["means"]
     assert abs(m["flow_in"] - m["flow_out"]) / m["flow_in"] < 5e-3
-    assert m["p_in"] * 900 == pytest.approx(12e5, rel=1e-6)
+    assert m["p_in"] * cfg["fluid"]["density"] == pytest.approx(12e5, rel=1e-6)
     saved = json.loads((tmp_path / "c" / "solve.json").read_text())
     assert saved["status"] == "converged" and saved["iterations"] == r["iterations"]
     assert 0 < r["residual_p"] < 1e-2
