@@ -1,0 +1,601 @@
+"""CFD fidelity studies: mesh convergence (Richardson extrapolation, Roache's GCI), honest averaging of
+oscillating steady cases, laminar versus kOmegaSST, the Reynolds-number collapse, the interpolation
+error between strokes and the cavitation flag.  See docs/cfd_fidelity.md for the results.
+
+Pure-numpy parts (unit-tested on analytic sequences, no OpenFOAM):
+
+- :func:`gci` -- three-grid study after Roache / Celik et al. (J. Fluids Eng. 130, 078001, 2008):
+  observed order p from the fixed-point iteration, extrapolated value, approximate and extrapolated
+  relative errors, GCI of each mesh (Fs = 1.25), convergence type (monotone / oscillatory / divergent).
+- :func:`integrated_autocorrelation_time`, :func:`mean_sem`, :func:`mser_start` -- the standard error
+  of the mean of an autocorrelated iteration history (Sokal's automatic window) and the start of its
+  stationary part (MSER-5 truncation).  An oscillating steady case is then reported as the mean of its
+  stationary part with the standard error of that mean, and it can be stopped as soon as that error
+  is small (:func:`judge_mean`), instead of after a fixed iteration budget.
+- :func:`cavitation` -- minimum absolute pressure against the oil's vapour pressure.
+- :func:`interpolation_error` -- leave-one-out error of the stroke interpolation of a table.
+
+OpenFOAM parts (:func:`run_point`, :func:`mesh_study`, :func:`model_study`, ...) drive
+:mod:`pipeline.mesh`, :mod:`pipeline.solve` and :mod:`pipeline.post` and write small JSON results.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from valvelut.errors import ValveLutError
+
+FS_THREE_GRID = 1.25  # Roache's factor of safety for a three-grid study with observed order
+FS_TWO_GRID = 3.0  # ... for two grids or an order that cannot be trusted
+
+
+# ------------------------------------------------------------------------------------ GCI
+
+def cell_size(cells: float, dim: int = 2) -> float:
+    """Representative cell size h ~ N^(-1/dim) (Celik et al. 2008; the wedge is 2-D: one cell thick)."""
+    return float(cells) ** (-1.0 / dim)
+
+
+@dataclass
+class GciResult:
+    phi: tuple  # (fine, medium, coarse)
+    h: tuple  # (fine, medium, coarse) representative cell sizes
+    r21: float
+    r32: float
+    p: float  # observed order (after the bounds below)
+    p_observed: float  # raw observed order (nan if not defined)
+    convergence: str  # monotone | oscillatory | divergent | converged (no change)
+    phi_ext: float  # Richardson-extrapolated value
+    e_a21: float  # |phi1 - phi2| / |phi1|
+    e_ext21: float  # |phi_ext - phi1| / |phi_ext|
+    gci_fine: float  # GCI of the fine mesh (relative)
+    gci: tuple  # GCI of each mesh (fine, medium, coarse), relative to that mesh's value
+    fs: float
+
+    def as_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+
+
+def observed_order(e21: float, e32: float, r21: float, r32: float, iters: int = 100) -> float:
+    """Observed order p from eps21 = phi2 - phi1, eps32 = phi3 - phi2 (Celik et al. 2008, eqs. 3-5):
+    p = |ln|eps32/eps21| + q(p)| / ln r21, q(p) = ln((r21^p - s) / (r32^p - s)), s = sign(eps32/eps21)."""
+    if e21 == 0.0 or e32 == 0.0:
+        return float("nan")
+    s = 1.0 if e32 / e21 > 0 else -1.0
+    ratio = abs(e32 / e21)
+    p = abs(math.log(ratio)) / math.log(r21)
+    for _ in range(iters):
+        try:
+            q = math.log((r21 ** p - s) / (r32 ** p - s))
+        except (ValueError, ZeroDivisionError, OverflowError):
+            return float("nan")
+        p_new = abs(math.log(ratio) + q) / math.log(r21)
+        if abs(p_new - p) < 1e-12:
+            p = p_new
+            break
+        p = p_new
+    return p
+
+
+def gci(phi, h, p_formal: float = 2.0, p_min: float = 0.5, fs: float = FS_THREE_GRID) -> GciResult:
+    """Three-grid GCI.  ``phi`` and ``h`` are (fine, medium, coarse) values and cell sizes.
+
+    Monotone convergence (0 < R = eps21/eps32 < 1): observed p, bounded to [p_min, p_formal] (an
+    order above the scheme's formal order is not credited: more conservative), Fs = 1.25.
+    Oscillatory (R < 0) or divergent (R > 1) or p outside the bounds: the formal order with Fs = 3
+    (Roache's two-grid safety) on the largest of |eps21|, |eps32| -- a band, not an extrapolation.
+    GCI of mesh k = Fs |phi_k - phi_ext| / |phi_k| with phi_ext from the (bounded) order, i.e.
+    GCI_fine = Fs e_a21 / (r21^p - 1) for the fine mesh (Celik's formula) and the same band measured
+    from each coarser mesh.
+    """
+    f1, f2, f3 = (float(v) for v in phi)
+    h1, h2, h3 = (float(v) for v in h)
+    if not (h1 < h2 < h3):
+        raise ValueError(f"cell sizes must be fine < medium < coarse, got {h}")
+    r21, r32 = h2 / h1, h3 / h2
+    e21, e32 = f2 - f1, f3 - f2
+    if e21 == 0.0 and e32 == 0.0:
+        return GciResult((f1, f2, f3), (h1, h2, h3), r21, r32, p_formal, float("nan"), "converged", f1,
+                         0.0, 0.0, 0.0, (0.0, 0.0, 0.0), fs)
+    R = e21 / e32 if e32 != 0 else float("inf")
+    p_obs = observed_order(e21, e32, r21, r32)
+    if 0 < R < 1 and math.isfinite(p_obs):
+        conv = "monotone"
+        p = min(max(p_obs, p_min), p_formal)
+        fs_used = fs if p_min <= p_obs <= p_formal else max(fs, FS_TWO_GRID) if p_obs < p_min else fs
+        phi_ext = (r21 ** p * f1 - f2) / (r21 ** p - 1.0)
+    else:
+        conv = "oscillatory" if R < 0 else "divergent"
+        p = p_formal
+        fs_used = FS_TWO_GRID
+        # band from the largest change, as if it were the fine pair's
+        e = max(abs(e21), abs(e32))
+        phi_ext = f1 - math.copysign(e, -e21 if e21 else 1.0) / (r21 ** p - 1.0)
+    e_a21 = abs(e21 / f1) if f1 else float("inf")
+    e_ext21 = abs((phi_ext - f1) / phi_ext) if phi_ext else float("inf")
+    if conv == "monotone":
+        gci_fine = fs_used * e_a21 / (r21 ** p - 1.0)
+    else:
+        gci_fine = fs_used * max(abs(e21), abs(e32)) / abs(f1) / (r21 ** p - 1.0)
+    per_mesh = []
+    for k, fk in enumerate((f1, f2, f3)):
+        if k == 0:
+            per_mesh.append(gci_fine)
+        else:
+            per_mesh.append(fs_used * abs(fk - phi_ext) / abs(fk) + (0.0 if conv == "monotone" else gci_fine))
+    return GciResult((f1, f2, f3), (h1, h2, h3), r21, r32, p, p_obs, conv, phi_ext, e_a21, e_ext21, gci_fine,
+                     tuple(per_mesh), fs_used)
+
+
+def gci_for_mesh(result: GciResult, h_target: float) -> float:
+    """GCI of a mesh of cell size ``h_target`` (e.g. a default mesh between the study's meshes):
+    Fs |phi(h) - phi_ext| / |phi_ext| with phi(h) = phi_ext + C h^p fitted through the fine mesh."""
+    if result.convergence == "converged":
+        return 0.0
+    p = result.p
+    f1, h1 = result.phi[0], result.h[0]
+    c = (f1 - result.phi_ext) / h1 ** p
+    phi_h = result.phi_ext + c * h_target ** p
+    band = result.fs * abs(phi_h - result.phi_ext) / abs(phi_h)
+    if result.convergence != "monotone":
+        band = max(band, result.gci_fine)
+    return float(band)
+
+
+# ------------------------------------------------------------------------------------ averaging
+
+def integrated_autocorrelation_time(x, c: float = 5.0) -> float:
+    """Integrated autocorrelation time tau = 1 + 2 sum_k rho_k with Sokal's automatic window (the
+    smallest M with M >= c tau(M)).  tau = 1 for white noise; the effective sample count is n / tau."""
+    x = np.asarray(x, dtype=float)
+    n = x.size
+    if n < 4:
+        return 1.0
+    y = x - x.mean()
+    var = float(np.dot(y, y)) / n
+    if var == 0.0:
+        return 1.0
+    m = 1 << (2 * n - 1).bit_length()
+    f = np.fft.rfft(y, m)
+    acf = np.fft.irfft(f * np.conj(f), m)[:n] / (var * n)
+    tau = 1.0
+    for M in range(1, n):
+        tau += 2.0 * acf[M]
+        if M >= c * tau:
+            break
+    return float(max(tau, 1.0))
+
+
+def mean_sem(x) -> tuple[float, float, float]:
+    """(mean, standard error of the mean, tau) of a correlated series: sem = std sqrt(tau / n)."""
+    x = np.asarray(x, dtype=float)
+    n = x.size
+    if n == 0:
+        return float("nan"), float("inf"), float("nan")
+    if n < 4:
+        return float(x.mean()), float("inf"), float("nan")
+    tau = integrated_autocorrelation_time(x)
+    sem = float(x.std(ddof=1)) * math.sqrt(tau / n)
+    return float(x.mean()), sem, tau
+
+
+def mser_start(x, batch: int = 5, max_fraction: float = 0.5) -> int:
+    """Start of the stationary part of ``x`` by MSER-5 (White 1997): the truncation d (a multiple of
+    ``batch``, at most ``max_fraction`` of the series) minimising var(x[d:]) / (n - d)."""
+    x = np.asarray(x, dtype=float)
+    nb = x.size // batch
+    if nb < 4:
+        return 0
+    b = x[: nb * batch].reshape(nb, batch).mean(axis=1)
+    best, best_d = float("inf"), 0
+    for d in range(0, int(nb * max_fraction) + 1):
+        tail = b[d:]
+        m = tail.size
+        if m < 2:
+            break
+        v = float(np.sum((tail - tail.mean()) ** 2)) / m ** 2
+        if v < best:
+            best, best_d = v, d
+    return best_d * batch
+
+
+def stationary_stats(x, skip: int = 0) -> dict:
+    """Mean, relative SEM, tau, start of the stationary part (MSER-5 after ``skip``), and n used."""
+    x = np.asarray(x, dtype=float)[skip:]
+    d = mser_start(x)
+    m, sem, tau = mean_sem(x[d:])
+    return {"mean": m, "sem": sem, "rel_sem": abs(sem / m) if m else float("inf"), "tau": tau,
+            "start": skip + d, "n": int(x.size - d)}
+
+
+def series_stats(s: dict, skip: int = 0) -> dict:
+    """Stationary statistics of flow, dp, force and Cd (~ Q / sqrt(dp)) of a monitor series dict."""
+    dp = s["p_in"] - s["p_out"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cd = s["flow_in"] / np.sqrt(np.abs(dp))
+    out = {"flow": stationary_stats(s["flow_in"], skip), "dp": stationary_stats(dp, skip),
+           "force": stationary_stats(s["force_z"], skip), "cd": stationary_stats(cd, skip)}
+    return out
+
+
+@dataclass
+class MeanLimits:
+    """Stop rule on the running mean: past ``min_iterations`` (and the ramp), when the relative
+    standard error of the mean of flow, dp and force over the stationary part (MSER-5) is below
+    ``sem_tolerance`` with at least ``min_samples`` effective samples (n / tau)."""
+    min_iterations: int = 200
+    sem_tolerance: float = 1e-3
+    skip: int = 50  # the pressure ramp
+    min_samples: float = 10.0
+    min_window: int = 100
+    drift_factor: float = 3.0  # halves of the stationary part must agree within this * sem_tolerance
+
+
+def judge_mean(s: dict, lim: MeanLimits) -> tuple[str, dict]:
+    """('stop' | 'continue', stats) for the running mean rule (see :class:`MeanLimits`)."""
+    if not s or len(s.get("iteration", [])) < max(lim.min_iterations, lim.skip + lim.min_window):
+        return "continue", {}
+    if s["iteration"][-1] < lim.min_iterations:
+        return "continue", {}
+    st = series_stats(s, lim.skip)
+    ok = True
+    for k in ("flow", "dp", "force"):
+        v = st[k]
+        if not (v["rel_sem"] < lim.sem_tolerance and v["n"] >= lim.min_window
+                and v["n"] / max(v["tau"], 1.0) >= lim.min_samples):
+            ok = False
+    return ("stop" if ok else "continue"), st
+
+
+# ------------------------------------------------------------------------------------ cavitation
+
+def p_min_absolute(cfg: dict, p_min_gauge: float) -> float:
+    """Minimum absolute pressure [Pa]: the point dict's gauge minimum (the p field carries
+    outlet.pressure, so it is gauge w.r.t. ambient) plus ``fluid.atmospheric_pressure``."""
+    return float(p_min_gauge) + cfg["fluid"]["atmospheric_pressure"]
+
+
+def cavitation(cfg: dict, p_min_gauge: float) -> tuple[float, bool]:
+    """(p_min_abs [Pa], flag): the flag is set where the minimum absolute pressure in the domain is
+    below the oil's vapour pressure ``fluid.vapour_pressure`` (the steady single-phase solution is then
+    not physical there: the table point is kept but flagged)."""
+    pa = p_min_absolute(cfg, p_min_gauge)
+    return pa, bool(pa < cfg["fluid"]["vapour_pressure"])
+
+
+# ------------------------------------------------------------------------------------ interpolation
+
+def interpolation_error(x, y, kind: str = "linear") -> np.ndarray:
+    """Leave-one-out interpolation error along axis 0 of a table y[x, ...]: at each inner x_i the
+    difference between y_i and the interpolation of its neighbours (linear, or a cubic through four
+    neighbours where available), relative to |y_i|.  Boundary rows are NaN.
+
+    For linear interpolation the error of the full table at mid-intervals is about a quarter of the
+    leave-one-out error (it scales with the square of the spacing, which leaving one out doubles)."""
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if y.ndim == 1:
+        y = y[:, None]
+    err = np.full(y.shape, np.nan)
+    for i in range(1, len(x) - 1):
+        if kind == "cubic" and 2 <= i <= len(x) - 3:
+            idx = [i - 2, i - 1, i + 1, i + 2]
+            for j in range(y.shape[1]):
+                c = np.polyfit(x[idx], y[idx, j], 3)
+                err[i, j] = np.polyval(c, x[i]) - y[i, j]
+        else:
+            w = (x[i] - x[i - 1]) / (x[i + 1] - x[i - 1])
+            err[i] = (1 - w) * y[i - 1] + w * y[i + 1] - y[i]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.squeeze(np.abs(err) / np.abs(y))
+
+
+def suggest_strokes(x, y, tol: float, kind: str = "linear") -> list[float]:
+    """Midpoints to add where the estimated (full-table) interpolation error exceeds ``tol``:
+    the leave-one-out error at x_i / 4 is charged to both intervals next to x_i."""
+    x = np.asarray(x, dtype=float)
+    e = np.atleast_2d(interpolation_error(x, y, kind).T).T
+    e = e.reshape(len(x), -1)
+    e = np.array([np.max(r[np.isfinite(r)]) if np.any(np.isfinite(r)) else 0.0 for r in e]) / 4.0
+    add = set()
+    for i in range(1, len(x) - 1):
+        if e[i] > tol:
+            add.add(0.5 * (x[i - 1] + x[i]))
+            add.add(0.5 * (x[i] + x[i + 1]))
+    return sorted(add)
+
+
+def drift(x, skip: int = 0) -> dict:
+    """Means of the two halves of the stationary part of ``x`` and their relative difference (a slow
+    drift that the standard error alone would not see: laminar cases wander for ~1000 iterations)."""
+    x = np.asarray(x, dtype=float)[skip:]
+    d = mser_start(x)
+    y = x[d:]
+    h = y.size // 2
+    if h < 4:
+        return {"rel_drift": float("inf"), "z": float("inf")}
+    m1, s1, _ = mean_sem(y[:h])
+    m2, s2, _ = mean_sem(y[h:])
+    m = 0.5 * (m1 + m2)
+    rel = abs(m1 - m2) / abs(m) if m else float("inf")
+    z = abs(m1 - m2) / math.hypot(s1, s2) if (s1 or s2) else (0.0 if m1 == m2 else float("inf"))
+    return {"rel_drift": rel, "z": z}
+
+
+def judge_mean_drift(s: dict, lim: "MeanLimits") -> tuple[str, dict]:
+    """:func:`judge_mean` plus the drift test: the two halves of the stationary part of flow, dp and
+    force must agree within ``lim.drift_factor`` * sem_tolerance (relative)."""
+    action, st = judge_mean(s, lim)
+    if action != "stop":
+        return action, st
+    dp = s["p_in"] - s["p_out"]
+    for k, v in (("flow", s["flow_in"]), ("dp", dp), ("force", s["force_z"])):
+        dr = drift(v, lim.skip)
+        st[k]["rel_drift"] = dr["rel_drift"]
+        if not dr["rel_drift"] < lim.drift_factor * lim.sem_tolerance:
+            return "continue", st
+    return "stop", st
+
+
+# ------------------------------------------------------------------------------------ running cases
+
+def mean_limits(cfg: dict) -> MeanLimits:
+    s = cfg["solver"]
+    st = cfg.get("study", {})
+    return MeanLimits(min_iterations=int(s["min_iterations"]),
+                      sem_tolerance=float(st.get("sem_tolerance", 1e-3)),
+                      skip=max(int(s["ramp_iterations"]), 1),
+                      min_window=int(st.get("min_window", 100)))
+
+
+def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> dict:
+    """Run simpleFoam on a case made by :func:`pipeline.solve.setup` and stop it on the running-mean
+    rule (:func:`judge_mean_drift`); divergence checks are pipeline.solve's.  Writes ``solve.json`` in
+    pipeline.solve's format (so :func:`pipeline.post.point` reads it): ``means`` over the stationary
+    part, ``spread_*`` its max-min, plus ``sem_*`` (relative standard errors), ``tau_*`` and
+    ``start`` (first iteration averaged).  Status: ``converged`` when the mean rule stopped it (or the
+    spread fell below solver.tolerance), ``averaged`` at the iteration limit with the mean's relative
+    standard error below solver.max_spread / 10, else ``failed``."""
+    from pipeline import foam, solve
+
+    case_dir = Path(case_dir)
+    case = json.loads((case_dir / "case.json").read_text())
+    solve._clean_results(case_dir)
+    solve.write_control_dict(cfg, case_dir)
+    old = time.time() - 3600
+    os.utime(case_dir / "system" / "controlDict", (old, old))
+    lim_div = solve.Limits.from_cfg(cfg, case)
+    lim = lim or mean_limits(cfg)
+    reader = solve.CaseReader(case_dir)
+    nproc = int(cfg["solver"]["processes"])
+    if nproc > 1:
+        solve._decompose(case_dir, nproc)
+    t0 = time.time()
+    proc, log = foam.popen("simpleFoam", case_dir, parallel=nproc)
+    status, reason, stats, stop_at = "running", "", {}, None
+    killed = False
+    last_judge = 0
+    try:
+        while proc.poll() is None:
+            time.sleep(solve.POLL)
+            reader.update()
+            if stop_at is not None:
+                if time.time() - stop_at > solve.STOP_GRACE:
+                    proc.terminate()
+                    killed = True
+                continue
+            s = reader.series()
+            if not s:
+                continue
+            v = solve.judge(s, lim_div)
+            if v.action == "fail":
+                status, reason = "failed", v.reason
+                proc.terminate()
+                killed = True
+                break
+            n = len(s["iteration"])
+            if n - last_judge >= 10:  # the statistics cost a few ms: every 10 iterations is plenty
+                last_judge = n
+                action, st = judge_mean_drift(s, lim)
+                if action == "stop" or v.action == "stop":
+                    status, stats = "converged", st
+                    solve.request_stop(case_dir)
+                    stop_at = time.time()
+        try:
+            proc.wait(timeout=30)
+        except Exception:  # noqa: BLE001
+            proc.kill()
+            proc.wait()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        foam.close_popen(proc)
+    wall = time.time() - t0
+    reader.update()
+    s = reader.series()
+    rc = proc.returncode
+    if status != "failed" and rc != 0 and not killed:
+        status, reason = "failed", f"simpleFoam crashed (exit {rc}): {foam._last_error(log)}"
+    n_it = int(s["iteration"][-1]) if s and len(s["iteration"]) else 0
+    out = {"status": status, "reason": reason, "iterations": max(n_it, solve._last_log_time(log)),
+           "wall_time": wall, "returncode": rc, "stopped_by_monitor": stop_at is not None,
+           "turbulence": case["turbulence"], "pressure_drop": case["pressure_drop"], "stroke": case["stroke"],
+           "stop_rule": "mean", "sem_tolerance": lim.sem_tolerance}
+    if s and len(s["iteration"]) > lim.skip + 8 and status != "failed":
+        st = series_stats(s, lim.skip)
+        start = max(st[k]["start"] for k in ("flow", "dp", "force"))
+        i0 = int(np.searchsorted(s["iteration"], start + 1))
+        w = {k: v[i0:] for k, v in s.items()}
+        means = {k: float(np.mean(v)) for k, v in w.items() if k != "iteration" and len(v)}
+        if "p_min" in w and len(w["p_min"]):
+            means["p_min_window"] = float(np.min(w["p_min"]))
+        sp = solve.window_spreads(w, len(w["iteration"]))
+        worst_sem = max(st[k]["rel_sem"] for k in ("flow", "dp", "force"))
+        if status == "running":
+            if worst_sem < 0.1 * float(cfg["solver"]["max_spread"]):
+                status, reason = "averaged", f"iteration limit; mean of {len(w['iteration'])} iterations, " \
+                                             f"relative standard error {worst_sem:.2g}"
+            else:
+                status, reason = "failed", f"not settled: relative standard error {worst_sem:.2g}"
+        imb = (means["flow_in"] - means["flow_out"]) / means["flow_in"] if means.get("flow_in") else float("inf")
+        if status != "failed" and not abs(imb) < 0.05:
+            status, reason = "failed", f"flow imbalance {imb:.3g} of the means >= 0.05"
+        out.update({"means": means, "window": len(w["iteration"]), "start": int(start),
+                    "spread_flow": sp["flow"], "spread_dp": sp["dp"], "spread_force": sp["force"],
+                    "spread_cd": sp["cd"]})
+        for k in ("flow", "dp", "force", "cd"):
+            out[f"sem_{k}"] = st[k]["rel_sem"]
+            out[f"tau_{k}"] = st[k]["tau"]
+    else:
+        if status == "running":
+            status, reason = "failed", "too few iterations written"
+        out.update({"means": {}, "window": 0})
+    out["status"], out["reason"] = status, reason
+    out["converged"] = status != "failed"
+    res = reader.residuals()
+    res_u = [v for k, v in res.items() if k in ("Ux", "Uz")]
+    out.update({"residual_p": res.get("p", float("nan")), "residual_U": max(res_u) if res_u else float("nan"),
+                "residuals": res, "latest_time": solve._latest_time(case_dir)})
+    if nproc > 1 and status != "failed":
+        foam.run("reconstructPar", case_dir, ["-latestTime"], check=False)
+        out["latest_time"] = solve._latest_time(case_dir)
+    (case_dir / "solve.json").write_text(json.dumps(out, indent=1, default=float))
+    return out
+
+
+def map_fields(source_case: str | Path, case_dir: str | Path) -> None:
+    """Initial fields from a finished neighbouring case (another stroke: same block topology and
+    patches) with ``mapFields -consistent`` from its latest time into ``case_dir``'s 0/."""
+    from pipeline import foam
+
+    src = Path(source_case)
+    times = [p for p in src.iterdir() if p.is_dir() and _is_num(p.name) and float(p.name) > 0]
+    if not times:
+        raise ValveLutError(f"{src}: no solution to map from")
+    foam.run("mapFields", case_dir, [str(src.resolve()), "-consistent", "-sourceTime", "latestTime"])
+
+
+def _is_num(s: str) -> bool:
+    try:
+        float(s)
+        return True
+    except ValueError:
+        return False
+
+
+def point_extra(cfg: dict, pt: dict, solve_info: dict) -> dict:
+    """Fields the study adds to a point dict: p_min_abs, cavitation, sem_cd, sem_force."""
+    pa, cav = cavitation(cfg, pt["p_min"]) if math.isfinite(pt.get("p_min", float("nan"))) else (float("nan"), False)
+    return {"p_min_abs": pa, "cavitation": cav, "sem_cd": solve_info.get("sem_cd", float("nan")),
+            "sem_force": solve_info.get("sem_force", float("nan")), "start": solve_info.get("start"),
+            "stop_rule": solve_info.get("stop_rule", "window")}
+
+
+def run_point(cfg: dict, stroke: float, dp: float, root: str | Path, mesh_dir: str | Path | None = None,
+              init_from: str | Path | None = None, rule: str = "mean", reuse: bool = True) -> dict:
+    """Mesh (unless ``mesh_dir`` has one), set up, run and post-process one point under ``root``;
+    returns the point dict plus :func:`point_extra` and the mesh's cells; cached in root/result.json
+    when ``reuse`` and the config hash is unchanged."""
+    from pipeline import mesh, post, solve
+    from valvelut import config as vconfig
+
+    root = Path(root)
+    key = {"cfd": vconfig.cfd_hash(cfg), "stroke": stroke, "dp": dp, "rule": rule,
+           "init": str(init_from) if init_from else None}
+    cache = root / "result.json"
+    if reuse and cache.is_file():
+        old = json.loads(cache.read_text())
+        if old.get("key") == key:
+            return old["point"]
+    mesh_dir = Path(mesh_dir) if mesh_dir else root / "mesh"
+    t0 = time.time()
+    if not (mesh_dir / "mesh.json").is_file():
+        mesh.build(cfg, stroke, mesh_dir)
+    t_mesh = time.time() - t0
+    case_dir = root / "case"
+    if init_from:
+        cfg = _with(cfg, {"solver.ramp_iterations": 0})
+    solve.setup(cfg, mesh_dir, dp, case_dir)
+    if init_from:
+        map_fields(init_from, case_dir)
+    info = run_case(cfg, case_dir) if rule == "mean" else solve.run(cfg, case_dir)
+    pt = post.point(cfg, case_dir)
+    pt.update(point_extra(cfg, pt, info))
+    pt["mesh_time"] = t_mesh
+    pt["total_time"] = time.time() - t0
+    root.mkdir(parents=True, exist_ok=True)
+    cache.write_text(json.dumps({"key": key, "point": pt}, indent=1, default=float))
+    return pt
+
+
+def _with(cfg: dict, overrides: dict) -> dict:
+    from valvelut import config as vconfig
+
+    return vconfig.apply_overrides(cfg, overrides)
+
+
+# ------------------------------------------------------------------------------------ studies
+
+RESULTS = Path(os.environ.get("VALVELUT_STUDY_DIR", str(Path(__file__).resolve().parent.parent / "results" / "study")))
+REPORT_DIR = Path(__file__).resolve().parent.parent / "reports" / "cfd_fidelity"
+KEEP = ("stroke", "pressure_drop", "cd", "force_axial", "flow_force", "flow_rate", "jet_angle", "p_min", "p_min_abs",
+        "cavitation", "status", "iterations", "wall_time", "total_time", "cells", "sem_cd", "sem_force", "spread_cd",
+        "spread_force", "turbulence", "re_gap", "start")
+
+
+def _slim(pt: dict) -> dict:
+    return {k: pt.get(k) for k in KEEP}
+
+
+def _tag(x: float, dp: float) -> str:
+    return f"x{x * 1e6:04.0f}um_dp{dp / 1e5:04.1f}bar"
+
+
+def model_study(cfg: dict, points: list[tuple[float, float]], out: str | Path | None = None,
+                models=("laminar", "kOmegaSST"), root: str | Path | None = None, log=print) -> list[dict]:
+    """Laminar versus kOmegaSST at (stroke, dp) points on the default mesh; returns records with both
+    models' Cd, force, iterations, times and the relative differences (SST - laminar) / laminar."""
+    root = Path(root) if root else RESULTS / "models"
+    recs = []
+    for x, dp in points:
+        rec = {"stroke": x, "pressure_drop": dp}
+        for m in models:
+            c = _with(cfg, {"solver.turbulence": m})
+            pt = run_point(c, x, dp, root / f"{m}" / _tag(x, dp), mesh_dir=root / "mesh" / f"x{x * 1e6:04.0f}um")
+            rec[m] = _slim(pt)
+            log(f"model {m:9s} {_tag(x, dp)}: {pt['status']} it={pt['iterations']} t={pt['wall_time']:.0f}s "
+                f"cd={pt['cd']:.4f} F={pt['force_axial']:.2f} Re={pt['re_gap']:.0f} sem_cd={pt['sem_cd']:.2g}")
+        if all(m in rec for m in ("laminar", "kOmegaSST")):
+            a, b = rec["laminar"], rec["kOmegaSST"]
+            rec["d_cd"] = (b["cd"] - a["cd"]) / a["cd"]
+            rec["d_force"] = (b["force_axial"] - a["force_axial"]) / a["force_axial"]
+            rec["d_flow_force"] = (b["flow_force"] - a["flow_force"]) / abs(a["flow_force"])
+        recs.append(rec)
+        if out:
+            _write_json(out, {"points": recs})
+    return recs
+
+
+def _write_json(path, data) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=1, default=_json_default))
+    tmp.replace(path)
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.bool_,)):
+        return bool(o)
+    return str(o)

@@ -1,0 +1,162 @@
+"""pipeline.study: GCI on analytic sequences of known order, averaging statistics on synthetic
+series, cavitation flag, interpolation-error estimate.  No OpenFOAM (CFD runs are marked)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import valvelut.config
+from pipeline import study
+
+
+def _seq(p, hs, phi0=1.0, c=0.3):
+    return [phi0 + c * h ** p for h in hs]
+
+
+@pytest.mark.parametrize("p", [1.0, 1.5, 2.0])
+@pytest.mark.parametrize("r", [1.3, math.sqrt(2.0), 2.0])
+def test_gci_recovers_order_and_limit(p, r):
+    hs = [0.01, 0.01 * r, 0.01 * r * r]
+    res = study.gci(_seq(p, hs), hs)
+    assert res.convergence == "monotone"
+    assert res.p_observed == pytest.approx(p, rel=1e-8)
+    assert res.p == pytest.approx(p, rel=1e-8)
+    assert res.phi_ext == pytest.approx(1.0, rel=1e-10)
+    # exact error of the fine mesh: 0.3 h1^p; GCI_fine = 1.25 * that / phi1
+    f1 = 1.0 + 0.3 * hs[0] ** p
+    assert res.gci_fine == pytest.approx(1.25 * 0.3 * hs[0] ** p / f1, rel=1e-8)
+    # per-mesh GCI grows toward the coarse mesh
+    assert res.gci[0] < res.gci[1] < res.gci[2]
+    assert res.gci[2] == pytest.approx(1.25 * 0.3 * hs[2] ** p / (1 + 0.3 * hs[2] ** p), rel=1e-8)
+
+
+def test_gci_unequal_ratios():
+    hs = [1.0, 1.5, 2.7]  # r21 = 1.5, r32 = 1.8
+    res = study.gci(_seq(2.0, hs, phi0=5.0, c=-0.1), hs)
+    assert res.p_observed == pytest.approx(2.0, rel=1e-8)
+    assert res.phi_ext == pytest.approx(5.0, rel=1e-10)
+
+
+def test_gci_order_above_formal_is_bounded():
+    hs = [1.0, 2.0, 4.0]
+    res = study.gci(_seq(3.0, hs, c=0.01), hs, p_formal=2.0)
+    assert res.p_observed == pytest.approx(3.0, rel=1e-8)
+    assert res.p == 2.0  # not credited: the band is wider (conservative)
+    exact = abs(_seq(3.0, hs, c=0.01)[0] - 1.0)
+    assert res.gci_fine * res.phi[0] > exact
+
+
+def test_gci_oscillatory_and_converged():
+    hs = [1.0, 2.0, 4.0]
+    res = study.gci([1.00, 1.02, 0.99], hs)
+    assert res.convergence == "oscillatory"
+    assert res.fs == 3.0
+    assert res.gci_fine == pytest.approx(3.0 * 0.03 / 1.0 / 3.0)
+    res = study.gci([2.0, 2.0, 2.0], hs)
+    assert res.convergence == "converged" and res.gci_fine == 0.0
+    res = study.gci([1.0, 1.1, 1.15], hs)  # |eps21| > |eps32|: divergent
+    assert res.convergence == "divergent"
+    with pytest.raises(ValueError):
+        study.gci([1, 2, 3], [2.0, 1.0, 4.0])
+
+
+def test_gci_for_mesh_interpolates_in_h():
+    hs = [1.0, 2.0, 4.0]
+    res = study.gci(_seq(2.0, hs, c=0.001), hs)
+    for h in (1.0, 1.5, 2.0, 4.0):
+        exact = 0.001 * h ** 2 / (1 + 0.001 * h ** 2)
+        assert study.gci_for_mesh(res, h) == pytest.approx(1.25 * exact, rel=1e-6)
+
+
+def test_cell_size():
+    assert study.cell_size(10000) == pytest.approx(0.01)
+    assert study.cell_size(1000, dim=3) == pytest.approx(0.1)
+
+
+# ------------------------------------------------------------------ averaging
+
+def _ar1(n, phi, sigma=1.0, seed=0):
+    rng = np.random.default_rng(seed)
+    x = np.empty(n)
+    x[0] = 0.0
+    e = rng.normal(0.0, sigma, n)
+    for i in range(1, n):
+        x[i] = phi * x[i - 1] + e[i]
+    return x
+
+
+def test_autocorrelation_time_white_and_ar1():
+    x = np.random.default_rng(1).normal(size=20000)
+    assert study.integrated_autocorrelation_time(x) == pytest.approx(1.0, abs=0.15)
+    phi = 0.8  # tau = (1 + phi) / (1 - phi) = 9
+    x = _ar1(50000, phi, seed=2)
+    assert study.integrated_autocorrelation_time(x) == pytest.approx(9.0, rel=0.2)
+
+
+def test_sem_covers_true_mean_of_correlated_series():
+    # 200 AR(1) series of 2000 samples: the 2-sigma interval covers the true mean ~95 % of the time
+    hits = 0
+    for k in range(200):
+        x = 5.0 + _ar1(2000, 0.9, seed=100 + k)
+        m, sem, tau = study.mean_sem(x)
+        hits += abs(m - 5.0) < 2 * sem
+    assert 0.88 < hits / 200 <= 1.0
+    # the naive (white-noise) error would be ~sqrt(19) too small
+    x = _ar1(2000, 0.9, seed=7)
+    assert study.mean_sem(x)[1] > 3 * x.std(ddof=1) / math.sqrt(x.size)
+
+
+def test_mser_cuts_transient():
+    rng = np.random.default_rng(3)
+    x = np.concatenate([np.linspace(10.0, 1.0, 200), 1.0 + 0.01 * rng.normal(size=800)])
+    d = study.mser_start(x)
+    assert 150 <= d <= 260
+    st = study.stationary_stats(x)
+    assert st["mean"] == pytest.approx(1.0, abs=0.005)
+
+
+def _series(flow, force, dp=1000.0):
+    n = len(flow)
+    return {"iteration": np.arange(1, n + 1, dtype=float), "flow_in": np.asarray(flow), "flow_out": np.asarray(flow),
+            "p_in": np.full(n, dp), "p_out": np.zeros(n), "force_z": np.asarray(force)}
+
+
+def test_judge_mean_stops_on_noisy_stationary_and_not_on_drift():
+    rng = np.random.default_rng(4)
+    n = 600
+    osc = 1.0 + 0.03 * np.sin(np.arange(n) / 5.0) + 0.005 * rng.normal(size=n)  # +-3 % oscillation
+    lim = study.MeanLimits(min_iterations=200, sem_tolerance=2e-3, skip=50)
+    action, st = study.judge_mean_drift(_series(osc, 2 * osc), lim)
+    assert action == "stop", st
+    drifting = osc * np.linspace(1.0, 0.85, n)  # the laminar wander seen on the reference valve
+    action, _ = study.judge_mean_drift(_series(drifting, 2 * osc), lim)
+    assert action == "continue"
+    action, _ = study.judge_mean_drift(_series(osc[:150], 2 * osc[:150]), lim)
+    assert action == "continue"  # before min_iterations
+
+
+# ------------------------------------------------------------------ cavitation, interpolation
+
+def test_cavitation_flag():
+    cfg = valvelut.config.load()
+    pa, flag = study.cavitation(cfg, -50e3)
+    assert pa == pytest.approx(101325 - 50e3) and flag is False
+    pa, flag = study.cavitation(cfg, -99e3)
+    assert flag is True  # 2.3 kPa absolute < 5 kPa vapour pressure
+
+
+def test_interpolation_error_linear_exact_and_quadratic():
+    x = np.linspace(0.0, 1.0, 6)
+    assert np.nanmax(study.interpolation_error(x, 2 + 3 * x)) < 1e-12
+    y = 1.0 + x ** 2
+    e = study.interpolation_error(x, y)
+    dx = x[1] - x[0]
+    # leave-one-out linear error of x^2 is exactly dx^2 (the second difference / 2 * ... )
+    assert np.allclose(e[1:-1] * y[1:-1], dx ** 2)
+    assert np.isnan(e[0]) and np.isnan(e[-1])
+    assert np.nanmax(study.interpolation_error(x, x ** 3, kind="cubic")[2:-2]) < 1e-9
+    add = study.suggest_strokes(x, y, tol=0.005)
+    assert add and all(0 < a < 1 for a in add)
+    assert study.suggest_strokes(x, y, tol=0.5) == []
