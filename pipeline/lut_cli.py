@@ -1,4 +1,5 @@
-"""``valvelut inspect LUT`` and ``valvelut export LUT --format mat|csv -o FILE``.
+"""``valvelut inspect LUT [--json] [--plot DIR]``, ``valvelut export LUT --format mat|csv -o FILE`` and
+``valvelut fields CASE_DIR --out PNG [--field p|U]`` (pictures of one CFD case, :mod:`pipeline.render`).
 
 ``valvelut/cli.py`` calls :func:`register` with its argparse sub-parsers object; each
 sub-command sets ``func`` to a handler taking the parsed arguments and returning the exit
@@ -19,6 +20,10 @@ def register(subparsers) -> None:
                                           "min/max, converged and failed points, uncertainty, provenance.")
     p.add_argument("lut", metavar="LUT", help="LUT file (HDF5)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--plot", metavar="DIR", help="also write PNG plots into DIR: cd.png (Cd vs stroke per dp), "
+                                                "force.png (axial and flow force vs stroke with the seed formulas), "
+                                                "jet_angle.png (with the 69 deg von Mises line), uncertainty.png "
+                                                "(status and uncertainty maps, failed points marked)")
     p.set_defaults(func=cmd_inspect)
 
     p = subparsers.add_parser("export", help="export a LUT as CSV (long form) or MAT (Simulink n-D Lookup Table)",
@@ -33,6 +38,18 @@ def register(subparsers) -> None:
                         "without it a LUT with failed points is refused")
     p.set_defaults(func=cmd_export)
 
+    p = subparsers.add_parser("fields", help="render pressure and velocity of one CFD case to PNG (pyvista, off screen)",
+                              description="Render the mid-plane section of a finished (or only set-up) case, "
+                                          "mirrored about the axis: gauge pressure [bar] and velocity magnitude "
+                                          "[m/s], whole domain and a zoom on the gap, with colour bars.")
+    p.add_argument("case", metavar="CASE_DIR", help="case folder (made by valvelut cfd solve / pipeline.solve.setup)")
+    p.add_argument("--out", "-o", required=True, metavar="PNG", help="output PNG file")
+    p.add_argument("--field", choices=("p", "U"), default=None, help="only this field (default: both)")
+    p.add_argument("--time", type=float, default=None, help="time (iteration) to show (default: the latest)")
+    p.add_argument("--zoom", type=float, default=None, metavar="MM",
+                   help="half-width of the zoom window around the gap [mm] (default: max(5 gaps, 1 mm))")
+    p.set_defaults(func=cmd_fields)
+
 
 def cmd_inspect(args: argparse.Namespace) -> int:
     from pipeline import lut as L
@@ -42,6 +59,19 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         print(json.dumps(L.summary_dict(table), indent=2, sort_keys=False))
     else:
         print(L.summary(table))
+    if getattr(args, "plot", None):
+        from pipeline import plots
+
+        written = plots.plot_lut(table, args.plot)
+        print(f"wrote {len(written)} plots to {args.plot}: {', '.join(p.name for p in written)}", file=sys.stderr)
+    return 0
+
+
+def cmd_fields(args: argparse.Namespace) -> int:
+    from pipeline import render
+
+    out = render.render(args.case, args.out, field=args.field, time=args.time, zoom_mm=args.zoom)
+    print(f"wrote {out}", file=sys.stderr)
     return 0
 
 

@@ -1,0 +1,296 @@
+"""Plots of a LUT for ``valvelut inspect LUT --plot DIR`` (PNG, matplotlib with the Agg backend).
+
+``plot_lut(lut, out_dir) -> list[Path]`` writes four figures (names in :data:`FIGURES`):
+
+- ``cd.png``: discharge coefficient (referred to A(x) = pi d x) against stroke, one line per
+  pressure drop, with the analytic model's constant Cd (``forces.discharge_coefficient``).
+- ``force.png``: left, the axial fluid force on the poppet against stroke per pressure drop with
+  the seed model (eq. (3) with eq. (4): dp A_seat - 2 Cd dp cos(theta) A(x)) and the closed-seat
+  force dp A_seat; right, the flow force dp A_seat - F against stroke with the seed formulas:
+  eq. (4) 2 Cd dp cos(theta) A(x) at the seed's constant Cd and jet angle, and the momentum form
+  rho Q^2 cos(theta) / (Cd A(x)) with the CFD flow Q (same Cd and theta).  Both formulas come from
+  :class:`lumped.forces.AnalyticForceModel` (no formula is repeated here): eq. (4) is its
+  small-stroke branch (``switch_stroke`` = inf), the momentum form its large-stroke branch
+  (``switch_stroke`` = 0) evaluated at the pressure drop whose eq. (1) flow is the CFD flow.
+- ``jet_angle.png``: the flux-weighted jet angle against stroke per pressure drop, with the 69 deg
+  von Mises line for a sharp edge at large openings and the Simscape von Mises fit over the gap.
+- ``uncertainty.png``: maps over (stroke, pressure drop) of the point status (converged /
+  averaged / failed / missing, iterations written in), the relative uncertainty of Cd and of the
+  force [%]; failed and missing points are crossed out.
+
+Failed/missing points are gaps in the line plots, marked with a cross at the bottom edge.
+matplotlib is imported inside the functions (``pipeline.lut`` and ``lumped`` stay light).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from valvelut.errors import ValveLutError
+
+FIGURES = ("cd.png", "force.png", "jet_angle.png", "uncertainty.png")
+VON_MISES_DEG = 69.0
+DPI = 110
+
+
+def _mpl():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _colours(n: int):
+    plt = _mpl()
+    cmap = plt.get_cmap("viridis")
+    return [cmap(0.1 + 0.75 * k / max(n - 1, 1)) for k in range(n)]
+
+
+def _ok(lut) -> np.ndarray:
+    """Points with values to plot: converged, or filled on reading (drawn hollow)."""
+    filled = lut.filled_mask if lut.filled_mask is not None else np.zeros(lut.shape, dtype=bool)
+    return lut.converged | filled
+
+
+def _mark_failed(ax, x_mm: np.ndarray, bad: np.ndarray, colour) -> None:
+    """A cross at the bottom edge of ``ax`` for every stroke of a column without a value."""
+    if bad.any():
+        ax.plot(x_mm[bad], np.full(int(bad.sum()), 0.02), "x", color=colour, ms=8, mew=2,
+                transform=ax.get_xaxis_transform(), clip_on=False)
+
+
+def _failed_legend(ax, lut) -> None:
+    if (~lut.converged).any():
+        ax.plot([], [], "x", color="0.3", ms=8, mew=2, label="failed/missing (at stroke)")
+
+
+def _title(lut) -> str:
+    name = lut.attrs.get("valve_name") or lut.valve.get("valve", {}).get("name", "valve")
+    return f"{name}: {int(lut.converged.sum())}/{lut.converged.size} points converged"
+
+
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path, dpi=DPI)
+    _mpl().close(fig)
+    return path
+
+
+def _analytic(cfg: dict, **kw):
+    from lumped.forces import AnalyticForceModel
+
+    return AnalyticForceModel(cfg, **kw)
+
+
+def _seed_theta_label(model) -> str:
+    if model.jet_angle == "von_mises":
+        return "von Mises fit"
+    return f"{math.degrees(model.jet_angle):.0f}°"
+
+
+def seed_curves(cfg: dict, x: np.ndarray, dp: float, q_cfd: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Seed-formula values at strokes ``x`` [m] and pressure drop ``dp`` [Pa] (constant Cd, theta).
+
+    Returns ``force`` (eq. (3) with eq. (4)) [N], ``flow_force_eq4`` [N] and, with the CFD flow
+    ``q_cfd`` [m3/s] at those strokes, ``flow_force_momentum`` = rho Q_cfd^2 cos(theta)/(Cd A(x)) [N].
+    """
+    x = np.asarray(x, dtype=float)
+    eq4 = _analytic(cfg, switch_stroke=math.inf)  # small-stroke branch everywhere: eq. (4)
+    out = {"force": np.asarray(eq4.force(x, dp), dtype=float),
+           "flow_force_eq4": np.asarray(eq4.flow_force(x, dp), dtype=float)}
+    if q_cfd is not None:
+        mom = _analytic(cfg, switch_stroke=0.0)  # large-stroke branch everywhere: momentum form
+        q_model = np.asarray(mom.flow(x, dp), dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # the momentum form in the model uses its eq. (1) flow: evaluate it at the pressure drop
+            # whose eq. (1) flow is the CFD flow (Q ~ sqrt(dp)), i.e. rho Q_cfd^2 cos(theta) / (Cd A)
+            dp_eq = dp * (np.asarray(q_cfd, dtype=float) / q_model) ** 2
+        val = np.full(x.shape, np.nan)
+        good = np.isfinite(dp_eq) & (x > 0)
+        if good.any():
+            val[good] = mom.flow_force(x[good], dp_eq[good])
+        out["flow_force_momentum"] = val
+    return out
+
+
+def plot_cd(lut, path: Path) -> Path:
+    plt = _mpl()
+    x_mm = lut.stroke * 1e3
+    ok = _ok(lut)
+    cols = _colours(lut.shape[1])
+    fig, ax = plt.subplots(figsize=(7, 4.6), constrained_layout=True)
+    cd = lut.tables["cd"]
+    for j, dp in enumerate(lut.pressure_drop):
+        y = np.where(ok[:, j], cd[:, j], np.nan)
+        ax.plot(x_mm, y, "o-", color=cols[j], label=f"CFD Δp = {dp / 1e5:.4g} bar")
+        _mark_failed(ax, x_mm, ~ok[:, j], cols[j])
+    cd_seed = float(lut.valve["forces"]["discharge_coefficient"])
+    ax.axhline(cd_seed, color="0.4", ls="--", lw=1.2, label=f"analytic model Cd = {cd_seed:g}")
+    _failed_legend(ax, lut)
+    ax.set_xlabel("stroke x [mm]")
+    ax.set_ylabel("discharge coefficient Cd [-]  (referred to A(x) = π d x)")
+    ax.set_xlim(0, x_mm[-1] * 1.05)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(f"Cd against stroke — {_title(lut)}", fontsize=10)
+    return _save(fig, path)
+
+
+def plot_force(lut, path: Path) -> Path:
+    plt = _mpl()
+    from matplotlib.lines import Line2D
+
+    cfg = lut.valve
+    x = lut.stroke
+    x_mm = x * 1e3
+    ok = _ok(lut)
+    cols = _colours(lut.shape[1])
+    xf = np.linspace(0.0, x[-1] * 1.05, 120)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 6.2), constrained_layout=True)
+    a_seat = _analytic(cfg).seat_area
+    theta_lbl = _seed_theta_label(_analytic(cfg))
+    cd_seed = float(cfg["forces"]["discharge_coefficient"])
+    for j, dp in enumerate(lut.pressure_drop):
+        c = cols[j]
+        fa = np.where(ok[:, j], lut.tables["force_axial"][:, j], np.nan)
+        ff = np.where(ok[:, j], lut.tables["flow_force"][:, j], np.nan)
+        q = np.where(ok[:, j], lut.tables["flow_rate"][:, j], np.nan)
+        fine = seed_curves(cfg, xf, dp)
+        at_pts = seed_curves(cfg, x, dp, q_cfd=q)
+        a1.plot(x_mm, fa, "o-", color=c)
+        a1.plot(xf * 1e3, fine["force"], "--", color=c, lw=1.2)
+        a1.plot([0.0], [dp * a_seat], "s", color=c, ms=5, mfc="none")
+        _mark_failed(a1, x_mm, ~ok[:, j], c)
+        a2.plot(x_mm, ff, "o-", color=c)
+        a2.plot(xf * 1e3, fine["flow_force_eq4"], "--", color=c, lw=1.2)
+        a2.plot(x_mm, at_pts["flow_force_momentum"], ":", marker="^", ms=4, color=c, lw=1.5)
+        _mark_failed(a2, x_mm, ~ok[:, j], c)
+    dp_handles = [Line2D([], [], color=cols[j], lw=3, label=f"Δp = {dp / 1e5:.4g} bar")
+                  for j, dp in enumerate(lut.pressure_drop)]
+    src1 = [Line2D([], [], color="0.2", marker="o", label="CFD (LUT)"),
+            Line2D([], [], color="0.2", ls="--", label=f"seed eqs. (3)+(4), Cd = {cd_seed:g}, θ = {theta_lbl}"),
+            Line2D([], [], color="0.2", marker="s", ls="none", mfc="none", label="closed seat Δp·A_seat")]
+    src2 = [Line2D([], [], color="0.2", marker="o", label="CFD: Δp·A_seat − F"),
+            Line2D([], [], color="0.2", ls="--", label=f"seed eq. (4) 2·Cd·Δp·cosθ·A(x)"),
+            Line2D([], [], color="0.2", ls=":", marker="^", ms=4, label="momentum form ρQ²cosθ/(Cd·A), CFD Q")]
+    if (~lut.converged).any():
+        src1.append(Line2D([], [], color="0.3", marker="x", ls="none", mew=2, label="failed/missing"))
+    for a, src in ((a1, src1), (a2, src2)):
+        a.legend(handles=dp_handles + src, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2,
+                 frameon=False)
+    a1.set_ylabel("axial fluid force on the poppet F [N]  (+ opens)")
+    a1.set_title("axial force", fontsize=10)
+    a2.set_ylabel("flow force F_flow = Δp·A_seat − F [N]")
+    a2.set_title(f"flow force (seed: Cd = {cd_seed:g}, θ = {theta_lbl}, A(x) = π d x)", fontsize=10)
+    for a in (a1, a2):
+        a.set_xlabel("stroke x [mm]")
+        a.set_xlim(-0.02 * x_mm[-1], x_mm[-1] * 1.05)
+        a.set_ylim(bottom=0)
+        a.grid(alpha=0.3)
+    fig.suptitle(f"Forces against stroke — {_title(lut)}", fontsize=11)
+    return _save(fig, path)
+
+
+def plot_jet_angle(lut, path: Path) -> Path:
+    plt = _mpl()
+    cfg = lut.valve
+    x_mm = lut.stroke * 1e3
+    ok = _ok(lut)
+    cols = _colours(lut.shape[1])
+    fig, ax = plt.subplots(figsize=(7, 4.6), constrained_layout=True)
+    th = lut.tables["jet_angle"]
+    for j, dp in enumerate(lut.pressure_drop):
+        ax.plot(x_mm, np.where(ok[:, j], th[:, j], np.nan), "o-", color=cols[j], label=f"CFD Δp = {dp / 1e5:.4g} bar")
+        _mark_failed(ax, x_mm, ~ok[:, j], cols[j])
+    ax.axhline(VON_MISES_DEG, color="tab:red", ls="--", lw=1.2, label="von Mises 69° (sharp edge, large opening)")
+    xf = np.linspace(0.0, lut.stroke[-1] * 1.05, 120)
+    vm = _analytic(cfg, jet_angle_deg="von_mises")
+    ax.plot(xf * 1e3, np.degrees(vm.theta(xf)), ":", color="tab:red", lw=1.5,
+            label=f"von Mises fit (Simscape), clearance {vm.clearance * 1e6:g} µm")
+    beta = float(cfg["geometry"]["cone_half_angle_deg"])
+    ax.axhline(beta, color="0.5", ls="-.", lw=1, label=f"cone half angle β = {beta:g}°")
+    _failed_legend(ax, lut)
+    ax.set_xlabel("stroke x [mm]")
+    ax.set_ylabel("jet angle to the axis θ [°]")
+    ax.set_xlim(0, x_mm[-1] * 1.05)
+    vals = th[ok & np.isfinite(th)]
+    lo = min([beta, VON_MISES_DEG] + ([float(vals.min())] if vals.size else []))
+    hi = max([beta, VON_MISES_DEG] + ([float(vals.max())] if vals.size else []))
+    ax.set_ylim(max(0.0, lo - 10), min(90.0, hi + 10))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(f"Jet angle at the gap exit — {_title(lut)}", fontsize=10)
+    return _save(fig, path)
+
+
+def plot_uncertainty(lut, path: Path) -> Path:
+    plt = _mpl()
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.patches import Patch
+
+    from pipeline.lut import STATUS_CODES
+
+    ns, nd = lut.shape
+    x_mm = lut.stroke * 1e3
+    dp_bar = lut.pressure_drop / 1e5
+    status = lut.tables.get("status")
+    if status is None:
+        status = np.where(lut.converged, STATUS_CODES["converged"], STATUS_CODES["failed"])
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.6), constrained_layout=True)
+
+    def frame(ax, title):
+        ax.set_xticks(range(nd), [f"{v:.4g}" for v in dp_bar])
+        ax.set_yticks(range(ns), [f"{v:.4g}" for v in x_mm])
+        ax.set_xlabel("pressure drop Δp [bar]")
+        ax.set_ylabel("stroke x [mm]")
+        ax.set_title(title, fontsize=10)
+        for i, j in np.argwhere(~lut.converged):
+            ax.plot(j, i, "x", color="red", ms=18, mew=2.5)
+
+    names = ["converged", "averaged", "failed", "missing"]
+    colours = ["#4daf4a", "#a6d96a", "#e41a1c", "#bdbdbd"]
+    cmap = ListedColormap(colours)
+    norm = BoundaryNorm(np.arange(-0.5, 4.5), cmap.N)
+    codes = np.vectorize(lambda c: c if c in (0, 1, 2, 3) else 3)(np.asarray(status, dtype=int))
+    ax = axes[0]
+    ax.imshow(codes, origin="lower", cmap=cmap, norm=norm, aspect="auto")
+    it = lut.tables.get("iterations")
+    if it is not None:
+        for i in range(ns):
+            for j in range(nd):
+                if it[i, j] >= 0:
+                    ax.text(j, i, f"{int(it[i, j])}", ha="center", va="center", fontsize=8)
+    frame(ax, "status (numbers: solver iterations)")
+    ax.legend(handles=[Patch(color=c, label=n) for c, n in zip(colours, names)], fontsize=7.5,
+              loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    for ax, name, title in ((axes[1], "uncertainty_cd", "relative uncertainty of Cd [%]"),
+                            (axes[2], "uncertainty_force", "relative uncertainty of the axial force [%]")):
+        a = lut.tables.get(name)
+        if a is None:
+            a = np.full((ns, nd), np.nan)
+        pct = np.where(lut.converged, a * 100.0, np.nan)
+        finite = pct[np.isfinite(pct)]
+        vmax = 1.25 * float(finite.max()) if finite.size and finite.max() > 0 else 1.0
+        im = ax.imshow(pct, origin="lower", cmap="magma_r", vmin=0.0, vmax=vmax, aspect="auto")
+        for i in range(ns):
+            for j in range(nd):
+                if np.isfinite(pct[i, j]):
+                    ax.text(j, i, f"{pct[i, j]:.2g}", ha="center", va="center", fontsize=8,
+                            color="white" if pct[i, j] > 0.55 * vmax else "black")
+        fig.colorbar(im, ax=ax, label="[%]", shrink=0.9)
+        frame(ax, title)
+    fig.suptitle(f"Convergence and uncertainty — {_title(lut)}; red ×: failed/missing point", fontsize=11)
+    return _save(fig, path)
+
+
+def plot_lut(lut, out_dir: str | Path) -> list[Path]:
+    """Write the figures of :data:`FIGURES` for ``lut`` (from ``pipeline.lut.read``) into ``out_dir``."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ValveLutError(f"--plot {out_dir}: exists and is not a folder")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return [plot_cd(lut, out_dir / "cd.png"), plot_force(lut, out_dir / "force.png"),
+            plot_jet_angle(lut, out_dir / "jet_angle.png"), plot_uncertainty(lut, out_dir / "uncertainty.png")]

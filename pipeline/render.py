@@ -1,0 +1,271 @@
+"""Field pictures of one CFD case: pressure and velocity magnitude around the gap and in the whole
+domain, rendered off screen with pyvista to PNG (``valvelut fields CASE_DIR --out PNG``).
+
+The wedge is cut in its mid-plane (y = 0; x radial, z the valve axis) and the cut is mirrored about
+the axis, so a picture shows the full axial section of the valve (flow upwards, +z; the poppet
+cone points down into the bore).  Left column: the whole fluid domain; right column: a zoom on the
+gap between the seat edge S and the cone (``zoom`` = half-width of the window, default
+max(5 gap widths, 1 mm)), cut out of the domain so its colour scale is the zoomed region's own.
+One row per field: ``p`` (gauge static pressure w.r.t. the outlet, rho * kinematic p, in bar) and
+``U`` (velocity magnitude in m/s).  Walls are drawn in black, the axis dash-dotted.
+
+The case is read from ``system/controlDict`` (nothing is written into the case); a decomposed
+case (only ``processor*/`` results) is read as decomposed.  Reads ``case.json`` (from
+:func:`pipeline.solve.setup`) for stroke, pressure drop, density and geometry, and shows
+``point.json`` values (flow, Cd, force) in the title when the case has been post-processed.
+
+pyvista is imported inside the functions.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from valvelut.errors import ValveLutError
+
+FIELDS = ("p", "U")
+FIELD_META = {
+    "p": {"title": "p [bar]", "label": "static pressure p (gauge)", "cmap": "coolwarm"},
+    "U": {"title": "|U| [m/s]", "label": "velocity magnitude |U|", "cmap": "inferno"},
+}
+PANEL = (900, 720)  # aspect of the zoom window (width, height)
+SOLID_COLOUR = "#d0d0d0"  # background = solid parts (poppet, body)
+N_CONTOURS = 12  # isobars in the pressure panels
+DPI = 100
+
+
+def _load_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValveLutError(f"{path}: cannot read ({exc})") from None
+
+
+def case_info(case_dir: str | Path) -> dict:
+    """Set-up facts of a case (``case.json``) plus the point dict (``point.json``) if present."""
+    case_dir = Path(case_dir)
+    if not case_dir.is_dir():
+        raise ValveLutError(f"{case_dir}: case folder not found")
+    cj = case_dir / "case.json"
+    if not cj.is_file():
+        raise ValveLutError(f"{cj}: not found (not a case set up by valvelut: run pipeline.solve.setup)")
+    info = _load_json(cj)
+    for key in ("stroke", "geometry", "density"):
+        if key not in info:
+            raise ValveLutError(f"{cj}: has no {key}")
+    pj = case_dir / "point.json"
+    info["point"] = _load_json(pj) if pj.is_file() else None
+    sj = case_dir / "solve.json"
+    info["solve"] = _load_json(sj) if sj.is_file() else None
+    return info
+
+
+def read_case(case_dir: str | Path, time: float | None = None):
+    """(internal mesh with point data U and p, time) of the latest (or nearest given) time."""
+    import pyvista
+
+    pyvista.OFF_SCREEN = True
+    case_dir = Path(case_dir)
+    control = case_dir / "system" / "controlDict"
+    if not control.is_file():
+        raise ValveLutError(f"{control}: not found (not an OpenFOAM case)")
+    reader = pyvista.POpenFOAMReader(str(control))
+    times = list(reader.time_values)
+    if len(times) <= 1 and any(case_dir.glob("processor*")):
+        reader.case_type = "decomposed"
+        times = list(reader.time_values) or times
+    if not times:
+        raise ValveLutError(f"{case_dir}: no time folders to read")
+    t = times[-1] if time is None else min(times, key=lambda v: abs(v - time))
+    reader.set_active_time_value(t)
+    data = reader.read()
+    mesh = data["internalMesh"]
+    for name in FIELDS:
+        if name not in mesh.point_data:
+            raise ValveLutError(f"{case_dir}: time {t:g} has no field {name}")
+    return mesh, float(t)
+
+
+def section(mesh, density: float):
+    """Mid-plane cut of the wedge, mirrored about the axis, in mm: points (r, z, 0) with point arrays
+    ``p_bar`` (gauge pressure [bar]) and ``U_mag`` [m/s]."""
+    import pyvista
+
+    cut = mesh.slice(normal=(0.0, 1.0, 0.0), origin=(0.0, 0.0, 0.0))
+    if cut.n_points == 0:
+        raise ValveLutError("the mid-plane y = 0 does not cut the mesh (not a valvelut wedge?)")
+    cut = cut.triangulate()
+    pts = np.asarray(cut.points, dtype=float)
+    faces = np.asarray(cut.faces).reshape(-1, 4)[:, 1:]
+    n = pts.shape[0]
+    r, z = pts[:, 0] * 1e3, pts[:, 2] * 1e3
+    both = np.vstack([np.column_stack([r, z, np.zeros(n)]), np.column_stack([-r, z, np.zeros(n)])])
+    tri = np.vstack([faces, faces[:, ::-1] + n])
+    poly = pyvista.PolyData(both, np.hstack([np.full((tri.shape[0], 1), 3), tri]).ravel())
+    p = np.asarray(cut.point_data["p"], dtype=float) * density / 1e5
+    u = np.linalg.norm(np.asarray(cut.point_data["U"], dtype=float), axis=1)
+    poly.point_data["p_bar"] = np.concatenate([p, p])
+    poly.point_data["U_mag"] = np.concatenate([u, u])
+    return poly
+
+
+def gap_window(info: dict, zoom_mm: float | None = None) -> tuple[float, float, float, float]:
+    """(r_min, r_max, z_min, z_max) [mm] of the zoom window around the gap S-G (right half)."""
+    g = info["geometry"]
+    beta = math.radians(g["cone_half_angle_deg"])
+    rs = g["seat_diameter"] / 2 * 1e3
+    h = float(info.get("gap") or info["stroke"] * math.sin(beta)) * 1e3
+    cr, cz = rs - 0.5 * h * math.cos(beta), 0.5 * h * math.sin(beta)
+    w = float(zoom_mm) if zoom_mm else max(5.0 * h, 1.0)
+    if w <= 0:
+        raise ValveLutError(f"--zoom {zoom_mm}: must be > 0 mm")
+    # window a bit downstream (the jet leaves along the cone, up and outwards)
+    cr += 0.25 * w * math.sin(beta)
+    cz += 0.25 * w * math.cos(beta)
+    hw = w * PANEL[1] / PANEL[0]
+    return cr - w, cr + w, cz - hw, cz + hw
+
+
+def _outline(poly):
+    """Boundary edges of the section (walls, inlet, outlet, and the axis line)."""
+    return poly.extract_feature_edges(boundary_edges=True, feature_edges=False, manifold_edges=False,
+                                      non_manifold_edges=False)
+
+
+def _title(info: dict, t: float) -> str:
+    x = info["stroke"] * 1e3
+    dp = info.get("pressure_drop")
+    parts = [f"stroke {x:.3g} mm (gap {info.get('gap', float('nan')) * 1e3:.3g} mm)",
+             f"Δp {dp / 1e5:.4g} bar" if dp is not None else ""]
+    pt = info.get("point")
+    if pt:
+        def fin(k):
+            v = pt.get(k)
+            return isinstance(v, (int, float)) and math.isfinite(v)
+        if fin("flow_rate"):
+            parts.append(f"Q {pt['flow_rate'] * 6e4:.1f} l/min")
+        if fin("cd"):
+            parts.append(f"Cd {pt['cd']:.3f}")
+        if fin("force_axial"):
+            parts.append(f"F {pt['force_axial']:.1f} N")
+        if fin("jet_angle"):
+            parts.append(f"jet angle {pt['jet_angle']:.0f}°")
+    status = (info.get("solve") or {}).get("status") or (pt or {}).get("status")
+    parts.append(f"{info.get('turbulence', '')}, {status or 'not solved'}, iteration {t:g}".strip(", "))
+    return ", ".join(p for p in parts if p)
+
+
+def _panel(poly, edges, key: str, cmap: str, clim, extent, width_px: int, contours=None):
+    """Render ``poly`` coloured by ``key`` inside ``extent`` (r0, r1, z0, z1) [mm] -> RGB array."""
+    import pyvista
+
+    r0, r1, z0, z1 = extent
+    height_px = max(50, int(round(width_px * (z1 - z0) / (r1 - r0))))
+    pl = pyvista.Plotter(off_screen=True, window_size=(width_px, height_px))
+    try:
+        pl.set_background(SOLID_COLOUR)
+        pl.add_mesh(poly, scalars=key, cmap=cmap, clim=clim, show_scalar_bar=False, lighting=False,
+                    interpolate_before_map=True)
+        if contours is not None and contours.n_points:
+            pl.add_mesh(contours, color="#202020", line_width=1, opacity=0.45, lighting=False)
+        if edges.n_points:
+            pl.add_mesh(edges, color="black", line_width=2, lighting=False)
+        cx, cz = 0.5 * (r0 + r1), 0.5 * (z0 + z1)
+        pl.enable_parallel_projection()
+        cam = pl.camera
+        cam.focal_point = (cx, cz, 0.0)
+        cam.position = (cx, cz, 1000.0)
+        cam.up = (0.0, 1.0, 0.0)
+        cam.parallel_scale = 0.5 * (z1 - z0)
+        cam.clipping_range = (1.0, 2000.0)
+        img = pl.screenshot(return_img=True)
+    finally:
+        pl.close()
+    return img
+
+
+def render(case_dir: str | Path, out: str | Path, field: str | None = None, time: float | None = None,
+           zoom_mm: float | None = None, width_px: int = 700) -> Path:
+    """Render ``field`` ("p", "U", or None for both) of the case to the PNG ``out`` (atomically).
+
+    pyvista renders each panel off screen (parallel projection onto the (r, z) plane, exact extent);
+    matplotlib frames them with axes in mm, colour bars with units and the title.
+    """
+    import pyvista
+
+    from pipeline.lut import _atomic
+    from pipeline.plots import _mpl
+
+    if field is not None and field not in FIELDS:
+        raise ValveLutError(f"--field {field!r}: expected p or U")
+    fields = FIELDS if field is None else (field,)
+    out = Path(out)
+    if out.suffix.lower() != ".png":
+        raise ValveLutError(f"--out {out}: expected a .png file")
+    info = case_info(case_dir)
+    mesh, t = read_case(case_dir, time)
+    pyvista.OFF_SCREEN = True
+    poly = section(mesh, float(info["density"]))
+    edges = _outline(poly)
+    b = poly.bounds
+    m = 0.03 * max(b[1] - b[0], b[3] - b[2])
+    whole = (b[0] - m, b[1] + m, b[2] - m, b[3] + m)
+    zoom = gap_window(info, zoom_mm)
+    pts = np.asarray(poly.points)
+    inside = ((pts[:, 0] >= zoom[0]) & (pts[:, 0] <= zoom[1]) & (pts[:, 1] >= zoom[2]) & (pts[:, 1] <= zoom[3]))
+    if not inside.any():
+        raise ValveLutError(f"{case_dir}: zoom window r {zoom[0]:.3g}..{zoom[1]:.3g} mm, "
+                            f"z {zoom[2]:.3g}..{zoom[3]:.3g} mm holds no mesh point")
+
+    plt = _mpl()
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+
+    nrow = len(fields)
+    fig, axes = plt.subplots(nrow, 2, figsize=(13, 5.6 * nrow + 0.6), squeeze=False,
+                             gridspec_kw={"width_ratios": [1.0, (zoom[1] - zoom[0]) / (zoom[3] - zoom[2])
+                                                           * (whole[3] - whole[2]) / (whole[1] - whole[0])]})
+    for row, name in enumerate(fields):
+        key = "p_bar" if name == "p" else "U_mag"
+        meta = FIELD_META[name]
+        vals = np.asarray(poly.point_data[key], dtype=float)
+        for col, (extent, sel, where) in enumerate(((whole, np.ones(vals.shape, bool), "whole domain"),
+                                                    (zoom, inside, "zoom on the gap"))):
+            v = vals[sel & np.isfinite(vals)]
+            lo, hi = (float(v.min()), float(v.max())) if v.size else (0.0, 1.0)
+            if name == "U":
+                lo = 0.0
+            if hi <= lo:
+                hi = lo + max(abs(lo) * 1e-3, 1e-9)
+            contours = None
+            if name == "p":
+                contours = poly.contour(isosurfaces=np.linspace(lo, hi, N_CONTOURS + 2)[1:-1], scalars=key)
+            img = _panel(poly, edges, key, meta["cmap"], (lo, hi), extent, width_px, contours)
+            ax = axes[row, col]
+            ax.imshow(img, extent=extent, origin="upper", interpolation="antialiased")
+            ax.set_xlim(extent[0], extent[1])
+            ax.set_ylim(extent[2], extent[3])
+            ax.set_xlabel("r [mm]")
+            ax.set_ylabel("z [mm]  (axis, flow +z)")
+            ax.set_title(f"{meta['label']}, {where}", fontsize=10)
+            fig.colorbar(ScalarMappable(norm=Normalize(lo, hi), cmap=meta["cmap"]), ax=ax, label=meta["title"],
+                         shrink=0.9, pad=0.02)
+            if col == 0:
+                ax.axvline(0.0, color="0.35", lw=0.8, ls="-.")
+                r0, r1, z0, z1 = zoom
+                ax.plot([r0, r1, r1, r0, r0], [z0, z0, z1, z1, z0], color="lime", lw=1.2)
+    name = info.get("valve") or Path(case_dir).resolve().parent.parent.parent.name
+    fig.suptitle(f"{name}: {_title(info, t)}", fontsize=11)
+    fig.tight_layout()
+
+    def writer(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            fig.savefig(fh, format="png", dpi=DPI)
+
+    try:
+        return _atomic(out, writer)
+    finally:
+        plt.close(fig)
