@@ -135,7 +135,15 @@ def _outline(poly):
                                       non_manifold_edges=False)
 
 
-def _title(info: dict, t: float) -> str:
+def _valve_name(case_dir, info: dict) -> str:
+    """The valve's name: from case.json, or from the workflow layout results/<valve>/cfd-<hash>/xNN/dpNN."""
+    if info.get("valve_name"):
+        return str(info["valve_name"])
+    p = Path(case_dir).resolve()
+    return p.parents[2].name if len(p.parents) > 2 and p.parents[1].name.startswith("cfd-") else ""
+
+
+def _title(info: dict, t: float, name: str = "") -> str:
     x = info["stroke"] * 1e3
     dp = info.get("pressure_drop")
     parts = [f"stroke {x:.3g} mm (gap {info.get('gap', float('nan')) * 1e3:.3g} mm)",
@@ -155,7 +163,8 @@ def _title(info: dict, t: float) -> str:
             parts.append(f"jet angle {pt['jet_angle']:.0f}°")
     status = (info.get("solve") or {}).get("status") or (pt or {}).get("status")
     parts.append(f"{info.get('turbulence', '')}, {status or 'not solved'}, iteration {t:g}".strip(", "))
-    return ", ".join(p for p in parts if p)
+    text = ", ".join(p for p in parts if p)
+    return f"{name}: {text}" if name else text
 
 
 def _panel(poly, edges, key: str, cmap: str, clim, extent, width_px: int, contours=None):
@@ -205,6 +214,9 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
     out = Path(out)
     if out.suffix.lower() != ".png":
         raise ValveLutError(f"--out {out}: expected a .png file")
+    folder = out.parent if str(out.parent) else Path(".")
+    if not folder.is_dir():
+        raise ValveLutError(f"--out {out}: folder {folder} does not exist")
     info = case_info(case_dir)
     mesh, t = read_case(case_dir, time)
     pyvista.OFF_SCREEN = True
@@ -225,7 +237,7 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
     from matplotlib.colors import Normalize
 
     nrow = len(fields)
-    fig, axes = plt.subplots(nrow, 2, figsize=(13, 5.6 * nrow + 0.6), squeeze=False,
+    fig, axes = plt.subplots(nrow, 2, figsize=(12, 5.2 * nrow + 0.6), squeeze=False,
                              gridspec_kw={"width_ratios": [1.0, (zoom[1] - zoom[0]) / (zoom[3] - zoom[2])
                                                            * (whole[3] - whole[2]) / (whole[1] - whole[0])]})
     for row, name in enumerate(fields):
@@ -257,8 +269,7 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
                 ax.axvline(0.0, color="0.35", lw=0.8, ls="-.")
                 r0, r1, z0, z1 = zoom
                 ax.plot([r0, r1, r1, r0, r0], [z0, z0, z1, z1, z0], color="lime", lw=1.2)
-    name = info.get("valve") or Path(case_dir).resolve().parent.parent.parent.name
-    fig.suptitle(f"{name}: {_title(info, t)}", fontsize=11)
+    fig.suptitle(_title(info, t, _valve_name(case_dir, info)), fontsize=11)
     fig.tight_layout()
 
     def writer(tmp: Path) -> None:
