@@ -125,7 +125,7 @@ def test_round_trip_values_units_attrs(lut_file, cfg):
     assert lut.units["jet_angle"] == "degree" and lut.units["wall_time"] == "s"
     # 1-D tables over stroke
     x = np.asarray(cfg["sweep"]["strokes"])
-    np.testing.assert_allclose(lut.per_stroke["reference_area"], math.pi * D * x)
+    np.testing.assert_allclose(lut.per_stroke["reference_area"], math.pi * cfg["geometry"]["seat_diameter"] * x)
     np.testing.assert_allclose(lut.per_stroke["gap"], x * math.sin(math.radians(45.0)))
     assert lut.units["reference_area"] == "m2" and lut.units["gap"] == "m"
     # attributes
@@ -650,3 +650,72 @@ def test_numpy_values_in_cfg_and_points(tmp_path, cfg):
     pts[0]["iterations"] = np.int64(321)
     L.write(tmp_path / "n.h5", pts, cfg2, EXTRA)
     assert L.read(tmp_path / "n.h5").valve["fluid"]["density"] == 900.0
+
+
+# ----------------------------------------------------------------------------- xarray / export, completed
+
+def test_xarray_matches_read_everywhere(holey_file):
+    """Every table opens in xarray on the LUT's coordinates with the values, units and flags of read()."""
+    xr = pytest.importorskip("xarray")
+    pytest.importorskip("h5netcdf")
+    lut = L.read(holey_file, allow_holes=True)
+    with xr.open_dataset(holey_file, engine="h5netcdf") as ds:
+        np.testing.assert_array_equal(ds["stroke"].values, lut.stroke)
+        np.testing.assert_array_equal(ds["pressure_drop"].values, lut.pressure_drop)
+        assert set(ds.coords) >= {"stroke", "pressure_drop"}
+        for name, a in lut.tables.items():
+            v = ds[name]
+            assert v.dims == ("stroke", "pressure_drop"), name
+            assert L._norm_unit(v.attrs["units"]) == lut.units[name], name
+            got = v.values.astype(float)
+            want = a.astype(float)
+            if a.dtype.kind in "iu" and name not in ("converged", "status"):
+                want = np.where(a < 0, np.nan, want)  # integer _FillValue -1 decodes to NaN
+            np.testing.assert_array_equal(got, want, err_msg=name)
+        for name, a in lut.per_stroke.items():
+            assert ds[name].dims == ("stroke",)
+            np.testing.assert_array_equal(ds[name].values, a)
+        st = ds["status"]
+        assert list(st.attrs["flag_values"]) == list(L.STATUS_CODES.values())
+        assert st.attrs["flag_meanings"].split() == list(L.STATUS_CODES)
+        for key in ("Conventions", "title", "source", "history", "valve", "sweep", "git_commit", "openfoam_version",
+                    "date_created"):
+            assert key in ds.attrs, key
+        assert json.loads(ds.attrs["valve"]) == lut.attrs["valve"]
+        # a point can be taken by its coordinates (units: m and Pa)
+        x1 = float(lut.stroke[1])
+        assert float(ds["cd"].sel(stroke=x1, pressure_drop=6e5)) == lut.tables["cd"][1, 0]
+
+
+def test_export_mat_companion_structs(lut_file, tmp_path):
+    """The .mat has one units and one long_names entry per variable, status codes and provenance."""
+    sio = pytest.importorskip("scipy.io")
+    lut = L.read(lut_file)
+    m = sio.loadmat(L.export(lut, "mat", tmp_path / "t.mat"), squeeze_me=True, struct_as_record=False)
+    variables = [k for k in m if not k.startswith("__") and k not in ("units", "long_names", "status_codes",
+                                                                       "provenance")]
+    for k in variables:
+        assert hasattr(m["units"], k) and hasattr(m["long_names"], k), k
+    assert m["units"].flow_rate == "m3 s-1" and m["units"].jet_angle == "degree"
+    assert "discharge coefficient" in m["long_names"].cd
+    assert m["status_codes"].failed == 2
+    p = m["provenance"]
+    assert p.openfoam_version == "OpenFOAM v1912 (test)" and p.git_commit == lut.attrs["git_commit"]
+    assert json.loads(p.valve)["valve"]["name"] == "reference_prv"
+    assert m["reference_area"].shape == (6,)  # 1-D tables over stroke
+
+
+REFERENCE_LUT = REPO / "luts" / "reference_prv.h5"
+
+
+@pytest.mark.skipif(not REFERENCE_LUT.is_file(), reason="luts/reference_prv.h5 not produced yet")
+def test_reference_lut_inspect_xarray_export(tmp_path):
+    xr = pytest.importorskip("xarray")
+    lut = L.read(REFERENCE_LUT, allow_holes=True)
+    text = L.summary(lut)
+    assert "reference_prv" in text and "OpenFOAM" in text
+    with xr.open_dataset(REFERENCE_LUT, engine="h5netcdf") as ds:
+        assert ds["cd"].dims == ("stroke", "pressure_drop") and ds["stroke"].attrs["units"] == "m"
+    out = L.export(lut, "csv", tmp_path / "ref.csv")
+    assert len(out.read_text().splitlines()) == lut.converged.size + 1
+    L.export(lut, "mat", tmp_path / "ref.mat")
