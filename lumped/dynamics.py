@@ -130,3 +130,370 @@ def pseudo_dynamic(cfg: dict, model, q: float, direction: str = "up", dt: float 
         status = "closed" if x <= xlo else ("saturated" if x >= xhi else "open")
     return SteadyPoint(q=q, x=x, p=p, dp=dp, status=status, p_out=p_out, x_sensor=x + cfg["sensor"]["stroke_offset"],
                        direction=direction, method="pseudo-dynamic", residual=v)
+
+
+# ====================================================================== hybrid transients
+
+from dataclasses import dataclass, field  # noqa: E402
+
+from valvelut.errors import ValveLutError  # noqa: E402
+
+from . import friction as fr_  # noqa: E402
+from .friction import REST_HI, REST_LO, SLIDE, STICK  # noqa: E402
+
+
+@dataclass
+class Transient:
+    """Result of :func:`simulate` (arrays over the output samples, SI units).
+
+    ``t`` [s], ``x`` true stroke [m], ``x_sensor`` = x + sensor.stroke_offset, ``v`` [m/s],
+    ``p`` inlet [Pa gauge], ``p_out`` [Pa gauge], ``q_in``, ``q_out`` (seat + leak + bypass),
+    ``q_seat``, ``q_leak`` [m3/s], ``mode`` (0 stick, 1 slide, 2 rest on seat, 3 rest at max
+    stroke), ``events``: list of dicts ``{t, kind, x, v_before, v_after, h}`` with kind in
+    ``stick, reverse, impact_lo, impact_hi, rest_lo, rest_hi, breakaway, release_lo,
+    release_hi``; ``clamped``: LUT queries of the accepted trajectory outside the table
+    (clamped); ``nfev``, ``segments``, ``wall`` [s].
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    p: np.ndarray
+    p_out: np.ndarray
+    q_in: np.ndarray
+    q_out: np.ndarray
+    q_seat: np.ndarray
+    q_leak: np.ndarray
+    mode: np.ndarray
+    x_sensor: np.ndarray
+    events: list = field(default_factory=list)
+    clamped: int = 0
+    nfev: int = 0
+    segments: int = 0
+    wall: float = 0.0
+    input: str = "q_in"
+
+    def count(self, kind: str) -> int:
+        return sum(1 for e in self.events if e["kind"] == kind)
+
+    def columns(self) -> dict:
+        """Output columns in CLI units (s, mm, m/s, bar, l/min)."""
+        return {"t_s": self.t, "x_mm": self.x_sensor * 1e3, "x_true_mm": self.x * 1e3, "v_m_s": self.v,
+                "p_bar": self.p / 1e5, "p_out_bar": self.p_out / 1e5, "q_in_lpm": self.q_in * 6e4,
+                "q_out_lpm": self.q_out * 6e4, "q_seat_lpm": self.q_seat * 6e4, "q_leak_lpm": self.q_leak * 6e4,
+                "mode": self.mode}
+
+
+class _System:
+    """Right-hand sides and event functions of the hybrid model (scalar fast paths)."""
+
+    def __init__(self, cfg, model, q_in, p_in):
+        self.cfg = cfg
+        self.model = model
+        self.hy = _Hyd(cfg)
+        sp, pop = cfg["spring"], cfg["poppet"]
+        self.f0, self.k, self.m = sp["preload"], sp["stiffness"], pop["mass"]
+        self.c = cfg["damping"]["viscous"]
+        self.fs, self.fd = cfg["friction"]["static"], cfg["friction"]["dynamic"]
+        self.xlo, self.xhi = pop["stroke_min"], pop["stroke_max"]
+        # force resolution: |h| below this counts as balanced (round-off of the force sum)
+        self.htol = 1e-10 * (abs(self.f0) + self.k * self.xhi + 1.0)
+        self.fs_eff = self.fs + self.htol
+        self.e = pop["restitution"]
+        self.area = model.seat_area
+        self.q_in, self.p_in = q_in, p_in
+        self.nfev = 0
+        self._qo = 0.0
+
+    def hyd(self, x, p):
+        """(dp, p_out, q_seat, q_leak, F) at stroke x and inlet pressure p."""
+        hy = self.hy
+        qf1 = self.model.qf1
+        po = hy.p0
+        if hy.r == 0.0:
+            dp = p - po
+            qs, f = qf1(x, dp, "quiet")
+            return dp, po, qs, hy.leak(dp), f
+        po = hy.p0 + hy.r * self._qo * abs(self._qo)  # start from the last outflow
+        for _ in range(60):  # Newton on phi(po) = po - p0 - R Q|Q|, Q = Q_out(p - po)
+            dp = p - po
+            qs, f = qf1(x, dp, "quiet")
+            ql = hy.leak(dp)
+            q = qs + ql
+            phi = po - hy.p0 - hy.r * q * abs(q)
+            dq = 0.5 * abs(q) / max(abs(dp), 1.0) + hy.kbyp  # dQ/d(dp) of an orifice
+            step = phi / (1.0 + 2.0 * hy.r * abs(q) * dq)
+            po -= step
+            if abs(step) <= 1e-13 * (abs(p) + 1e5):
+                break
+        dp = p - po
+        qs, f = qf1(x, dp, "quiet")
+        ql = hy.leak(dp)
+        self._qo = qs + ql
+        return dp, po, qs, ql, f
+
+    def active(self, t, y):
+        """Active force h [N] (all but friction and stop reactions)."""
+        x, v, p = y[0], y[1], y[2]
+        if self.p_in is not None:
+            p = self.p_in(t)
+        f = self.hyd(x, p)[4]
+        return f - self.f0 - self.k * x - self.c * v
+
+    def rhs(self, s):
+        """Right-hand side for sliding with direction s (+1/-1) or sticking (s = 0)."""
+        m, area, fd = self.m, self.area, self.fd
+        q_in, p_in, hy = self.q_in, self.p_in, self.hy
+        f0, k, c = self.f0, self.k, self.c
+
+        def fun(t, y):
+            self.nfev += 1
+            x, v, p = y[0], y[1], y[2]
+            if p_in is not None:
+                p = p_in(t)
+            dp, po, qs, ql, f = self.hyd(x, p)
+            if s == 0:
+                a = 0.0
+                v = 0.0
+            else:
+                a = (f - f0 - k * x - c * v - s * fd) / m
+            dpdt = 0.0 if p_in is not None else (q_in(t) - qs - ql - area * v) / hy.cap(p)
+            return [v, a, dpdt]
+
+        return fun
+
+
+def _event(fn, direction):
+    fn.terminal = True
+    fn.direction = direction
+    return fn
+
+
+def _initial(sysm, t0, x0, v0, p0):
+    cfg, model = sysm.cfg, sysm.model
+    from .steady import solve as steady_solve
+
+    if sysm.p_in is not None:
+        p = sysm.p_in(t0)
+        if x0 is None:
+            # force balance at the imposed pressure (no friction), or a stop
+            def g(x):
+                return sysm.active(t0, [x, 0.0, p])
+
+            if g(sysm.xlo) <= 0:
+                x0 = sysm.xlo
+            elif g(sysm.xhi) >= 0:
+                x0 = sysm.xhi
+            else:
+                from scipy.optimize import brentq
+
+                x0 = brentq(g, sysm.xlo, sysm.xhi, xtol=1e-15)
+        return float(x0), float(v0), float(p)
+    if x0 is None or p0 is None:
+        st = steady_solve(cfg, model, sysm.q_in(t0))
+        x0 = st.x if x0 is None else x0
+        p0 = st.p if p0 is None else p0
+    return float(x0), float(v0), float(p0)
+
+
+def _mode_at_rest(sysm, t, y):
+    x = y[0]
+    h = sysm.active(t, y)
+    where = "lo" if x <= sysm.xlo else ("hi" if x >= sysm.xhi else None)
+    if fr_.stays(h, sysm.fs_eff, where):
+        return (REST_LO if where == "lo" else REST_HI if where == "hi" else STICK), 0.0, h
+    return SLIDE, fr_.breakaway_sign(h), h
+
+
+def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | None = None, v0: float = 0.0,
+             p0: float | None = None, t0: float = 0.0, rtol: float = 1e-6, atol=None, method: str = "BDF",
+             max_step: float = np.inf, dt_out: float | None = None, v_rest: float = 1e-5,
+             max_events: int = 200000) -> Transient:
+    """Hybrid transient of the valve from t0 to t_end [s] (see module doc).
+
+    Give exactly one input: ``q_in(t)`` [m3/s] (inlet flow into the capacity) or ``p_in(t)``
+    [Pa gauge] (imposed inlet pressure; then p is not a state and q_in is an output).
+    Initial state: ``x0`` [m], ``v0`` [m/s], ``p0`` [Pa]; missing values from the steady point
+    at the initial input.  Segments between events are integrated with ``solve_ivp`` (``method``,
+    default BDF: the capacity makes the system stiff) with terminal events for stop (v = 0),
+    impacts at the stroke limits and breakaway/release (|h| = FS).  At an impact
+    v -> -restitution v; below ``v_rest`` [m/s] the poppet rests on the stop (v = 0 exactly).
+    ``dt_out``: uniform output samples (else the solver's steps).  LUT queries of the accepted
+    trajectory outside the table raise OutOfTableError unless the model clamps (then counted
+    in ``Transient.clamped``).
+    """
+    import time as _time
+
+    from scipy.integrate import solve_ivp
+
+    from .forces import adapt
+    from .inputs import Constant
+
+    wall0 = _time.perf_counter()
+    if (q_in is None) == (p_in is None):
+        raise ValveLutError("transient: give exactly one input, q_in(t) or p_in(t)")
+    if not (t_end > t0):
+        raise ValveLutError(f"transient: t_end ({t_end:g} s) must exceed t0 ({t0:g} s)")
+    if isinstance(q_in, (int, float)):
+        q_in = Constant(float(q_in))
+    if isinstance(p_in, (int, float)):
+        p_in = Constant(float(p_in))
+    model = adapt(model, cfg)
+    sysm = _System(cfg, model, q_in, p_in)
+    x, v, p = _initial(sysm, t0, x0, v0, p0)
+    xlo, xhi = sysm.xlo, sysm.xhi
+    if not (xlo <= x <= xhi):
+        raise ValveLutError(f"transient: initial stroke {x * 1e3:g} mm outside the stroke limits")
+    sig = q_in if q_in is not None else p_in
+    bps = sorted(b for b in getattr(sig, "breakpoints", []) if t0 < b < t_end) + [t_end]
+    if atol is None:
+        atol = [1e-9 * (xhi - xlo), 1e-7, 1.0]
+    y = np.array([x, v, p], dtype=float)
+    events = []
+    if v != 0.0:
+        mode, s = SLIDE, math.copysign(1.0, v)
+    else:
+        mode, s, h0 = _mode_at_rest(sysm, t0, y)
+        if mode == SLIDE:
+            kind = "release_lo" if x <= xlo else ("release_hi" if x >= xhi else "breakaway")
+            events.append({"t": t0, "kind": kind, "x": x, "v_before": 0.0, "v_after": 0.0, "h": h0})
+    ts, ys, modes = [np.array([t0])], [y[:, None].copy()], [np.array([mode])]
+    t = t0
+    segments = 0
+    fs = sysm.fs_eff
+    t_out = None if dt_out is None else np.arange(t0, t_end + 0.5 * dt_out, dt_out)
+
+    def ev_vzero(tt, yy):
+        return yy[1]
+
+    def ev_lo(tt, yy):
+        return yy[0] - xlo
+
+    def ev_hi(tt, yy):
+        return yy[0] - xhi
+
+    def ev_up(tt, yy):
+        return sysm.active(tt, yy) - fs
+
+    def ev_dn(tt, yy):
+        return -sysm.active(tt, yy) - fs
+
+    while t < t_end and len(events) < max_events:
+        t_seg = next(b for b in bps if b > t + 1e-15 * max(1.0, abs(t))) if any(b > t for b in bps) else t_end
+        if mode == SLIDE:
+            fun = sysm.rhs(s)
+            evs = [_event(ev_vzero, -s), _event(ev_lo, -1), _event(ev_hi, 1)]
+        else:
+            fun = sysm.rhs(0)
+            evs = []
+            if mode != REST_HI:
+                evs.append(_event(ev_up, 1))
+            if mode != REST_LO:
+                evs.append(_event(ev_dn, 1))
+            y[1] = 0.0
+        te_ = None if t_out is None else t_out[(t_out > t) & (t_out <= t_seg)]
+        sol = solve_ivp(fun, (t, t_seg), y, method=method, events=evs, rtol=rtol, atol=atol,
+                        max_step=max_step, t_eval=te_ if te_ is not None and te_.size else None)
+        segments += 1
+        if sol.status < 0:
+            raise ValveLutError(f"transient: integrator failed at t = {t:.6g} s ({sol.message})")
+        sol_t = np.asarray(sol.t, dtype=float)
+        sol_y = np.asarray(sol.y, dtype=float).reshape(3, sol_t.size)
+        if sol_t.size:
+            keep = sol_t > t if t_out is None else np.ones(sol_t.size, bool)
+            ts.append(sol_t[keep])
+            ys.append(sol_y[:, keep])
+            modes.append(np.full(int(keep.sum()), mode))
+        if sol.status == 1 and len(events) > 20 and events[-20]["t"] >= t - 1e-12 * max(1.0, abs(t)):
+            raise ValveLutError(f"transient: event cascade (Zeno) at t = {t:.9g} s, x = {y[0] * 1e3:.6g} mm; "
+                                "last events: " + ", ".join(e["kind"] for e in events[-5:]))
+        if sol.status == 1:
+            hit = [i for i, te in enumerate(sol.t_events) if te.size]
+            i = min(hit, key=lambda j: sol.t_events[j][0])
+            te, ye = float(sol.t_events[i][0]), sol.y_events[i][0].copy()
+            kind_fn = evs[i]
+            t = te
+            if mode == SLIDE:
+                if kind_fn is ev_vzero:
+                    ye[1] = 0.0
+                    ye[0] = min(max(ye[0], xlo), xhi)
+                    new, s_new, h = _mode_at_rest(sysm, te, ye)
+                    events.append({"t": te, "kind": "stick" if new != SLIDE else "reverse", "x": ye[0],
+                                   "v_before": 0.0, "v_after": 0.0, "h": h})
+                    mode, s = new, s_new
+                else:
+                    lo = kind_fn is ev_lo
+                    ye[0] = xlo if lo else xhi
+                    vb = ye[1]
+                    if (vb >= 0 if lo else vb <= 0):  # a hop below the integrator's resolution
+                        vb = 0.0
+                    va = -sysm.e * vb
+                    h_in = sysm.active(te, ye)
+                    # hop time 2|va| m / |h| (h pushing into the stop): below 1e-7 s it is a rest
+                    push = -h_in if lo else h_in
+                    hop = 2.0 * abs(va) * sysm.m / push if push > 0 else math.inf
+                    bounce = abs(va) >= v_rest and hop > 1e-7
+                    events.append({"t": te, "kind": "impact_lo" if lo else "impact_hi", "x": ye[0],
+                                   "v_before": vb, "v_after": va if bounce else 0.0, "h": h_in})
+                    if bounce:
+                        ye[1] = va
+                        mode, s = SLIDE, (1.0 if lo else -1.0)
+                    else:
+                        ye[1] = 0.0
+                        new, s_new, h = _mode_at_rest(sysm, te, ye)
+                        events.append({"t": te, "kind": ("rest_lo" if lo else "rest_hi") if new != SLIDE else
+                                       ("release_lo" if lo else "release_hi"), "x": ye[0], "v_before": 0.0,
+                                       "v_after": 0.0, "h": h})
+                        mode, s = new, s_new
+            else:
+                ye[1] = 0.0
+                h = sysm.active(te, ye)
+                kind = {STICK: "breakaway", REST_LO: "release_lo", REST_HI: "release_hi"}[mode]
+                events.append({"t": te, "kind": kind, "x": ye[0], "v_before": 0.0, "v_after": 0.0, "h": h})
+                mode, s = SLIDE, fr_.breakaway_sign(h)
+            y = ye
+            ts.append(np.array([te]))
+            ys.append(ye[:, None].copy())
+            modes.append(np.array([mode]))
+        else:
+            t = t_seg
+            y = sol_y[:, -1].copy() if sol_t.size else y
+            if t_out is not None and (not sol_t.size or sol_t[-1] < t_seg):
+                ts.append(np.array([t_seg]))
+                ys.append(y[:, None].copy())
+                modes.append(np.array([mode]))
+            if mode == SLIDE and y[1] * s <= 0:  # crossed zero exactly at a breakpoint
+                y[1] = 0.0
+                mode, s, _ = _mode_at_rest(sysm, t, y)
+    tt = np.concatenate(ts)
+    yy = np.concatenate(ys, axis=1)
+    md = np.concatenate(modes)
+    if t_out is not None:  # keep the uniform samples (events stay in the events list)
+        sel = np.isin(tt, t_out)
+        sel[0] = True
+        _, first = np.unique(tt[sel], return_index=True)
+        idx = np.flatnonzero(sel)[first]
+        tt, yy, md = tt[idx], yy[:, idx], md[idx]
+    xs_ = np.clip(yy[0], xlo, xhi)
+    vs_ = np.where(md == SLIDE, yy[1], 0.0)
+    n = tt.size
+    p_ = np.empty(n)
+    po_ = np.empty(n)
+    qs_ = np.empty(n)
+    ql_ = np.empty(n)
+    qin_ = np.empty(n)
+    strict = not model.clamp
+    clamped = 0
+    for j in range(n):
+        pj = p_in(tt[j]) if p_in is not None else yy[2, j]
+        dp, po, qs, ql, _ = sysm.hyd(xs_[j], pj)
+        p_[j], po_[j], qs_[j], ql_[j] = pj, po, qs, ql
+        qin_[j] = q_in(tt[j]) if q_in is not None else qs + ql + sysm.area * vs_[j]
+        if xs_[j] > 0 and dp != 0:
+            before = model.clamped
+            model.coeffs1(xs_[j], dp, False if strict else True)  # raises OutOfTableError if strict
+            clamped += model.clamped - before
+    return Transient(t=tt, x=xs_, v=vs_, p=p_, p_out=po_, q_in=qin_, q_out=qs_ + ql_, q_seat=qs_, q_leak=ql_,
+                     mode=md, x_sensor=xs_ + cfg["sensor"]["stroke_offset"], events=events, clamped=clamped,
+                     nfev=sysm.nfev, segments=segments, wall=_time.perf_counter() - wall0,
+                     input="q_in" if q_in is not None else "p_in")

@@ -1,0 +1,115 @@
+"""PNG plots of lumped-model results (matplotlib imported inside the functions, Agg backend).
+
+``transient(tr, path, title="")``: stroke, velocity, pressures and flows vs time.
+``loop(tr, path, title="")``: inlet pressure vs inlet flow (hysteresis loop of a sweep).
+``stability_map(result, path)``: classification map over friction and damping + loop widths.
+All write atomically (temporary file + os.replace).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+
+def _fig():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+    try:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def transient(tr, path, title: str = "") -> None:
+    plt = _fig()
+    fig, ax = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    t = tr.t * 1e3
+    ax[0].plot(t, tr.x_sensor * 1e3, lw=1)
+    ax[0].set_ylabel("x [mm]")
+    for e in tr.events:
+        if e["kind"].startswith("impact"):
+            ax[0].axvline(e["t"] * 1e3, color="r", lw=0.3, alpha=0.5)
+    ax[1].plot(t, tr.v, lw=1)
+    ax[1].set_ylabel("v [m/s]")
+    ax[2].plot(t, tr.p / 1e5, lw=1, label="inlet")
+    ax[2].plot(t, tr.p_out / 1e5, lw=1, label="outlet")
+    ax[2].set_ylabel("p [bar]")
+    ax[2].legend(loc="best", fontsize=8)
+    ax[3].plot(t, tr.q_in * 6e4, lw=1, label="in")
+    ax[3].plot(t, tr.q_seat * 6e4, lw=1, label="seat")
+    ax[3].plot(t, tr.q_leak * 6e4, lw=1, label="leak+bypass")
+    ax[3].set_ylabel("Q [l/min]")
+    ax[3].set_xlabel("t [ms]")
+    ax[3].legend(loc="best", fontsize=8)
+    for a in ax:
+        a.grid(alpha=0.3)
+    ax[0].set_title(title or f"transient: {len(tr.events)} events, {tr.count('impact_lo')} seat impacts")
+    _save(fig, path)
+    plt.close(fig)
+
+
+def loop(tr, path, title: str = "") -> None:
+    plt = _fig()
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    ax[0].plot(tr.q_in * 6e4, tr.p / 1e5, lw=1)
+    ax[0].set_xlabel("Q_in [l/min]")
+    ax[0].set_ylabel("p_in [bar]")
+    ax[1].plot(tr.p / 1e5, tr.x_sensor * 1e3, lw=1)
+    ax[1].set_xlabel("p_in [bar]")
+    ax[1].set_ylabel("x [mm]")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.suptitle(title or "up-down sweep")
+    _save(fig, path)
+    plt.close(fig)
+
+
+def stability_map(res: dict, path) -> None:
+    plt = _fig()
+    codes = {"stable": 0, "oscillating": 1, "chattering": 2}
+    fr = np.asarray(res["friction"])
+    dm = np.asarray(res["damping"])
+    z = np.array([[codes[c] for c in row] for row in res["classes"]])  # (n_friction, n_damping)
+    fig, ax = plt.subplots(1, 2 if res.get("loop_width") else 1, figsize=(11, 4.5), squeeze=False)
+    from matplotlib.colors import ListedColormap
+
+    cmap = ListedColormap(["#4caf50", "#ff9800", "#d32f2f"])
+    a = ax[0, 0]
+    a.pcolormesh(np.arange(dm.size + 1), np.arange(fr.size + 1), z, cmap=cmap, vmin=-0.5, vmax=2.5)
+    a.set_xticks(np.arange(dm.size) + 0.5, [f"{d:g}" for d in dm], rotation=45)
+    a.set_yticks(np.arange(fr.size) + 0.5, [f"{f:g}" for f in fr])
+    a.set_xlabel("damping c [N s/m]")
+    a.set_ylabel("friction FS = FD [N]")
+    for i in range(fr.size):
+        for j in range(dm.size):
+            a.text(j + 0.5, i + 0.5, res["classes"][i][j][:4], ha="center", va="center", fontsize=7)
+    a.set_title(f"Q = {res['q'] * 6e4:g} l/min: green stable, orange oscillating, red chattering")
+    if res.get("loop_width"):
+        b = ax[0, 1]
+        lw = res["loop_width"]
+        b.plot(lw["friction"], np.asarray(lw["width_pa"]) / 1e5, "o-", label="simulated loop")
+        b.plot(lw["friction"], np.asarray(lw["predicted_pa"]) / 1e5, "k--", label="2 F / A_eff")
+        for f, c in zip(lw["friction"], lw["classes"]):
+            if c != "stable":
+                b.annotate(c, (f, 0), fontsize=7, color="r")
+        b.set_xlabel("friction F [N]")
+        b.set_ylabel("loop width [bar]")
+        b.set_title(f"hysteresis loop width, c = {lw['damping']:g} N s/m")
+        b.legend(fontsize=8)
+        b.grid(alpha=0.3)
+    _save(fig, path)
+    plt.close(fig)
