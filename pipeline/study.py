@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -234,7 +235,7 @@ class MeanLimits:
     skip: int = 50  # the pressure ramp
     min_samples: float = 10.0
     min_window: int = 100
-    drift_factor: float = 3.0  # halves of the stationary part must agree within this * sem_tolerance
+    drift_factor: float = 1.0  # halves of the stationary part must agree within this * sem_tolerance
 
 
 def judge_mean(s: dict, lim: MeanLimits) -> tuple[str, dict]:
@@ -499,10 +500,15 @@ def point_extra(cfg: dict, pt: dict, solve_info: dict) -> dict:
 
 
 def run_point(cfg: dict, stroke: float, dp: float, root: str | Path, mesh_dir: str | Path | None = None,
-              init_from: str | Path | None = None, rule: str = "mean", reuse: bool = True) -> dict:
+              init_from: str | Path | None = None, init_dp: float | None = None, rule: str = "mean",
+              reuse: bool = True) -> dict:
     """Mesh (unless ``mesh_dir`` has one), set up, run and post-process one point under ``root``;
     returns the point dict plus :func:`point_extra` and the mesh's cells; cached in root/result.json
-    when ``reuse`` and the config hash is unchanged."""
+    when ``reuse`` and the config hash is unchanged.
+
+    ``init_from``: a finished case to start from (no pressure ramp then): with ``init_dp`` (its
+    pressure drop) on the same mesh, its fields scaled to ``dp`` (:func:`init_from_solution`);
+    without, ``mapFields -consistent`` (a neighbouring stroke)."""
     from pipeline import mesh, post, solve
     from valvelut import config as vconfig
 
@@ -524,7 +530,10 @@ def run_point(cfg: dict, stroke: float, dp: float, root: str | Path, mesh_dir: s
         cfg = _with(cfg, {"solver.ramp_iterations": 0})
     solve.setup(cfg, mesh_dir, dp, case_dir)
     if init_from:
-        map_fields(init_from, case_dir)
+        if init_dp:
+            init_from_solution(init_from, case_dir, init_dp, dp, cfg["outlet"]["pressure"] / cfg["fluid"]["density"])
+        else:
+            map_fields(init_from, case_dir)
     info = run_case(cfg, case_dir) if rule == "mean" else solve.run(cfg, case_dir)
     pt = post.point(cfg, case_dir)
     pt.update(point_extra(cfg, pt, info))
@@ -599,3 +608,155 @@ def _json_default(o):
     if isinstance(o, (np.bool_,)):
         return bool(o)
     return str(o)
+
+
+# ------------------------------------------------------------------------------------ initial fields
+
+_INTERNAL = re.compile(r"internalField\s+(nonuniform\s+List<(\w+)>\s*(\d+)\s*\((.*?)\)\s*;|uniform\s+([^;]+);)", re.S)
+
+
+def _scale_values(text: str, kind: str, factor: float, offset: float = 0.0) -> str:
+    if kind == "scalar":
+        vals = np.array(text.split(), dtype=float)
+        return "\n".join(f"{offset + factor * (v - offset):.9g}" for v in vals)
+    rows = re.findall(r"\(([^()]*)\)", text)
+    out = []
+    for r in rows:
+        v = np.array(r.split(), dtype=float) * factor
+        out.append("(" + " ".join(f"{c:.9g}" for c in v) + ")")
+    return "\n".join(out)
+
+
+def init_from_solution(source_case: str | Path, case_dir: str | Path, dp_source: float, dp_new: float,
+                       p_out_kinematic: float = 0.0) -> list[str]:
+    """Initial internal fields of ``case_dir`` (same mesh) from the latest solution of ``source_case``
+    at another pressure drop, scaled to the new one (the flow pattern hardly changes with dp: Cd is
+    nearly constant): p - p_out by dp_new/dp_source, U, omega and nut by its square root, k by the
+    ratio.  Boundary conditions stay the new case's.  Returns the fields initialised."""
+    src, dst = Path(source_case), Path(case_dir)
+    times = sorted((p for p in src.iterdir() if p.is_dir() and _is_num(p.name) and float(p.name) > 0),
+                   key=lambda p: float(p.name))
+    if not times:
+        raise ValveLutError(f"{src}: no solution to initialise from")
+    last = times[-1]
+    ratio = dp_new / dp_source
+    factors = {"p": (ratio, p_out_kinematic), "U": (math.sqrt(ratio), 0.0), "k": (ratio, 0.0),
+               "omega": (math.sqrt(ratio), 0.0), "nut": (math.sqrt(ratio), 0.0)}
+    done = []
+    for name, (f, off) in factors.items():
+        s, d = last / name, dst / "0" / name
+        if not (s.is_file() and d.is_file()):
+            continue
+        m = _INTERNAL.search(s.read_text())
+        if not m or not m.group(1).startswith("nonuniform"):
+            continue
+        kind, n, body = m.group(2), m.group(3), m.group(4)
+        new_internal = f"internalField nonuniform List<{kind}> {n}\n(\n{_scale_values(body, kind, f, off)}\n);"
+        dtext = d.read_text()
+        dtext = re.sub(r"internalField\s+uniform\s+[^;]+;", lambda _: new_internal, dtext, count=1)
+        d.write_text(dtext)
+        done.append(name)
+    return done
+
+
+def replay(s: dict, lim: MeanLimits, every: int = 10) -> dict:
+    """Where the mean rule would have stopped a recorded series (tuning without OpenFOAM): the
+    iteration, and the means of flow, dp and force it would have reported, versus the full series."""
+    n = len(s["iteration"])
+    stop = None
+    for m in range(every, n + 1, every):
+        sub = {k: v[:m] for k, v in s.items()}
+        action, st = judge_mean_drift(sub, lim)
+        if action == "stop":
+            stop = m
+            break
+    full = series_stats(s, lim.skip)
+    out = {"stop": stop, "n": n, "full": {k: full[k]["mean"] for k in ("flow", "dp", "force")}}
+    if stop:
+        st = series_stats({k: v[:stop] for k, v in s.items()}, lim.skip)
+        out["stopped"] = {k: st[k]["mean"] for k in ("flow", "dp", "force")}
+        out["error"] = {k: out["stopped"][k] / out["full"][k] - 1 for k in ("flow", "force")}
+    return out
+
+
+MESH_STUDY_POINTS = ((0.1e-3, 6e5), (0.1e-3, 15e5), (0.4e-3, 6e5), (0.4e-3, 15e5), (0.85e-3, 6e5), (0.85e-3, 15e5))
+REFINEMENTS = (2.0, math.sqrt(2.0), 1.0)  # fine, medium, coarse: h ratio sqrt(2) (cells x2 per step)
+GCI_QUANTITIES = ("cd", "force_axial", "flow_force")
+
+
+def mesh_study(cfg: dict, points=MESH_STUDY_POINTS, refinements=REFINEMENTS, out: str | Path | None = None,
+               root: str | Path | None = None, log=print) -> dict:
+    """Three systematically refined meshes at each (stroke, dp); GCI of Cd, axial force and flow force
+    per point (cell size h = cells^-1/2).  Coarse meshes first (cheap results early)."""
+    root = Path(root) if root else RESULTS / "mesh_study"
+    recs = []
+    for x, dp in points:
+        runs = {}
+        for f in sorted(refinements):
+            c = _with(cfg, {"mesh.refinement": f})
+            tag = f"ref{f:.3f}"
+            pt = run_point(c, x, dp, root / tag / _tag(x, dp), mesh_dir=root / tag / "mesh" / f"x{x * 1e6:04.0f}um")
+            runs[f] = _slim(pt)
+            log(f"mesh {tag} {_tag(x, dp)}: {pt['status']} cells={pt['cells']} it={pt['iterations']} "
+                f"t={pt['wall_time']:.0f}s cd={pt['cd']:.5f} F={pt['force_axial']:.3f} sem_cd={pt['sem_cd']:.2g}")
+        fs = sorted(refinements, reverse=True)  # fine first
+        rec = {"stroke": x, "pressure_drop": dp, "turbulence": runs[fs[0]]["turbulence"],
+               "refinements": fs, "cells": [runs[f]["cells"] for f in fs], "runs": [runs[f] for f in fs]}
+        hs = [cell_size(runs[f]["cells"]) for f in fs]
+        for q in GCI_QUANTITIES:
+            vals = [runs[f][q] for f in fs]
+            if all(v is not None and math.isfinite(v) for v in vals):
+                g = gci(vals, hs)
+                rec[q] = g.as_dict()
+                rec[q]["sem"] = [runs[f].get("sem_cd" if q == "cd" else "sem_force") for f in fs]
+        recs.append(rec)
+        if out:
+            _write_json(out, {"points": recs, "refinements": list(fs)})
+    return {"points": recs}
+
+
+MODEL_STUDY_POINTS = ((0.1e-3, 6e5), (0.25e-3, 9e5), (0.4e-3, 6e5), (0.55e-3, 9e5), (0.4e-3, 15e5),
+                      (0.85e-3, 6e5), (0.85e-3, 15e5))
+
+
+def compare_3d(cfg: dict, stroke: float, dp: float, background: float = 1.0e-3, gap_level: int = 3,
+               out: str | Path | None = None, root: str | Path | None = None, processes: int | None = None,
+               log=print) -> dict:
+    """The 3-D snappyHexMesh quarter body (:mod:`pipeline.snappy`) against the 2-D wedge at one point,
+    same turbulence model, same set-up, stop rule and post-processing.  CPU time = wall x MPI ranks."""
+    from pipeline import post, snappy, solve
+
+    root = Path(root) if root else RESULTS / "snappy"
+    wedge = run_point(cfg, stroke, dp, root / "wedge" / _tag(stroke, dp))
+    log(f"3d: wedge cd={wedge['cd']:.4f} F={wedge['force_axial']:.2f} cells={wedge['cells']} "
+        f"t={wedge['wall_time']:.0f}s ({wedge['turbulence']})")
+    nproc = processes or int(cfg["solver"]["processes"])
+    c3 = _with(cfg, {"solver.turbulence": wedge["turbulence"], "solver.processes": nproc})
+    mdir = root / f"mesh_bg{background * 1e3:.2f}mm_l{gap_level}" / _tag(stroke, dp)
+    t0 = time.time()
+    if not (mdir / "mesh.json").is_file():
+        minfo = snappy.build(c3, stroke, mdir, background=background, gap_level=gap_level)
+    else:
+        minfo = json.loads((mdir / "mesh.json").read_text())
+    t_mesh = time.time() - t0
+    log(f"3d: snappy mesh {minfo['cells']} cells, checkMesh ok={minfo['check_mesh_ok']}, "
+        f"volume {minfo['volume']:.4g} vs {minfo['volume_expected']:.4g} m3, {minfo.get('mesh_time', t_mesh):.0f}s")
+    case = mdir.parent / (mdir.name + "_case")
+    solve.setup(c3, mdir, dp, case)
+    info = run_case(c3, case)
+    p3 = post.point(c3, case)
+    p3.update(point_extra(c3, p3, info))
+    cpu2 = wedge["wall_time"] * int(cfg["solver"]["processes"])
+    cpu3 = p3["wall_time"] * nproc
+    rec = {"stroke": stroke, "pressure_drop": dp, "turbulence": wedge["turbulence"],
+           "wedge": _slim(wedge), "snappy": _slim(p3), "mesh_3d": minfo,
+           "d_cd": (p3["cd"] - wedge["cd"]) / wedge["cd"],
+           "d_force": (p3["force_axial"] - wedge["force_axial"]) / wedge["force_axial"],
+           "d_flow_force": (p3["flow_force"] - wedge["flow_force"]) / abs(wedge["flow_force"]),
+           "cpu_wedge": cpu2, "cpu_3d": cpu3, "cpu_ratio": cpu3 / cpu2, "processes_3d": nproc,
+           "per_iteration_ratio": (cpu3 / max(p3["iterations"], 1)) / (cpu2 / max(wedge["iterations"], 1))}
+    log(f"3d: snappy cd={p3['cd']:.4f} ({100 * rec['d_cd']:+.2f} %) F={p3['force_axial']:.2f} "
+        f"({100 * rec['d_force']:+.2f} %) cpu {cpu3:.0f}s vs {cpu2:.0f}s = {rec['cpu_ratio']:.0f}x")
+    if out:
+        _write_json(out, rec)
+    return rec

@@ -26,7 +26,7 @@ from pathlib import Path
 from . import __version__, config
 from .errors import ValveLutError
 
-COMMAND_MODULES = ("lumped.commands", "lumped.loop", "pipeline.lut_cli")
+COMMAND_MODULES = ("lumped.commands", "lumped.loop", "pipeline.lut_cli", "pipeline.study_cli")
 
 
 def _atomic_write_text(path: Path, text: str) -> None:

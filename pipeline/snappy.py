@@ -1,0 +1,240 @@
+"""3-D check of the 2-D wedge: the revolved valve surfaces (trimesh) meshed with snappyHexMesh.
+
+The 3-D domain is a quarter of the body (x >= 0, y >= 0; the flow is axisymmetric without swirl, so
+the two cut planes are exact ``symmetryPlane`` patches): a blockMesh box around it is castellated and
+snapped to one STL per patch, revolved from the same :func:`pipeline.geometry.profile` as the wedge:
+
+    inlet    disc z = -inlet_length, r < R_s
+    seat     bore wall r = R_s and seat face z = 0 out to R_c
+    chamber  wall r = R_c
+    outlet   annulus z = chamber_length, R_p < r < R_c
+    poppet   cone (T -> B) and cylinder r = R_p up to the outlet
+
+so the patch names are the wedge's and :mod:`pipeline.solve` / :mod:`pipeline.post` run unchanged
+(``mesh.json`` carries ``scale_to_360`` = 4 and ``wedge_angle_deg`` = 90).  The gap is refined by a
+closed ring (``gapzone.stl``, a revolved rectangle around the seat edge S and the cone opposite it)
+to level ``gap_level``; the seat edge and the cone corners are feature edges (surfaceFeatureExtract).
+
+``build(cfg, stroke, case_dir, background=..., gap_level=..., surface_level=...) -> dict`` writes and
+runs blockMesh, surfaceFeatureExtract, snappyHexMesh -overwrite and checkMesh, and returns (and
+writes) ``mesh.json`` like :func:`pipeline.mesh.build`.
+"""
+from __future__ import annotations
+
+import json
+import math
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from valvelut.errors import CaseFailedError
+
+from . import foam
+from .geometry import profile
+from .mesh import CONTROL_DICT, FV_SCHEMES, FV_SOLUTION, parse_check_mesh
+
+SECTIONS = 192  # revolution segments (quarter: 48) -- facets 0.3 mm long at the 19 mm seat
+PATCH_TYPES = {"inlet": "patch", "outlet": "patch", "poppet": "wall", "seat": "wall", "chamber": "wall"}
+
+
+def patch_profiles(cfg: dict, stroke: float) -> dict[str, list[tuple[float, float]]]:
+    """(r, z) polylines of each patch, revolved about z into its surface."""
+    p = profile(cfg, stroke)
+    P = p.points
+    if p.stem_radius > 0:
+        raise CaseFailedError("snappy: a stem (balanced poppet) is not supported by the 3-D path yet")
+    return {
+        "inlet": [(0.0, -p.inlet_length), P["A1"]],
+        "seat": [P["A1"], P["S"], P["E"]],
+        "chamber": [P["E"], P["Ft"]],
+        "outlet": [P["Ft"], P["Bt"]],
+        "poppet": [P["Bt"], P["B"], P["T"]],
+    }
+
+
+def revolve_open(rz, sections: int = SECTIONS):
+    """Revolve an open (r, z) polyline about z into a trimesh surface (no caps)."""
+    import trimesh
+
+    rz = np.asarray(rz, dtype=float)
+    th = np.linspace(0.0, 2 * math.pi, sections, endpoint=False)
+    verts, index = [], {}
+    for i, (r, z) in enumerate(rz):
+        if r == 0.0:
+            index[i] = [len(verts)] * sections
+            verts.append((0.0, 0.0, z))
+        else:
+            index[i] = list(range(len(verts), len(verts) + sections))
+            verts += [(r * math.cos(t), r * math.sin(t), z) for t in th]
+    faces = []
+    for i in range(len(rz) - 1):
+        a, b = index[i], index[i + 1]
+        for j in range(sections):
+            k = (j + 1) % sections
+            for tri in ((a[j], a[k], b[k]), (a[j], b[k], b[j])):
+                if len(set(tri)) == 3:
+                    faces.append(tri)
+    m = trimesh.Trimesh(np.array(verts), np.array(faces), process=True)
+    return m
+
+
+def gap_ring(cfg: dict, stroke: float, margin: float | None = None) -> list[tuple[float, float]]:
+    """Closed (r, z) rectangle around the gap line S-G, ``margin`` (default 2 gaps + 0.5 mm) each side."""
+    p = profile(cfg, stroke)
+    S, G = p.points["S"], p.points["G"]
+    m = margin if margin is not None else 2 * p.gap + 0.5e-3
+    r0, r1 = min(S[0], G[0]) - m, max(S[0], G[0]) + m
+    z0, z1 = min(S[1], G[1]) - m, max(S[1], G[1]) + m
+    return [(r0, z0), (r1, z0), (r1, z1), (r0, z1), (r0, z0)]
+
+
+def write_surfaces(cfg: dict, stroke: float, case_dir: Path, sections: int = SECTIONS) -> dict[str, float]:
+    """constant/triSurface/<patch>.stl and gapzone.stl; returns each surface's area [m2]."""
+    import trimesh
+
+    tri = case_dir / "constant" / "triSurface"
+    tri.mkdir(parents=True, exist_ok=True)
+    areas = {}
+    for name, rz in patch_profiles(cfg, stroke).items():
+        m = revolve_open(rz, sections)
+        m.export(tri / f"{name}.stl", file_type="stl_ascii")
+        areas[name] = float(m.area)
+    ring = trimesh.creation.revolve(np.asarray(gap_ring(cfg, stroke)[:-1]), sections=sections)
+    if ring.volume < 0:
+        ring.invert()
+    ring.export(tri / "gapzone.stl", file_type="stl_ascii")
+    return areas
+
+
+def background_dict(cfg: dict, stroke: float, cell: float) -> tuple[str, int]:
+    """blockMeshDict of the quarter box (x, y in [0, R_c + cell], z beyond inlet and outlet)."""
+    g = cfg["geometry"]
+    rc = g["chamber_diameter"] / 2
+    lo_z, hi_z = -g["inlet_length"] - 0.5 * cell, g["chamber_length"] + 0.5 * cell
+    # the box must not end exactly on the inlet/outlet planes: half a cell beyond
+    xy = rc + 1.3 * cell
+    nx = int(math.ceil(xy / cell))
+    nz = int(math.ceil((hi_z - lo_z) / cell))
+    xy = nx * cell
+    v = [(0, 0, lo_z), (xy, 0, lo_z), (xy, xy, lo_z), (0, xy, lo_z),
+         (0, 0, hi_z), (xy, 0, hi_z), (xy, xy, hi_z), (0, xy, hi_z)]
+    text = foam.FOAM_HEADER.format(cls="dictionary", location="system", obj="blockMeshDict")
+    text += "scale 1;\nvertices\n(\n" + "\n".join(f"    ({a:.9g} {b:.9g} {c:.9g})" for a, b, c in v) + "\n);\n"
+    text += f"blocks\n(\n    hex (0 1 2 3 4 5 6 7) ({nx} {nx} {nz}) simpleGrading (1 1 1)\n);\nedges\n(\n);\n"
+    text += """boundary
+(
+    symx { type symmetryPlane; faces ((0 4 7 3)); }
+    symy { type symmetryPlane; faces ((0 1 5 4)); }
+    box  { type patch; faces ((1 2 6 5) (3 7 6 2) (0 3 2 1) (4 5 6 7)); }
+);
+mergePatchPairs
+(
+);
+"""
+    return text, nx * nx * nz
+
+
+def snappy_dict(cfg: dict, stroke: float, gap_level: int, surface_level: int, feature_level: int) -> dict:
+    p = profile(cfg, stroke)
+    # a point inside the fluid: in the chamber, halfway between poppet and chamber wall, 45 deg
+    r_in = 0.5 * (p.poppet_radius + p.chamber_radius)
+    z_in = 0.5 * (p.z_base + p.chamber_length)
+    loc = f"({r_in * math.cos(math.pi / 4):.9g} {r_in * math.sin(math.pi / 4):.9g} {z_in:.9g})"
+    geom = {f"{n}.stl": {"type": "triSurfaceMesh", "name": n} for n in PATCH_TYPES}
+    geom["gapzone.stl"] = {"type": "triSurfaceMesh", "name": "gapzone"}
+    lv = {"inlet": (1, 1), "outlet": (1, 1), "chamber": (1, 1), "seat": (surface_level, surface_level),
+          "poppet": (surface_level, surface_level)}
+    surfaces = {n: {"level": f"({a} {b})", "patchInfo": {"type": PATCH_TYPES[n]}} for n, (a, b) in lv.items()}
+    return {
+        "castellatedMesh": "true", "snap": "true", "addLayers": "false",
+        "geometry": geom,
+        "castellatedMeshControls": {
+            "maxLocalCells": 2000000, "maxGlobalCells": 4000000, "minRefinementCells": 0,
+            "maxLoadUnbalance": 0.1, "nCellsBetweenLevels": 3,
+            "features": [{"file": f'"{n}.eMesh"', "level": feature_level} for n in ("seat", "poppet")],
+            "refinementSurfaces": surfaces, "resolveFeatureAngle": 30,
+            "refinementRegions": {"gapzone": {"mode": "inside", "levels": f"((1e15 {gap_level}))"}},
+            "locationInMesh": loc, "allowFreeStandingZoneFaces": "true",
+        },
+        "snapControls": {"nSmoothPatch": 3, "tolerance": 2.0, "nSolveIter": 50, "nRelaxIter": 5,
+                         "nFeatureSnapIter": 10, "implicitFeatureSnap": "false", "explicitFeatureSnap": "true",
+                         "multiRegionFeatureSnap": "true"},
+        "addLayersControls": {"relativeSizes": "true", "layers": {}, "expansionRatio": 1.0,
+                              "finalLayerThickness": 0.3, "minThickness": 0.1, "nGrow": 0,
+                              "featureAngle": 60, "nRelaxIter": 3, "nSmoothSurfaceNormals": 1,
+                              "nSmoothNormals": 3, "nSmoothThickness": 10, "maxFaceThicknessRatio": 0.5,
+                              "maxThicknessToMedialRatio": 0.3, "minMedialAxisAngle": 90,
+                              "nBufferCellsNoExtrude": 0, "nLayerIter": 50},
+        "meshQualityControls": {"maxNonOrtho": 65, "maxBoundarySkewness": 20, "maxInternalSkewness": 4,
+                                "maxConcave": 80, "minVol": 1e-18, "minTetQuality": 1e-15, "minArea": -1,
+                                "minTwist": 0.02, "minDeterminant": 0.001, "minFaceWeight": 0.05,
+                                "minVolRatio": 0.01, "minTriangleTwist": -1, "nSmoothScale": 4,
+                                "errorReduction": 0.75, "relaxed": {"maxNonOrtho": 75}},
+        "mergeTolerance": 1e-6,
+    }
+
+
+def feature_dict() -> dict:
+    return {f"{n}.stl": {"extractionMethod": "extractFromSurface",
+                         "extractFromSurfaceCoeffs": {"includedAngle": 150},
+                         "subsetFeatures": {"nonManifoldEdges": "no", "openEdges": "yes"},
+                         "writeObj": "no"} for n in ("seat", "poppet")}
+
+
+def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.0e-3, gap_level: int = 3,
+          surface_level: int = 2, feature_level: int | None = None, sections: int = SECTIONS) -> dict:
+    """Quarter-body 3-D mesh of the valve at ``stroke`` in ``case_dir`` (module docstring)."""
+    case = Path(case_dir)
+    for sub in ("constant/polyMesh", "constant/extendedFeatureEdgeMesh"):
+        if (case / sub).exists():
+            shutil.rmtree(case / sub)
+    (case / "system").mkdir(parents=True, exist_ok=True)
+    areas = write_surfaces(cfg, stroke, case, sections)
+    text, n_bg = background_dict(cfg, stroke, background)
+    (case / "system" / "blockMeshDict").write_text(text)
+    foam.write_dict(case / "system" / "controlDict", CONTROL_DICT)
+    foam.write_dict(case / "system" / "fvSchemes", FV_SCHEMES)
+    foam.write_dict(case / "system" / "fvSolution", FV_SOLUTION)
+    foam.write_dict(case / "system" / "surfaceFeatureExtractDict", feature_dict())
+    foam.write_dict(case / "system" / "snappyHexMeshDict",
+                    snappy_dict(cfg, stroke, gap_level, surface_level,
+                                feature_level if feature_level is not None else gap_level))
+    import time
+
+    t0 = time.time()
+    foam.run("blockMesh", case)
+    foam.run("surfaceFeatureExtract", case)
+    foam.run("snappyHexMesh", case, ["-overwrite"])
+    t_mesh = time.time() - t0
+    _drop_patch(case, "box")
+    foam.run("checkMesh", case, check=False)
+    res = parse_check_mesh((case / "log.checkMesh").read_text(errors="replace"))
+    prof = profile(cfg, stroke)
+    out = {
+        "cells": res["cells"], "background_cells": n_bg, "background": background, "gap_level": gap_level,
+        "surface_level": surface_level, "gap_cell": background / 2 ** gap_level,
+        "cells_across_gap": prof.gap / (background / 2 ** gap_level),
+        "max_non_orthogonality": res["max_non_orthogonality"], "max_skewness": res["max_skewness"],
+        "max_aspect_ratio": res["max_aspect_ratio"], "check_mesh_ok": res["check_mesh_ok"],
+        "failed_checks": res["failed_checks"], "wedge_angle_deg": 90.0, "scale_to_360": 4.0,
+        "stroke": float(stroke), "gap": prof.gap, "volume": res["total_volume"],
+        "volume_expected": prof.fluid_volume / 4, "surface_areas": areas, "mesh_time": t_mesh, "kind": "snappy-quarter",
+    }
+    (case / "mesh.json").write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+def _drop_patch(case: Path, name: str) -> None:
+    """Remove an empty leftover patch (the background box's outer faces are all cut away)."""
+    path = case / "constant" / "polyMesh" / "boundary"
+    text = path.read_text()
+    m = re.search(rf"\n\s*{name}\s*\{{[^}}]*nFaces\s+(\d+);[^}}]*\}}", text)
+    if not m or int(m.group(1)) != 0:
+        return
+    text = text.replace(m.group(0), "")
+    n = re.search(r"\n(\d+)\n\(", text)
+    if n:
+        text = text[: n.start(1)] + str(int(n.group(1)) - 1) + text[n.end(1):]
+    path.write_text(text)

@@ -1,0 +1,173 @@
+"""``valvelut study ...``: the CFD fidelity studies of pipeline.study / pipeline.snappy.
+
+    valvelut study gci --values 0.5312,0.5298,0.5261 --cells 17840,8920,4460
+    valvelut study mesh   [--points 0.1:6,0.85:15] [--refinements 2,1.414,1] [--out FILE]
+    valvelut study models [--points 0.1:6,0.55:9] [--out FILE]
+    valvelut study snappy --stroke 0.85 --dp 9 [--background 1.0 --gap-level 3] [--out FILE]
+    valvelut study interp LUT [--tol 0.01]
+    valvelut study replay CASE [--sem-tolerance 1e-3]
+
+Points are ``stroke_mm:dp_bar``.  Results are JSON (default reports/cfd_fidelity/<study>.json);
+cases go under results/study/.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from valvelut import config
+from valvelut.errors import ValveLutError
+
+
+def _points(text):
+    if not text:
+        return None
+    out = []
+    for item in text.split(","):
+        try:
+            x, dp = item.split(":")
+            out.append((float(x) * 1e-3, float(dp) * 1e5))
+        except ValueError:
+            raise ValveLutError(f"--points: expected stroke_mm:dp_bar[,...], got {item!r}") from None
+    return out
+
+
+def _floats(text, what):
+    try:
+        return [float(v) for v in text.split(",")]
+    except (ValueError, AttributeError):
+        raise ValveLutError(f"{what}: expected comma-separated numbers, got {text!r}") from None
+
+
+def cmd_gci(args) -> int:
+    from pipeline import study
+
+    vals, cells = _floats(args.values, "--values"), _floats(args.cells, "--cells")
+    if len(vals) != 3 or len(cells) != 3:
+        raise ValveLutError("--values and --cells: three each (fine, medium, coarse)")
+    hs = [study.cell_size(c, args.dim) for c in cells]
+    try:
+        res = study.gci(vals, hs, p_formal=args.p_formal)
+    except ValueError as exc:
+        raise ValveLutError(f"--cells: {exc}") from None
+    print(json.dumps(res.as_dict(), indent=1))
+    return 0
+
+
+def cmd_mesh(args) -> int:
+    from pipeline import study
+
+    cfg = config.load(args.valve, args.set)
+    pts = _points(args.points) or study.MESH_STUDY_POINTS
+    refs = _floats(args.refinements, "--refinements") if args.refinements else study.REFINEMENTS
+    out = args.out or study.REPORT_DIR / "mesh_study.json"
+    study.mesh_study(cfg, pts, refs, out=out)
+    print(f"study mesh: {out}")
+    return 0
+
+
+def cmd_models(args) -> int:
+    from pipeline import study
+
+    cfg = config.load(args.valve, args.set)
+    pts = _points(args.points) or study.MODEL_STUDY_POINTS
+    out = args.out or study.REPORT_DIR / "models.json"
+    study.model_study(cfg, pts, out=out)
+    print(f"study models: {out}")
+    return 0
+
+
+def cmd_snappy(args) -> int:
+    from pipeline import study
+
+    cfg = config.load(args.valve, args.set)
+    out = args.out or study.REPORT_DIR / "snappy_3d.json"
+    rec = study.compare_3d(cfg, args.stroke * 1e-3, args.dp * 1e5, background=args.background * 1e-3,
+                           gap_level=args.gap_level, out=out)
+    print(json.dumps({k: rec[k] for k in ("d_cd", "d_force", "cpu_ratio")}, indent=1))
+    return 0
+
+
+def cmd_interp(args) -> int:
+    from pipeline import lut as lutmod
+    from pipeline import study
+
+    lut = lutmod.read(args.lut, fill="nearest")
+    x = lut.axes["stroke"]
+    rep = {}
+    for name in ("cd", "force_axial"):
+        e = study.interpolation_error(x, lut.tables[name])
+        rep[name] = {"loo_error_max_per_stroke": [None if not math.isfinite(v) else float(v)
+                                                  for v in (e.max(axis=1) if e.ndim > 1 else e)],
+                     "estimated_table_error_max": float(_nanmax(e) / 4.0),
+                     "suggested_strokes": study.suggest_strokes(x, lut.tables[name], args.tol)}
+    print(json.dumps({"strokes": x.tolist(), **rep}, indent=1))
+    return 0
+
+
+def _nanmax(a):
+    import numpy as np
+
+    a = np.asarray(a, dtype=float)
+    return float(np.max(a[np.isfinite(a)])) if np.any(np.isfinite(a)) else float("nan")
+
+
+def cmd_replay(args) -> int:
+    from pipeline import solve, study
+
+    r = solve.CaseReader(Path(args.case))
+    r.update()
+    s = r.series()
+    if not s:
+        raise ValveLutError(f"{args.case}: no monitor series (postProcessing) found")
+    lim = study.MeanLimits(min_iterations=args.min_iterations, sem_tolerance=args.sem_tolerance,
+                           skip=args.skip, drift_factor=args.drift_factor)
+    print(json.dumps(study.replay(s, lim), indent=1))
+    return 0
+
+
+def _add_valve(p):
+    p.add_argument("--valve", help="valve definition TOML (default: cases/reference_prv.toml)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+
+
+def register(sub) -> None:
+    st = sub.add_parser("study", help="CFD fidelity studies: mesh GCI, laminar/SST, 3-D check, interpolation")
+    ss = st.add_subparsers(dest="study", required=True)
+    p = ss.add_parser("gci", help="grid convergence index of three values")
+    p.add_argument("--values", required=True, help="fine,medium,coarse")
+    p.add_argument("--cells", required=True, help="cell counts fine,medium,coarse")
+    p.add_argument("--dim", type=int, default=2)
+    p.add_argument("--p-formal", type=float, default=2.0)
+    p.set_defaults(func=cmd_gci)
+    p = ss.add_parser("mesh", help="three-mesh study with GCI at representative points")
+    _add_valve(p)
+    p.add_argument("--points")
+    p.add_argument("--refinements")
+    p.add_argument("--out")
+    p.set_defaults(func=cmd_mesh)
+    p = ss.add_parser("models", help="laminar versus kOmegaSST")
+    _add_valve(p)
+    p.add_argument("--points")
+    p.add_argument("--out")
+    p.set_defaults(func=cmd_models)
+    p = ss.add_parser("snappy", help="3-D snappyHexMesh quarter model against the 2-D wedge at one point")
+    _add_valve(p)
+    p.add_argument("--stroke", type=float, default=0.85, help="mm")
+    p.add_argument("--dp", type=float, default=9.0, help="bar")
+    p.add_argument("--background", type=float, default=1.0, help="background cell size, mm")
+    p.add_argument("--gap-level", type=int, default=3)
+    p.add_argument("--out")
+    p.set_defaults(func=cmd_snappy)
+    p = ss.add_parser("interp", help="interpolation error between strokes of a LUT, strokes to add")
+    p.add_argument("lut")
+    p.add_argument("--tol", type=float, default=0.01, help="relative error to aim for")
+    p.set_defaults(func=cmd_interp)
+    p = ss.add_parser("replay", help="where the running-mean stop rule would stop a finished case")
+    p.add_argument("case")
+    p.add_argument("--sem-tolerance", type=float, default=1e-3)
+    p.add_argument("--drift-factor", type=float, default=1.0)
+    p.add_argument("--min-iterations", type=int, default=200)
+    p.add_argument("--skip", type=int, default=50)
+    p.set_defaults(func=cmd_replay)
