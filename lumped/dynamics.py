@@ -199,6 +199,7 @@ class _System:
         # force resolution: |h| below this counts as balanced (round-off of the force sum)
         self.htol = 1e-10 * (abs(self.f0) + self.k * self.xhi + 1.0)
         self.fs_eff = self.fs + self.htol
+        self.frictionless = self.fs == 0.0 and self.fd == 0.0
         self.e = pop["restitution"]
         self.area = model.seat_area
         self.q_in, self.p_in = q_in, p_in
@@ -210,6 +211,8 @@ class _System:
         hy = self.hy
         qf1 = self.model.qf1
         po = hy.p0
+        if x < 0.0:  # trial states of the integrator just past the seat, before the event is located
+            x = 0.0
         if hy.r == 0.0:
             dp = p - po
             qs, f = qf1(x, dp, "quiet")
@@ -300,13 +303,15 @@ def _mode_at_rest(sysm, t, y):
     x = y[0]
     h = sysm.active(t, y)
     where = "lo" if x <= sysm.xlo else ("hi" if x >= sysm.xhi else None)
+    if where is None and sysm.frictionless:  # no friction: v = 0 is just a turning point
+        return SLIDE, fr_.breakaway_sign(h), h
     if fr_.stays(h, sysm.fs_eff, where):
         return (REST_LO if where == "lo" else REST_HI if where == "hi" else STICK), 0.0, h
     return SLIDE, fr_.breakaway_sign(h), h
 
 
 def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | None = None, v0: float = 0.0,
-             p0: float | None = None, t0: float = 0.0, rtol: float = 1e-6, atol=None, method: str = "BDF",
+             p0: float | None = None, t0: float = 0.0, rtol: float = 1e-6, atol=None, method: str = "LSODA",
              max_step: float = np.inf, dt_out: float | None = None, v_rest: float = 1e-5,
              max_events: int = 200000) -> Transient:
     """Hybrid transient of the valve from t0 to t_end [s] (see module doc).
@@ -315,7 +320,7 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
     [Pa gauge] (imposed inlet pressure; then p is not a state and q_in is an output).
     Initial state: ``x0`` [m], ``v0`` [m/s], ``p0`` [Pa]; missing values from the steady point
     at the initial input.  Segments between events are integrated with ``solve_ivp`` (``method``,
-    default BDF: the capacity makes the system stiff) with terminal events for stop (v = 0),
+    default LSODA, which switches to BDF where the capacity makes the system stiff) with terminal events for stop (v = 0),
     impacts at the stroke limits and breakaway/release (|h| = FS).  At an impact
     v -> -restitution v; below ``v_rest`` [m/s] the poppet rests on the stop (v = 0 exactly).
     ``dt_out``: uniform output samples (else the solver's steps).  LUT queries of the accepted
@@ -360,17 +365,21 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
     ts, ys, modes = [np.array([t0])], [y[:, None].copy()], [np.array([mode])]
     t = t0
     segments = 0
-    fs = sysm.fs_eff
+    fs = sysm.fs + 2.0 * sysm.htol  # release threshold: a margin above the stick test (fs_eff)
+    # event offsets, far below any physical resolution, so that a segment never starts on a root
+    eps_x = 1e-16 * max(xhi, 1e-3)
+    eps_v = 1e-13
+    s_box = [1.0]
     t_out = None if dt_out is None else np.arange(t0, t_end + 0.5 * dt_out, dt_out)
 
     def ev_vzero(tt, yy):
-        return yy[1]
+        return yy[1] + s_box[0] * eps_v
 
     def ev_lo(tt, yy):
-        return yy[0] - xlo
+        return yy[0] - xlo + eps_x
 
     def ev_hi(tt, yy):
-        return yy[0] - xhi
+        return yy[0] - xhi - eps_x
 
     def ev_up(tt, yy):
         return sysm.active(tt, yy) - fs
@@ -382,7 +391,10 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
         t_seg = next(b for b in bps if b > t + 1e-15 * max(1.0, abs(t))) if any(b > t for b in bps) else t_end
         if mode == SLIDE:
             fun = sysm.rhs(s)
-            evs = [_event(ev_vzero, -s), _event(ev_lo, -1), _event(ev_hi, 1)]
+            s_box[0] = s
+            evs = [_event(ev_lo, -1), _event(ev_hi, 1)]
+            if not sysm.frictionless:  # without friction no event is needed where v = 0
+                evs.insert(0, _event(ev_vzero, -s))
         else:
             fun = sysm.rhs(0)
             evs = []
@@ -392,8 +404,11 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
                 evs.append(_event(ev_dn, 1))
             y[1] = 0.0
         te_ = None if t_out is None else t_out[(t_out > t) & (t_out <= t_seg)]
-        sol = solve_ivp(fun, (t, t_seg), y, method=method, events=evs, rtol=rtol, atol=atol,
-                        max_step=max_step, t_eval=te_ if te_ is not None and te_.size else None)
+        kw = dict(method=method, events=evs, max_step=max_step, t_eval=te_ if te_ is not None and te_.size else None)
+        try:
+            sol = solve_ivp(fun, (t, t_seg), y, rtol=rtol, atol=atol, **kw)
+        except ValueError:  # event root not bracketed on the dense output (round-off): other steps
+            sol = solve_ivp(fun, (t, t_seg), y, rtol=rtol * 0.1, atol=np.asarray(atol) * 0.1, **kw)
         segments += 1
         if sol.status < 0:
             raise ValveLutError(f"transient: integrator failed at t = {t:.6g} s ({sol.message})")
@@ -477,22 +492,30 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
     xs_ = np.clip(yy[0], xlo, xhi)
     vs_ = np.where(md == SLIDE, yy[1], 0.0)
     n = tt.size
-    p_ = np.empty(n)
-    po_ = np.empty(n)
-    qs_ = np.empty(n)
-    ql_ = np.empty(n)
-    qin_ = np.empty(n)
     strict = not model.clamp
-    clamped = 0
-    for j in range(n):
-        pj = p_in(tt[j]) if p_in is not None else yy[2, j]
-        dp, po, qs, ql, _ = sysm.hyd(xs_[j], pj)
-        p_[j], po_[j], qs_[j], ql_[j] = pj, po, qs, ql
-        qin_[j] = q_in(tt[j]) if q_in is not None else qs + ql + sysm.area * vs_[j]
-        if xs_[j] > 0 and dp != 0:
-            before = model.clamped
-            model.coeffs1(xs_[j], dp, False if strict else True)  # raises OutOfTableError if strict
-            clamped += model.clamped - before
+    if sysm.hy.r == 0.0:  # vectorised outputs
+        from .steady import leak_flow
+
+        p_ = np.array([p_in(tj) for tj in tt]) if p_in is not None else yy[2].copy()
+        po_ = np.full(n, sysm.hy.p0)
+        dpv = p_ - po_
+        qs_ = np.asarray(model.flow(xs_, dpv, "quiet"), dtype=float)
+        ql_ = np.asarray(leak_flow(cfg, dpv), dtype=float)
+    else:
+        p_, po_, qs_, ql_, dpv = (np.empty(n) for _ in range(5))
+        for j in range(n):
+            pj = p_in(tt[j]) if p_in is not None else yy[2, j]
+            dpv[j], po_[j], qs_[j], ql_[j], _ = sysm.hyd(xs_[j], pj)
+            p_[j] = pj
+    if q_in is not None:
+        qin_ = np.array([q_in(tj) for tj in tt])
+    else:
+        qin_ = qs_ + ql_ + sysm.area * vs_
+    sel = (xs_ > 0) & (dpv != 0)
+    before = model.clamped
+    if np.any(sel):  # the accepted trajectory must lie in the table (or is clamped and counted)
+        model.coefficients(xs_[sel], dpv[sel], False if strict else True)
+    clamped = model.clamped - before
     return Transient(t=tt, x=xs_, v=vs_, p=p_, p_out=po_, q_in=qin_, q_out=qs_ + ql_, q_seat=qs_, q_leak=ql_,
                      mode=md, x_sensor=xs_ + cfg["sensor"]["stroke_offset"], events=events, clamped=clamped,
                      nfev=sysm.nfev, segments=segments, wall=_time.perf_counter() - wall0,

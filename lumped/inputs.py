@@ -12,6 +12,8 @@ signal jumps or kinks) so that the simulator restarts its integrator there.
 """
 from __future__ import annotations
 
+from bisect import bisect_right
+
 import numpy as np
 
 
@@ -33,8 +35,7 @@ class PiecewiseLinear:
             return vv[0]
         if t >= tt[-1]:
             return vv[-1]
-        # few points: linear search from the right interval
-        i = int(np.searchsorted(self.times, t, side="right")) - 1
+        i = bisect_right(tt, t) - 1
         t0, t1 = tt[i], tt[i + 1]
         if t1 == t0:
             return vv[i + 1]
