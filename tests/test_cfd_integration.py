@@ -19,8 +19,13 @@ pytestmark = [pytest.mark.cfd, pytest.mark.skipif(not foam.available(), reason="
 mesh = pytest.importorskip("pipeline.mesh")
 
 
+# monitor settings pinned here (the reference valve file may change its own)
+SOLVER = {"solver.max_iterations": 3000, "solver.min_iterations": 100, "solver.window": 100,
+          "solver.tolerance": 1e-3, "solver.max_spread": 0.05, "solver.turbulence": "auto"}
+
+
 def _one_point(tmp_path, overrides, stroke, dp):
-    cfg = valvelut.config.load(overrides=overrides)
+    cfg = valvelut.config.load(overrides={**SOLVER, **overrides})
     info = mesh.build(cfg, stroke, tmp_path / "mesh")
     case = solve.setup(cfg, tmp_path / "mesh", dp, tmp_path / "case")
     res = solve.run(cfg, tmp_path / "case")

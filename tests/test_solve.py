@@ -338,3 +338,54 @@ def test_diverged_case_is_reported_failed_not_raised(disc_mesh, tmp_path):
     assert r["status"] == "failed" and not r["converged"]
     assert r["reason"]
     assert json.loads((tmp_path / "bad" / "solve.json").read_text())["status"] == "failed"
+
+
+def _write_dat_case(case_dir: Path, s: dict) -> None:
+    """Write monitor series as v1912 function-object .dat files under case_dir/postProcessing."""
+    pp = case_dir / "postProcessing"
+    it = s["iteration"]
+
+    def write(fo, fname, header, rows):
+        d = pp / fo / "0"
+        d.mkdir(parents=True, exist_ok=True)
+        (d / fname).write_text(header + "".join(rows))
+
+    sfv = "# Region type : patch x\n# Faces : 4\n# Time \t{col}\n"
+    write("flowInlet", "surfaceFieldValue.dat", sfv.format(col="sum(phi)"),
+          [f"{t:g}\t{-q:.10e}\n" for t, q in zip(it, s["flow_in"])])
+    write("flowOutlet", "surfaceFieldValue.dat", sfv.format(col="sum(phi)"),
+          [f"{t:g}\t{q:.10e}\n" for t, q in zip(it, s["flow_out"])])
+    write("pInlet", "surfaceFieldValue.dat", sfv.format(col="areaAverage(p)"),
+          [f"{t:g}\t{p:.10e}\n" for t, p in zip(it, s["p_in"])])
+    write("pOutlet", "surfaceFieldValue.dat", sfv.format(col="areaAverage(p)"),
+          [f"{t:g}\t{p:.10e}\n" for t, p in zip(it, s["p_out"])])
+    write("forces", "force.dat", "# Force\n# CofR : (0 0 0)\n#\n# Time\t(total_x total_y total_z)\t"
+          "(pressure_x pressure_y pressure_z)\t(viscous_x viscous_y viscous_z)\n",
+          [f"{t:g}\t(0 0 {f:.10e})\t(0 0 {0.99 * f:.10e})\t(0 0 {0.01 * f:.10e})\n"
+           for t, f in zip(it, s["force_z"])])
+    write("pMinMax", "fieldMinMax.dat", "# Field minima and maxima\n# Time\tmin(p)\tmax(p)\n",
+          [f"{t:g}\t{a:.10e}\t{b:.10e}\n" for t, a, b in zip(it, s["p_min"], s["p_max"])])
+
+
+@pytest.mark.parametrize("kind, action, status", [
+    ("settled", "stop", "converged"), ("oscillating", "continue", "averaged"), ("diverging", "fail", "failed")])
+def test_monitor_on_synthetic_dat_files(tmp_path, kind, action, status):
+    it = np.arange(1, 401, dtype=float)
+    if kind == "settled":
+        s = _series(400, 1e-5 * (1 + 0.5 * np.exp(-it / 20)), 3.0 * (1 - 0.3 * np.exp(-it / 25)))
+    elif kind == "oscillating":
+        s = _series(400, 1e-5 * (1 + 0.01 * np.sin(it / 3)), 3.0 * (1 + 0.004 * np.cos(it / 3)))
+    else:
+        s = _series(400, 1e-5 * np.exp(it / 40), 3.0 * np.exp(it / 40))
+        s["flow_in"][-1] = np.inf
+    _write_dat_case(tmp_path, s)
+    reader = solve.CaseReader(tmp_path)
+    reader.update()
+    got = reader.series()
+    np.testing.assert_allclose(got["flow_in"], s["flow_in"], rtol=1e-9)
+    np.testing.assert_allclose(got["force_z"], s["force_z"], rtol=1e-9)
+    v = solve.judge(got, LIM)
+    assert v.action == action
+    if action == "continue":
+        v = solve.final_verdict(got, LIM)
+    assert v.status == status
