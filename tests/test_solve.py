@@ -338,6 +338,10 @@ def test_diverged_case_is_reported_failed_not_raised(disc_mesh, tmp_path):
     assert r["status"] == "failed" and not r["converged"]
     assert r["reason"]
     assert json.loads((tmp_path / "bad" / "solve.json").read_text())["status"] == "failed"
+    from pipeline import post
+
+    pt = post.point(bad, tmp_path / "bad")  # a failed case is still a recorded point
+    assert pt["status"] == "failed" and pt["converged"] is False and tuple(pt) == post.POINT_KEYS
 
 
 def _write_dat_case(case_dir: Path, s: dict) -> None:
