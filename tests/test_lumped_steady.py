@@ -172,16 +172,28 @@ def run_cli(*args):
     return subprocess.run([sys.executable, "-m", "valvelut.cli", *args], capture_output=True, text=True)
 
 
-def test_simulate_cli(tmp_path):
+def run_main(capsys, *args):
+    """In-process CLI run (fast): (return code, stdout, stderr)."""
+    from valvelut.cli import main
+
+    rc = main(list(args))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_simulate_cli(tmp_path, capsys):
     out = tmp_path / "c.csv"
-    r = run_cli("simulate", "--model", "analytic", "--q-lpm", "10,20,30", "--out", str(out),
-                "--set", "spring.preload=120")
-    assert r.returncode == 0, r.stderr
+    rc, _, err = run_main(capsys, "simulate", "--model", "analytic", "--q-lpm", "10,20,30", "--out", str(out),
+                          "--set", "spring.preload=120")
+    assert rc == 0, err
     rows = list(csv.DictReader(io.StringIO(out.read_text())))
     assert [float(r["q_lpm"]) for r in rows] == [10, 20, 30]
     assert {"q_lpm", "p_bar", "x_mm"} <= set(rows[0])
-    r = run_cli("simulate", "--model", "analytic", "--q-lpm", "10")
-    assert r.returncode == 0 and r.stdout.startswith("q_lpm,p_bar,x_mm")
+    rc, text, _ = run_main(capsys, "simulate", "--model", "analytic", "--q-lpm", "10", "--method", "pseudo-dynamic")
+    assert rc == 0 and text.startswith("q_lpm,p_bar,x_mm")
+    # the real console entry: one-line error and exit status 2
+    r = run_cli("simulate", "--model", "analytic", "--q-lpm", "10", "--set", "spring.bogus=1")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "spring.bogus" in r.stderr
 
 
 @pytest.mark.parametrize("args,needle", [
@@ -190,13 +202,13 @@ def test_simulate_cli(tmp_path):
     (["--set", "friction.static=abc"], "friction.static"),
     (["--q-lpm", "10,-3"], "--q-lpm"),
 ])
-def test_simulate_user_errors(tmp_path, args, needle):
+def test_simulate_user_errors(tmp_path, capsys, args, needle):
     out = tmp_path / "x.csv"
     base = ["simulate", "--model", "analytic", "--out", str(out)]
     if "--q-lpm" not in args:
         base += ["--q-lpm", "10"]
-    r = run_cli(*base, *args)
-    assert r.returncode == 2
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in r.stderr
+    rc, _, err = run_main(capsys, *base, *args)
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in err
     assert not out.exists()

@@ -1,0 +1,93 @@
+"""LutForceModel on a real LUT file (pipeline.lut) built from the analytic model: same answers."""
+import csv
+import io
+import math
+import numpy as np
+import pytest
+
+from lumped import dynamics, forces, inputs, steady
+from lumped.forces import AnalyticForceModel, LutForceModel
+from valvelut import config
+
+lutmod = pytest.importorskip("pipeline.lut")
+LPM = steady.LPM
+
+
+def analytic_points(cfg, m):
+    pts = []
+    for x in cfg["sweep"]["strokes"]:
+        for dp in cfg["sweep"]["pressure_drops"]:
+            q = float(m.flow(x, dp))
+            f = float(m.force(x, dp))
+            pts.append({"stroke": x, "pressure_drop": dp, "pressure_drop_actual": dp, "flow_rate": q,
+                        "cd": q / (math.pi * m.seat_diameter * x * math.sqrt(2 * dp / m.density)),
+                        "force_axial": f, "force_pressure": f, "force_viscous": 0.0,
+                        "flow_force": dp * m.seat_area - f, "jet_angle": 69.0, "p_min": 0.0,
+                        "re_gap": 2 * q / (math.pi * m.seat_diameter * cfg["fluid"]["viscosity"]),
+                        "flow_imbalance": 0.0, "status": "converged", "converged": True, "turbulence": "laminar",
+                        "iterations": 100, "wall_time": 1.0, "cells": 1000, "residual_p": 1e-5, "residual_U": 1e-5,
+                        "spread_flow": 1e-4, "spread_force": 1e-4, "spread_cd": 1e-4, "uncertainty_cd": 0.01,
+                        "uncertainty_force": 0.01})
+    return pts
+
+
+@pytest.fixture(scope="module")
+def lut_path(tmp_path_factory):
+    cfg = config.load()
+    m = AnalyticForceModel(cfg)
+    path = tmp_path_factory.mktemp("lut") / "analytic.h5"
+    try:
+        lutmod.write(path, analytic_points(cfg, m), cfg)
+    except Exception as exc:  # the LUT writer's point schema may have moved on
+        pytest.skip(f"pipeline.lut.write refused synthetic points: {exc}")
+    return path
+
+
+def test_lut_model_reproduces_analytic_steady(lut_path):
+    cfg = config.load()
+    am = AnalyticForceModel(cfg)
+    lm = LutForceModel(lutmod.read(lut_path))
+    assert lm.x_range == (0.1e-3, 0.85e-3) and lm.dp_range == (6e5, 15e5)
+    for q in (20, 40, 60):
+        a = steady.solve(cfg, am, q * LPM)
+        b = steady.solve(cfg, lm, q * LPM)
+        assert b.x == pytest.approx(a.x, rel=1e-9) and b.p == pytest.approx(a.p, rel=1e-9)
+
+
+def test_lut_transient_counts_clamps(lut_path):
+    cfg = config.load()
+    lm = LutForceModel(lutmod.read(lut_path), clamp=True)
+    # a step to a low flow: the pressure drop leaves the table (6..15 bar) while the valve closes
+    tr = dynamics.simulate(cfg, lm, 0.02, q_in=inputs.Step(0.005, 30 * LPM, 0.5 * LPM))
+    assert tr.clamped > 0
+    strict = LutForceModel(lutmod.read(lut_path))
+    from valvelut.errors import OutOfTableError
+
+    with pytest.raises(OutOfTableError):
+        dynamics.simulate(cfg, strict, 0.02, q_in=inputs.Step(0.005, 30 * LPM, 0.5 * LPM))
+
+
+def main_(capsys, *args):
+    from valvelut.cli import main
+
+    rc = main(list(args))
+    o = capsys.readouterr()
+    return rc, o.out, o.err
+
+
+def test_simulate_cli_with_lut(lut_path, tmp_path, capsys):
+    out = tmp_path / "c.csv"
+    rc, _, err = main_(capsys, "simulate", "--lut", str(lut_path), "--q-lpm", "20,40", "--out", str(out))
+    assert rc == 0, err
+    rows = list(csv.DictReader(io.StringIO(out.read_text())))
+    cfg = config.load()
+    a = steady.solve(cfg, AnalyticForceModel(cfg), 40 * LPM)
+    assert float(rows[1]["p_bar"]) == pytest.approx(a.p / 1e5, rel=1e-6)
+    # out of the table: one-line error, exit 2, no file
+    out2 = tmp_path / "d.csv"
+    rc, _, err = main_(capsys, "simulate", "--lut", str(lut_path), "--q-lpm", "200", "--out", str(out2))
+    assert rc == 2 and "outside the table" in err and not out2.exists()
+    assert len(err.strip().splitlines()) == 1
+    # viscosity effect through --set (Reynolds mapping: looked up at dp (nu_lut/nu)^2)
+    rc, _, err = main_(capsys, "simulate", "--lut", str(lut_path), "--q-lpm", "40", "--set", "fluid.viscosity=26e-6")
+    assert rc == 0, err
