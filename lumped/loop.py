@@ -192,8 +192,31 @@ class Problem:
         return xb
 
     def _predict_time(self, cfg, idx):
-        p, x = simulate_time(cfg, self.model, self.data, **self.time_opts)
+        last = int(np.max(idx))
+        data = self.data if last >= self.data.n - 1 else self.data.subset(np.arange(last + 1))
+        if last < 2:
+            data = self.data.subset(np.arange(min(3, self.data.n)))
+        p, x = simulate_time(cfg, self.model, data, **self.time_opts)
         return p[idx], x[idx]
+
+    def time_windows(self) -> list:
+        """Growing windows of a time series (10 %, 30 %, 100 % of the record after the input first
+        changes): transients are fitted on the early response first, where the model depends
+        smoothly on the capacity and damping, before the phase of later oscillations counts."""
+        t = self.data.t
+        qin, _ = flow_input(self.data)
+        tk = qin.times
+        vk = qin.values
+        moved = np.flatnonzero(np.abs(vk - vk[0]) > 1e-3 * max(float(np.max(np.abs(vk))), 1e-12))
+        t_change = float(tk[max(int(moved[0]) - 1, 0)]) if len(moved) else float(t[0])
+        out = []
+        for f in (0.1, 0.3):
+            t_w = t_change + f * (float(t[-1]) - t_change)
+            idx = np.flatnonzero(t <= t_w)
+            if 10 <= len(idx) < self.data.n and (not out or len(idx) > len(out[-1])):
+                out.append(idx)
+        out.append(np.arange(self.data.n))
+        return out
 
     # ---- residuals
     def rel_errors(self, p, x, idx=None):
@@ -226,8 +249,8 @@ class Problem:
 
 # ----------------------------------------------------------------------------------- time series
 
-def step_input(q0_lpm: float = 20.0, q1_lpm: float = 40.0, t_step: float = 0.005, t_end: float = 0.04,
-               n: int = 400):
+def step_input(q0_lpm: float = 20.0, q1_lpm: float = 40.0, t_step: float = 0.002, t_end: float = 0.010,
+               n: int = 401):
     """Sample times [s] and inlet flow [m3/s] of a flow step (for synthetic step responses)."""
     t = np.linspace(0.0, t_end, n)
     q = np.where(t < t_step, q0_lpm, q1_lpm) * LPM
@@ -256,7 +279,7 @@ def _simplify(t: np.ndarray, y: np.ndarray, tol: float) -> np.ndarray:
 
 def flow_input(data: Measured):
     """The measured inlet flow history as the simulator's input: a piecewise-linear signal through
-    the readings, simplified within 4 noise standard deviations (so the noise of the flow meter does
+    the readings, simplified within 6 noise standard deviations (knot values refitted by least squares) (so the noise of the flow meter does
     not become a thousand input breakpoints)."""
     from .inputs import PiecewiseLinear
 
@@ -265,9 +288,17 @@ def flow_input(data: Measured):
         noise = 1.4826 * float(np.median(np.abs(np.diff(q) - np.median(np.diff(q))))) / math.sqrt(2.0)
     else:
         noise = 0.0
-    tol = max(4.0 * noise, 1e-3 * float(np.max(np.abs(q))) if len(q) else 0.0)
+    tol = max(6.0 * noise, 1e-3 * float(np.max(np.abs(q))) if len(q) else 0.0)
     idx = _simplify(data.t, q, tol)
-    return PiecewiseLinear(data.t[idx], q[idx]), len(idx)
+    tk = data.t[idx]
+    # values at the knots by least squares over all readings (averages the flow meter's noise)
+    basis = np.empty((len(q), len(tk)))
+    for j in range(len(tk)):
+        e = np.zeros(len(tk))
+        e[j] = 1.0
+        basis[:, j] = np.interp(data.t, tk, e)
+    vals = np.linalg.lstsq(basis, q, rcond=None)[0]
+    return PiecewiseLinear(tk, np.maximum(vals, 0.0)), len(idx)
 
 
 def simulate_time(cfg: dict, model, data: Measured, **opts):
@@ -286,7 +317,9 @@ def simulate_time(cfg: dict, model, data: Measured, **opts):
         raise ValveLutError(f"{data.source}: a time series needs at least 3 samples")
     qin, _ = flow_input(data)
     dt = float(np.min(np.diff(t)))
-    tr = dynamics.simulate(cfg, model, float(t[-1]), q_in=qin, t0=float(t[0]), dt_out=dt, **opts)
+    kw = {"method": "LSODA", "rtol": 1e-5, "max_step": 10.0 * dt}
+    kw.update(opts)
+    tr = dynamics.simulate(cfg, model, float(t[-1]), q_in=qin, t0=float(t[0]), **kw)
     p = np.interp(t, tr.t, tr.p)
     x = np.interp(t, tr.t, tr.x_sensor)
     return p, x
@@ -547,6 +580,20 @@ def fit_effects(prob: Problem, effects: list, cfg_base: dict, idx=None, starts=N
     return Fit(effects, u, cfg, float(r @ r), r, len(r), True, msg, nfev[0])
 
 
+def fit_effects_windowed(prob: Problem, effects: list, cfg_base: dict, starts=None, **kw) -> Fit:
+    """Time series: fit on growing windows (:meth:`Problem.time_windows`), each from the previous
+    optimum; other modes: :func:`fit_effects`."""
+    if prob.mode != "time":
+        return fit_effects(prob, effects, cfg_base, starts=starts, **kw)
+    wins = prob.time_windows()
+    known = kw.pop("known", None)
+    J0 = kw.pop("J0", None)
+    for w in wins[:-1]:
+        f = fit_effects(prob, effects, cfg_base, idx=w, starts=starts, **kw)
+        starts = [f.u]
+    return fit_effects(prob, effects, cfg_base, starts=starts, known=known, J0=J0 if len(wins) == 1 else None, **kw)
+
+
 def signature(prob: Problem, effect, cfg_base: dict, r0: np.ndarray) -> dict:
     """First-order residual signature of an effect (finite difference of the full model) vs r0."""
     lo, hi, _ = _bounds([effect], cfg_base, prob.ctx)
@@ -654,7 +701,11 @@ def _fit_candidate(prob: Problem, e, cfg0: dict, r0: np.ndarray, use_loo: bool) 
         f = fit_effects(prob, [e], cfg0, starts=[np.zeros(len(lo))], max_nfev=0, J0=sig["J"], known=known)
         return {"fit": f, "signature": sig, "pred": prob.predict(f.cfg), **({"loo": leave_one_out(prob, [], cfg0, f.u)} if use_loo else {})}
     starts = [np.zeros(len(lo)), ulin, 0.5 * ulin]
-    f = fit_effects(prob, [e], cfg0, starts=starts, J0=sig["J"], known=known)
+    if prob.mode == "time" and len(lo) == 1:
+        # transients are far from linear in the capacity and the damping: add a coarse grid of starts
+        grid = (-20.0, -12.0, -6.0, 6.0, 12.0) if e.params[0].transform == "log" else (-8.0, -4.0, 4.0, 10.0, 25.0)
+        starts += [np.array([g]) for g in grid if lo[0] <= g <= hi[0]]
+    f = fit_effects_windowed(prob, [e], cfg0, starts=starts, J0=sig["J"], known=known)
     out = {"fit": f, "signature": {k: v for k, v in sig.items() if k != "known"}}
     out["pred"] = prob.predict(f.cfg)
     if use_loo:
@@ -799,7 +850,7 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
                 continue
             starts = [np.concatenate([final_fit.u, z]) for z in (np.zeros(len(sig["u_linear"])), sig["u_linear"],
                                                                  0.5 * sig["u_linear"])]
-            f2 = fit_effects(prob, chain + [e], cfg0, starts=starts)
+            f2 = fit_effects_windowed(prob, chain + [e], cfg0, starts=starts)
             lo2 = leave_one_out(prob, chain + [e], cfg0, f2.u) if use_loo else None
             sc = lo2["chi2"] if use_loo else aicc(f2.chi2, f2.k, n_res)
             pe, xe = prob.predict(f2.cfg)
@@ -916,20 +967,25 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     if final_fit:
         report["final_params"] = _values(chain, cfg0, final_fit.u, prob.ctx)
     if mode == "time":
-        report["dynamics_identified"] = identify_dynamics(prob, cfg0, nv)
+        u_sel = {e.name: u for e, u in zip(chain, np.split(final_fit.u, np.cumsum([len(c.params) for c in chain])[:-1]))} \
+            if final_fit else {}
+        st = [np.zeros(2), np.array([float(u_sel.get("entrained_air", [0.0])[0]), float(u_sel.get("damping", [0.0])[0])])]
+        report["dynamics_identified"] = identify_dynamics(prob, cfg0, nv, starts=st)
     report["seconds"] = time.perf_counter() - t0
     return {"report": report, "prob": prob, "cfg_final": cfg_final, "cfg0": cfg0,
             "pred0": (p0, x0), "pred1": (p1, x1), "rows": rows}
 
 
-def identify_dynamics(prob: Problem, cfg0: dict, noise_var: float) -> dict:
+def identify_dynamics(prob: Problem, cfg0: dict, noise_var: float, starts=None) -> dict:
     """Step response: joint fit of the hydraulic capacity (effective bulk modulus) and the damping.
 
     Reported whatever the selection says, with approximate standard errors from the Jacobian
     (scaled by the residual when it is above the noise).
     """
     effs = [fx.LIBRARY["entrained_air"], fx.LIBRARY["damping"]]
-    f = fit_effects(prob, effs, cfg0, starts=[np.zeros(2)], max_nfev=30)
+    near = starts is not None and len(starts) > 1 and np.any(starts[1])
+    fit = fit_effects if near else fit_effects_windowed  # from a selected effect's optimum: no continuation
+    f = fit(prob, effs, cfg0, starts=starts, max_nfev=30)
     vals = _values(effs, cfg0, f.u, prob.ctx)
     out = {"fluid.bulk_modulus": vals["fluid.bulk_modulus"], "damping.viscous": vals["damping.viscous"],
            "capacity_m3_per_Pa": cfg0["hydraulics"]["volume"] / vals["fluid.bulk_modulus"],

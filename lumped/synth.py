@@ -81,6 +81,8 @@ def generate(cfg: dict, model, effect: str | None = None, size: float | None = N
         from . import loop
 
         t, qt = loop.step_input(**(time_opts or {}))
+        # the true flow is the piecewise-linear signal through the (noise-free) samples, which is
+        # what the loop reconstructs from the readings
         data_t = Measured(q=qt, p=np.ones_like(qt), x=np.ones_like(qt), t=t)
         p, x = loop.simulate_time(truth_cfg, model, data_t)
         x = np.maximum(x, 0.0)

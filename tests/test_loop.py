@@ -18,9 +18,14 @@ from valvelut import config
 NOISE = 0.002
 
 
+# a fixed test valve (independent of the reference valve's evolving choices)
+TEST_VALVE = {"geometry": {"seat_diameter": 16e-3, "poppet_diameter": 22e-3, "chamber_diameter": 32e-3},
+              "spring": {"stiffness": 9150.0, "preload": 150.0}}
+
+
 @pytest.fixture(scope="module")
 def cfg():
-    return config.load()
+    return config.resolve(TEST_VALVE, "test valve")
 
 
 @pytest.fixture(scope="module")
@@ -102,7 +107,7 @@ def test_cd_scale_error_is_unexplained(cfg, model):
 
 @pytest.mark.parametrize("branches", [False, True])
 def test_spring_rate_error_is_unexplained(cfg, model, branches):
-    rep = run(cfg, model, truth_set={"spring.stiffness": 13000.0}, branches=branches)["report"]
+    rep = run(cfg, model, truth_set={"spring.stiffness": 15000.0}, branches=branches)["report"]
     assert rep["selected"] is None and rep["unexplained"] is True, rep["selected_reason"]
 
 

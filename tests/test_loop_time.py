@@ -1,0 +1,60 @@
+"""Closed loop on a step response (time series): hydraulic capacity (entrained air) and damping.
+
+Synthetic bench: 0.2 l of oil upstream of the valve, flow step 20 -> 40 l/min at 2 ms, 401 samples
+over 10 ms, 0.2 % noise on every reading; the transient simulator of lumped.dynamics produces both
+the data (with the undeclared effect) and the model predictions.
+"""
+import numpy as np
+import pytest
+
+from lumped import loop, synth
+from lumped.measured import parse_csv
+from valvelut import config
+
+pytest.importorskip("lumped.dynamics")
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    raw = {"geometry": {"seat_diameter": 16e-3, "poppet_diameter": 22e-3, "chamber_diameter": 32e-3},
+           "spring": {"stiffness": 9150.0, "preload": 150.0}, "hydraulics": {"volume": 2e-4}}
+    return config.resolve(raw, "test valve")
+
+
+@pytest.fixture(scope="module")
+def model(cfg):
+    return synth.reynolds_table_model(cfg, clamp=True)
+
+
+@pytest.mark.parametrize("effect,size,key", [
+    ("entrained_air", 3e8, "fluid.bulk_modulus"),  # air: effective bulk modulus 1.5 -> 0.3 GPa
+    ("damping", 30.0, "damping.viscous"),  # 50 -> 30 N s/m
+])
+def test_step_response_identifies_capacity_and_damping(cfg, model, effect, size, key):
+    data, _ = synth.generate(cfg, model, effect, size, mode="time")
+    assert data.is_time_series
+    res = loop.run_loop(data, model, cfg)
+    rep = res["report"]
+    assert rep["mode"] == "time"
+    assert rep["selected"] == effect and rep["unexplained"] is False, rep["selected_reason"]
+    assert rep["final_params"][key] == pytest.approx(size, rel=0.2)
+    assert rep["final_norm_rms"] < 1.3 and rep["baseline_norm_rms"] > 3
+    # both dynamic parameters are identified from the step response, whichever was missing
+    dyn = rep["dynamics_identified"]
+    truth = {"fluid.bulk_modulus": 1.5e9, "damping.viscous": 50.0, key: size}
+    assert dyn["fluid.bulk_modulus"] == pytest.approx(truth["fluid.bulk_modulus"], rel=0.2)
+    assert dyn["damping.viscous"] == pytest.approx(truth["damping.viscous"], rel=0.2)
+    assert dyn["within_noise"]
+    # static effects are not candidates for a step response
+    assert {"preload_error", "back_pressure"} <= {e["effect"] for e in rep["excluded"]}
+
+
+def test_flow_input_is_simplified_and_denoised():
+    t = np.linspace(0, 0.01, 401)
+    q = np.where(t < 0.002, 20.0, 40.0) / 6e4
+    rng = np.random.default_rng(0)
+    d = parse_csv("t_s,q_lpm,p_bar,x_mm\n" + "".join(
+        f"{ti},{qi * 6e4 * (1 + 0.002 * rng.standard_normal())},9,0.3\n" for ti, qi in zip(t, q)), "ts.csv")
+    sig, n = loop.flow_input(d)
+    assert n <= 6  # a step: a handful of knots, not 401 breakpoints
+    assert sig(0.001) == pytest.approx(20 / 6e4, rel=5e-4) and sig(0.008) == pytest.approx(40 / 6e4, rel=5e-4)
