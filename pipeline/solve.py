@@ -36,7 +36,18 @@ spread is below ``solver.max_spread``, else ``failed``.  Divergence -> ``failed`
 NaN/inf in a monitored value, a solver crash (floating point exception, non-zero exit), a flow
 imbalance |in-out|/in above ``solver.max_imbalance`` that keeps growing, or an absurd force
 (|F| > 100 * dp * chamber cross-section) or pressure (|p| > 1000 * (dp + |p_out|)).
+A settled or averaged case whose window-mean flow imbalance exceeds 5 % is failed too.
 A failed case is a recorded outcome, not an exception; a missing mesh or case is a ValveLutError.
+
+The monitor reads the .dat files (flushed every iteration; a crash can lose the last row, so the
+iteration count also comes from the log).  ``solver.processes`` > 1 decomposes the case
+(``method simple`` along x: Debian's scotch/metis are stubs), runs ``mpirun -np N`` and
+reconstructs the last time; on small wedges one process is faster.
+
+Measured (reference valve, 45 deg cone, 19 mm seat, laminar, 12 bar): mesh.refinement 0.4
+(1,108 cells) converges in 350-700 iterations (3-13 s); refinement 1 (4,460 cells) keeps a 1-6 %
+iteration-to-iteration spread of the flow (unsteady separated jet) and is window-averaged, with
+window means within 0.3 % of the coarse ones.
 """
 from __future__ import annotations
 
@@ -58,6 +69,7 @@ CD_ESTIMATE = 0.7  # orifice-law Cd used to estimate the gap Reynolds number for
 C_MU = 0.09
 FORCE_LIMIT_FACTOR = 100.0  # |F| above this * dp * chamber cross-section is divergence
 PRESSURE_LIMIT_FACTOR = 1000.0  # |p| above this * (dp + |p_out|) is divergence
+FINAL_IMBALANCE = 0.05  # |in-out|/in of the window means above this fails a settled/averaged case
 STOP_GRACE = 60.0  # s to wait for simpleFoam to honour stopAt writeNow before terminating it
 POLL = 0.2  # s between reads of the .dat files
 
@@ -685,9 +697,9 @@ def run(cfg: dict, case_dir: str | Path) -> dict:
     if verdict.status in ("converged", "averaged") and s:
         means = window_means(s, lim.window)
         imb = (means["flow_in"] - means["flow_out"]) / means["flow_in"] if means["flow_in"] else float("inf")
-        if not abs(imb) < 0.05:
-            verdict = Verdict("fail", "failed", f"flow imbalance {imb:.3g} of the window means >= 0.05",
-                              verdict.spreads)
+        if not abs(imb) < FINAL_IMBALANCE:
+            verdict = Verdict("fail", "failed", f"flow imbalance {imb:.3g} of the window means >= "
+                                                f"{FINAL_IMBALANCE:g}", verdict.spreads)
     n_it = int(s["iteration"][-1]) if s and len(s["iteration"]) else 0
     n_it = max(n_it, _last_log_time(log))  # .dat rows are buffered: a crash can lose the last ones
     window = min(lim.window, len(s["iteration"])) if s else 0
