@@ -7,7 +7,9 @@ cone points down into the bore).  Left column: the whole fluid domain; right col
 gap between the seat edge S and the cone (``zoom`` = half-width of the window, default
 max(5 gap widths, 1 mm)), cut out of the domain so its colour scale is the zoomed region's own.
 One row per field: ``p`` (gauge static pressure w.r.t. the outlet, rho * kinematic p, in bar) and
-``U`` (velocity magnitude in m/s).  Walls are drawn in black, the axis dash-dotted.
+``U`` (velocity magnitude in m/s) with evenly spaced in-plane streamlines (white, as the seed
+paper's Fig. 10).  Pressure panels carry isobars.  Walls are drawn in black, the axis dash-dotted,
+solid parts grey; the whole-domain panels show the zoom window as a green frame.
 
 The case is read from ``system/controlDict`` (nothing is written into the case); a decomposed
 case (only ``processor*/`` results) is read as decomposed.  Reads ``case.json`` (from
@@ -109,7 +111,34 @@ def section(mesh, density: float):
     u = np.linalg.norm(np.asarray(cut.point_data["U"], dtype=float), axis=1)
     poly.point_data["p_bar"] = np.concatenate([p, p])
     poly.point_data["U_mag"] = np.concatenate([u, u])
+    U = np.asarray(cut.point_data["U"], dtype=float)
+    vec = np.zeros((2 * n, 3))
+    vec[:n, 0], vec[:n, 1] = U[:, 0], U[:, 2]
+    vec[n:, 0], vec[n:, 1] = -U[:, 0], U[:, 2]
+    poly.point_data["U_rz"] = vec  # in-plane velocity (u_r, u_z) of the mirrored section
     return poly
+
+
+def streamlines(poly, extent, start, spacing: float):
+    """Evenly spaced in-plane streamlines of ``poly`` (as the seed paper's Fig. 10), or None."""
+    r0, r1, z0, z1 = extent
+    # the right half (r >= 0) only, mirrored afterwards: the two halves of the section share no points
+    part = poly.clip_box((max(r0, 0.0), r1, z0, z1, -1.0, 1.0), invert=False)
+    if part.n_points == 0 or float(np.abs(part.point_data["U_rz"]).max()) == 0.0:
+        return None
+    try:
+        lines = part.streamlines_evenly_spaced_2D(vectors="U_rz", start_position=(start[0], start[1], 0.0),
+                                                  separating_distance=spacing, separating_distance_ratio=0.5,
+                                                  step_length=spacing / 10.0, step_unit="l", max_steps=3000,
+                                                  closed_loop_maximum_distance=0.25 * spacing,
+                                                  compute_vorticity=False)
+    except (ValueError, RuntimeError):  # no usable seed (e.g. a start point outside the section)
+        return None
+    if not lines.n_points:
+        return None
+    if r0 < 0.0:
+        lines = lines.merge(lines.reflect((1.0, 0.0, 0.0), point=(0.0, 0.0, 0.0)))
+    return lines
 
 
 def gap_window(info: dict, zoom_mm: float | None = None) -> tuple[float, float, float, float]:
@@ -167,7 +196,7 @@ def _title(info: dict, t: float, name: str = "") -> str:
     return f"{name}: {text}" if name else text
 
 
-def _panel(poly, edges, key: str, cmap: str, clim, extent, width_px: int, contours=None):
+def _panel(poly, edges, key: str, cmap: str, clim, extent, width_px: int, contours=None, lines=None):
     """Render ``poly`` coloured by ``key`` inside ``extent`` (r0, r1, z0, z1) [mm] -> RGB array."""
     import pyvista
 
@@ -180,6 +209,8 @@ def _panel(poly, edges, key: str, cmap: str, clim, extent, width_px: int, contou
                     interpolate_before_map=True)
         if contours is not None and contours.n_points:
             pl.add_mesh(contours, color="#202020", line_width=1, opacity=0.45, lighting=False)
+        if lines is not None:
+            pl.add_mesh(lines, color="white", line_width=1, opacity=0.55, lighting=False)
         if edges.n_points:
             pl.add_mesh(edges, color="black", line_width=2, lighting=False)
         cx, cz = 0.5 * (r0 + r1), 0.5 * (z0 + z1)
@@ -197,7 +228,7 @@ def _panel(poly, edges, key: str, cmap: str, clim, extent, width_px: int, contou
 
 
 def render(case_dir: str | Path, out: str | Path, field: str | None = None, time: float | None = None,
-           zoom_mm: float | None = None, width_px: int = 700) -> Path:
+           zoom_mm: float | None = None, width_px: int = 700, stream: bool = True) -> Path:
     """Render ``field`` ("p", "U", or None for both) of the case to the PNG ``out`` (atomically).
 
     pyvista renders each panel off screen (parallel projection onto the (r, z) plane, exact extent);
@@ -232,6 +263,13 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
         raise ValveLutError(f"{case_dir}: zoom window r {zoom[0]:.3g}..{zoom[1]:.3g} mm, "
                             f"z {zoom[2]:.3g}..{zoom[3]:.3g} mm holds no mesh point")
 
+    g = info["geometry"]
+    rs = g["seat_diameter"] / 2 * 1e3
+    beta = math.radians(g["cone_half_angle_deg"])
+    h = float(info.get("gap") or info["stroke"] * math.sin(beta)) * 1e3
+    # streamline seeds: in the bore for the whole domain, mid-gap for the zoom
+    seeds = ((0.5 * rs, -0.5 * g["inlet_length"] * 1e3), (rs - 0.5 * h * math.cos(beta), 0.5 * h * math.sin(beta)))
+
     plt = _mpl()
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import Normalize
@@ -255,7 +293,11 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
             contours = None
             if name == "p":
                 contours = poly.contour(isosurfaces=np.linspace(lo, hi, N_CONTOURS + 2)[1:-1], scalars=key)
-            img = _panel(poly, edges, key, meta["cmap"], (lo, hi), extent, width_px, contours)
+            lines = None
+            if name == "U" and stream:
+                start = seeds[col]
+                lines = streamlines(poly, extent, start, 0.035 * (extent[1] - extent[0]))
+            img = _panel(poly, edges, key, meta["cmap"], (lo, hi), extent, width_px, contours, lines)
             ax = axes[row, col]
             ax.imshow(img, extent=extent, origin="upper", interpolation="antialiased")
             ax.set_xlim(extent[0], extent[1])
