@@ -10,6 +10,20 @@ prints/writes CSV with columns ``q_lpm,p_bar,x_mm,x_true_mm,dp_bar,p_out_bar,dir
 status`` (x_mm is the sensor reading x + sensor.stroke_offset, x_true_mm the true stroke).
 Without --valve/--lut: cases/reference_prv.toml and luts/reference_prv.h5.  ``--model analytic``
 uses the seed paper's formulas (``forces.*`` keys) instead of a LUT.
+
+``valvelut transient [--valve/--lut/--model/--set] --input constant|step|ramp|sweep
+(--q-lpm A[,B[,C]] | --p-bar A[,B[,C]]) [--t-start S] [--t-ramp S] [--t-end S] [--dt-out S]
+[--out FILE.csv|FILE.h5] [--plot FILE.png] [--loop-plot FILE.png]``: hybrid transient
+(``lumped.dynamics.simulate``); sweep = up-down hysteresis test nominal -> high -> low -> nominal.
+Columns t_s, x_mm (sensor), x_true_mm, v_m_s, p_bar, p_out_bar, q_in_lpm, q_out_lpm, q_seat_lpm,
+q_leak_lpm, mode (0 stick, 1 slide, 2 rest on seat, 3 rest at max stroke).  A one-line summary
+(events, final state, clamped LUT queries, wall time) goes to stderr.  ``--clamp`` lets a LUT
+clamp (and count) queries outside the table instead of failing.
+
+``valvelut stability [...] --q-lpm 1,2,10 [--map] [--loop] [--frictions ...] [--dampings ...]
+[--out FILE.json] [--plot FILE.png]``: eigenvalues of the linearised model and the critical
+damping per operating point; ``--map`` classifies transients (stable / oscillating / chattering)
+over friction x damping at ``--map-q-lpm``; ``--loop`` adds the up-down loop width per friction.
 """
 from __future__ import annotations
 
@@ -129,3 +143,195 @@ def register(subparsers) -> None:
     p.add_argument("--method", choices=("direct", "pseudo-dynamic"), default="direct")
     p.add_argument("--out", help="CSV file (default: stdout)")
     p.set_defaults(func=cmd_simulate)
+    _register_dynamic(subparsers)
+
+
+# ------------------------------------------------------------------ transient
+
+def _signal(kind: str, values: list[float], scale: float, t_start: float, t_ramp: float, auto_hi=None):
+    from . import inputs
+
+    v = [a * scale for a in values]
+    need = {"constant": 1, "step": 2, "ramp": 2, "sweep": 3}[kind]
+    if kind == "sweep" and len(v) == 1 and auto_hi is not None:
+        v = [v[0], auto_hi, 0.0]
+    if len(v) != need:
+        raise ValveLutError(f"--input {kind} needs {need} value(s) in --q-lpm/--p-bar, got {len(v)}")
+    if kind == "constant":
+        return inputs.Constant(v[0])
+    if kind == "step":
+        return inputs.Step(t_start, v[0], v[1])
+    if kind == "ramp":
+        return inputs.Ramp(t_start, t_start + t_ramp, v[0], v[1])
+    return inputs.updown(v[0], v[1], v[2], t_ramp, t_start=t_start)
+
+
+def write_transient(tr, path: str | Path, attrs: dict | None = None) -> None:
+    """CSV (columns of Transient.columns()) or HDF5 (.h5/.hdf5: one dataset per column with units)."""
+    import json
+
+    import numpy as np
+
+    path = Path(path)
+    cols = tr.columns()
+    if path.suffix.lower() in (".h5", ".hdf5"):
+        import h5py
+
+        units = {"t_s": "s", "x_mm": "mm", "x_true_mm": "mm", "v_m_s": "m s-1", "p_bar": "bar", "p_out_bar": "bar",
+                 "q_in_lpm": "l min-1", "q_out_lpm": "l min-1", "q_seat_lpm": "l min-1", "q_leak_lpm": "l min-1",
+                 "mode": "1"}
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+        try:
+            with h5py.File(tmp, "w") as f:
+                for k, v in cols.items():
+                    ds = f.create_dataset(k, data=np.asarray(v))
+                    ds.attrs["units"] = units[k]
+                f.attrs["events"] = json.dumps([{k: float(v) if not isinstance(v, str) else v for k, v in e.items()}
+                                                for e in tr.events])
+                f.attrs["mode_names"] = "0 stick, 1 slide, 2 rest on seat, 3 rest at max stroke"
+                f.attrs["clamped"] = tr.clamped
+                for k, v in (attrs or {}).items():
+                    f.attrs[k] = v
+            os.replace(tmp, path)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
+        return
+    buf = io.StringIO()
+    names = list(cols)
+    buf.write(",".join(names) + "\n")
+    arrs = [np.asarray(cols[k]) for k in names]
+    for i in range(len(tr.t)):
+        buf.write(",".join(f"{a[i]:.9g}" if a.dtype.kind == "f" else str(a[i]) for a in arrs) + "\n")
+    atomic_write_text(path, buf.getvalue())
+
+
+def cmd_transient(args) -> int:
+    from . import dynamics, plots
+
+    cfg = config.load(args.valve, args.set)
+    if (args.q_lpm is None) == (args.p_bar is None):
+        raise ValveLutError("transient: give exactly one of --q-lpm (inlet flow) or --p-bar (inlet pressure)")
+    if args.t_ramp <= 0:
+        raise ValveLutError(f"--t-ramp must be > 0, got {args.t_ramp:g}")
+    model = load_model(args, cfg)
+    if args.q_lpm is not None:
+        from .steady import saturation_flow
+
+        auto = 1.1 * saturation_flow(cfg, model, "up") if args.input == "sweep" else None
+        sig = _signal(args.input, parse_floats(args.q_lpm, "--q-lpm"), LPM, args.t_start, args.t_ramp, auto)
+        kw = {"q_in": sig}
+    else:
+        sig = _signal(args.input, parse_floats(args.p_bar, "--p-bar"), 1e5, args.t_start, args.t_ramp)
+        kw = {"p_in": sig}
+    t_end = args.t_end
+    if t_end is None:
+        t_end = sig.times[-1] if args.input == "sweep" else 0.1
+    tr = dynamics.simulate(cfg, model, t_end, rtol=args.rtol, dt_out=args.dt_out, **kw)
+    kinds = {}
+    for e in tr.events:
+        kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
+    import sys
+
+    print(f"transient {t_end:g} s: x_end={tr.x_sensor[-1] * 1e3:.5g} mm p_end={tr.p[-1] / 1e5:.5g} bar "
+          f"events={kinds or 'none'} clamped={tr.clamped} wall={tr.wall:.3f}s", file=sys.stderr)
+    if args.out:
+        write_transient(tr, args.out, {"input": args.input})
+    if args.plot:
+        plots.transient(tr, args.plot)
+    if args.loop_plot:
+        plots.loop(tr, args.loop_plot)
+    if not args.out:
+        buf = io.StringIO()
+        cols = tr.columns()
+        buf.write(",".join(cols) + "\n")
+        for i in range(len(tr.t)):
+            buf.write(",".join(f"{cols[k][i]:.9g}" for k in cols) + "\n")
+        print(buf.getvalue(), end="")
+    return 0
+
+
+# ------------------------------------------------------------------ stability
+
+def cmd_stability(args) -> int:
+    import json
+
+    from . import plots, stability
+
+    cfg = config.load(args.valve, args.set)
+    model = load_model(args, cfg)
+    out = {"points": []}
+    lines = []
+    for q in parse_floats(args.q_lpm, "--q-lpm"):
+        lin = stability.linearise(cfg, model, q * LPM)
+        cc = stability.critical_damping(cfg, model, q * LPM)
+        pt = lin["point"]
+        out["points"].append({"q_lpm": q, "p_bar": pt.p / 1e5, "x_mm": pt.x_sensor / 1e-3, "status": pt.status,
+                              "eigenvalues": [[e.real, e.imag] for e in lin["eigenvalues"]], "stable": lin["stable"],
+                              "frequency_hz": lin["frequency_hz"], "damping_ratio": lin["damping_ratio"],
+                              "critical_damping": cc})
+        ev = ", ".join(f"{e.real:.4g}{e.imag:+.4g}j" for e in lin["eigenvalues"])
+        lines.append(f"q={q:g} l/min p={pt.p / 1e5:.4g} bar x={pt.x_sensor * 1e3:.4g} mm "
+                     f"{'stable' if lin['stable'] else 'UNSTABLE'} eig=[{ev}] c_crit={cc:.4g} N s/m")
+    if args.map or args.loop:
+        fr = parse_floats(args.frictions, "--frictions")
+        dm = parse_floats(args.dampings, "--dampings")
+        if args.map:
+            res = stability.stability_map(cfg, model, args.map_q_lpm * LPM, fr, dm, t_end=args.t_end)
+            out["map"] = res
+            lines.append(f"map at q={args.map_q_lpm:g} l/min (rows friction {fr} N, columns damping {dm} N s/m):")
+            lines += ["  F=" + f"{f:g}: " + " ".join(f"{c:11s}" for c in row) for f, row in zip(fr, res["classes"])]
+        else:
+            res = {"q": args.map_q_lpm * LPM, "friction": fr, "damping": dm, "classes": None}
+        if args.loop:
+            lw = stability.loop_widths(cfg, model, args.loop_q_lpm[0] * LPM, fr, args.loop_damping,
+                                       args.loop_q_lpm[1] * LPM, args.loop_q_lpm[2] * LPM, t_ramp=args.t_ramp)
+            out["loop_width"] = lw
+            res["loop_width"] = lw
+            lines.append(f"loop widths at c={args.loop_damping:g} N s/m:")
+            lines += [f"  F={f:g} N: width={w / 1e5:.4g} bar (2F/A_eff={p / 1e5:.4g} bar) {c}"
+                      for f, w, p, c in zip(lw["friction"], lw["width_pa"], lw["predicted_pa"], lw["classes"])]
+        if args.plot and res.get("classes"):
+            plots.stability_map(res, args.plot)
+    print("\n".join(lines))
+    if args.out:
+        atomic_write_text(args.out, json.dumps(out, indent=2, default=lambda o: o.__dict__ if hasattr(o, "__dict__")
+                                               else str(o)) + "\n")
+    return 0
+
+
+def _register_dynamic(subparsers) -> None:
+    p = subparsers.add_parser("transient", help="hybrid transient of the lumped model (CSV/HDF5, PNG)")
+    _add_common(p)
+    p.add_argument("--input", choices=("constant", "step", "ramp", "sweep"), default="step",
+                   help="signal shape: constant A | step A->B | ramp A->B | sweep nominal[,high,low] (up-down test; "
+                        "with one flow: high = 1.1 x the flow that saturates the valve, low = 0)")
+    p.add_argument("--q-lpm", help="inlet flow values [l/min] for the signal")
+    p.add_argument("--p-bar", help="inlet pressure values [bar gauge] for the signal (instead of --q-lpm)")
+    p.add_argument("--t-start", type=float, default=0.01, help="signal start [s]")
+    p.add_argument("--t-ramp", type=float, default=0.02, help="ramp time / sweep span time [s]")
+    p.add_argument("--t-end", type=float, help="end time [s] (default 0.1, or the end of the sweep)")
+    p.add_argument("--dt-out", type=float, default=None, help="uniform output step [s] (default: solver steps)")
+    p.add_argument("--rtol", type=float, default=1e-6)
+    p.add_argument("--out", help="CSV or HDF5 (.h5) output (default: CSV on stdout)")
+    p.add_argument("--plot", help="PNG: x, v, p, flows vs time")
+    p.add_argument("--loop-plot", help="PNG: p vs Q and x vs p (hysteresis loop of a sweep)")
+    p.set_defaults(func=cmd_transient)
+
+    p = subparsers.add_parser("stability", help="eigenvalues at operating points; friction x damping map")
+    _add_common(p)
+    p.add_argument("--q-lpm", default="1,2,5,10,30,65", help="operating points [l/min]")
+    p.add_argument("--map", action="store_true", help="classify transients over --frictions x --dampings")
+    p.add_argument("--loop", action="store_true", help="up-down loop width for each friction (at --loop-damping)")
+    p.add_argument("--frictions", default="0,0.25,0.5,1,2,4", help="friction forces FS = FD [N]")
+    p.add_argument("--dampings", default="0,5,10,20,40,60", help="viscous damping [N s/m]")
+    p.add_argument("--map-q-lpm", type=float, default=1.0, help="flow of the map [l/min]")
+    p.add_argument("--loop-q-lpm", type=lambda s: parse_floats(s, "--loop-q-lpm"), default=[20.0, 70.0, 0.5],
+                   help="nominal,high,low flow of the up-down sweep [l/min]")
+    p.add_argument("--loop-damping", type=float, default=5.0)
+    p.add_argument("--t-end", type=float, default=0.03, help="transient length per map cell [s]")
+    p.add_argument("--t-ramp", type=float, default=0.5, help="sweep span time [s]")
+    p.add_argument("--out", help="JSON output")
+    p.add_argument("--plot", help="PNG map (+ loop widths)")
+    p.set_defaults(func=cmd_stability)

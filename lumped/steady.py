@@ -5,6 +5,7 @@ Public API (stable)::
     solve(cfg, model, q, direction="up", method="direct", **opts) -> SteadyPoint
     characteristic(cfg, model, q_array, direction="up", method="direct", **opts) -> Characteristic
     orifice_pressure(cfg, model, q, x) -> p      (held stroke, no spring; vectorised)
+    saturation_flow(cfg, model, direction="up") -> q at which x reaches poppet.stroke_max
     outflow(cfg, model, x, dp) -> Q_out          (seat + seat leak + laminar bypass)
     leak_flow(cfg, dp) -> Q_leak + Q_bypass
     outlet_pressure(cfg, q_out) -> p_out
@@ -299,6 +300,25 @@ def _newton(cfg, model, q, f0, k, fr, x_lo, x_hi):
     if not (x_lo < x < x_hi):
         return None
     return x, u * u
+
+
+def saturation_flow(cfg: dict, model, direction: str = "up") -> float:
+    """Inlet flow [m3/s] at which the valve reaches poppet.stroke_max on the given branch."""
+    model = adapt(model, cfg)
+    sp, x = cfg["spring"], cfg["poppet"]["stroke_max"]
+    target = sp["preload"] + sp["stiffness"] * x + branch_friction(cfg, direction)
+
+    def g(dp):
+        return model.qf1(x, dp, "quiet")[1] - target
+
+    hi = 1e5
+    while g(hi) < 0:
+        hi *= 2
+        if hi > 1e10:
+            raise ValveLutError("the valve never reaches its maximum stroke (fluid force too small)")
+    dp = brentq(g, 0.0, hi, xtol=1e-9, rtol=1e-13)
+    # outflow at the stop; the back pressure raises p_out by R q^2 but not dp
+    return float(outflow(cfg, model, x, dp, "quiet"))
 
 
 def characteristic(cfg: dict, model, q_array, direction: str = "up", method: str = "direct",

@@ -212,3 +212,34 @@ def test_simulate_user_errors(tmp_path, capsys, args, needle):
     lines = err.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0] and "Traceback" not in err
     assert not out.exists()
+
+
+def test_transient_and_stability_commands(tmp_path, capsys):
+    import h5py
+
+    out = tmp_path / "tr.h5"
+    png = tmp_path / "tr.png"
+    rc, _, err = run_main(capsys, "transient", "--model", "analytic", "--input", "step", "--q-lpm", "30,10",
+                          "--t-end", "0.02", "--set", "friction.static=2", "--set", "friction.dynamic=1",
+                          "--out", str(out), "--plot", str(png))
+    assert rc == 0, err
+    assert "events=" in err and png.stat().st_size > 1000
+    with h5py.File(out) as f:
+        assert f["x_mm"].attrs["units"] == "mm" and f["t_s"][-1] == pytest.approx(0.02)
+    csvp = tmp_path / "tr.csv"
+    rc, _, err = run_main(capsys, "transient", "--model", "analytic", "--input", "ramp", "--p-bar", "7,9",
+                          "--t-end", "0.02", "--out", str(csvp))
+    assert rc == 0, err
+    rows = list(csv.DictReader(io.StringIO(csvp.read_text())))
+    assert float(rows[-1]["p_bar"]) == pytest.approx(8.0)  # ramp 0.01..0.03 s, halfway at 0.02 s
+    rc, _, err = run_main(capsys, "transient", "--model", "analytic", "--input", "step", "--q-lpm", "30")
+    assert rc == 2 and "--input step needs 2" in err
+    js = tmp_path / "s.json"
+    rc, text, err = run_main(capsys, "stability", "--model", "analytic", "--q-lpm", "2,30", "--out", str(js),
+                             "--set", "damping.viscous=0")
+    assert rc == 0, err
+    assert "UNSTABLE" in text.splitlines()[0] and "stable" in text.splitlines()[1]
+    import json
+
+    d = json.loads(js.read_text())
+    assert d["points"][0]["critical_damping"] > 0 and d["points"][1]["stable"]
