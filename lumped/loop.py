@@ -113,6 +113,7 @@ class Problem:
     evals: int = 0
     fit_outputs: tuple = ("p", "x")
     time_opts: dict = field(default_factory=dict)
+    model_uncertainty: bool = True
 
     def __post_init__(self):
         self._memo = {}
@@ -414,16 +415,48 @@ def estimate_noise(prob: Problem, cfg: dict, p0: np.ndarray, x0: np.ndarray) -> 
     n_pseudo = est["p_n"] + (est["x_n"] if "x" in prob.fit_outputs else 0)
     # difference-based estimator: efficiency about 18/35 of a known-mean variance estimate
     out["rel_var"] = (2.0 * 35.0 / 18.0 / n_pseudo) if (est["p"] is not None and n_pseudo) else INSTRUMENT_VAR
-    out["sigma_p"] = sig_p
-    out["sigma_x"] = sig_x
-    out["p_pct"] = 100 * float(np.sqrt(np.mean(sig_p ** 2)))
-    out["x_pct"] = 100 * float(np.sqrt(np.mean(sig_x ** 2)))
     out["explanation"] = (
         f"instrument accuracy {100 * a:g} % of reading on Q, p and x, propagated through the model's sensitivities"
         + ("; replaced by the scatter of the residuals about a smooth curve (difference-based, robust), "
            f"estimated from {est['p_n']} points" if est["p"] is not None else
            f"; too few points per branch (< {DATA_NOISE_MIN}) to estimate the scatter from the data"))
+    u_cd = model_uncertainty(prob, cfg) if prob.model_uncertainty else None
+    if u_cd is not None:
+        # the table's own (smooth) uncertainty adds to the random scatter: Cd enters p as 1/Cd^2
+        # at a held stroke and the stroke as 1/Cd on the spring
+        if prob.mode == "held-stroke":
+            sig_p = np.sqrt(sig_p ** 2 + (2.0 * u_cd) ** 2)
+        sig_x = np.sqrt(sig_x ** 2 + u_cd ** 2)
+        out["model_cd_pct"] = 100 * float(np.sqrt(np.mean(u_cd ** 2)))
+        out["rel_var"] = max(out["rel_var"], INSTRUMENT_VAR)  # the table's uncertainty is itself an estimate
+        out["explanation"] += ("; plus the LUT's own relative uncertainty of Cd at the data (rms "
+                               f"{out['model_cd_pct']:.2f} %: iterative spread/mesh study of the CFD points)")
+    out["sigma_p"] = sig_p
+    out["sigma_x"] = sig_x
+    out["p_pct"] = 100 * float(np.sqrt(np.mean(sig_p ** 2)))
+    out["x_pct"] = 100 * float(np.sqrt(np.mean(sig_x ** 2)))
     return out
+
+
+def model_uncertainty(prob: "Problem", cfg: dict):
+    """Relative standard uncertainty of the LUT's Cd at the measured points (None without a LUT)."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    from . import steady
+
+    lut = getattr(prob.model, "lut", None)
+    tables = getattr(lut, "tables", None) or {}
+    if "uncertainty_cd" not in tables:
+        return None
+    u = np.array(tables["uncertainty_cd"], float)
+    if not np.any(np.isfinite(u)):
+        return None
+    u = np.where(np.isfinite(u), u, np.nanmax(u))
+    xs, ps = np.asarray(lut.axes["stroke"], float), np.asarray(lut.axes["pressure_drop"], float)
+    d = prob.data
+    xt = np.clip(d.x - cfg["sensor"]["stroke_offset"], xs[0], xs[-1])
+    dp = np.clip(d.p - np.asarray(steady.outlet_pressure(cfg, d.q), float), ps[0], ps[-1])
+    return RegularGridInterpolator((xs, ps), u)(np.column_stack([xt, dp]))
 
 
 def _scaled_q(data: Measured, f: float) -> Measured:
@@ -725,7 +758,7 @@ def _worker(args):
 
 def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: float = DEFAULT_ACCURACY,
              effect_names=None, loo: str = "auto", workers: int | None = None, time_opts: dict | None = None,
-             max_effects: int = 2, log=None) -> dict:
+             max_effects: int = 2, model_uncertainty: bool = True, log=None) -> dict:
     """The whole loop; returns a dict with the report and the objects needed for plots/valve file."""
     log = log or (lambda msg: None)
     t0 = time.perf_counter()
@@ -740,7 +773,8 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     log(f"mode: {mode} ({mode_reason})")
     if hasattr(model, "clamp"):
         model.clamp = True  # fits may wander outside the table; the final evaluation reports clamps
-    prob = Problem(data=data, model=model, mode=mode, cfg0=cfg0, accuracy=accuracy, time_opts=time_opts or {})
+    prob = Problem(data=data, model=model, mode=mode, cfg0=cfg0, accuracy=accuracy, time_opts=time_opts or {},
+                   model_uncertainty=model_uncertainty)
     n = data.n
 
     # baseline
@@ -1203,7 +1237,8 @@ def write_plots(result: dict, outdir, title: str = "") -> list[str]:
     axes[0].legend(fontsize=7)
     for ax in axes:
         ax.grid(alpha=0.3)
-    fig.suptitle(title or f"characteristic and data ({prob.mode} mode)", fontsize=10)
+    fig.suptitle(title or ("step response: data and model" if prob.mode == "time" else
+                          f"characteristic and data ({prob.mode} mode)"), fontsize=10)
     fig.tight_layout()
     _savefig(fig, outdir / name)
     plt.close(fig)
@@ -1286,7 +1321,8 @@ def cmd_loop(args) -> int:
     if args.max_effects < 1:
         raise ValveLutError(f"--max-effects {args.max_effects}: must be >= 1")
     res = run_loop(data, model, cfg, mode=args.mode, accuracy=args.accuracy, effect_names=names, loo=args.loo,
-                   workers=args.workers, max_effects=args.max_effects, log=log)
+                   workers=args.workers, max_effects=args.max_effects,
+                   model_uncertainty=args.model_uncertainty == "auto", log=log)
     rep = res["report"]
     rep["inputs"] = {"measured": str(args.measured), "valve": str(args.valve or vconfig.REFERENCE_VALVE),
                      "force_model": "analytic" if getattr(args, "model", "lut") == "analytic" else
@@ -1339,6 +1375,8 @@ def register(subparsers) -> None:
                    help="relative instrument accuracy of Q, p, x readings (default 0.002)")
     p.add_argument("--loo", choices=("auto", "on", "off"), default="auto",
                    help=f"leave-one-out scoring (auto: data sets up to {LOO_MAX} points)")
+    p.add_argument("--model-uncertainty", choices=("auto", "off"), default="auto",
+                   help="add the LUT's own Cd uncertainty (table uncertainty_cd) to the noise level (auto)")
     p.add_argument("--max-effects", type=int, default=2,
                    help="effects added at most (greedy; a further one only while a significant residual remains)")
     p.add_argument("--workers", type=int, default=None, help="processes for the candidate fits (default: cores)")

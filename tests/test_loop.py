@@ -166,3 +166,18 @@ def test_unknown_effect_name(cfg, model):
     data, _ = synth.generate(cfg, model, n=5)
     with pytest.raises(Exception, match="unknown effect"):
         loop.run_loop(data, model, cfg, effect_names=["gremlins"])
+
+
+def test_lut_uncertainty_enters_the_noise_level(cfg, model):
+    import copy
+    from types import SimpleNamespace
+
+    m = copy.copy(model)
+    u = np.full((len(m.stroke_axis), len(m.dp_axis)), 0.03)
+    m.lut = SimpleNamespace(tables={"uncertainty_cd": u}, axes={"stroke": m.stroke_axis, "pressure_drop": m.dp_axis})
+    data, _ = synth.generate(cfg, m, "stroke_offset", 0.03e-3, mode="held-stroke", n=8)
+    rep = loop.run_loop(data, m, cfg)["report"]
+    assert rep["noise"]["model_cd_pct"] == pytest.approx(3.0)
+    assert rep["noise"]["p_pct"] > 6.0  # 2 x 3 % at a held stroke (p ~ 1/Cd^2) on top of the readings
+    off = loop.run_loop(data, m, cfg, model_uncertainty=False)["report"]
+    assert "model_cd_pct" not in off["noise"] and off["noise"]["p_pct"] < 1.0
