@@ -1308,6 +1308,62 @@ def _print_summary(rep: dict) -> None:
         print(f"final, leave-one-out: {fmt(rep['final_loo'])}")
 
 
+def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
+    """A short Markdown account of a loop report (for committed reference runs)."""
+    def f(v, d=2):
+        return "n/a" if v is None else f"{v:.{d}f}"
+
+    L = [f"# {title}", ""]
+    inp = rep.get("inputs", {})
+    if inp:
+        L += [f"Measured data `{inp.get('measured')}`, valve `{inp.get('valve')}`, force model "
+              f"`{inp.get('force_model')}`" + (f", overrides {inp.get('set')}" if inp.get("set") else "") + ".", ""]
+    mr = rep["mode_reason"]
+    L += [f"**Mode: {rep['mode']}.** {mr[:1].upper() + mr[1:]}.", ""]
+    if rep.get("mode_note"):
+        L += [rep["mode_note"], ""]
+    n = rep["noise"]
+    L += [f"**Noise level:** p {f(n['p_pct'])} %, x {f(n['x_pct'])} % ({n['explanation']}).", ""]
+    L += ["| | p rms % | p max % | x rms % | x max % |", "|---|---|---|---|---|"]
+    for name, key in (("declared model (baseline)", "baseline"), ("final (fit to all points)", "final"),
+                      ("final, leave-one-out", "final_loo")):
+        if key in rep:
+            s_ = rep[key]
+            L.append(f"| {name} | {f(s_['p_rms_pct'])} | {f(s_['p_max_pct'])} | {f(s_['x_rms_pct'])} | "
+                     f"{f(s_['x_max_pct'])} |")
+    L += ["", f"**Selected: {rep['selected']}**" + (f" (+ {', '.join(rep['selected_effects'][1:])})"
+                                                  if len(rep.get('selected_effects', [])) > 1 else "")
+          + f"; unexplained: {str(rep['unexplained']).lower()}.", "", rep["selected_reason"], ""]
+    L += [f"Candidates ({rep['criterion']} score, lower is better; baseline {f(rep['baseline_score'], 1)}):", "",
+          "| effect | score | gain | p rms % | x rms % | signature match | fitted |", "|---|---|---|---|---|---|---|"]
+    for c in rep["candidates"]:
+        L.append(f"| {c['effect']} | {f(c['score'], 1)} | {f(c['delta_score'], 1)} | {f(c['p_rms_pct'])} | "
+                 f"{f(c['x_rms_pct'])} | {f(c['signature_match'])} | {c['size']} |")
+    for i, rnd in enumerate(rep.get("further_rounds", [])):
+        L += ["", f"Further effects tried together with {', '.join(rep['selected_effects'][:i + 1])}:", "",
+              "| + effect | score | gain | p rms % | x rms % | fitted |", "|---|---|---|---|---|---|"]
+        for c in rnd:
+            L.append(f"| {c['effect']} | {f(c['score'], 1)} | {f(c['delta_score'], 1)} | {f(c['p_rms_pct'])} | "
+                     f"{f(c['x_rms_pct'])} | {c['size']} |")
+    if rep["excluded"]:
+        L += ["", "Not candidates in this mode:", ""]
+        L += [f"- `{e['effect']}`: {e['reason']}" for e in rep["excluded"]]
+    pp = rep.get("per_point") or []
+    if pp:
+        loo = "p_err_loo_pct" in pp[0]
+        L += ["", "Per point (errors = 100 (model - measured)/measured):", "",
+              "| line | Q l/min | p bar | x mm | p model0 | x model0 | p model | x model | err p % | err x % |"
+              + (" LOO p % | LOO x % |" if loo else ""),
+              "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if loo else "")]
+        for r in pp:
+            L.append(f"| {r['row']} | {r['q_lpm']:.2f} | {r['p_bar']:.3f} | {r['x_mm']:.4f} | {r['p_model0_bar']:.3f} | "
+                     f"{r['x_model0_mm']:.4f} | {r['p_model_bar']:.3f} | {r['x_model_mm']:.4f} | {r['p_err_pct']:+.2f} | "
+                     f"{r['x_err_pct']:+.2f} |" + (f" {r['p_err_loo_pct']:+.2f} | {r['x_err_loo_pct']:+.2f} |" if loo else ""))
+    if rep.get("plots"):
+        L += ["", "Plots: " + ", ".join(f"[{Path(p).name}]({Path(p).name})" for p in rep["plots"])]
+    return "\n".join(L) + "\n"
+
+
 def cmd_loop(args) -> int:
     from .commands import load_model
 
@@ -1339,6 +1395,8 @@ def cmd_loop(args) -> int:
         rep["plots"] = write_plots(res, args.plots)
     if args.report:
         write_report(args.report, rep)
+    if args.summary:
+        atomic_write_text(args.summary, markdown_summary(rep))
     _print_summary(rep)
     return 0
 
@@ -1368,6 +1426,7 @@ def register(subparsers) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)")
     p.add_argument("--report", help="write the report JSON here")
     p.add_argument("--plots", help="write PNG plots into this folder")
+    p.add_argument("--summary", help="write a Markdown summary of the report here")
     p.add_argument("--mode", choices=("auto", "spring", "held-stroke", "time"), default="auto")
     p.add_argument("--write-valve", help="write the valve file with the selected effect's fitted parameters")
     p.add_argument("--effects", help="comma-separated candidate effects (default: the whole library)")
