@@ -20,6 +20,7 @@ pyvista is imported inside the functions.
 """
 from __future__ import annotations
 
+import io
 import json
 import math
 from pathlib import Path
@@ -37,6 +38,7 @@ PANEL = (900, 720)  # aspect of the zoom window (width, height)
 SOLID_COLOUR = "#d0d0d0"  # background = solid parts (poppet, body)
 N_CONTOURS = 12  # isobars in the pressure panels
 DPI = 100
+MAX_PNG_BYTES = 280_000  # above this the PNG is written at a lower resolution (a 256-colour palette last)
 
 
 def _load_json(path: Path) -> dict:
@@ -315,8 +317,22 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
     fig.tight_layout()
 
     def writer(tmp: Path) -> None:
-        with open(tmp, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=DPI)
+        # busy fields make big PNGs: lower the resolution step by step, a 256-colour palette last
+        for dpi in (DPI, 90, 80, 72):
+            buf = io.BytesIO()
+            fig.savefig(buf, format="png", dpi=dpi)
+            data = buf.getvalue()
+            if len(data) <= MAX_PNG_BYTES:
+                break
+        else:
+            from PIL import Image
+
+            img = Image.open(io.BytesIO(data)).convert("RGB")
+            img = img.quantize(colors=256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+            buf = io.BytesIO()
+            img.save(buf, format="PNG", optimize=True)
+            data = buf.getvalue()
+        tmp.write_bytes(data)
 
     try:
         return _atomic(out, writer)
