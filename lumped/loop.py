@@ -1226,11 +1226,18 @@ def write_plots(result: dict, outdir, title: str = "") -> list[str]:
                     qq, pp, xx = curves[(key, b)]
                     ls = "-" if b == "up" else "--"
                     axes[0].plot(qq / LPM, pp / BAR, ls, color=color, label=f"{what}{lab}")
-                    axes[1].plot(qq / LPM, xx / MM, ls, color=color)
+                    if prob.mode != "held-stroke":
+                        axes[1].plot(qq / LPM, xx / MM, ls, color=color)
+            if prob.mode == "held-stroke":
+                # the model's stroke for the measured Q and p (the orifice relation inverted), at the points
+                axes[1].plot(d.q[s] / LPM, x0[s] / MM, "x", color="tab:red", ms=8, label="declared model")
+                if rep["selected"]:
+                    axes[1].plot(d.q[s] / LPM, x1[s] / MM, "+", color="tab:blue", ms=10, mew=1.5, label=f"+ {sel}")
+                axes[1].legend(fontsize=7)
         name = "characteristic.png"
         if prob.mode == "held-stroke":
-            axes[0].set_title("held stroke: model along the measured (Q, x) path; x: stroke passing Q at measured p",
-                              fontsize=8)
+            axes[0].set_title("held stroke: p of the model along the measured (Q, x) path", fontsize=8)
+            axes[1].set_title("model stroke: the one that passes the measured Q at the measured p", fontsize=8)
     axes[0].set_ylabel("inlet pressure p [bar]")
     axes[1].set_ylabel("stroke x [mm]")
     axes[1].set_xlabel(xlabel)
