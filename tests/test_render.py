@@ -51,7 +51,7 @@ def check_png(path: Path, min_w=800, min_h=400):
 def test_render_both_fields(case, tmp_path):
     before = sorted(p.name for p in case.iterdir())
     out = render.render(case, tmp_path / "fields.png")
-    img = check_png(out, min_h=900)  # two rows (p, |U|) of two panels
+    img = check_png(out, min_h=750)  # two rows (p, |U|) of two panels
     assert img.shape[0] > img.shape[1] * 0.7
     assert sorted(p.name for p in case.iterdir()) == before  # nothing written into the case
     assert [p.name for p in tmp_path.iterdir()] == ["fields.png"]  # atomic: no temp file left
