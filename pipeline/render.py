@@ -318,12 +318,14 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
 
     def writer(tmp: Path) -> None:
         # busy fields make big PNGs: lower the resolution step by step, a 256-colour palette last
-        for dpi in (DPI, 90, 80, 72):
+        dpi = DPI
+        for _ in range(2):  # the size goes with the pixel count: one resave at the scaled resolution
             buf = io.BytesIO()
             fig.savefig(buf, format="png", dpi=dpi)
             data = buf.getvalue()
             if len(data) <= MAX_PNG_BYTES:
                 break
+            dpi = max(60.0, dpi * math.sqrt(MAX_PNG_BYTES / len(data)) * 0.92)
         else:
             from PIL import Image
 
