@@ -647,6 +647,7 @@ def run(cfg: dict, case_dir: str | Path) -> dict:
     proc, log = foam.popen("simpleFoam", case_dir, parallel=nproc)
     verdict = Verdict("continue")
     stop_requested = None
+    stop_at = None
     killed = False
     try:
         while proc.poll() is None:
@@ -660,6 +661,7 @@ def run(cfg: dict, case_dir: str | Path) -> dict:
             v = judge(reader.series(), lim)
             if v.action == "stop":
                 verdict = v
+                stop_at = float(reader.series()["iteration"][-1])
                 request_stop(case_dir)
                 stop_requested = time.time()
             elif v.action == "fail":
@@ -689,9 +691,12 @@ def run(cfg: dict, case_dir: str | Path) -> dict:
             fv = judge(s, lim)  # re-judge with the rows written while stopping
             if fv.action == "fail":
                 verdict = fv
-            else:
-                verdict.spreads = window_spreads(s, lim.window) if len(s.get("iteration", [])) >= lim.window \
-                    else verdict.spreads
+            elif stop_at is not None and s:
+                # statistics over the window the decision was taken on (the 1-2 rows written while
+                # stopping would shift it and could nudge a spread over the tolerance)
+                keep = s["iteration"] <= stop_at
+                s = {k: v[keep] for k, v in s.items()}
+                verdict.spreads = window_spreads(s, lim.window)
         else:
             verdict = final_verdict(s, lim)
     if verdict.status in ("converged", "averaged") and s:
