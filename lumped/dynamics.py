@@ -62,7 +62,7 @@ class _Hyd:
         self.b = fl["bulk_modulus"]
 
     def leak(self, dp: float) -> float:
-        return self.cleak * dp / (dp * dp + 100.0) ** 0.25 + self.kbyp * dp
+        return self.cleak * dp / math.sqrt(math.sqrt(dp * dp + 100.0)) + self.kbyp * dp
 
     def cap(self, p: float) -> float:
         """Hydraulic capacity V / B_eff [m3/Pa]."""
@@ -205,6 +205,7 @@ class _System:
         self.q_in, self.p_in = q_in, p_in
         self.nfev = 0
         self._qo = 0.0
+        self._akey, self._aval = None, 0.0
 
     def hyd(self, x, p):
         """(dp, p_out, q_seat, q_leak, F) at stroke x and inlet pressure p."""
@@ -238,10 +239,15 @@ class _System:
     def active(self, t, y):
         """Active force h [N] (all but friction and stop reactions)."""
         x, v, p = y[0], y[1], y[2]
+        key = (t, x, v, p)
+        if key == self._akey:  # the two stick events ask for the same point
+            return self._aval
         if self.p_in is not None:
             p = self.p_in(t)
         f = self.hyd(x, p)[4]
-        return f - self.f0 - self.k * x - self.c * v
+        h = f - self.f0 - self.k * x - self.c * v
+        self._akey, self._aval = key, h
+        return h
 
     def rhs(self, s):
         """Right-hand side for sliding with direction s (+1/-1) or sticking (s = 0)."""

@@ -124,7 +124,8 @@ class _Base:
     def qf1(self, x: float, dp: float, clamp=None) -> tuple[float, float]:
         """Scalar fast path: (Q [m3/s], F [N]) at stroke x and drop dp (same as flow/force)."""
         cd, cf = self.coeffs1(x, dp, clamp)
-        q = cd * math.pi * self.seat_diameter * math.sqrt(2.0 / self.density) * x * dp / (dp * dp + DP_REG * DP_REG) ** 0.25
+        q = cd * math.pi * self.seat_diameter * math.sqrt(2.0 / self.density) * x * dp / math.sqrt(
+            math.sqrt(dp * dp + DP_REG * DP_REG))
         return q, cf * dp * self.seat_area
 
     def coeffs1(self, x: float, dp: float, clamp=None) -> tuple[float, float]:
@@ -392,6 +393,9 @@ class AnalyticForceModel(_Base):
         self.dp_range = (0.0, math.inf)
         self.clamp = clamp
         self.clamped = 0
+        self._cos_const = None if self.jet_angle == "von_mises" else math.cos(self.jet_angle)
+        self._g4 = 2.0 * self.cd * math.pi * self.seat_diameter / self.seat_area
+        self._g5 = 2.0 * self.cd ** 4 * math.pi * self.seat_diameter / self.seat_area
 
     def theta(self, x):
         """Jet angle to the axis [rad] at stroke x [m]."""
@@ -406,18 +410,12 @@ class AnalyticForceModel(_Base):
         if x < 0:
             return self.coefficients(x, dp, clamp)  # raises
         if self.jet_angle == "von_mises":
-            th = 0.3663 + 0.8373 * (1.0 - math.exp(-x * self.sin_beta / (1.848 * self.clearance)))
+            ct = math.cos(0.3663 + 0.8373 * (1.0 - math.exp(-x * self.sin_beta / (1.848 * self.clearance))))
         else:
-            th = self.jet_angle
-        ct = math.cos(th)
-        area = math.pi * self.seat_diameter * x
-        dpa = abs(dp)
-        if x < self.switch_stroke or not self.seed_eq5:
-            ffl_per_dp = 2.0 * self.cd * ct * area  # eq. (4) == momentum form
-        else:
-            ffl_per_dp = 2.0 * self.cd ** 4 * ct * area  # printed eq. (5)
-        del dpa
-        return self.cd, 1.0 - ffl_per_dp / self.seat_area
+            ct = self._cos_const
+        # eq. (4) == momentum form: F_flow / (dp A_seat) = 2 Cd cos(theta) pi d x / A_seat
+        g = self._g4 if (x < self.switch_stroke or not self.seed_eq5) else self._g5
+        return self.cd, 1.0 - g * ct * x
 
     def coefficients(self, x, dp, clamp=None):
         x = np.asarray(x, dtype=float)

@@ -1,0 +1,50 @@
+"""Seed paper (Dalla Vedova et al.) parameters at the flows of Table 3: characteristic with errors.
+
+Table 1 parameters (k = 9150 N/m, c = 50 N s/m, m = 0.01 kg; dt 1e-6 s for 0.1 s in the
+pseudo-dynamic scheme) are the reference valve's defaults.  The errors against the measured
+points are printed (``pytest -s``) in the papers' form 100 |model - measured| / measured, both
+for the spring-loaded characteristic and for the held-stroke orifice points of the bench
+(``steady.orifice_pressure`` at the measured stroke).  They are reported, not asserted: the
+reference geometry (d = 16 mm, preload 150 N) is a stand-in for the paper's unpublished Fig. 4.
+"""
+import csv
+from pathlib import Path
+
+import pytest
+
+from lumped import steady
+from lumped.forces import AnalyticForceModel
+from valvelut import config
+
+DATA = Path("/work/shared/data/prv_static_dalla_vedova.csv")
+LPM = steady.LPM
+
+
+def seed_table(cfg, model):
+    rows = []
+    with DATA.open() as f:
+        for r in csv.DictReader(f):
+            q, p, x = float(r["q_lpm"]), float(r["p_bar"]), float(r["x_mm"])
+            d = steady.solve(cfg, model, q * LPM)
+            s = steady.solve(cfg, model, q * LPM, method="pseudo-dynamic", tol=0.0)
+            ph = steady.orifice_pressure(cfg, model, q * LPM, x * 1e-3) / 1e5
+            rows.append({"q_lpm": q, "p_exp": p, "x_exp": x, "p_sim": d.p / 1e5, "x_sim": d.x_sensor * 1e3,
+                         "err_p": 100 * abs(d.p / 1e5 - p) / p, "err_x": 100 * abs(d.x_sensor * 1e3 - x) / x,
+                         "p_pseudo": s.p / 1e5, "x_pseudo": s.x * 1e3,
+                         "p_held": ph, "err_p_held": 100 * abs(ph - p) / p})
+    return rows
+
+
+@pytest.mark.skipif(not DATA.is_file(), reason="shared data not available")
+def test_seed_parameters_characteristic_with_errors():
+    cfg = config.load()
+    assert (cfg["spring"]["stiffness"], cfg["damping"]["viscous"], cfg["poppet"]["mass"]) == (9150.0, 50.0, 0.01)
+    rows = seed_table(cfg, AnalyticForceModel(cfg))
+    print("\nq_lpm  p_exp  p_sim  err_p%  x_exp   x_sim   err_x%  | held stroke: p_sim err_p%")
+    for r in rows:
+        print(f"{r['q_lpm']:6.2f} {r['p_exp']:6.2f} {r['p_sim']:6.3f} {r['err_p']:6.1f}  {r['x_exp']:.4f} "
+              f"{r['x_sim']:.4f} {r['err_x']:6.1f}  | {r['p_held']:6.3f} {r['err_p_held']:6.1f}")
+        # the seed's own scheme gives the same answer as the direct solve
+        assert r["p_pseudo"] == pytest.approx(r["p_sim"], rel=1e-3)
+        assert r["x_pseudo"] == pytest.approx(r["x_sim"], rel=1e-3)
+    assert len(rows) == 4 and all(r["err_p"] < 100 and r["err_x"] < 100 for r in rows)
