@@ -1371,9 +1371,24 @@ def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
     return "\n".join(L) + "\n"
 
 
-def cmd_loop(args) -> int:
-    from .commands import load_model
+def load_model(args, cfg: dict):
+    """The force model of ``lumped.commands.load_model``; with ``--fill`` a LUT with failed CFD
+    points is read with those points filled along the stroke (listed in the report)."""
+    from . import commands
 
+    if getattr(args, "fill", None) and getattr(args, "model", "lut") == "lut":
+        from pipeline import lut as lutmod
+
+        from .forces import LutForceModel
+
+        path = Path(args.lut) if args.lut else vconfig.REFERENCE_LUT
+        lut = lutmod.read(path, fill=args.fill)
+        commands._check_geometry(cfg, lut.valve, path)
+        return LutForceModel(lut)
+    return commands.load_model(args, cfg)
+
+
+def cmd_loop(args) -> int:
     cfg = vconfig.load(args.valve, args.set)
     data = read_csv(args.measured)
     if not (0 < args.accuracy < 0.5):
@@ -1387,6 +1402,9 @@ def cmd_loop(args) -> int:
                    workers=args.workers, max_effects=args.max_effects,
                    model_uncertainty=args.model_uncertainty == "auto", log=log)
     rep = res["report"]
+    filled = getattr(getattr(model, "lut", None), "filled", None)
+    if filled:
+        rep["lut_filled_points"] = [list(map(float, f)) if isinstance(f, (tuple, list)) else f for f in filled]
     rep["inputs"] = {"measured": str(args.measured), "valve": str(args.valve or vconfig.REFERENCE_VALVE),
                      "force_model": "analytic" if getattr(args, "model", "lut") == "analytic" else
                      str(args.lut or vconfig.REFERENCE_LUT), "set": list(args.set)}
@@ -1410,7 +1428,6 @@ def cmd_loop(args) -> int:
 
 def cmd_synth(args) -> int:
     from . import synth
-    from .commands import load_model
 
     cfg = vconfig.load(args.valve, args.set)
     model = load_model(args, cfg)
@@ -1431,6 +1448,8 @@ def register(subparsers) -> None:
     p.add_argument("--model", choices=("lut", "analytic"), default="lut",
                    help="force model: CFD table (default) or the seed paper's formulas")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)")
+    p.add_argument("--fill", choices=("nearest", "linear"),
+                   help="read a LUT with failed CFD points, filling them along the stroke (reported)")
     p.add_argument("--report", help="write the report JSON here")
     p.add_argument("--plots", help="write PNG plots into this folder")
     p.add_argument("--summary", help="write a Markdown summary of the report here")

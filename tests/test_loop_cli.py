@@ -73,3 +73,45 @@ def test_mode_flag_and_errors(tmp_path):
     assert r.returncode == 2 and "gremlins" in r.stderr
     r = run("loop", "--measured", str(tmp_path / "none.csv"), "--model", "analytic")
     assert r.returncode == 2 and "none.csv" in r.stderr
+
+
+def _lut_points(cfg, failed=()):
+    import math
+
+    from lumped import synth
+
+    m = synth.reynolds_table_model(cfg)
+    a_seat = math.pi * cfg["geometry"]["seat_diameter"] ** 2 / 4
+    pts = []
+    for i, x in enumerate(cfg["sweep"]["strokes"]):
+        for j, dp in enumerate(cfg["sweep"]["pressure_drops"]):
+            cd, cf = m.coefficients(x, dp)
+            q = float(m.flow(x, dp))
+            fa = cf * dp * a_seat
+            st = "failed" if (i, j) in failed else "converged"
+            pts.append({"stroke": x, "pressure_drop": dp, "pressure_drop_actual": dp, "flow_rate": q,
+                        "flow_imbalance": 0.0, "cd": float("nan") if st == "failed" else cd, "force_axial": fa,
+                        "force_pressure": fa, "force_viscous": 0.0, "flow_force": dp * a_seat - fa,
+                        "jet_angle": 69.0, "p_min": 0.0, "status": st, "converged": st != "failed",
+                        "iterations": 100, "wall_time": 1.0, "cells": 1000, "residual_p": 1e-5, "residual_U": 1e-5,
+                        "spread_flow": 0.0, "spread_force": 0.0, "spread_cd": 0.0, "uncertainty_cd": 0.01,
+                        "uncertainty_force": 0.02, "turbulence": "laminar",
+                        "re_gap": 2 * q / (math.pi * cfg["geometry"]["seat_diameter"] * 25e-6)})
+    return pts
+
+
+def test_loop_on_a_lut_file_with_holes(tmp_path, capsys):
+    from pipeline import lut as L
+
+    cfg = config.load()
+    path = tmp_path / "t.h5"
+    L.write(path, _lut_points(cfg, failed=[(5, 0)]), cfg, {"openfoam_version": "test", "command": "pytest"})
+    csv = tmp_path / "held.csv"
+    csv.write_text("q_lpm,p_bar,x_mm\n20,9.0,0.42\n30,10.5,0.5\n40,11.5,0.58\n50,12.5,0.66\n")
+    r = run("loop", "--measured", str(csv), "--lut", str(path))
+    assert r.returncode == 2 and "fill" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    rep = tmp_path / "rep.json"
+    assert main(["loop", "--measured", str(csv), "--lut", str(path), "--fill", "nearest", "--report", str(rep)]) == 0
+    out = json.loads(rep.read_text())
+    assert out["mode"] == "held-stroke" and out["lut_filled_points"]
+    assert out["noise"]["model_cd_pct"] == pytest.approx(1.0)  # the table's uncertainty_cd
