@@ -1,36 +1,36 @@
 """The closed loop: measured data -> residual -> effect the model lacks -> refit -> report.
 
-``valvelut loop --measured FILE [--valve FILE] [--lut FILE | --model analytic] [--report FILE]
-[--plots DIR] [--mode auto|spring|held-stroke|time] [--write-valve FILE] [--effects a,b]
-[--accuracy 0.002] [--set KEY=VALUE ...]`` (see docs/closed_loop.md).
+``valvelut loop --measured FILE [--valve FILE] [--lut FILE [--fill nearest] | --model analytic]
+[--report FILE] [--plots DIR] [--summary FILE] [--write-valve FILE] [--mode auto|spring|held-stroke|time]
+[--effects a,b] [--max-effects 2] [--accuracy 0.002] [--model-uncertainty auto|off] [--set KEY=VALUE ...]``
+and ``valvelut synth`` (synthetic data); see docs/closed_loop.md.
 
-Steps (each uses the lumped model of ``lumped.steady`` / ``lumped.transient``; the loop never has
-a force balance or orifice law of its own — an effect is a change of declared config parameters,
-see :mod:`lumped.effects`):
+Every prediction is made by the lumped model (``lumped.steady.characteristic`` /
+``orifice_pressure``, ``lumped.dynamics.simulate``); the loop has no force balance or orifice law
+of its own: an effect is a change of declared config parameters (:mod:`lumped.effects`).
 
-1. **Mode**: ``spring`` (the poppet floats on its spring: predict p and x from the measured Q),
-   ``held-stroke`` (the stroke is imposed, seed (a)'s spacer bench: predict p from the measured Q
-   and x through the orifice relation, no spring; the model's stroke for the measured Q and p is
-   found by inverting the same relation), ``time`` (a measured time series, the measured Q(t) is
-   the input). ``auto``: ``time`` if the file has ``t_s``; otherwise ``held-stroke`` when the
-   fluid force implied by the measured (x, p) changes far more than a spring could balance.
+1. **Mode**: ``spring`` (the poppet floats on its spring: p and x from the measured Q),
+   ``held-stroke`` (the stroke is imposed, seed (a)'s spacer bench: p from the measured Q and x
+   through the orifice relation, no spring; the model's stroke for the measured Q and p by inverting
+   the same relation), ``time`` (a time series; the measured Q(t) is the input). ``auto``: ``time``
+   with a ``t_s`` column, else ``held-stroke`` when the fluid force implied by the measured (x, p)
+   changes far more than the spring force could (:func:`detect_mode`).
 2. **Baseline**: the declared model at the measured conditions; percent errors
    100 |model - measured| / measured per point, RMS and max.
-3. **Noise**: the instrument accuracy (default 0.2 % of reading on Q, p and x, seed (b)),
-   propagated to each residual through the model's sensitivities; with enough points per branch
-   (>= 12) the scatter of the residual about a smooth curve (difference-based estimator of
-   Gasser et al. 1986, robust) replaces it.
-4. **Diagnosis**: every identifiable candidate effect is fitted with the full model
-   (``scipy.optimize.least_squares`` in scaled parameters, weak prior), scored by AICc (chi^2
-   with the noise level + 2k + small-sample term) or, for small data sets (<= 12 points), by the
-   leave-one-out chi^2; the linear "signature match" (share of the baseline residual pattern the
-   effect's first-order signature can absorb) says which residual pattern pointed to it.
-5. **Decision**: the best candidate is selected when it beats the declared model by at least
-   ``SELECT_MARGIN`` in the score *and* removes >= 90 % of the residual above the noise; the data
-   need nothing (``selected: null``) when no candidate earns its parameter; ``unexplained: true``
-   when the remaining residual is well above the noise (normalised RMS > 2 and chi^2 p < 1e-3).
-6. **Refit and report**: final errors, leave-one-out errors (small data sets), plots, and the
-   fitted valve file (``--write-valve``), which ``valvelut simulate`` reads like any valve.
+3. **Noise** (:func:`estimate_noise`): instrument accuracy (0.2 % of reading, seed b) propagated
+   through the model's sensitivities, or, with >= 12 points per branch, the scatter of the residual
+   about a smooth curve (difference-based estimator); plus the LUT's own Cd uncertainty.
+4. **Diagnosis**: every identifiable candidate is fitted with the full model (:func:`fit_effects`:
+   trust-region Gauss-Newton with Broyden updates in scaled parameters, weak prior), scored by AICc,
+   or by the leave-one-out chi^2 for <= 12 points; its first-order signature match says which
+   residual pattern pointed to it.
+5. **Decision**: the best candidate is selected when it gains >= ``SELECT_MARGIN`` over the
+   declared model and either fits to the noise or removes >= ``EXPLAINED_MIN`` of the residual above
+   it; further effects are added greedily by the same test (``--max-effects``). ``selected: null``
+   when nothing earns its parameter; ``unexplained: true`` when the residual left is significantly
+   above the noise (:func:`_within_noise`).
+6. **Refit and report**: final errors, leave-one-out errors (small data sets), per-point table,
+   plots, Markdown summary, and the fitted valve file, which ``valvelut simulate`` reads.
 """
 from __future__ import annotations
 
