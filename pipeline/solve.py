@@ -31,7 +31,8 @@ integrals are steady): past ``solver.min_iterations``, when the inlet flow, the 
 inlet-outlet pressure difference and the axial poppet force each have a relative max-min spread
 below ``solver.tolerance`` over the last ``solver.window`` iterations, the monitor sets
 ``stopAt writeNow`` in controlDict (OpenFOAM re-reads it, ``runTimeModifiable``) -> ``converged``.
-At ``solver.max_iterations`` without settling the last window is averaged: ``averaged`` when every
+At ``solver.max_iterations`` (or the wall-clock limit ``solver.timeout``) without settling the last
+window is averaged: ``averaged`` when every
 spread is below ``solver.max_spread``, else ``failed``.  Divergence -> ``failed`` with a reason:
 NaN/inf in a monitored value, a solver crash (floating point exception, non-zero exit), a flow
 imbalance |in-out|/in above ``solver.max_imbalance`` that keeps growing, or an absurd force
@@ -649,6 +650,8 @@ def run(cfg: dict, case_dir: str | Path) -> dict:
     stop_requested = None
     stop_at = None
     killed = False
+    timed_out = False
+    timeout = float(cfg["solver"].get("timeout", 0.0) or 0.0)
     try:
         while proc.poll() is None:
             time.sleep(POLL)
@@ -657,6 +660,11 @@ def run(cfg: dict, case_dir: str | Path) -> dict:
                 if time.time() - stop_requested > STOP_GRACE:
                     proc.terminate()
                     killed = True
+                continue
+            if timeout and time.time() - t0 > timeout:
+                timed_out = True
+                request_stop(case_dir)
+                stop_requested = time.time()
                 continue
             v = judge(reader.series(), lim)
             if v.action == "stop":
@@ -699,6 +707,8 @@ def run(cfg: dict, case_dir: str | Path) -> dict:
                 verdict.spreads = window_spreads(s, lim.window)
         else:
             verdict = final_verdict(s, lim)
+            if timed_out:
+                verdict.reason = (f"wall-clock limit solver.timeout={timeout:g} s reached; " + verdict.reason).rstrip("; ")
     if verdict.status in ("converged", "averaged") and s:
         means = window_means(s, lim.window)
         imb = (means["flow_in"] - means["flow_out"]) / means["flow_in"] if means["flow_in"] else float("inf")

@@ -393,3 +393,16 @@ def test_monitor_on_synthetic_dat_files(tmp_path, kind, action, status):
     if action == "continue":
         v = solve.final_verdict(got, LIM)
     assert v.status == status
+
+
+@pytest.mark.cfd
+def test_wall_clock_limit_stops_and_judges(disc_mesh, tmp_path):
+    cfg, mesh_dir = disc_mesh
+    cfg = valvelut.config.apply_overrides(cfg, {"solver.timeout": 1.0, "solver.max_iterations": 100000,
+                                                "solver.tolerance": 1e-12, "solver.window": 20,
+                                                "solver.min_iterations": 20, "solver.ramp_iterations": 10})
+    solve.setup(cfg, mesh_dir, 12e5, tmp_path / "c")
+    r = solve.run(cfg, tmp_path / "c")
+    assert "solver.timeout" in r["reason"] and r["stopped_by_monitor"]
+    assert r["status"] in ("averaged", "failed") and r["iterations"] < 100000
+    assert r["wall_time"] < 30

@@ -127,6 +127,7 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "turbulence_length_fraction": Param(0.07, "-", "kOmegaSST inlet mixing length as a fraction of seat_diameter", positive=True, hi=1.0),
         "ramp_iterations": Param(50, "-", "iterations over which the inlet pressure ramps from 1 % to dp (a sudden start from rest blows up SIMPLEC into a spurious state); 0 = no ramp", lo=0, kind=I),
         "non_orthogonal_correctors": Param(1, "-", "SIMPLE nNonOrthogonalCorrectors (the blockMesh valve wedge has ~43 deg non-orthogonality)", lo=0, hi=5, kind=I),
+        "timeout": Param(0.0, "s", "wall-clock limit per case: a case still running then is stopped (writeNow) and judged on its last window like one at max_iterations; 0 = none", lo=0.0),
         "max_imbalance": Param(0.5, "-", "relative flow imbalance |in-out|/in that, still growing over a window past min_iterations, marks divergence", positive=True),
     },
 }
