@@ -1,6 +1,6 @@
 """Benchmark of the closed loop: a 50-point static data set through the whole loop (target <= 10 s).
 
-    .venv/bin/python bench/bench_loop.py [--repeat 5]
+    .venv/bin/python bench/bench_loop.py [--repeat 5] [--time-series]
 
 Each case: synthetic data (model + one effect + 0.2 % noise), then everything `valvelut loop` does
 (mode detection, baseline, noise estimate, every candidate fitted with the full lumped model,
@@ -44,6 +44,7 @@ def whole_loop(data, model, cfg, out: Path):
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--time-series", action="store_true", help="also a step response (one run)")
     args = ap.parse_args(argv)
     cfg = config.load()
     model, what = model_for(cfg)
@@ -61,13 +62,17 @@ def main(argv=None):
         datasets.append((name, data))
     datasets.append(("seed table 3 (4 pts, held-stroke, leave-one-out)",
                      read_csv("/work/shared/data/prv_static_dalla_vedova.csv")))
+    # a step response (401 samples over 10 ms, 0.2 l upstream): transient fits, not part of the 10 s target
+    cfg_t = config.apply_overrides(cfg, {"hydraulics.volume": 2e-4})
+    data_t, _ = synth.generate(cfg_t, model, "entrained_air", 3e8, mode="time")
+    time_case = ("step response 401 samples, entrained_air", data_t, cfg_t)
     print(f"{'case':50s} {'median s':>9s} {'min s':>7s} {'max s':>7s}  selected")
     with tempfile.TemporaryDirectory() as tmp:
-        for name, data in datasets:
+        for name, data, c in [(n, d, cfg) for n, d in datasets] + ([time_case] if args.time_series else []):
             times, sel = [], None
-            for _ in range(args.repeat):
+            for _ in range(args.repeat if c is cfg else 1):
                 t = time.perf_counter()
-                rep = whole_loop(data, model, cfg, Path(tmp))
+                rep = whole_loop(data, model, c, Path(tmp))
                 times.append(time.perf_counter() - t)
                 sel = rep["selected"]
             print(f"{name:50s} {statistics.median(times):9.3f} {min(times):7.3f} {max(times):7.3f}  {sel}")
