@@ -65,10 +65,15 @@ class _Hyd:
         return self.cleak * dp / math.sqrt(math.sqrt(dp * dp + 100.0)) + self.kbyp * dp
 
     def cap(self, p: float) -> float:
-        """Hydraulic capacity V / B_eff [m3/Pa]."""
+        """Hydraulic capacity V / B_eff [m3/Pa] (scalar form of :func:`bulk_modulus`)."""
         if not self.air:
             return self.vol / self.b
-        return self.vol / float(bulk_modulus(self.cfg, p))
+        fl = self.cfg["fluid"]
+        a0, patm = fl["air_fraction"], fl["atmospheric_pressure"]
+        pabs = max(p + patm, 1e3)
+        va = a0 * patm / pabs
+        a = va / (1.0 - a0 + va)
+        return self.vol * ((1.0 - a) / self.b + a / pabs)
 
 
 def pseudo_dynamic(cfg: dict, model, q: float, direction: str = "up", dt: float = 1e-6, t_end: float = 0.1,
@@ -486,6 +491,9 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
             if mode == SLIDE and y[1] * s <= 0:  # crossed zero exactly at a breakpoint
                 y[1] = 0.0
                 mode, s, _ = _mode_at_rest(sysm, t, y)
+    if t < t_end:
+        raise ValveLutError(f"transient: {len(events)} events before t = {t:.6g} s (max_events={max_events}); "
+                            "the poppet chatters: raise max_events or shorten t_end")
     tt = np.concatenate(ts)
     yy = np.concatenate(ys, axis=1)
     md = np.concatenate(modes)

@@ -165,12 +165,14 @@ def orifice_pressure(cfg: dict, model, q, x):
     model = adapt(model, cfg)
     q_arr, x_arr = np.broadcast_arrays(np.asarray(q, dtype=float), np.asarray(x, dtype=float))
     out = np.empty(q_arr.shape)
+    o = cfg["outlet"]
     for i, (qi, xi) in enumerate(zip(q_arr.ravel(), x_arr.ravel())):
         if xi < 0:
             raise ValveLutError(f"stroke {xi / MM:g} mm is negative")
         dp = dp_for_flow(cfg, model, float(xi), float(qi))
-        model.flow(xi, dp)  # strict check of the final query (raises OutOfTableError / counts a clamp)
-        out.ravel()[i] = float(outlet_pressure(cfg, qi)) + dp
+        if xi > 0 and 0 < dp < math.inf:
+            model.coeffs1(float(xi), dp)  # strict check of the final query (OutOfTableError / counted clamp)
+        out.ravel()[i] = o["pressure"] + o["line_resistance"] * qi * abs(qi) + dp
     return float(out) if out.ndim == 0 else out
 
 

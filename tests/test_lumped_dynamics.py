@@ -170,3 +170,19 @@ def test_outlet_back_pressure_in_transient():
     st_ = steady.solve(cfg, m, 30 * LPM)
     assert tr.p_out[-1] == pytest.approx(st_.p_out, rel=1e-6)
     assert tr.p[-1] == pytest.approx(st_.p, rel=1e-6)
+
+
+def test_air_lowers_stiffness_slower_pressure_rise():
+    """Entrained air: the capacity C = V/B_eff grows, the closed valve's pressure rises more slowly."""
+    base = config.load()
+    airy = config.apply_overrides(base, {"fluid.air_fraction": 0.02})
+    m = AnalyticForceModel(base)
+    q = 20 * LPM
+    for cfg in (base, airy):
+        c = dynamics._Hyd(cfg).cap(2e5)
+        t_end = 0.2 * c * 1e5 / q  # well below the cracking pressure
+        tr = dynamics.simulate(cfg, m, t_end, q_in=q, x0=0.0, p0=2e5, dt_out=t_end / 50)
+        assert tr.x[-1] == 0.0 and tr.mode[-1] == friction.REST_LO
+        rate = (tr.p[1] - tr.p[0]) / (tr.t[1] - tr.t[0])
+        assert rate == pytest.approx(q / c, rel=0.02)  # dp/dt = Q / C(p), leak negligible
+    assert dynamics._Hyd(airy).cap(2e5) > 20 * dynamics._Hyd(base).cap(2e5)
