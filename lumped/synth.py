@@ -90,6 +90,7 @@ def generate(cfg: dict, model, effect: str | None = None, size: float | None = N
         raise ValveLutError(f"synthetic mode {mode!r} is not spring, held-stroke or time")
     if mode != "time" and np.any(x <= 0):
         raise ValveLutError("synthetic data: the valve is closed at some flows (x <= 0); raise the flows")
+    truth["n"] = int(len(qt))
     e = rng.standard_normal((3, len(qt))) * noise
     data = Measured(q=qt * (1 + e[0]), p=p * (1 + e[1]), x=x * (1 + e[2]), direction=direction, t=t,
                     source=f"synthetic({effect or 'none'})")
