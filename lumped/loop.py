@@ -627,8 +627,9 @@ def fit_effects_windowed(prob: Problem, effects: list, cfg_base: dict, starts=No
     return fit_effects(prob, effects, cfg_base, starts=starts, known=known, J0=J0 if len(wins) == 1 else None, **kw)
 
 
-def signature(prob: Problem, effect, cfg_base: dict, r0: np.ndarray) -> dict:
-    """First-order residual signature of an effect (finite difference of the full model) vs r0."""
+def signature(prob: Problem, effect, cfg_base: dict, r0: np.ndarray, idx=None) -> dict:
+    """First-order residual signature of an effect (finite difference of the full model) vs r0
+    (the residual at the points ``idx``, default all)."""
     lo, hi, _ = _bounds([effect], cfg_base, prob.ctx)
     u = np.zeros(len(lo))
     cols = []
@@ -638,11 +639,12 @@ def signature(prob: Problem, effect, cfg_base: dict, r0: np.ndarray) -> dict:
         uj = u.copy()
         uj[j] = step
         try:
-            rj = prob.residuals(apply_effects([effect], cfg_base, uj, prob.ctx))
+            rj = prob.residuals(apply_effects([effect], cfg_base, uj, prob.ctx), idx)
         except ValveLutError:
             rj = r0
         cols.append((rj - r0) / step)
-        known[tuple(np.round(uj, 12))] = rj
+        if idx is None:
+            known[tuple(np.round(uj, 12))] = rj
     J = np.array(cols).T
     if not np.any(J):
         return {"match": 0.0, "u_linear": np.zeros(len(lo)), "J": J, "known": known}
@@ -726,11 +728,16 @@ def _within_noise(chi2: float, dof: int, noise_var: float = 0.0) -> bool:
 
 
 def _fit_candidate(prob: Problem, e, cfg0: dict, r0: np.ndarray, use_loo: bool) -> dict:
-    sig = signature(prob, e, cfg0, r0)
+    if prob.mode == "time":  # transients: the signature of the early response (before phases drift)
+        w = prob.time_windows()[0]
+        sig = signature(prob, e, cfg0, prob.residuals(cfg0, w), idx=w)
+        sig["J"] = None  # not a Jacobian of the full record: the fit builds its own
+    else:
+        sig = signature(prob, e, cfg0, r0)
     lo, hi, _ = _bounds([e], cfg0, prob.ctx)
     ulin = sig["u_linear"]
     known = {tuple(np.zeros(len(lo))): r0, **sig["known"]}
-    if not np.any(sig["J"]):  # the data do not see this effect at all
+    if sig["J"] is not None and not np.any(sig["J"]):  # the data do not see this effect at all
         f = fit_effects(prob, [e], cfg0, starts=[np.zeros(len(lo))], max_nfev=0, J0=sig["J"], known=known)
         return {"fit": f, "signature": sig, "pred": prob.predict(f.cfg), **({"loo": leave_one_out(prob, [], cfg0, f.u)} if use_loo else {})}
     starts = [np.zeros(len(lo)), ulin, 0.5 * ulin]
@@ -928,8 +935,16 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
         b = rows[0]
         reason = (f"{selected}: {b['physics']}. Signature: {b['signature']}. Fitted {b['size']}; it lowers the "
                   f"{criterion} score by {b['delta_score']:.1f} (needed {SELECT_MARGIN:g}) and removes "
-                  f"{100 * b['explained']:.0f} % of the residual above the noise; its first-order signature matches "
-                  f"{100 * b['signature_match']:.0f} % of the baseline residual pattern.")
+                  f"{100 * b['explained']:.0f} % of the residual above the noise")
+        if mode == "time":
+            tf = step_features(prob, p0, x0)
+            reason += (f"; step response: measured initial pressure rise {tf['measured']['rise_bar_per_ms']:.3g} "
+                       f"bar/ms vs {tf['model']['rise_bar_per_ms']:.3g} in the declared model, stroke overshoot "
+                       f"{tf['measured']['x_overshoot']:.2f} vs {tf['model']['x_overshoot']:.2f}, oscillation period "
+                       f"{_fmt_ms(tf['measured']['period_ms'])} vs {_fmt_ms(tf['model']['period_ms'])}.")
+        else:
+            reason += (f"; its first-order signature matches {100 * b['signature_match']:.0f} % of the baseline "
+                       f"residual pattern.")
         if len(rows) > 1:
             r2 = rows[1]
             reason += f" Runner-up {r2['effect']} (score {r2['score']:.1f} vs {b['score']:.1f})."
@@ -1005,9 +1020,53 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
             if final_fit else {}
         st = [np.zeros(2), np.array([float(u_sel.get("entrained_air", [0.0])[0]), float(u_sel.get("damping", [0.0])[0])])]
         report["dynamics_identified"] = identify_dynamics(prob, cfg0, nv, starts=st)
+        tf0 = step_features(prob, p0, x0)
+        report["step_features"] = {"measured": tf0["measured"], "declared_model": tf0["model"],
+                                   "final_model": step_features(prob, p1, x1)["model"]}
     report["seconds"] = time.perf_counter() - t0
     return {"report": report, "prob": prob, "cfg_final": cfg_final, "cfg0": cfg0,
             "pred0": (p0, x0), "pred1": (p1, x1), "rows": rows}
+
+
+def _fmt_ms(v) -> str:
+    return "none" if v is None else f"{v:.3g} ms"
+
+
+def step_features(prob: Problem, p_model: np.ndarray, x_model: np.ndarray) -> dict:
+    """Features of a step response that point to capacity and damping, measured vs model.
+
+    ``rise_bar_per_ms``: largest pressure slope in the first 20 % of the record after the input
+    changes (capacity: dp/dt = dQ B/V before the poppet moves); ``x_overshoot``: stroke peak over its
+    final change (damping); ``period_ms``: mean interval between successive crossings of the final
+    stroke (oscillation, twice the crossing interval), None without oscillation.
+    """
+    d = prob.data
+    t = d.t
+    wins = prob.time_windows()
+    qin, _ = flow_input(d)
+    moved = np.flatnonzero(np.abs(qin.values - qin.values[0]) > 1e-3 * max(float(np.max(np.abs(qin.values))), 1e-12))
+    t0 = float(qin.times[max(int(moved[0]) - 1, 0)]) if len(moved) else float(t[0])
+
+    def feats(p, x):
+        k = 5
+        ps = np.convolve(p, np.ones(k) / k, mode="same")
+        early = (t >= t0) & (t <= t0 + 0.2 * (t[-1] - t0))
+        slope = np.gradient(ps, t)
+        rise = float(np.max(np.abs(slope[early]))) / 1e5 / 1e3 if np.any(early) else math.nan
+        pre = x[t < t0]
+        x_a = float(np.mean(pre)) if len(pre) else float(x[0])
+        tail = x[t >= t0 + 0.8 * (t[-1] - t0)]
+        x_b = float(np.mean(tail))
+        after = x[t >= t0]
+        dx = x_b - x_a
+        over = float((np.max(after) - x_b) / dx) if dx > 0 else float((np.min(after) - x_b) / dx) if dx < 0 else 0.0
+        s = np.sign(np.convolve(after - x_b, np.ones(k) / k, mode="same"))
+        cross = np.flatnonzero(np.diff(s) != 0)
+        period = float(2 * np.mean(np.diff(t[t >= t0][cross])) * 1e3) if len(cross) >= 3 else None
+        return {"rise_bar_per_ms": rise, "x_overshoot": over, "period_ms": period}
+
+    del wins
+    return {"measured": feats(d.p, d.x), "model": feats(p_model, x_model)}
 
 
 def identify_dynamics(prob: Problem, cfg0: dict, noise_var: float, starts=None) -> dict:
@@ -1311,6 +1370,11 @@ def _print_summary(rep: dict) -> None:
           + f"   unexplained: {str(rep['unexplained']).lower()}")
     print(f"why: {rep['selected_reason']}")
     print(f"final: {fmt(rep['final'])}")
+    if "dynamics_identified" in rep:
+        dy = rep["dynamics_identified"]
+        print(f"step response identifies: effective bulk modulus {dy['fluid.bulk_modulus'] / 1e9:.4g} GPa "
+              f"(capacity V/B = {dy['capacity_m3_per_Pa']:.3g} m3/Pa), damping {dy['damping.viscous']:.4g} N s/m"
+              f" (normalised RMS {dy['norm_rms']:.2f})")
     if "final_loo" in rep:
         print(f"final, leave-one-out: {fmt(rep['final_loo'])}")
 
