@@ -119,12 +119,14 @@ def stability_map(cfg: dict, model, q: float, frictions, dampings, t_end: float 
 def loop_width(tr, cmd, x_at: float | None = None):
     """Pressure width of an up-down loop at equal stroke: p_up(x) - p_down(x) [Pa], and x used."""
     t1, t2 = cmd.times[1], cmd.times[2]
-    up = (tr.t > cmd.times[0]) & (tr.t < t1)
+    up = ((tr.t > cmd.times[0]) & (tr.t < t1)) | (tr.t > t2)  # rising command: first and last legs
     dn = (tr.t > t1) & (tr.t < t2)
     xu, pu = tr.x[up], tr.p[up]
     xd, pd = tr.x[dn], tr.p[dn]
     lo = max(np.min(xu[xu > 0], initial=np.inf) if np.any(xu > 0) else np.inf, np.min(xd[xd > 0], initial=np.inf))
     hi = min(np.max(xu), np.max(xd))
+    if x_at is not None and not (lo <= x_at <= hi):
+        raise ValueError(f"loop_width: stroke {x_at * 1e3:g} mm not on both branches ({lo * 1e3:g}..{hi * 1e3:g} mm)")
     if x_at is None:
         x_at = 0.5 * (lo + hi)
     iu = np.argsort(xu)

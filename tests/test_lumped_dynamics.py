@@ -135,24 +135,27 @@ def test_transient_settles_on_steady_point():
 
 
 def test_hysteresis_width_is_2F_over_Aeff():
-    """Slow up-down sweep with friction F: at equal stroke the two branches differ by 2F/A_eff."""
+    """Slow up-down sweep with friction F: at equal stroke the branches differ by 2F/A_eff (seed b, eq. 22)."""
+    from lumped import stability
+
     F = 3.0
     cfg = config.load(overrides={"friction.static": F, "friction.dynamic": F, "damping.viscous": 5.0})
     m = AnalyticForceModel(cfg)
     cmd = inputs.updown(30 * LPM, 70 * LPM, 5 * LPM, t_ramp=2.0)
     tr = dynamics.simulate(cfg, m, cmd.times[-1], q_in=cmd, rtol=1e-8)
-    t1, t2 = cmd.times[1], cmd.times[2]
-    up = (tr.t > 0.05) & (tr.t < t1)
-    dn = (tr.t > t1) & (tr.t < t2)
-    xq = 0.45e-3
-    pu = np.interp(xq, tr.x[up], tr.p[up])
-    xd, pd_ = tr.x[dn][::-1], tr.p[dn][::-1]
-    pd = np.interp(xq, xd, pd_)
-    a_eff = float(m.area_effective(xq, 0.5 * (pu + pd)))
-    assert pu - pd == pytest.approx(2 * F / a_eff, rel=1e-2)
-    # and it is the steady up/down branches of the direct solver
-    u = steady.solve(cfg, m, float(np.interp(xq, tr.x[up], tr.q_in[up])), "up")
-    assert u.x == pytest.approx(xq, rel=2e-3)
+    for xq in (0.1e-3, 0.3e-3, 0.6e-3):
+        w, _ = stability.loop_width(tr, cmd, xq)
+        pm = np.interp(xq, np.sort(tr.x), tr.p[np.argsort(tr.x)])
+        a_eff = float(m.area_effective(xq, pm))  # slope of the fluid force in dp at this stroke
+        assert w == pytest.approx(2 * F / a_eff, rel=1e-2)
+    # and the branches are the direct solver's up/down characteristics
+    q_mid = 40 * LPM
+    up, dn = steady.solve(cfg, m, q_mid, "up"), steady.solve(cfg, m, q_mid, "down")
+    t0, t1, t2 = cmd.times[:3]
+    t_up = t0 + (q_mid - 30 * LPM) / (40 * LPM) * (t1 - t0)  # the command passes q_mid going up ...
+    t_dn = t1 + (70 * LPM - q_mid) / (65 * LPM) * (t2 - t1)  # ... and going down
+    assert np.interp(t_up, tr.t, tr.p) == pytest.approx(up.p, rel=1e-3)
+    assert np.interp(t_dn, tr.t, tr.p) == pytest.approx(dn.p, rel=1e-3)
 
 
 def test_bulk_modulus_with_air():
