@@ -1,6 +1,15 @@
-"""Dynamics of the poppet and the inlet volume: pseudo-dynamic steady scheme (seed paper).
+"""Dynamics of the poppet and the inlet volume: hybrid transients and the pseudo-dynamic scheme.
 
-The hybrid transient simulator (stick/slip/impact events) is in :mod:`lumped.transient`.
+Public API (stable)::
+
+    simulate(cfg, model, t_end, q_in=... | p_in=..., x0=None, v0=0, p0=None, t0=0, rtol=1e-6,
+             atol=None, method="LSODA", max_step=inf, dt_out=None, v_rest=1e-5,
+             max_events=200000, p_out=None) -> Transient
+    pseudo_dynamic(cfg, model, q, direction="up", dt=1e-6, t_end=0.1, damping=None, tol=1e-9)
+        -> lumped.steady.SteadyPoint   (also via steady.solve(..., method="pseudo-dynamic"))
+    bulk_modulus(cfg, p) -> B_eff [Pa]
+    Transient: arrays t, x, x_sensor, v, p, p_out, q_in, q_out, q_seat, q_leak, mode; events;
+        clamped; nfev; segments; wall; .columns() (CLI units), .count(kind)
 
 Model (SI; x [m] true stroke, v [m/s], p [Pa gauge] inlet pressure)::
 
@@ -9,16 +18,26 @@ Model (SI; x [m] true stroke, v [m/s], p [Pa gauge] inlet pressure)::
     C(p)   = V / B_eff(p)
 
 with F from the force model, Q_out = seat flow + seat leak + bypass (``lumped.steady.outflow``),
-p_out = outlet.pressure + outlet.line_resistance Q_out^2, and B_eff lowered by entrained air
-(:func:`bulk_modulus`).
+p_out = outlet.pressure (or ``p_out(t)``) + outlet.line_resistance Q_out^2 (solved implicitly),
+and B_eff lowered by entrained air (:func:`bulk_modulus`, ``fluid.air_fraction``).  Inputs are
+functions of time (``lumped.inputs``): Q_in(t) into the capacity, or an imposed p_in(t).
 
-``pseudo_dynamic(cfg, model, q, direction, dt=1e-6, t_end=0.1)`` is the seed paper's
-pseudo-dynamic scheme (Borello & Dalla Vedova): the same equations integrated with a fixed step
-(symplectic Euler) from the closed valve until the state stops changing; the damping (and mass)
-only serve the convergence, the transient has no physical meaning.  The branch friction is a
-constant force +-friction.dynamic (see ``lumped.steady``); the stops clamp x and zero v.
-Returns a :class:`lumped.steady.SteadyPoint` (``method="pseudo-dynamic"``); its ``residual`` is
-the last velocity [m/s]; status ``failed`` if the integration diverged.
+Dry friction is Borello's model (seed eq. 6, ``lumped.friction``) with true stick: the
+simulator is hybrid, with modes slide (friction -FD sgn v), stick (x fixed, friction balances
+the active force h while |h| <= FS) and rest on the seat / at the upper stop (the stop carries
+the rest).  Segments between events are integrated by ``scipy.integrate.solve_ivp`` with
+terminal events: v = 0 (stop: stick if |h| <= FS, else reverse), x = stroke_min / stroke_max
+(impact: v -> -restitution v, rest below ``v_rest`` or when the hop would last < 1e-7 s; no
+velocity is left at a stop), |h| = FS (breakaway / release from a stop).  Without friction
+(FS = FD = 0) v = 0 is no event.  Input breakpoints restart the integrator.
+
+``pseudo_dynamic`` is the seed paper's pseudo-dynamic scheme (Borello & Dalla Vedova): the same
+equations integrated with a fixed step (symplectic Euler) from the closed valve until the state
+stops changing; the damping (and mass) only serve the convergence, the transient has no
+physical meaning.  The branch friction is a constant force +-friction.dynamic (see
+``lumped.steady``); the stops clamp x and zero v.  It returns a
+:class:`lumped.steady.SteadyPoint` (``method="pseudo-dynamic"``; ``residual`` = last velocity
+[m/s]; status ``failed`` if the integration diverged).
 """
 from __future__ import annotations
 
@@ -192,7 +211,7 @@ class Transient:
 class _System:
     """Right-hand sides and event functions of the hybrid model (scalar fast paths)."""
 
-    def __init__(self, cfg, model, q_in, p_in):
+    def __init__(self, cfg, model, q_in, p_in, p_out=None):
         self.cfg = cfg
         self.model = model
         self.hy = _Hyd(cfg)
@@ -208,6 +227,7 @@ class _System:
         self.e = pop["restitution"]
         self.area = model.seat_area
         self.q_in, self.p_in = q_in, p_in
+        self.p_out = p_out  # callable outlet pressure [Pa gauge] of time, or None (outlet.pressure)
         self.nfev = 0
         self._qo = 0.0
         self._akey, self._aval = None, 0.0
@@ -249,6 +269,8 @@ class _System:
             return self._aval
         if self.p_in is not None:
             p = self.p_in(t)
+        if self.p_out is not None:
+            self.hy.p0 = self.p_out(t)
         f = self.hyd(x, p)[4]
         h = f - self.f0 - self.k * x - self.c * v
         self._akey, self._aval = key, h
@@ -257,7 +279,7 @@ class _System:
     def rhs(self, s):
         """Right-hand side for sliding with direction s (+1/-1) or sticking (s = 0)."""
         m, area, fd = self.m, self.area, self.fd
-        q_in, p_in, hy = self.q_in, self.p_in, self.hy
+        q_in, p_in, hy, p_out = self.q_in, self.p_in, self.hy, self.p_out
         f0, k, c = self.f0, self.k, self.c
 
         def fun(t, y):
@@ -265,6 +287,8 @@ class _System:
             x, v, p = y[0], y[1], y[2]
             if p_in is not None:
                 p = p_in(t)
+            if p_out is not None:
+                hy.p0 = p_out(t)
             dp, po, qs, ql, f = self.hyd(x, p)
             if s == 0:
                 a = 0.0
@@ -287,6 +311,8 @@ def _initial(sysm, t0, x0, v0, p0):
     cfg, model = sysm.cfg, sysm.model
     from .steady import solve as steady_solve
 
+    if sysm.p_out is not None:
+        sysm.hy.p0 = sysm.p_out(t0)
     if sysm.p_in is not None:
         p = sysm.p_in(t0)
         if x0 is None:
@@ -324,11 +350,13 @@ def _mode_at_rest(sysm, t, y):
 def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | None = None, v0: float = 0.0,
              p0: float | None = None, t0: float = 0.0, rtol: float = 1e-6, atol=None, method: str = "LSODA",
              max_step: float = np.inf, dt_out: float | None = None, v_rest: float = 1e-5,
-             max_events: int = 200000) -> Transient:
+             max_events: int = 200000, p_out=None) -> Transient:
     """Hybrid transient of the valve from t0 to t_end [s] (see module doc).
 
     Give exactly one input: ``q_in(t)`` [m3/s] (inlet flow into the capacity) or ``p_in(t)``
     [Pa gauge] (imposed inlet pressure; then p is not a state and q_in is an output).
+    ``p_out(t)`` [Pa gauge] optionally replaces the constant outlet.pressure (the line
+    resistance back pressure is added on top).
     Initial state: ``x0`` [m], ``v0`` [m/s], ``p0`` [Pa]; missing values from the steady point
     at the initial input.  Segments between events are integrated with ``solve_ivp`` (``method``,
     default LSODA, which switches to BDF where the capacity makes the system stiff) with terminal events for stop (v = 0),
@@ -355,13 +383,16 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
     if isinstance(p_in, (int, float)):
         p_in = Constant(float(p_in))
     model = adapt(model, cfg)
-    sysm = _System(cfg, model, q_in, p_in)
+    if isinstance(p_out, (int, float)):
+        p_out = Constant(float(p_out))
+    sysm = _System(cfg, model, q_in, p_in, p_out)
     x, v, p = _initial(sysm, t0, x0, v0, p0)
     xlo, xhi = sysm.xlo, sysm.xhi
     if not (xlo <= x <= xhi):
         raise ValveLutError(f"transient: initial stroke {x * 1e3:g} mm outside the stroke limits")
     sig = q_in if q_in is not None else p_in
-    bps = sorted(b for b in getattr(sig, "breakpoints", []) if t0 < b < t_end) + [t_end]
+    bp_all = list(getattr(sig, "breakpoints", [])) + list(getattr(p_out, "breakpoints", []) if p_out else [])
+    bps = sorted(set(b for b in bp_all if t0 < b < t_end)) + [t_end]
     if atol is None:
         atol = [1e-9 * (xhi - xlo), 1e-7, 1.0]
     y = np.array([x, v, p], dtype=float)
@@ -511,7 +542,7 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
         from .steady import leak_flow
 
         p_ = np.array([p_in(tj) for tj in tt]) if p_in is not None else yy[2].copy()
-        po_ = np.full(n, sysm.hy.p0)
+        po_ = np.array([p_out(tj) for tj in tt]) if p_out is not None else np.full(n, sysm.hy.p0)
         dpv = p_ - po_
         qs_ = np.asarray(model.flow(xs_, dpv, "quiet"), dtype=float)
         ql_ = np.asarray(leak_flow(cfg, dpv), dtype=float)
@@ -519,6 +550,8 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
         p_, po_, qs_, ql_, dpv = (np.empty(n) for _ in range(5))
         for j in range(n):
             pj = p_in(tt[j]) if p_in is not None else yy[2, j]
+            if p_out is not None:
+                sysm.hy.p0 = p_out(tt[j])
             dpv[j], po_[j], qs_[j], ql_[j], _ = sysm.hyd(xs_[j], pj)
             p_[j] = pj
     if q_in is not None:

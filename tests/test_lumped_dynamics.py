@@ -189,3 +189,15 @@ def test_air_lowers_stiffness_slower_pressure_rise():
         rate = (tr.p[1] - tr.p[0]) / (tr.t[1] - tr.t[0])
         assert rate == pytest.approx(q / c, rel=0.02)  # dp/dt = Q / C(p), leak negligible
     assert dynamics._Hyd(airy).cap(2e5) > 20 * dynamics._Hyd(base).cap(2e5)
+
+
+def test_outlet_pressure_signal():
+    """A step of the outlet (tank) pressure raises the inlet pressure by the same amount in steady state."""
+    cfg = config.load()
+    m = AnalyticForceModel(cfg)
+    tr = dynamics.simulate(cfg, m, 0.03, q_in=30 * LPM, p_out=inputs.Step(0.005, 0.0, 2e5))
+    st0 = steady.solve(cfg, m, 30 * LPM)
+    st1 = steady.solve(config.apply_overrides(cfg, {"outlet.pressure": 2e5}), m, 30 * LPM)
+    assert tr.p_out[-1] == pytest.approx(2e5) and tr.p_out[0] == 0.0
+    assert tr.p[-1] == pytest.approx(st1.p, rel=1e-5) and st1.p - st0.p == pytest.approx(2e5, rel=1e-6)
+    assert tr.x[-1] == pytest.approx(st0.x, rel=1e-5)
