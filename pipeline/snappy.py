@@ -92,8 +92,6 @@ def gap_ring(cfg: dict, stroke: float, margin: float | None = None) -> list[tupl
 
 def write_surfaces(cfg: dict, stroke: float, case_dir: Path, sections: int = SECTIONS) -> dict[str, float]:
     """constant/triSurface/<patch>.stl and gapzone.stl; returns each surface's area [m2]."""
-    import trimesh
-
     tri = case_dir / "constant" / "triSurface"
     tri.mkdir(parents=True, exist_ok=True)
     areas = {}
@@ -101,7 +99,8 @@ def write_surfaces(cfg: dict, stroke: float, case_dir: Path, sections: int = SEC
         m = revolve_open(rz, sections)
         m.export(tri / f"{name}.stl", file_type="stl_ascii")
         areas[name] = float(m.area)
-    ring = trimesh.creation.revolve(np.asarray(gap_ring(cfg, stroke)[:-1]), sections=sections)
+    ring = revolve_open(gap_ring(cfg, stroke), sections)  # closed loop -> closed ring
+    ring.merge_vertices()
     if ring.volume < 0:
         ring.invert()
     ring.export(tri / "gapzone.stl", file_type="stl_ascii")

@@ -160,7 +160,7 @@ def integrated_autocorrelation_time(x, c: float = 5.0) -> float:
         return 1.0
     y = x - x.mean()
     var = float(np.dot(y, y)) / n
-    if var == 0.0:
+    if var <= (1e-10 * abs(float(x.mean()))) ** 2:  # constant to round-off (e.g. dp with fixed-value BCs)
         return 1.0
     m = 1 << (2 * n - 1).bit_length()
     f = np.fft.rfft(y, m)
@@ -516,9 +516,10 @@ def run_point(cfg: dict, stroke: float, dp: float, root: str | Path, mesh_dir: s
     key = {"cfd": vconfig.cfd_hash(cfg), "stroke": stroke, "dp": dp, "rule": rule,
            "init": str(init_from) if init_from else None}
     cache = root / "result.json"
+    spec = json.loads(json.dumps(vconfig.cfd_spec(cfg), default=str))
     if reuse and cache.is_file():
         old = json.loads(cache.read_text())
-        if old.get("key") == key:
+        if old.get("key") == key or _same_spec(old, key, spec):
             return old["point"]
     mesh_dir = Path(mesh_dir) if mesh_dir else root / "mesh"
     t0 = time.time()
@@ -540,8 +541,23 @@ def run_point(cfg: dict, stroke: float, dp: float, root: str | Path, mesh_dir: s
     pt["mesh_time"] = t_mesh
     pt["total_time"] = time.time() - t0
     root.mkdir(parents=True, exist_ok=True)
-    cache.write_text(json.dumps({"key": key, "point": pt}, indent=1, default=float))
+    cache.write_text(json.dumps({"key": key, "spec": spec, "point": pt}, indent=1, default=float))
     return pt
+
+
+def _same_spec(old: dict, key: dict, spec: dict) -> bool:
+    """A cached point is still valid when every CFD parameter it was computed with is unchanged; keys
+    added to the schema since (other engineers' new options, at their defaults) do not void it."""
+    if "spec" not in old:
+        return False
+    k_old = {k: v for k, v in old.get("key", {}).items() if k != "cfd"}
+    if k_old != {k: v for k, v in key.items() if k != "cfd"}:
+        return False
+    for sec, vals in old["spec"].items():
+        for name, v in vals.items():
+            if spec.get(sec, {}).get(name) != v:
+                return False
+    return True
 
 
 def _with(cfg: dict, overrides: dict) -> dict:
@@ -742,21 +758,67 @@ def compare_3d(cfg: dict, stroke: float, dp: float, background: float = 1.0e-3, 
     log(f"3d: snappy mesh {minfo['cells']} cells, checkMesh ok={minfo['check_mesh_ok']}, "
         f"volume {minfo['volume']:.4g} vs {minfo['volume_expected']:.4g} m3, {minfo.get('mesh_time', t_mesh):.0f}s")
     case = mdir.parent / (mdir.name + "_case")
-    solve.setup(c3, mdir, dp, case)
-    info = run_case(c3, case)
+    if (case / "point.json").is_file() and (case / "solve.json").is_file():  # finished before: reuse
+        info = json.loads((case / "solve.json").read_text())
+    else:
+        solve.setup(c3, mdir, dp, case)
+        info = run_case(c3, case)
     p3 = post.point(c3, case)
     p3.update(point_extra(c3, p3, info))
-    cpu2 = wedge["wall_time"] * int(cfg["solver"]["processes"])
-    cpu3 = p3["wall_time"] * nproc
+    # CPU seconds from the solver logs (ExecutionTime; wall clock is meaningless on a shared machine)
+    cpu2 = cpu_time(root / "wedge" / _tag(stroke, dp) / "case") * int(cfg["solver"]["processes"])
+    cpu3 = cpu_time(case) * nproc
     rec = {"stroke": stroke, "pressure_drop": dp, "turbulence": wedge["turbulence"],
            "wedge": _slim(wedge), "snappy": _slim(p3), "mesh_3d": minfo,
            "d_cd": (p3["cd"] - wedge["cd"]) / wedge["cd"],
            "d_force": (p3["force_axial"] - wedge["force_axial"]) / wedge["force_axial"],
            "d_flow_force": (p3["flow_force"] - wedge["flow_force"]) / abs(wedge["flow_force"]),
            "cpu_wedge": cpu2, "cpu_3d": cpu3, "cpu_ratio": cpu3 / cpu2, "processes_3d": nproc,
+           "iterations_wedge": wedge["iterations"], "iterations_3d": p3["iterations"],
            "per_iteration_ratio": (cpu3 / max(p3["iterations"], 1)) / (cpu2 / max(wedge["iterations"], 1))}
     log(f"3d: snappy cd={p3['cd']:.4f} ({100 * rec['d_cd']:+.2f} %) F={p3['force_axial']:.2f} "
         f"({100 * rec['d_force']:+.2f} %) cpu {cpu3:.0f}s vs {cpu2:.0f}s = {rec['cpu_ratio']:.0f}x")
     if out:
         _write_json(out, rec)
     return rec
+
+
+def re_collapse(cfg: dict, stroke: float = 0.4e-3, dp: float = 6e5, factors=(0.5, 1.0, 2.0),
+                out: str | Path | None = None, root: str | Path | None = None, log=print) -> dict:
+    """Viscosity axis by similarity: at one stroke, viscosities nu * f with pressure drops dp * f^2 have
+    the same gap Reynolds number, so Cd and the force coefficient F / (dp A_seat) must agree (the
+    incompressible solution depends on Re and the geometry only; the turbulence model's inlet values
+    scale the same way).  Runs the points and reports the spread of Cd and of the force coefficient."""
+    from pipeline.geometry import profile
+
+    root = Path(root) if root else RESULTS / "re_collapse"
+    nu0 = cfg["fluid"]["viscosity"]
+    a_seat = profile(cfg, stroke).seat_area
+    recs = []
+    for f in factors:
+        c = _with(cfg, {"fluid.viscosity": nu0 * f})
+        d = dp * f * f
+        pt = run_point(c, stroke, d, root / f"nu{nu0 * f * 1e6:05.1f}cSt" / _tag(stroke, d))
+        rec = _slim(pt) | {"viscosity": nu0 * f, "force_coefficient": pt["force_axial"] / (d * a_seat)}
+        recs.append(rec)
+        log(f"re: nu={nu0 * f * 1e6:.1f} cSt dp={d / 1e5:.2f} bar Re={pt['re_gap']:.0f} cd={pt['cd']:.5f} "
+            f"Fc={rec['force_coefficient']:.5f} ({pt['turbulence']})")
+    cds = np.array([r["cd"] for r in recs])
+    fcs = np.array([r["force_coefficient"] for r in recs])
+    res = {"stroke": stroke, "points": recs, "cd_spread": float(np.ptp(cds) / cds.mean()),
+           "force_coefficient_spread": float(np.ptp(fcs) / fcs.mean())}
+    if out:
+        _write_json(out, res)
+    return res
+
+
+def cpu_time(case_dir: str | Path, app: str = "simpleFoam") -> float:
+    """CPU seconds of the solver (the last ``ExecutionTime`` in its log; per rank for MPI runs)."""
+    import re as _re
+
+    try:
+        text = (Path(case_dir) / f"log.{app}").read_text(errors="replace")
+    except OSError:
+        return float("nan")
+    m = _re.findall(r"ExecutionTime = ([0-9.eE+-]+) s", text)
+    return float(m[-1]) if m else float("nan")

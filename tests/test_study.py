@@ -160,3 +160,14 @@ def test_interpolation_error_linear_exact_and_quadratic():
     add = study.suggest_strokes(x, y, tol=0.005)
     assert add and all(0 < a < 1 for a in add)
     assert study.suggest_strokes(x, y, tol=0.5) == []
+
+
+def test_constant_series_with_roundoff_does_not_block_the_stop():
+    rng = np.random.default_rng(5)
+    n = 400
+    flow = 1.0 + 0.002 * rng.normal(size=n)
+    s = _series(flow, 2 * flow)
+    s["p_in"] = 1666.666667 + 1e-13 * rng.normal(size=n)  # fixed-value inlet: dp constant to round-off
+    assert study.integrated_autocorrelation_time(s["p_in"]) == 1.0
+    action, _ = study.judge_mean_drift(s, study.MeanLimits(min_iterations=200, sem_tolerance=1e-3, skip=50))
+    assert action == "stop"
