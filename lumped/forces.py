@@ -49,7 +49,8 @@ eq. (5) rho Cd^2 Q^2 cos(theta)/A(x) (= 2 Cd^4 A dp cos(theta), a jump at the sw
 available with ``seed_eq5=True`` for comparison only.  The jet angle theta is constant
 (``forces.jet_angle_deg``) or the von Mises fit used by Simscape,
 theta = 0.3663 + 0.8373 (1 - exp(-h / (1.848 c))) rad, h = x sin(beta) the gap normal to the cone,
-c = ``forces.clearance``.
+c = ``forces.clearance``.  Its Cd is constant, so the oil viscosity does not act on it (only the LUT
+model maps viscosity, see above); the density acts through eq. (1).
 """
 from __future__ import annotations
 
