@@ -175,6 +175,7 @@ class Problem:
         from . import steady
 
         pout = np.asarray(steady.outlet_pressure(cfg, q), float)
+        impossible = p_meas - pout <= 1e-3 * p_meas  # the outlet alone is above the measured inlet pressure
         dpm = np.maximum(p_meas - pout, 1.0)
         x = np.maximum(np.asarray(x0, float), 1e-7)
         pa = np.atleast_1d(steady.orifice_pressure(cfg, self.model, q, x))
@@ -190,7 +191,7 @@ class Problem:
             step = np.where(np.abs(den) > 0, gb * (xb - x) / np.where(den == 0, 1.0, den), 0.0)
             xn = np.maximum(xb - step, 0.5 * xb)
             x, ga, xb = xb, gb, xn
-        return xb
+        return np.where(impossible, np.inf, xb)
 
     def _predict_time(self, cfg, idx):
         last = int(np.max(idx))
@@ -690,13 +691,11 @@ def summary(ep, ex) -> dict:
     ep = 100 * np.abs(np.asarray(ep, float))
     ex = 100 * np.abs(np.asarray(ex, float))
 
-    def rms(a):
-        a = a[np.isfinite(a)]
-        return float(np.sqrt(np.mean(a ** 2))) if len(a) else None
+    def rms(a):  # None when the model has no answer at some point (e.g. no stroke passes the flow)
+        return float(np.sqrt(np.mean(a ** 2))) if len(a) and np.all(np.isfinite(a)) else None
 
     def mx(a):
-        a = a[np.isfinite(a)]
-        return float(np.max(a)) if len(a) else None
+        return float(np.max(a)) if len(a) and np.all(np.isfinite(a)) else None
 
     return {"p_rms_pct": rms(ep), "p_max_pct": mx(ep), "x_rms_pct": rms(ex), "x_max_pct": mx(ex)}
 
@@ -1356,14 +1355,16 @@ def _print_summary(rep: dict) -> None:
     print(f"{'effect':16s} {'score':>10s} {'d_score':>9s} {'p_rms%':>8s} {'x_rms%':>8s} {'sig.match':>9s}  size")
     for c in rep["candidates"]:
         xr = "n/a" if c["x_rms_pct"] is None else f"{c['x_rms_pct']:.3f}"
-        print(f"{c['effect']:16s} {c['score']:10.2f} {c['delta_score']:9.2f} {c['p_rms_pct']:8.3f} {xr:>8s} "
+        pr = "n/a" if c["p_rms_pct"] is None else f"{c['p_rms_pct']:.3f}"
+        print(f"{c['effect']:16s} {c['score']:10.2f} {c['delta_score']:9.2f} {pr:>8s} {xr:>8s} "
               f"{c['signature_match']:9.2f}  {c['size']}")
     for e in rep["excluded"]:
         print(f"{e['effect']:16s} not a candidate: {e['reason']}")
     for i, rnd in enumerate(rep.get("further_rounds", [])):
         print(f"round {i + 2} (added to {', '.join(rep['selected_effects'][:i + 1])}):")
         for c in rnd:
-            print(f"  + {c['effect']:14s} {c['score']:10.2f} {c['delta_score']:9.2f} {c['p_rms_pct']:8.3f} "
+            print(f"  + {c['effect']:14s} {c['score']:10.2f} {c['delta_score']:9.2f} "
+                  f"{'n/a' if c['p_rms_pct'] is None else format(c['p_rms_pct'], '.3f'):>8s} "
                   f"{'n/a' if c['x_rms_pct'] is None else format(c['x_rms_pct'], '.3f'):>8s}  {c['size']}")
     extra = rep.get("selected_effects", [])[1:]
     print(f"selected: {rep['selected']}" + (f" (+ {', '.join(extra)})" if extra else "")
@@ -1452,12 +1453,62 @@ def load_model(args, cfg: dict):
     return commands.load_model(args, cfg)
 
 
+def smoothed_lut_model(model, degree: int = 2):
+    """A LutForceModel through a smooth surface fitted to the CFD table (optional, ``--smooth-lut``).
+
+    The CFD points carry their own uncertainty (unsteady jet, window-averaged cases: ``uncertainty_cd``,
+    ``uncertainty_force``); a weighted least-squares polynomial of total degree ``degree`` in
+    (x, ln dp) through the converged points of Cd and of the force coefficient cf = F/(dp A_seat)
+    estimates the underlying smooth dependence. The result is the lumped model's own
+    ``LutForceModel.from_arrays`` on the same grid; returns (model, info).
+    """
+    from .forces import LutForceModel
+
+    lut = getattr(model, "lut", None)
+    if lut is None:
+        raise ValveLutError("--smooth-lut needs a LUT force model (not --model analytic)")
+    xs = np.asarray(lut.axes["stroke"], float)
+    ps = np.asarray(lut.axes["pressure_drop"], float)
+    X, P = np.meshgrid(xs, ps, indexing="ij")
+    conv = np.asarray(lut.converged, bool) & ~np.asarray(getattr(lut, "filled_mask", None) if
+                                                       getattr(lut, "filled_mask", None) is not None else
+                                                       np.zeros_like(X, bool), bool)
+    a_seat = model.seat_area
+    cd = np.asarray(lut.tables["cd"], float)
+    cf = np.asarray(lut.tables["force_axial"], float) / (P * a_seat)
+    u_cd = np.asarray(lut.tables.get("uncertainty_cd", np.full(X.shape, 0.02)), float)
+    u_f = np.asarray(lut.tables.get("uncertainty_force", np.full(X.shape, 0.02)), float)
+    xn = (X - xs.mean()) / np.ptp(xs)
+    pn = (np.log(P) - np.log(ps).mean()) / max(np.ptp(np.log(ps)), 1e-12)
+    terms = [(i, j) for i in range(degree + 1) for j in range(degree + 1 - i)]
+    A = np.stack([xn ** i * pn ** j for i, j in terms], -1)
+    ok = conv & np.isfinite(cd) & np.isfinite(cf)
+    if np.count_nonzero(ok) <= len(terms):
+        raise ValveLutError(f"--smooth-lut: {np.count_nonzero(ok)} converged points, need more than {len(terms)}")
+    info = {"degree": degree, "points": int(np.count_nonzero(ok)), "terms": len(terms)}
+    out = {}
+    for name, y, u in (("cd", cd, u_cd), ("cf", cf, u_f)):
+        w = 1.0 / np.maximum(np.where(np.isfinite(u), u, 0.05), 0.005)
+        coef = np.linalg.lstsq(A[ok] * w[ok, None], y[ok] * w[ok], rcond=None)[0]
+        fit = A @ coef
+        rel = (y[ok] - fit[ok]) / fit[ok]
+        out[name] = fit
+        info[f"{name}_rms_rel_residual_pct"] = 100 * float(np.sqrt(np.mean(rel ** 2)))
+        info[f"{name}_chi2_per_dof"] = float(np.sum((rel * w[ok]) ** 2) / max(np.count_nonzero(ok) - len(terms), 1))
+    m = LutForceModel.from_arrays(xs, ps, out["cd"], out["cf"] * P * a_seat, lut.valve, clamp=model.clamp)
+    m.lut = lut  # keeps the table's uncertainty for the noise level
+    return m, info
+
+
 def cmd_loop(args) -> int:
     cfg = vconfig.load(args.valve, args.set)
     data = read_csv(args.measured)
     if not (0 < args.accuracy < 0.5):
         raise ValveLutError(f"--accuracy {args.accuracy:g}: expected a relative accuracy in (0, 0.5), e.g. 0.002")
     model = load_model(args, cfg)
+    smooth_info = None
+    if args.smooth_lut:
+        model, smooth_info = smoothed_lut_model(model)
     names = [s.strip() for s in args.effects.split(",") if s.strip()] if args.effects else None
     log = (lambda m: print(m, file=sys.stderr)) if args.verbose else None
     if args.max_effects < 1:
@@ -1466,6 +1517,8 @@ def cmd_loop(args) -> int:
                    workers=args.workers, max_effects=args.max_effects,
                    model_uncertainty=args.model_uncertainty == "auto", log=log)
     rep = res["report"]
+    if smooth_info:
+        rep["lut_smoothing"] = smooth_info
     filled = getattr(getattr(model, "lut", None), "filled", None)
     if filled:
         rep["lut_filled_points"] = [list(map(float, f)) if isinstance(f, (tuple, list)) else f for f in filled]
@@ -1514,6 +1567,9 @@ def register(subparsers) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)")
     p.add_argument("--fill", choices=("nearest", "linear"),
                    help="read a LUT with failed CFD points, filling them along the stroke (reported)")
+    p.add_argument("--smooth-lut", action="store_true",
+                   help="use a weighted smooth surface through the CFD points (degree 2 in x, ln dp) instead of "
+                        "interpolating every point (reported)")
     p.add_argument("--report", help="write the report JSON here")
     p.add_argument("--plots", help="write PNG plots into this folder")
     p.add_argument("--summary", help="write a Markdown summary of the report here")

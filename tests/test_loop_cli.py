@@ -115,3 +115,8 @@ def test_loop_on_a_lut_file_with_holes(tmp_path, capsys):
     out = json.loads(rep.read_text())
     assert out["mode"] == "held-stroke" and out["lut_filled_points"]
     assert out["noise"]["model_cd_pct"] == pytest.approx(1.0)  # the table's uncertainty_cd
+    # a smooth surface through the CFD points instead of interpolating each one
+    assert main(["loop", "--measured", str(csv), "--lut", str(path), "--fill", "nearest", "--smooth-lut",
+                 "--report", str(rep)]) == 0
+    sm = json.loads(rep.read_text())["lut_smoothing"]
+    assert sm["degree"] == 2 and sm["points"] == 23 and sm["cd_rms_rel_residual_pct"] < 5
