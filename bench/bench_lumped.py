@@ -89,13 +89,16 @@ def bench_transient():
             ex = np.max(np.abs(np.interp(grid, fine.t, fine.x) - np.interp(grid, ref.t, ref.x))) / cfg["poppet"]["stroke_max"]
             ep = np.max(np.abs(np.interp(grid, fine.t, fine.p) - np.interp(grid, ref.t, ref.p))) / np.max(ref.p)
             ef = max(abs(fine.x[-1] - ref.x[-1]) / ref.x[-1], abs(fine.p[-1] - ref.p[-1]) / ref.p[-1])
-            main_ev = [e for e in fine.events if e["kind"] in ("breakaway", "stick", "release_lo", "rest_lo")]
-            main_ref = [e for e in ref.events if e["kind"] in ("breakaway", "stick", "release_lo", "rest_lo")]
+            # breakaway / release / first impact times are well conditioned (a stop reached by an
+            # overdamped creep, v -> 0 exponentially, is not: its time is left out, its x is compared above)
+            keep = ("breakaway", "release_lo")
+            main_ev = [e for e in fine.events if e["kind"] in keep]
+            main_ref = [e for e in ref.events if e["kind"] in keep]
             n = min(len(main_ev), len(main_ref))
             dt_ev = max((abs(a["t"] - b["t"]) for a, b in zip(main_ev[:n], main_ref[:n])), default=float("nan"))
             print(f"     vs {factor:3d}x tighter tolerances: max error p {100 * ep:.2e} % of p_max, x {100 * ex:.2e} % "
-                  f"of stroke, final state {100 * ef:.1e} %, stick/slip/rest events {len(main_ev)}/{len(main_ref)} "
-                  f"max shift {dt_ev:.1e} s, impacts {fine.count('impact_lo')}/{ref.count('impact_lo')} "
+                  f"of stroke, final state {100 * ef:.1e} %, breakaway/release events {len(main_ev)}/{len(main_ref)} "
+                  f"max time shift {dt_ev:.1e} s, impacts {fine.count('impact_lo')}/{ref.count('impact_lo')} "
                   f"(goal within 0.5 %)")
 
 
