@@ -91,3 +91,15 @@ def test_simulate_cli_with_lut(lut_path, tmp_path, capsys):
     # viscosity effect through --set (Reynolds mapping: looked up at dp (nu_lut/nu)^2)
     rc, _, err = main_(capsys, "simulate", "--lut", str(lut_path), "--q-lpm", "40", "--set", "fluid.viscosity=26e-6")
     assert rc == 0, err
+
+
+@pytest.mark.skipif(not config.REFERENCE_LUT.is_file(), reason="reference LUT not produced yet")
+def test_reference_lut_characteristic():
+    """When luts/reference_prv.h5 exists: the default simulate path, direct = pseudo-dynamic."""
+    cfg = config.load()
+    lm = LutForceModel(lutmod.read(config.REFERENCE_LUT), clamp=True)
+    for q in (30.0, 49.6):
+        a = steady.solve(cfg, lm, q * LPM)
+        b = steady.solve(cfg, lm, q * LPM, method="pseudo-dynamic")
+        assert a.status == "open"
+        assert b.p == pytest.approx(a.p, rel=1e-3) and b.x == pytest.approx(a.x, rel=1e-3)
