@@ -213,8 +213,12 @@ def cmd_transient(args) -> int:
     cfg = config.load(args.valve, args.set)
     if (args.q_lpm is None) == (args.p_bar is None):
         raise ValveLutError("transient: give exactly one of --q-lpm (inlet flow) or --p-bar (inlet pressure)")
-    if args.t_ramp <= 0:
-        raise ValveLutError(f"--t-ramp must be > 0, got {args.t_ramp:g}")
+    for name, val in (("--t-ramp", args.t_ramp), ("--rtol", args.rtol), ("--dt-out", args.dt_out),
+                      ("--t-end", args.t_end)):
+        if val is not None and not (math.isfinite(val) and val > 0):
+            raise ValveLutError(f"{name} must be > 0, got {val:g}")
+    if args.t_start < 0:
+        raise ValveLutError(f"--t-start must be >= 0, got {args.t_start:g}")
     model = load_model(args, cfg)
     if args.q_lpm is not None:
         from .steady import saturation_flow
@@ -260,6 +264,9 @@ def cmd_stability(args) -> int:
     from . import plots, stability
 
     cfg = config.load(args.valve, args.set)
+    for name, val in (("--t-end", args.t_end), ("--t-ramp", args.t_ramp), ("--map-q-lpm", args.map_q_lpm)):
+        if not (math.isfinite(val) and val > 0):
+            raise ValveLutError(f"{name} must be > 0, got {val:g}")
     model = load_model(args, cfg)
     out = {"points": []}
     lines = []
