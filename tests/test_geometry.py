@@ -11,9 +11,16 @@ from pipeline import geometry
 from valvelut.errors import ValveLutError
 
 
+# Fixed test geometry (the reference valve's dimensions may change; these tests check formulas).
+TEST_GEOMETRY = {"geometry.seat_diameter": 16e-3, "geometry.poppet_diameter": 22e-3,
+                 "geometry.chamber_diameter": 32e-3, "geometry.inlet_length": 16e-3,
+                 "geometry.chamber_length": 20e-3, "geometry.cone_half_angle_deg": 45.0,
+                 "geometry.stem_diameter": 0.0}
+
+
 @pytest.fixture(scope="module")
 def cfg():
-    return vc.load()
+    return vc.load(overrides=TEST_GEOMETRY)
 
 
 def _analytic_fluid_volume(cfg, x):
@@ -63,7 +70,7 @@ def test_fluid_volume_analytic(cfg):
 @given(x=st.floats(min_value=1e-6, max_value=1e-3),
        beta=st.floats(min_value=30.0, max_value=75.0))
 def test_gap_formula_property(x, beta):
-    cfg = vc.load(overrides={"geometry.cone_half_angle_deg": beta})
+    cfg = vc.load(overrides={**TEST_GEOMETRY, "geometry.cone_half_angle_deg": beta})
     p = geometry.profile(cfg, x)
     b = math.radians(beta)
     assert p.gap == pytest.approx(x * math.sin(b))
@@ -101,7 +108,7 @@ def test_fluid_and_seat_surfaces(cfg):
 
 
 def test_stem_variant():
-    cfg = vc.load(overrides={"geometry.stem_diameter": 6e-3})
+    cfg = vc.load(overrides={**TEST_GEOMETRY, "geometry.stem_diameter": 6e-3})
     x = 0.5e-3
     p = geometry.profile(cfg, x)
     assert p.stem_radius == pytest.approx(3e-3)

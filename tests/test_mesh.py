@@ -58,9 +58,16 @@ def face_area_vector(p):
 
 # ------------------------------------------------------------ fixtures
 
+# Fixed test geometry (the reference valve's dimensions may change; these tests check formulas).
+TEST_GEOMETRY = {"geometry.seat_diameter": 16e-3, "geometry.poppet_diameter": 22e-3,
+                 "geometry.chamber_diameter": 32e-3, "geometry.inlet_length": 16e-3,
+                 "geometry.chamber_length": 20e-3, "geometry.cone_half_angle_deg": 45.0,
+                 "geometry.stem_diameter": 0.0}
+
+
 @pytest.fixture(scope="module")
 def cfg():
-    return vc.load()
+    return vc.load(overrides=TEST_GEOMETRY)
 
 
 @pytest.fixture(scope="module")
@@ -149,7 +156,7 @@ def test_poppet_projected_area(cfg, built, x):
 
 
 def test_stem_variant_and_refinement(tmp_path):
-    cfg = vc.load(overrides={"geometry.stem_diameter": 4e-3, "mesh.refinement": 1.5})
+    cfg = vc.load(overrides={**TEST_GEOMETRY, "geometry.stem_diameter": 4e-3, "mesh.refinement": 1.5})
     res = mesh.build(cfg, 0.25e-3, tmp_path)
     assert res["check_mesh_ok"]
     assert res["cells_across_gap"] == 15
