@@ -25,7 +25,7 @@ only when the data cannot decide.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -266,25 +266,3 @@ def candidates(mode: str, has_branches: bool, names=None) -> tuple[list[Effect],
         else:
             excluded.append({"effect": n, "reason": why})
     return ok, excluded
-
-
-@dataclass
-class Combined:
-    """Several effects applied together (used for refits and time-series identification)."""
-
-    effects: list = field(default_factory=list)
-
-    @property
-    def name(self) -> str:
-        return "+".join(e.name for e in self.effects)
-
-    @property
-    def params(self):
-        return tuple(p for e in self.effects for p in e.params)
-
-    def split(self, u):
-        out, k = [], 0
-        for e in self.effects:
-            out.append(np.asarray(u[k:k + len(e.params)]))
-            k += len(e.params)
-        return out
