@@ -69,8 +69,17 @@ def _failed_legend(ax, lut) -> None:
 
 
 def _title(lut) -> str:
+    from pipeline.lut import STATUS_NAMES
+
     name = lut.attrs.get("valve_name") or lut.valve.get("valve", {}).get("name", "valve")
-    return f"{name}: {int(lut.converged.sum())}/{lut.converged.size} points converged"
+    text = f"{name}: {int(lut.converged.sum())}/{lut.converged.size} points usable"
+    status = lut.tables.get("status")
+    if status is not None:
+        counts = [f"{STATUS_NAMES.get(int(c), str(c))} {int((status == c).sum())}" for c in np.unique(status)]
+        text += f" ({', '.join(counts)})"
+    if lut.filled:
+        text += f", {len(lut.filled)} filled ({lut.fill})"
+    return text
 
 
 def _save(fig, path: Path) -> Path:
@@ -185,10 +194,17 @@ def plot_force(lut, path: Path) -> Path:
     a1.set_title("axial force", fontsize=10)
     a2.set_ylabel("flow force F_flow = Δp·A_seat − F [N]")
     a2.set_title(f"flow force (seed: Cd = {cd_seed:g}, θ = {theta_lbl}, A(x) = π d x)", fontsize=10)
+    ff_all = lut.tables["flow_force"][ok]
+    ff_min = float(np.nanmin(ff_all)) if np.isfinite(ff_all).any() else 0.0
+    a1.set_ylim(bottom=0)
+    if ff_min < 0:  # CFD flow force can be negative (closing force above dp A_seat) at small strokes
+        a2.set_ylim(bottom=1.15 * ff_min)
+        a2.axhline(0.0, color="0.3", lw=0.8)
+    else:
+        a2.set_ylim(bottom=0)
     for a in (a1, a2):
         a.set_xlabel("stroke x [mm]")
         a.set_xlim(-0.02 * x_mm[-1], x_mm[-1] * 1.05)
-        a.set_ylim(bottom=0)
         a.grid(alpha=0.3)
     fig.suptitle(f"Forces against stroke — {_title(lut)}", fontsize=11)
     return _save(fig, path)
