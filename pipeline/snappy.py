@@ -90,7 +90,8 @@ def gap_ring(cfg: dict, stroke: float, margin: float | None = None) -> list[tupl
     return [(r0, z0), (r1, z0), (r1, z1), (r0, z1), (r0, z0)]
 
 
-def write_surfaces(cfg: dict, stroke: float, case_dir: Path, sections: int = SECTIONS) -> dict[str, float]:
+def write_surfaces(cfg: dict, stroke: float, case_dir: Path, sections: int = SECTIONS,
+                   ring_margin: float | None = None) -> dict[str, float]:
     """constant/triSurface/<patch>.stl and gapzone.stl; returns each surface's area [m2]."""
     tri = case_dir / "constant" / "triSurface"
     tri.mkdir(parents=True, exist_ok=True)
@@ -99,7 +100,7 @@ def write_surfaces(cfg: dict, stroke: float, case_dir: Path, sections: int = SEC
         m = revolve_open(rz, sections)
         m.export(tri / f"{name}.stl", file_type="stl_ascii")
         areas[name] = float(m.area)
-    ring = revolve_open(gap_ring(cfg, stroke), sections)  # closed loop -> closed ring
+    ring = revolve_open(gap_ring(cfg, stroke, ring_margin), sections)  # closed loop -> closed ring
     ring.merge_vertices()
     if ring.volume < 0:
         ring.invert()
@@ -183,14 +184,15 @@ def feature_dict() -> dict:
 
 
 def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.0e-3, gap_level: int = 3,
-          surface_level: int = 2, feature_level: int | None = None, sections: int = SECTIONS) -> dict:
+          surface_level: int = 2, feature_level: int | None = None, sections: int = SECTIONS,
+          ring_margin: float | None = None) -> dict:
     """Quarter-body 3-D mesh of the valve at ``stroke`` in ``case_dir`` (module docstring)."""
     case = Path(case_dir)
     for sub in ("constant/polyMesh", "constant/extendedFeatureEdgeMesh"):
         if (case / sub).exists():
             shutil.rmtree(case / sub)
     (case / "system").mkdir(parents=True, exist_ok=True)
-    areas = write_surfaces(cfg, stroke, case, sections)
+    areas = write_surfaces(cfg, stroke, case, sections, ring_margin)
     text, n_bg = background_dict(cfg, stroke, background)
     (case / "system" / "blockMeshDict").write_text(text)
     foam.write_dict(case / "system" / "controlDict", CONTROL_DICT)
@@ -213,7 +215,7 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
     prof = profile(cfg, stroke)
     out = {
         "cells": res["cells"], "background_cells": n_bg, "background": background, "gap_level": gap_level,
-        "surface_level": surface_level, "gap_cell": background / 2 ** gap_level,
+        "surface_level": surface_level, "ring_margin": ring_margin, "gap_cell": background / 2 ** gap_level,
         "cells_across_gap": prof.gap / (background / 2 ** gap_level),
         "max_non_orthogonality": res["max_non_orthogonality"], "max_skewness": res["max_skewness"],
         "max_aspect_ratio": res["max_aspect_ratio"], "check_mesh_ok": res["check_mesh_ok"],

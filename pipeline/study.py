@@ -350,7 +350,7 @@ def mean_limits(cfg: dict) -> MeanLimits:
     s = cfg["solver"]
     st = cfg.get("study", {})
     return MeanLimits(min_iterations=int(s["min_iterations"]),
-                      sem_tolerance=float(st.get("sem_tolerance", 1e-3)),
+                      sem_tolerance=float(s.get("sem_tolerance", st.get("sem_tolerance", 1e-3))),
                       skip=max(int(s["ramp_iterations"]), 1),
                       min_window=int(st.get("min_window", 100)))
 
@@ -737,7 +737,7 @@ MODEL_STUDY_POINTS = ((0.1e-3, 6e5), (0.25e-3, 9e5), (0.4e-3, 6e5), (0.55e-3, 9e
 
 def compare_3d(cfg: dict, stroke: float, dp: float, background: float = 1.0e-3, gap_level: int = 3,
                out: str | Path | None = None, root: str | Path | None = None, processes: int | None = None,
-               log=print) -> dict:
+               ring_margin: float | None = None, feature_level: int | None = None, log=print) -> dict:
     """The 3-D snappyHexMesh quarter body (:mod:`pipeline.snappy`) against the 2-D wedge at one point,
     same turbulence model, same set-up, stop rule and post-processing.  CPU time = wall x MPI ranks."""
     from pipeline import post, snappy, solve
@@ -748,10 +748,12 @@ def compare_3d(cfg: dict, stroke: float, dp: float, background: float = 1.0e-3, 
         f"t={wedge['wall_time']:.0f}s ({wedge['turbulence']})")
     nproc = processes or int(cfg["solver"]["processes"])
     c3 = _with(cfg, {"solver.turbulence": wedge["turbulence"], "solver.processes": nproc})
-    mdir = root / f"mesh_bg{background * 1e3:.2f}mm_l{gap_level}" / _tag(stroke, dp)
+    mtag = f"mesh_bg{background * 1e3:.2f}mm_l{gap_level}" + (f"_m{ring_margin * 1e3:.2f}mm" if ring_margin else "")
+    mdir = root / mtag / _tag(stroke, dp)
     t0 = time.time()
     if not (mdir / "mesh.json").is_file():
-        minfo = snappy.build(c3, stroke, mdir, background=background, gap_level=gap_level)
+        minfo = snappy.build(c3, stroke, mdir, background=background, gap_level=gap_level,
+                             ring_margin=ring_margin, feature_level=feature_level)
     else:
         minfo = json.loads((mdir / "mesh.json").read_text())
     t_mesh = time.time() - t0
