@@ -117,8 +117,10 @@ def point(cfg: dict, case_dir: str | Path) -> dict:
         "spread_flow": _f(solve.get("spread_flow")),
         "spread_force": spread_force,
         "spread_cd": spread_cd,
-        "uncertainty_cd": spread_cd,
-        "uncertainty_force": spread_force,
+        # relative standard uncertainty: the standard error of the window mean when the run was
+        # judged by the mean rule (autocorrelation-corrected), else the max-min spread (pessimistic)
+        "uncertainty_cd": _f(solve.get("sem_cd", spread_cd)),
+        "uncertainty_force": _f(solve.get("sem_force", spread_force)),
         "turbulence": case.get("turbulence", solve.get("turbulence", "laminar")),
         "re_gap": 2.0 * q_in / (math.pi * d * nu),
     }

@@ -622,6 +622,17 @@ def request_stop(case_dir: str | Path) -> None:
 
 
 def run(cfg: dict, case_dir: str | Path) -> dict:
+    """Run a case made by :func:`setup`: ``solver.stop_rule`` "mean" hands it to
+    :func:`pipeline.study.run_case` (running-mean rule for oscillating cases), "window" to
+    :func:`run_window` below."""
+    if cfg["solver"].get("stop_rule", "window") == "mean":
+        from pipeline import study
+
+        return study.run_case(cfg, case_dir)
+    return run_window(cfg, case_dir)
+
+
+def run_window(cfg: dict, case_dir: str | Path) -> dict:
     """Run simpleFoam on a case made by :func:`setup` under the convergence monitor.
 
     Returns (and writes ``case_dir/solve.json``) status (converged / averaged / failed), reason,

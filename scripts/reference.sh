@@ -7,7 +7,7 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 source "$ROOT/scripts/setup.sh"
 cd "$ROOT"
 start=$(date +%s)
-snakemake --cores "${CORES:-2}" --rerun-incomplete "$@"
+valvelut run --cores "${CORES:-2}" -- "$@"
 echo "[reference] workflow wall time: $(( $(date +%s) - start )) s"
 echo "[reference] steady characteristic of the reference valve (results/reference_prv/characteristic.csv):"
 column -s, -t < results/reference_prv/characteristic.csv

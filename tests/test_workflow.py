@@ -85,26 +85,86 @@ def test_lumped_parameters_do_not_change_cfd_paths(tmp_path):
     assert cfd_dirs(a).isdisjoint(cfd_dirs(c))
 
 
+TINY = {"valve": {"name": "tiny"},
+        "sweep": {"strokes": [0.3e-3, 0.6e-3], "pressure_drops": [8e5, 12e5]},
+        "solver": {"max_iterations": 400, "min_iterations": 100, "window": 100, "max_spread": 0.5}}
+
+
+def run_workflow(workdir: Path, valve: Path, lut: Path, **popen):
+    cmd = [sys.executable, "-m", "valvelut.cli", "run", "--valve", str(valve), "--lut", str(lut),
+           "--directory", str(workdir), "--", "--config", "q_lpm=[20,30]"]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=_env(),
+                            cwd=workdir, **popen)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    if not foam.available():
+        pytest.skip("OpenFOAM not installed")
+    work = tmp_path_factory.mktemp("tiny")
+    valve = write_valve(work / "tiny.toml", **TINY)
+    lut = work / "tiny.h5"
+    proc = run_workflow(work, valve, lut)
+    out, _ = proc.communicate(timeout=900)
+    assert proc.returncode == 0, out[-4000:]
+    return work, valve, lut
+
+
 @pytest.mark.cfd
-@pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")
-def test_tiny_workflow_runs_and_lumped_change_reruns_no_cfd(tmp_path):
-    valve = write_valve(tmp_path / "tiny.toml", valve={"name": "tiny"},
-                        sweep={"strokes": [0.3e-3, 0.6e-3], "pressure_drops": [8e5, 12e5]})
-    lut = tmp_path / "tiny.h5"
-    cmd = SNAKEMAKE + ["--directory", str(tmp_path), "--cores", "2", "--config", f"valve={valve}", f"lut={lut}",
-                       "q_lpm=[20,30]"]
-    r = subprocess.run(cmd, capture_output=True, text=True, env=_env(), cwd=tmp_path)
-    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+def test_tiny_workflow_runs_and_lumped_change_reruns_no_cfd(tiny_run):
+    work, valve, lut = tiny_run
     assert lut.is_file()
-    char = (tmp_path / "results" / "tiny" / "characteristic.csv").read_text().splitlines()
+    char = (work / "results" / "tiny" / "characteristic.csv").read_text().splitlines()
     assert char[0].startswith("q_lpm,p_bar,x_mm") and len(char) == 3
     # each rule left its log and benchmark
-    assert list(tmp_path.glob("results/tiny/cfd-*/benchmarks/solve_x00_dp00.tsv"))
-    assert list(tmp_path.glob("results/tiny/cfd-*/logs/solve_x00_dp00.log"))
+    assert list(work.glob("results/tiny/cfd-*/benchmarks/solve_x00_dp00.tsv"))
+    assert list(work.glob("results/tiny/cfd-*/logs/solve_x00_dp00.log"))
     # change the spring only: nothing but the characteristic is rerun
-    text = valve.read_text().replace("stiffness = 9150.0", "stiffness = 8000.0")
-    assert text != valve.read_text()
-    valve.write_text(text)
-    c = job_counts(dry_run(tmp_path, valve, f"lut={lut}", "q_lpm=[20,30]"))
+    original = valve.read_text()
+    changed = original.replace("stiffness = 9150.0", "stiffness = 8000.0")
+    assert changed != original
+    try:
+        valve.write_text(changed)
+        c = job_counts(dry_run(work, valve, f"lut={lut}", "q_lpm=[20,30]"))
+    finally:
+        valve.write_text(original)
     assert c["characteristic"] == 1
     assert c["solve"] == 0 and c["mesh"] == 0 and c["post"] == 0 and c["lut"] == 0
+
+
+@pytest.mark.cfd
+def test_killed_workflow_resumes_without_recomputing_and_gives_the_same_lut(tiny_run, tmp_path):
+    """kill -9 the whole workflow (process group) mid-sweep, run again: finished cases are kept and
+    the LUT equals the one of the uninterrupted run."""
+    import signal
+    import time
+
+    import numpy as np
+
+    from pipeline import lut as lutmod
+
+    _, _, ref_lut = tiny_run
+    valve = write_valve(tmp_path / "tiny.toml", **TINY)
+    lut = tmp_path / "tiny.h5"
+    proc = run_workflow(tmp_path, valve, lut, start_new_session=True)
+    deadline = time.time() + 600
+    while time.time() < deadline:
+        done = list(tmp_path.glob("results/tiny/cfd-*/x*/dp*/point.json"))
+        if len(done) >= 1:
+            break
+        assert proc.poll() is None, proc.stdout.read()[-3000:]
+        time.sleep(0.5)
+    time.sleep(1.0)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not lut.exists(), "the workflow finished before it could be killed"
+    finished = {p: p.stat().st_mtime for p in tmp_path.glob("results/tiny/cfd-*/x*/dp*/point.json")}
+    assert finished
+    proc = run_workflow(tmp_path, valve, lut)
+    out, _ = proc.communicate(timeout=900)
+    assert proc.returncode == 0, out[-4000:]
+    for p, mtime in finished.items():  # finished cases were not recomputed
+        assert p.stat().st_mtime == mtime, p
+    a, b = lutmod.read(ref_lut), lutmod.read(lut)
+    for name in ("cd", "force_axial", "flow_rate", "converged"):
+        np.testing.assert_allclose(a.tables[name], b.tables[name], rtol=1e-12, equal_nan=True, err_msg=name)

@@ -170,19 +170,52 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def _other_snakemake_running(workdir: Path) -> bool:
+    """True if a snakemake process (not this one) works in ``workdir``: then its lock is real."""
+    for proc in Path("/proc").glob("[0-9]*"):
+        if int(proc.name) == os.getpid():
+            continue
+        try:
+            argv = [a.decode(errors="replace") for a in (proc / "cmdline").read_bytes().split(b"\0") if a]
+            cwd = os.readlink(proc / "cwd")
+        except OSError:
+            continue
+        is_snakemake = any(Path(a).name == "snakemake" for a in argv) or "snakemake" in argv[1:3]
+        if is_snakemake and "--unlock" not in argv and (cwd == str(workdir) or str(workdir) in argv):
+            return True
+    return False
+
+
 def cmd_run(args) -> int:
-    """Run the whole workflow (geometry -> LUT -> characteristic) through Snakemake."""
+    """Run the whole workflow (geometry -> LUT -> characteristic) through Snakemake.
+
+    Resumable: after a crash or ``kill -9`` the next run removes the stale lock (when no other
+    snakemake works in the folder), reruns incomplete jobs and keeps finished cases.
+    """
     root = config.REPO_ROOT
+    workdir = Path(args.directory).resolve() if args.directory else root
     valve = Path(args.valve).resolve() if args.valve else config.REFERENCE_VALVE
     config.load(valve)  # validate before starting
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(root / "Snakefile"), "--directory", str(root),
-           "--cores", str(args.cores), "--config", f"valve={valve}", "--rerun-incomplete"]
-    if args.lut:
-        cmd.append(f"lut={Path(args.lut).resolve()}")
+    base = [sys.executable, "-m", "snakemake", "--snakefile", str(root / "Snakefile"), "--directory", str(workdir)]
+    if not args.dry_run and (workdir / ".snakemake" / "locks").is_dir() and any((workdir / ".snakemake" / "locks").iterdir()):
+        if _other_snakemake_running(workdir):
+            raise ValveLutError(f"{workdir}: another snakemake run is working in this folder")
+        subprocess.run(base + ["--unlock"], capture_output=True, cwd=workdir)
+    cmd = base + ["--cores", str(args.cores), "--rerun-incomplete"]
+    extra = list(args.snakemake_args)
+    conf = [f"valve={valve}"] + ([f"lut={Path(args.lut).resolve()}"] if args.lut else [])
+    if "--config" in extra:  # merge with the user's --config values
+        i = extra.index("--config")
+        j = i + 1
+        while j < len(extra) and not extra[j].startswith("-"):
+            j += 1
+        conf += extra[i + 1:j]
+        del extra[i:j]
+    cmd += ["--config", *conf]
     if args.dry_run:
         cmd.append("-n")
-    cmd += args.snakemake_args
-    return subprocess.call(cmd)
+    cmd += extra
+    return subprocess.call(cmd, cwd=workdir)
 
 
 def _add_valve(p):
@@ -204,6 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--valve")
     p.add_argument("--lut", help="where to write the LUT (default luts/<name>.h5)")
     p.add_argument("--cores", type=int, default=2)
+    p.add_argument("--directory", help="working directory for results (default: the repository)")
     p.add_argument("-n", "--dry-run", action="store_true")
     p.add_argument("snakemake_args", nargs="*", help="extra arguments for snakemake (after --)")
     p.set_defaults(func=cmd_run)

@@ -114,6 +114,10 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "turbulence": Param("auto", "", "laminar | kOmegaSST | auto (by gap Reynolds number)", kind=C,
                             choices=("auto", "laminar", "kOmegaSST")),
         "re_turbulent": Param(2000.0, "-", "gap Reynolds number 2Q/(pi d nu) above which auto picks kOmegaSST", positive=True),
+        "stop_rule": Param("mean", "", "mean: stop when the running mean of flow, dp and force is known to solver.sem_tolerance "
+                           "(oscillating cases; pipeline.study.run_case) | window: stop when the max-min spread over "
+                           "solver.window falls below solver.tolerance (pipeline.solve)", kind=C, choices=("mean", "window")),
+        "sem_tolerance": Param(1e-3, "-", "relative standard error of the mean (autocorrelation-corrected) at which the mean rule stops", positive=True),
         "max_iterations": Param(3000, "-", "iteration limit per case", lo=10, kind=I),
         "min_iterations": Param(100, "-", "iterations before convergence is judged", lo=1, kind=I),
         "window": Param(100, "-", "iterations in the settling window", lo=5, kind=I),
