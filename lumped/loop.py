@@ -1000,6 +1000,16 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
                        "p_unexplained": P_UNEXPLAINED, "loo_max_points": LOO_MAX},
         "data": {"source": data.source, "notes": data.notes, "has_branches": data.has_branches},
     }
+    if mode == "held-stroke" and n >= 2:
+        from . import steady as _st
+
+        a_meas = data.q / np.sqrt(2 * np.maximum(data.p - np.asarray(_st.outlet_pressure(cfg0, data.q), float), 1.0)
+                                  / cfg0["fluid"]["density"])
+        c1, c0 = np.polyfit(data.x, a_meas, 1)
+        report["flow_area_check"] = {
+            "zero_flow_stroke_mm": float(-c0 / c1 * 1e3) if c1 else None,
+            "explanation": "straight line through the measured flow area Q/sqrt(2 dp/rho) (= Cd pi d x_true) against "
+                           "the reported stroke; where it crosses zero is where flow starts (flow_area.png)"}
     if mode == "held-stroke":
         report["mode_note"] = ("held-stroke (orifice) mode: the stroke is imposed, p is predicted from the measured Q and x "
                                "through the model's orifice relation, and the model stroke is the one that passes the "
@@ -1244,8 +1254,14 @@ def write_plots(result: dict, outdir, title: str = "") -> list[str]:
             ax.plot(xcoord[s], 100 * e0[s], marks[b][0], mfc="none", color="tab:red", ms=ms,
                     label=f"declared model{lab}")
             ax.plot(xcoord[s], 100 * e1[s], marks[b][1], color="tab:blue", ms=ms, label=f"+ {sel}{lab}")
+            pp = rep.get("per_point") or []
+            key = f"{name}_err_loo_pct"
+            if rep["selected"] and pp and key in pp[0]:
+                loo = np.array([r[key] for r in pp], float)
+                ax.plot(xcoord[s], loo[s], "D", mfc="none", color="tab:green", ms=ms + 1,
+                        label=f"+ {sel}, leave-one-out{lab}")
         order = np.argsort(xcoord)
-        ax.fill_between(xcoord[order], -200 * sig[order], 200 * sig[order], color="0.85", label="2 sigma noise")
+        ax.fill_between(xcoord[order], -200 * sig[order], 200 * sig[order], color="0.85", label="±2σ noise level")
         ax.axhline(0, color="k", lw=0.6)
         ax.set_ylabel(f"{name}: (model - measured)/measured [%]")
         if name == "p" and prob.mode == "held-stroke":
@@ -1308,7 +1324,51 @@ def write_plots(result: dict, outdir, title: str = "") -> list[str]:
     _savefig(fig, outdir / name)
     plt.close(fig)
     files.append(str(outdir / name))
+    if prob.mode == "held-stroke":
+        files.append(_plot_flow_area(result, outdir, plt))
     return files
+
+
+def _plot_flow_area(result: dict, outdir: Path, plt) -> str:
+    """Held stroke: the measured 'flow area' Q / sqrt(2 dp/rho) (= Cd pi d x_true by the definition of
+    Cd) against the reported stroke, with a straight line through it: where it crosses zero is where
+    flow starts; the model's values (declared and final) at the same points."""
+    from . import steady
+
+    prob: Problem = result["prob"]
+    d = prob.data
+    rho = result["cfg0"]["fluid"]["density"]
+
+    def area(cfg, p):
+        dp = np.maximum(p - np.asarray(steady.outlet_pressure(cfg, d.q), float), 1.0)
+        return d.q / np.sqrt(2 * dp / rho) * 1e6  # mm2
+
+    a_meas = area(result["cfg0"], d.p)
+    coef = np.polyfit(d.x, a_meas, 1) if d.n >= 2 else np.array([np.nan, np.nan])
+    x0 = -coef[1] / coef[0] if coef[0] else np.nan
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    ax.plot(d.x / MM, a_meas, "o", color="k", mfc="none", label="measured: Q / sqrt(2 p / rho)")
+    xx = np.linspace(min(0.0, x0 * 1e3 if np.isfinite(x0) else 0.0), float(np.max(d.x / MM)) * 1.05, 50)
+    ax.plot(xx, np.polyval(coef, xx * MM), ":", color="0.4",
+            label=f"straight line: zero flow area at x = {x0 * 1e3:.3f} mm reported")
+    p0, _ = result["pred0"]
+    p1, _ = result["pred1"]
+    ax.plot(d.x / MM, area(result["cfg0"], p0), "x", color="tab:red", ms=8, label="declared model (same Q, x)")
+    if result["report"]["selected"]:
+        ax.plot(d.x / MM, area(result["cfg_final"], p1), "+", color="tab:blue", ms=10, mew=1.5,
+                label=f"+ {result['report']['selected']}")
+    ax.axhline(0, color="k", lw=0.6)
+    ax.axvline(0, color="k", lw=0.6)
+    ax.set_xlabel("reported stroke x [mm]")
+    ax.set_ylabel("flow area Cd pi d x_true [mm2]")
+    ax.set_title("held stroke: where does the flow start?", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = Path(outdir) / "flow_area.png"
+    _savefig(fig, path)
+    plt.close(fig)
+    return str(path)
 
 
 def _model_curves(prob: Problem, cfg0, cfg1) -> dict:
