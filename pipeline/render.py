@@ -277,7 +277,7 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
     from matplotlib.colors import Normalize
 
     nrow = len(fields)
-    fig, axes = plt.subplots(nrow, 2, figsize=(12, 5.2 * nrow + 0.6), squeeze=False,
+    fig, axes = plt.subplots(nrow, 2, figsize=(12, 5.2 * nrow + 0.6), squeeze=False, layout="constrained",
                              gridspec_kw={"width_ratios": [1.0, (zoom[1] - zoom[0]) / (zoom[3] - zoom[2])
                                                            * (whole[3] - whole[2]) / (whole[1] - whole[0])]})
     for row, name in enumerate(fields):
@@ -314,7 +314,6 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
                 r0, r1, z0, z1 = zoom
                 ax.plot([r0, r1, r1, r0, r0], [z0, z0, z1, z1, z0], color="lime", lw=1.2)
     fig.suptitle(_title(info, t, _valve_name(case_dir, info)), fontsize=11)
-    fig.tight_layout()
 
     def writer(tmp: Path) -> None:
         # busy fields make big PNGs: lower the resolution step by step, a 256-colour palette last

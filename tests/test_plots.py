@@ -78,7 +78,6 @@ def check_png(path: Path, min_size=(600, 400)) -> None:
 def test_plot_lut_filled(holey, tmp_path):
     """Filled points are plotted like converged ones (the full set with holes: test_cli_inspect_plot)."""
     lut = L.read(holey, fill="linear")
-    check_png(plots.plot_force(lut, tmp_path / "force.png"))
     check_png(plots.plot_uncertainty(lut, tmp_path / "uncertainty.png"))
 
 
@@ -132,6 +131,7 @@ def test_cli_inspect_plot(holey, tmp_path, capsys):
 
 @pytest.mark.skipif(not REFERENCE_LUT.is_file(), reason="luts/reference_prv.h5 not produced yet")
 def test_plot_reference_lut(tmp_path):
+    """The two busiest figures on the real table (all four: test_cli_inspect_plot, docs/figures)."""
     lut = L.read(REFERENCE_LUT, allow_holes=True)
-    for p in plots.plot_lut(lut, tmp_path):
-        check_png(p)
+    check_png(plots.plot_force(lut, tmp_path / "force.png"))
+    check_png(plots.plot_uncertainty(lut, tmp_path / "uncertainty.png"))
