@@ -171,3 +171,28 @@ def test_constant_series_with_roundoff_does_not_block_the_stop():
     assert study.integrated_autocorrelation_time(s["p_in"]) == 1.0
     action, _ = study.judge_mean_drift(s, study.MeanLimits(min_iterations=200, sem_tolerance=1e-3, skip=50))
     assert action == "stop"
+
+
+def test_prediction_band_grows_with_uncertainty():
+    cfg = valvelut.config.load()
+    xs = np.linspace(0.05e-3, 1.0e-3, 8)
+    dps = np.linspace(2e5, 20e5, 6)
+    a_seat = math.pi * cfg["geometry"]["seat_diameter"] ** 2 / 4
+    cd = np.full((8, 6), 0.55)
+    force = 0.95 * dps[None, :] * a_seat * np.ones((8, 1))
+    q = np.array([20.0, 40.0]) / 6e4
+    b0 = study.prediction_band(cfg, xs, dps, cd, force, 0.0, 0.0, q)
+    assert np.all(b0["p_band"] == 0)
+    b1 = study.prediction_band(cfg, xs, dps, cd, force, 0.01, 0.01, q)
+    b2 = study.prediction_band(cfg, xs, dps, cd, force, 0.02, 0.02, q)
+    assert np.all(b1["p_band"] > 0) and np.all(b2["p_band"] > 1.5 * b1["p_band"])
+    # force dominates the pressure: ~ u_force * p
+    assert np.all(b1["p_band"] < 0.03 * b1["p"])
+
+
+def test_mesh_uncertainty_grid():
+    pts = [{"stroke": 0.1e-3, "gci_default": {"cd": 0.02}}, {"stroke": 0.1e-3, "gci_default": {"cd": 0.01}},
+           {"stroke": 0.5e-3, "gci_default": {"cd": 0.004}}]
+    g = study.mesh_uncertainty_grid(pts, [0.05e-3, 0.1e-3, 0.3e-3, 0.9e-3], [1e5, 2e5])
+    assert g.shape == (4, 2)
+    assert np.allclose(g[:, 0], [0.02, 0.02, 0.012, 0.004])
