@@ -5,8 +5,9 @@ The wedge is cut in its mid-plane (y = 0; x radial, z the valve axis) and the cu
 the axis, so a picture shows the full axial section of the valve (flow upwards, +z; the poppet
 cone points down into the bore).  Left column: the whole fluid domain; right column: a zoom on the
 gap between the seat edge S and the cone (``zoom`` = half-width of the window, default
-max(5 gap widths, 1 mm)), cut out of the domain so its colour scale is the zoomed region's own.
-One row per field: ``p`` (gauge static pressure w.r.t. the outlet, rho * kinematic p, in bar) and
+max(5 gap widths, 1 mm)) with a colour scale of its own (the range of the points inside it).
+One row per field: ``p`` (gauge static pressure, rho * kinematic p, in bar; the outlet is at
+``outlet.pressure``, 0 by default) and
 ``U`` (velocity magnitude in m/s) with evenly spaced in-plane streamlines (white, as the seed
 paper's Fig. 10).  Pressure panels carry isobars.  Walls are drawn in black, the axis dash-dotted,
 solid parts grey; the whole-domain panels show the zoom window as a green frame.
@@ -16,7 +17,10 @@ case (only ``processor*/`` results) is read as decomposed.  Reads ``case.json`` 
 :func:`pipeline.solve.setup`) for stroke, pressure drop, density and geometry, and shows
 ``point.json`` values (flow, Cd, force) in the title when the case has been post-processed.
 
-pyvista is imported inside the functions.
+pyvista renders each panel off screen (parallel projection onto the (r, z) plane, exact extent);
+matplotlib frames the panels with axes in mm, colour bars with units and a title line.  PNGs above
+``MAX_PNG_BYTES`` are redrawn at a lower resolution.  pyvista and matplotlib are imported inside the
+functions.
 """
 from __future__ import annotations
 
