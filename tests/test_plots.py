@@ -135,3 +135,16 @@ def test_plot_reference_lut(tmp_path):
     lut = L.read(REFERENCE_LUT, allow_holes=True)
     check_png(plots.plot_force(lut, tmp_path / "force.png"))
     check_png(plots.plot_uncertainty(lut, tmp_path / "uncertainty.png"))
+
+
+def test_small_and_all_failed_tables(tmp_path):
+    """One pressure drop, two strokes, one of them failed; and a table with no usable point at all."""
+    cfg = config.apply_overrides(config.load(), {"sweep.strokes": [0.2e-3, 0.6e-3], "sweep.pressure_drops": [9e5]})
+    L.write(tmp_path / "s.h5", synth_points(cfg, failed=[(0, 0)]), cfg, EXTRA)
+    lut = L.read(tmp_path / "s.h5", allow_holes=True)
+    check_png(plots.plot_force(lut, tmp_path / "f.png"))
+    check_png(plots.plot_uncertainty(lut, tmp_path / "u.png"), min_size=(600, 300))
+    L.write(tmp_path / "n.h5", synth_points(cfg, failed=[(0, 0), (1, 0)]), cfg, EXTRA)
+    lut = L.read(tmp_path / "n.h5", allow_holes=True)
+    for p in (plots.plot_cd(lut, tmp_path / "c.png"), plots.plot_jet_angle(lut, tmp_path / "j.png")):
+        assert p.read_bytes()[:8] == PNG_MAGIC
