@@ -29,12 +29,13 @@ def model_for(cfg):
         from lumped.forces import LutForceModel
         from pipeline import lut
 
-        return LutForceModel(lut.read(config.REFERENCE_LUT)), "reference LUT"
+        return LutForceModel(lut.read(config.REFERENCE_LUT, fill="linear")), "reference LUT (failed points filled)"
     return synth.reynolds_table_model(cfg), "analytic-array LUT (reference LUT not built yet)"
 
 
-def whole_loop(data, model, cfg, out: Path):
-    res = loop.run_loop(data, model, cfg)
+def whole_loop(data, model, cfg, out: Path, synthetic: bool = True, mode: str = "auto"):
+    # synthetic data come from the same table, so the table's own uncertainty does not apply to them
+    res = loop.run_loop(data, model, cfg, model_uncertainty=not synthetic, mode=mode)
     loop.write_plots(res, out)
     loop.write_report(out / "report.json", res["report"])
     loop.write_valve(out / "fitted.toml", res["cfg_final"], ["bench"])
@@ -54,9 +55,11 @@ def main(argv=None):
         ("50 pts spring, loop (2 branches), dry_friction", dict(effect="dry_friction", size=3.0, mode="spring",
                                                                 branches=True)),
         ("50 pts spring, noise only", dict(mode="spring")),
-        ("50 pts held-stroke, stroke_offset", dict(effect="stroke_offset", size=0.03e-3, mode="held-stroke")),
+        ("50 pts held-stroke, stroke_offset", dict(effect="stroke_offset", size=0.03e-3, mode="held-stroke",
+                                                   x_lo=0.12e-3, x_hi=0.69e-3)),
     ]
     datasets = []
+    model.clamp = True  # synthetic points just outside a CFD table are clamped (and counted), not refused
     for name, kw in cases:
         data, _ = synth.generate(cfg, model, n=50, **kw)
         datasets.append((name, data))
@@ -72,7 +75,8 @@ def main(argv=None):
             times, sel = [], None
             for _ in range(args.repeat if c is cfg else 1):
                 t = time.perf_counter()
-                rep = whole_loop(data, model, c, Path(tmp))
+                rep = whole_loop(data, model, c, Path(tmp), synthetic=not name.startswith("seed"),
+                                 mode="held-stroke" if "held-stroke" in name else "auto")
                 times.append(time.perf_counter() - t)
                 sel = rep["selected"]
             print(f"{name:50s} {statistics.median(times):9.3f} {min(times):7.3f} {max(times):7.3f}  {sel}")
