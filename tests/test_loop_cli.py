@@ -120,3 +120,15 @@ def test_loop_on_a_lut_file_with_holes(tmp_path, capsys):
                  "--report", str(rep)]) == 0
     sm = json.loads(rep.read_text())["lut_smoothing"]
     assert sm["degree"] == 2 and sm["points"] == 23 and sm["cd_rms_rel_residual_pct"] < 5
+
+
+@pytest.mark.skipif(not config.REFERENCE_LUT.is_file(), reason="reference LUT not built")
+def test_seed_table_with_the_reference_lut(tmp_path):
+    """The committed reference run (reports/loop_dalla_vedova): held stroke, a stroke offset of ~0.17 mm."""
+    rep_path = tmp_path / "rep.json"
+    assert main(["loop", "--measured", SEED, "--fill", "linear", "--smooth-lut", "--report", str(rep_path)]) == 0
+    rep = json.loads(rep_path.read_text())
+    assert rep["mode"] == "held-stroke" and rep["selected"] == "stroke_offset"
+    assert 0.12e-3 < rep["final_params"]["sensor.stroke_offset"] < 0.22e-3
+    assert rep["flow_area_check"]["zero_flow_stroke_mm"] == pytest.approx(0.172, abs=0.005)
+    assert rep["final_loo"]["p_max_pct"] < rep["baseline"]["p_max_pct"] / 5
