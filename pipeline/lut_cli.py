@@ -1,5 +1,5 @@
 """``valvelut inspect LUT [--json] [--plot DIR]``, ``valvelut export LUT --format mat|csv -o FILE`` and
-``valvelut fields CASE_DIR --out PNG [--field p|U]`` (pictures of one CFD case, :mod:`pipeline.render`).
+``valvelut fields CASE_DIR --out PNG [--field p|U|wall]`` (pictures of one CFD case, :mod:`pipeline.render`).
 
 ``valvelut/cli.py`` calls :func:`register` with its argparse sub-parsers object; each
 sub-command sets ``func`` to a handler taking the parsed arguments and returning the exit
@@ -44,7 +44,8 @@ def register(subparsers) -> None:
                                           "[m/s], whole domain and a zoom on the gap, with colour bars.")
     p.add_argument("case", metavar="CASE_DIR", help="case folder (made by valvelut cfd solve / pipeline.solve.setup)")
     p.add_argument("--out", "-o", required=True, metavar="PNG", help="output PNG file")
-    p.add_argument("--field", choices=("p", "U"), default=None, help="only this field (default: both)")
+    p.add_argument("--field", choices=("p", "U", "wall"), default=None,
+                   help="only this field (default: p and U); wall: pressure along the poppet wall (line plot)")
     p.add_argument("--time", type=float, default=None, help="time (iteration) to show (default: the latest)")
     p.add_argument("--zoom", type=float, default=None, metavar="MM",
                    help="half-width of the zoom window around the gap [mm] (default: max(5 gaps, 1 mm))")

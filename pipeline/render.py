@@ -6,7 +6,8 @@ the axis, so a picture shows the full axial section of the valve (flow upwards, 
 cone points down into the bore).  Left column: the whole fluid domain; right column: a zoom on the
 gap between the seat edge S and the cone (``zoom`` = half-width of the window, default
 max(5 gap widths, 1 mm)) with a colour scale of its own (the range of the points inside it).
-One row per field: ``p`` (gauge static pressure, rho * kinematic p, in bar; the outlet is at
+``field="wall"`` instead plots the gauge pressure along the poppet wall against the arc length from
+the cone tip (as the seed paper's Fig. 11).  One row per field: ``p`` (gauge static pressure, rho * kinematic p, in bar; the outlet is at
 ``outlet.pressure``, 0 by default) and
 ``U`` (velocity magnitude in m/s) with evenly spaced in-plane streamlines (white, as the seed
 paper's Fig. 10).  Pressure panels carry isobars.  Walls are drawn in black, the axis dash-dotted,
@@ -235,7 +236,7 @@ def _panel(poly, edges, key: str, cmap: str, clim, extent, width_px: int, contou
 
 def render(case_dir: str | Path, out: str | Path, field: str | None = None, time: float | None = None,
            zoom_mm: float | None = None, width_px: int = 700, stream: bool = True) -> Path:
-    """Render ``field`` ("p", "U", or None for both) of the case to the PNG ``out`` (atomically).
+    """Render ``field`` ("p", "U", or None for both; "wall": :func:`render_wall`) to the PNG ``out`` (atomically).
 
     pyvista renders each panel off screen (parallel projection onto the (r, z) plane, exact extent);
     matplotlib frames them with axes in mm, colour bars with units and the title.
@@ -245,8 +246,10 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
     from pipeline.lut import _atomic
     from pipeline.plots import _mpl
 
+    if field == "wall":
+        return render_wall(case_dir, out, time)
     if field is not None and field not in FIELDS:
-        raise ValveLutError(f"--field {field!r}: expected p or U")
+        raise ValveLutError(f"--field {field!r}: expected p, U or wall")
     fields = FIELDS if field is None else (field,)
     out = Path(out)
     if out.suffix.lower() != ".png":
@@ -338,6 +341,96 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
             img.save(buf, format="PNG", optimize=True)
             data = buf.getvalue()
         tmp.write_bytes(data)
+
+    try:
+        return _atomic(out, writer)
+    finally:
+        plt.close(fig)
+
+
+def wall_profile(case_dir: str | Path, time: float | None = None) -> dict:
+    """Gauge pressure along the poppet wall in the mid-plane (as the seed paper's Fig. 11).
+
+    Returns ``s`` (arc length from the cone tip [mm]), ``r``, ``z`` [mm], ``p`` [bar] (face values of
+    patch ``poppet``, ordered from the tip to the outlet), and ``time``.
+    """
+    import pyvista
+
+    pyvista.OFF_SCREEN = True
+    case_dir = Path(case_dir)
+    info = case_info(case_dir)
+    control = case_dir / "system" / "controlDict"
+    if not control.is_file():
+        raise ValveLutError(f"{control}: not found (not an OpenFOAM case)")
+    reader = pyvista.POpenFOAMReader(str(control))
+    if len(reader.time_values) <= 1 and any(case_dir.glob("processor*")):
+        reader.case_type = "decomposed"
+    times = list(reader.time_values)
+    if not times:
+        raise ValveLutError(f"{case_dir}: no time folders to read")
+    t = times[-1] if time is None else min(times, key=lambda v: abs(v - time))
+    reader.enable_all_patch_arrays()
+    reader.set_active_time_value(t)
+    data = reader.read()
+    if "boundary" not in data.keys() or "poppet" not in data["boundary"].keys():
+        raise ValveLutError(f"{case_dir}: no patch poppet")
+    patch = data["boundary"]["poppet"]
+    pts = np.asarray(patch.cell_centers().points, dtype=float)
+    p = np.asarray(patch.cell_data["p"], dtype=float) * float(info["density"]) / 1e5
+    r, z = pts[:, 0] * 1e3, pts[:, 2] * 1e3
+    # order along the profile: from the tip (lowest z) upwards; the cone and the cylinder are monotonic in z
+    # except for the flat cone base of a poppet wider than the cone, ordered by r there
+    order = np.lexsort((r, z))
+    r, z, p = r[order], z[order], p[order]
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(r), np.diff(z)))]) + math.hypot(r[0], 0.0)
+    return {"s": s, "r": r, "z": z, "p": p, "time": float(t), "info": info}
+
+
+def render_wall(case_dir: str | Path, out: str | Path, time: float | None = None) -> Path:
+    """Line plot of the pressure along the poppet wall (``valvelut fields --field wall``)."""
+    from pipeline.lut import _atomic
+    from pipeline.plots import _mpl
+
+    out = Path(out)
+    if out.suffix.lower() != ".png":
+        raise ValveLutError(f"--out {out}: expected a .png file")
+    folder = out.parent if str(out.parent) else Path(".")
+    if not folder.is_dir():
+        raise ValveLutError(f"--out {out}: folder {folder} does not exist")
+    w = wall_profile(case_dir, time)
+    info = w["info"]
+    g = info["geometry"]
+    plt = _mpl()
+    fig, ax = plt.subplots(figsize=(9, 5.0), layout="constrained")
+    ax.plot(w["s"], w["p"], "-", color="tab:blue", lw=1.8, label="CFD, poppet wall (mid-plane face centres)")
+    dp = info.get("pressure_drop")
+    p_out = float(info.get("outlet_pressure", 0.0)) / 1e5
+    if dp is not None:
+        ax.axhline(p_out + dp / 1e5, color="tab:red", ls="--", lw=1, label=f"inlet {p_out + dp / 1e5:.4g} bar")
+    ax.axhline(p_out, color="0.3", ls=":", lw=1, label=f"outlet {p_out:.4g} bar")
+    # the gap: the point of the cone nearest the seat edge S
+    rs = g["seat_diameter"] / 2 * 1e3
+    k = int(np.argmin(np.hypot(w["r"] - rs, w["z"])))
+    ax.axvline(w["s"][k], color="tab:green", lw=1, label=f"gap (nearest to the seat edge), s = {w['s'][k]:.3g} mm")
+    rp = g["poppet_diameter"] / 2 * 1e3
+    kb = int(np.argmin(np.abs(w["r"] - rp) + 1e3 * (w["r"] < rp - 1e-6)))
+    ax.axvline(w["s"][kb], color="0.5", lw=1, ls="-.", label="cone base / poppet rim")
+    ax.set_xlabel("arc length along the poppet from the cone tip s [mm]")
+    ax.set_ylabel("static pressure p (gauge) [bar]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    lines, line = [], "pressure along the poppet wall — "
+    for part in _title(info, w["time"], _valve_name(case_dir, info)).split(", "):  # wrap between items
+        if len(line) + len(part) > 95 and line.strip():
+            lines.append(line.rstrip(", "))
+            line = ""
+        line += part + ", "
+    lines.append(line.rstrip(", "))
+    fig.suptitle("\n".join(lines), fontsize=9.5)
+
+    def writer(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            fig.savefig(fh, format="png", dpi=DPI)
 
     try:
         return _atomic(out, writer)

@@ -94,7 +94,7 @@ def test_gap_window_holds_the_gap(case):
 
 
 def test_errors(case, tmp_path):
-    with pytest.raises(ValveLutError, match="expected p or U"):
+    with pytest.raises(ValveLutError, match="expected p, U or wall"):
         render.render(case, tmp_path / "x.png", field="T")
     with pytest.raises(ValveLutError, match=r"\.png"):
         render.render(case, tmp_path / "x.jpg")
@@ -118,6 +118,16 @@ def test_cli_fields_initial_pressure(case, tmp_path, capsys):
     assert "wrote" in capsys.readouterr().err
     assert cli.main(["fields", str(tmp_path / "none"), "--out", str(out)]) == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_wall_pressure(case, tmp_path):
+    """Pressure along the poppet wall: from the tip (inlet pressure) past the gap to the outlet side."""
+    w = render.wall_profile(case)
+    assert w["time"] == 10.0 and np.all(np.diff(w["s"]) > 0)
+    assert w["r"][0] < 2.0 and w["z"][0] == pytest.approx(w["z"].min())  # first face at the tip (coarse)
+    assert w["p"][0] > 0.5 * DP / 1e5 and abs(w["p"][-1]) < 0.2 * DP / 1e5
+    out = render.render(case, tmp_path / "wall.png", field="wall")
+    check_png(out, min_h=400)
 
 
 def _finished_reference_case() -> Path | None:
