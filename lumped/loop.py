@@ -430,6 +430,7 @@ def estimate_noise(prob: Problem, cfg: dict, p0: np.ndarray, x0: np.ndarray) -> 
         sig_x = np.sqrt(sig_x ** 2 + u_cd ** 2)
         out["model_cd_pct"] = 100 * float(np.sqrt(np.mean(u_cd ** 2)))
         out["rel_var"] = max(out["rel_var"], INSTRUMENT_VAR)  # the table's uncertainty is itself an estimate
+        out["source"] += " + LUT uncertainty"
         out["explanation"] += ("; plus the LUT's own relative uncertainty of Cd at the data (rms "
                                f"{out['model_cd_pct']:.2f} %: iterative spread/mesh study of the CFD points)")
     out["sigma_p"] = sig_p
@@ -1560,6 +1561,15 @@ def smoothed_lut_model(model, degree: int = 2):
     return m, info
 
 
+def _rel(path) -> str:
+    """A path relative to the repository when it lies inside it (reports stay portable)."""
+    p = Path(path).resolve()
+    try:
+        return str(p.relative_to(vconfig.REPO_ROOT))
+    except ValueError:
+        return str(p)
+
+
 def cmd_loop(args) -> int:
     cfg = vconfig.load(args.valve, args.set)
     data = read_csv(args.measured)
@@ -1582,9 +1592,11 @@ def cmd_loop(args) -> int:
     filled = getattr(getattr(model, "lut", None), "filled", None)
     if filled:
         rep["lut_filled_points"] = [list(map(float, f)) if isinstance(f, (tuple, list)) else f for f in filled]
-    rep["inputs"] = {"measured": str(args.measured), "valve": str(args.valve or vconfig.REFERENCE_VALVE),
+    rep["inputs"] = {"measured": _rel(args.measured), "valve": _rel(args.valve or vconfig.REFERENCE_VALVE),
                      "force_model": "analytic" if getattr(args, "model", "lut") == "analytic" else
-                     str(args.lut or vconfig.REFERENCE_LUT), "set": list(args.set)}
+                     _rel(args.lut or vconfig.REFERENCE_LUT), "set": list(args.set),
+                     "options": {k: getattr(args, k) for k in ("mode", "fill", "smooth_lut", "accuracy", "loo",
+                                                               "model_uncertainty", "max_effects", "effects")}}
     if args.write_valve:
         head = [f"valve fitted by `valvelut loop --measured {args.measured}`",
                 f"selected effect: {rep['selected']}; {rep['selected_reason'][:200]}"]
