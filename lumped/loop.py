@@ -1656,7 +1656,7 @@ def register(subparsers) -> None:
                    help="add the LUT's own Cd uncertainty (table uncertainty_cd) to the noise level (auto)")
     p.add_argument("--max-effects", type=int, default=2,
                    help="effects added at most (greedy; a further one only while a significant residual remains)")
-    p.add_argument("--workers", type=int, default=None, help="processes for the candidate fits (default: cores)")
+    p.add_argument("--workers", type=int, default=None, help="processes for the candidate fits (default: 1, up to 4 for large data sets)")
     p.add_argument("--verbose", "-v", action="store_true")
     p.set_defaults(func=cmd_loop, clamp=False)
 
