@@ -769,6 +769,9 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     """The whole loop; returns a dict with the report and the objects needed for plots/valve file."""
     log = log or (lambda msg: None)
     t0 = time.perf_counter()
+    if data.n < 2:
+        raise ValveLutError(f"{data.source}: {data.n} data row(s); the closed loop needs at least 2 (and more to tell "
+                            f"an effect from noise)")
     if mode == "auto":
         mode, mode_reason = detect_mode(data, cfg0, model)
     else:
