@@ -1517,13 +1517,18 @@ def load_model(args, cfg: dict):
     return commands.load_model(args, cfg)
 
 
-def smoothed_lut_model(model, degree: int = 2):
+def _poly_terms(degree: int):
+    return [(i, j) for i in range(degree + 1) for j in range(degree + 1 - i)]
+
+
+def smoothed_lut_model(model, degree: int | None = None):
     """A LutForceModel through a smooth surface fitted to the CFD table (optional, ``--smooth-lut``).
 
     The CFD points carry their own uncertainty (unsteady jet, window-averaged cases: ``uncertainty_cd``,
     ``uncertainty_force``); a weighted least-squares polynomial of total degree ``degree`` in
     (x, ln dp) through the converged points of Cd and of the force coefficient cf = F/(dp A_seat)
-    estimates the underlying smooth dependence. The result is the lumped model's own
+    estimates the underlying smooth dependence. Default degree: the one of 1..3 that predicts the
+    left-out CFD points best (weighted leave-one-out over the table). The result is the lumped model's own
     ``LutForceModel.from_arrays`` on the same grid; returns (model, info).
     """
     from .forces import LutForceModel
@@ -1544,12 +1549,33 @@ def smoothed_lut_model(model, degree: int = 2):
     u_f = np.asarray(lut.tables.get("uncertainty_force", np.full(X.shape, 0.02)), float)
     xn = (X - xs.mean()) / np.ptp(xs)
     pn = (np.log(P) - np.log(ps).mean()) / max(np.ptp(np.log(ps)), 1e-12)
-    terms = [(i, j) for i in range(degree + 1) for j in range(degree + 1 - i)]
-    A = np.stack([xn ** i * pn ** j for i, j in terms], -1)
     ok = conv & np.isfinite(cd) & np.isfinite(cf)
+    w_cd = 1.0 / np.maximum(np.where(np.isfinite(u_cd), u_cd, 0.05), 0.005)
+    cv = {}
+    if degree is None:
+        # the degree that best predicts each CFD point left out (weighted by its uncertainty): the
+        # table's own evidence, not the measured data's
+        pts = np.argwhere(ok)
+        for dg in (1, 2, 3):
+            A = np.stack([xn ** i * pn ** j for i, j in _poly_terms(dg)], -1)
+            if len(pts) <= len(_poly_terms(dg)) + 2:
+                continue
+            err = []
+            for a, b in pts:
+                m_ = ok.copy()
+                m_[a, b] = False
+                c = np.linalg.lstsq(A[m_] * w_cd[m_, None], cd[m_] * w_cd[m_], rcond=None)[0]
+                err.append((A[a, b] @ c - cd[a, b]) / cd[a, b] * w_cd[a, b])
+            cv[dg] = float(np.mean(np.square(err)))
+        if not cv:
+            raise ValveLutError(f"--smooth-lut: {np.count_nonzero(ok)} converged points are too few for a surface")
+        degree = min(cv, key=cv.get)
+    terms = _poly_terms(degree)
+    A = np.stack([xn ** i * pn ** j for i, j in terms], -1)
     if np.count_nonzero(ok) <= len(terms):
         raise ValveLutError(f"--smooth-lut: {np.count_nonzero(ok)} converged points, need more than {len(terms)}")
-    info = {"degree": degree, "points": int(np.count_nonzero(ok)), "terms": len(terms)}
+    info = {"degree": degree, "points": int(np.count_nonzero(ok)), "terms": len(terms),
+            "degree_loo_chi2_per_point": cv}
     out = {}
     for name, y, u in (("cd", cd, u_cd), ("cf", cf, u_f)):
         w = 1.0 / np.maximum(np.where(np.isfinite(u), u, 0.05), 0.005)
@@ -1643,8 +1669,8 @@ def register(subparsers) -> None:
     p.add_argument("--fill", choices=("nearest", "linear"),
                    help="read a LUT with failed CFD points, filling them along the stroke (reported)")
     p.add_argument("--smooth-lut", action="store_true",
-                   help="use a weighted smooth surface through the CFD points (degree 2 in x, ln dp) instead of "
-                        "interpolating every point (reported)")
+                   help="use a weighted smooth surface through the CFD points (polynomial in x, ln dp; degree "
+                        "by leave-one-out over the table) instead of interpolating every point (reported)")
     p.add_argument("--report", help="write the report JSON here")
     p.add_argument("--plots", help="write PNG plots into this folder")
     p.add_argument("--summary", help="write a Markdown summary of the report here")
