@@ -1458,6 +1458,10 @@ def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
     L += [f"**Mode: {rep['mode']}.** {mr[:1].upper() + mr[1:]}.", ""]
     if rep.get("mode_note"):
         L += [rep["mode_note"], ""]
+    fa = rep.get("flow_area_check")
+    if fa and fa.get("zero_flow_stroke_mm") is not None:
+        L += [f"**Flow-area check:** {fa['explanation']}: zero flow at x = {fa['zero_flow_stroke_mm']:.3f} mm "
+              f"reported.", ""]
     n = rep["noise"]
     L += [f"**Noise level:** p {f(n['p_pct'])} %, x {f(n['x_pct'])} % ({n['explanation']}).", ""]
     L += ["| | p rms % | p max % | x rms % | x max % |", "|---|---|---|---|---|"]
