@@ -69,3 +69,28 @@ def test_csv_round_trip(tmp_path):
     d.write_csv(tmp_path / "b.csv")
     e = read_csv(tmp_path / "b.csv")
     assert np.allclose(e.q, d.q) and np.allclose(e.p, d.p) and list(e.direction) == list(d.direction)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+pos = st.floats(min_value=1e-3, max_value=1e3, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(pos, pos, pos, st.sampled_from(["up", "down"])), min_size=1, max_size=20))
+def test_any_valid_table_reads_sorted_and_round_trips(rows):
+    text = "q_lpm,p_bar,x_mm,direction\n" + "".join(f"{q!r},{p!r},{x!r},{d}\n" for q, p, x, d in rows)
+    m = parse_csv(text, "h.csv")
+    assert m.n == len(rows)
+    b = np.array([0 if s == "up" else 1 for s in m.direction])
+    assert np.all(np.diff(b) >= 0)  # up branch first
+    for k in (0, 1):
+        assert np.all(np.diff(m.q[b == k]) >= 0)  # sorted by flow within a branch
+    # every input row is in the result, with its line number
+    for i, (q, p, x, d) in enumerate(rows):
+        j = int(np.flatnonzero(m.rows == i + 2)[0])
+        assert m.q[j] * 60000 == pytest.approx(q) and m.p[j] / 1e5 == pytest.approx(p)
+        assert m.x[j] * 1e3 == pytest.approx(x) and m.direction[j] == d
+    again = parse_csv(m.to_csv_text(), "again.csv")
+    assert np.allclose(again.q, m.q, rtol=1e-5) and list(again.direction) == list(m.direction)
