@@ -407,7 +407,9 @@ def estimate_noise(prob: Problem, cfg: dict, p0: np.ndarray, x0: np.ndarray) -> 
            "data_p_pct": None if est["p"] is None else 100 * est["p"],
            "data_x_pct": None if est["x"] is None else 100 * est["x"],
            "source": "data" if est["p"] is not None else "instrument",
-           "sensitivities": {k: [float(v) for v in np.atleast_1d(s)] for k, s in sens.items()}}
+           "sensitivities": {k: ([float(v) for v in np.atleast_1d(s)] if data.n <= 100 else
+                                 {"mean": float(np.mean(s)), "min": float(np.min(s)), "max": float(np.max(s))})
+                             for k, s in sens.items()}}
     if est["p"] is not None:
         # guard against a degenerate estimate (e.g. noise-free synthetic data): not below 1/10 of the instrument
         sig_p = np.full(data.n, max(est["p"], 0.1 * float(np.min(sig_p))))
