@@ -11,7 +11,8 @@ Subcommands live next to the code they drive; each module offers
   solve, post, lut) and ``run`` (the whole workflow through Snakemake);
 - ``lumped.commands``: ``simulate``, ``transient``, ``stability``;
 - ``lumped.loop``: ``loop``;
-- ``pipeline.lut_cli``: ``inspect``, ``export``.
+- ``pipeline.lut_cli``: ``inspect``, ``export``, ``fields``;
+- ``pipeline.study_cli``: ``study`` (mesh study, flow models, 3-D check).
 """
 from __future__ import annotations
 
@@ -126,15 +127,19 @@ def cmd_mesh(args) -> int:
 
 
 def cmd_solve(args) -> int:
-    from pipeline import solve
+    """Set up and run one case; a failed case is retried once with safer settings (pipeline.retry)."""
+    from pipeline import retry, solve
 
     cfg = config.load(args.valve, args.set)
     dp = _index(cfg["sweep"]["pressure_drops"], args.dp_index, "sweep.pressure_drops")
     case = Path(args.out)
     solve.setup(cfg, Path(args.mesh), dp, case)
-    info = solve.run(cfg, case)
+    info = retry.run_with_retry(cfg, case, log=lambda msg: print(msg, file=sys.stderr))
+    n = len(info.get("attempts", [])) or 1
     print(f"solve {case.name}: status={info.get('status')} iterations={info.get('iterations')} "
-          f"wall={info.get('wall_time', float('nan')):.1f}s")
+          f"wall={info.get('wall_time', float('nan')):.1f}s attempts={n}")
+    if info.get("status") == "failed":
+        print(f"valvelut: warning: {case}: failed after {n} attempt(s): {info.get('reason', '')}", file=sys.stderr)
     return 0
 
 
@@ -158,7 +163,9 @@ def cmd_lut(args) -> int:
     lut.write(args.out, points, cfg)
     failed = [f"x={p['stroke'] * 1e3:.3f}mm dp={p['pressure_drop'] / 1e5:.2f}bar" for p in points
               if not p.get("converged")]
-    print(f"lut {args.out}: {len(points)} points, {len(failed)} failed" + (f": {', '.join(failed)}" if failed else ""))
+    print(f"lut {args.out}: {len(points)} points, {len(failed)} failed")
+    if failed:
+        print(f"valvelut: warning: {args.out}: {len(failed)} failed point(s) masked: {', '.join(failed)}", file=sys.stderr)
     return 0
 
 
