@@ -35,24 +35,17 @@ from pathlib import Path
 
 from valvelut import config
 from valvelut.errors import ValveLutError
+from valvelut.io import atomic_write
 
 LPM = 1.0 / 60000.0
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
-    path = Path(path)
-    if path.parent and not path.parent.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    atomic_write(path, text)  # temp file + os.replace (valvelut/io.py)
 
 
-def parse_floats(text: str, name: str) -> list[float]:
+def parse_floats(text: str, name: str, positive: bool = False) -> list[float]:
+    """Comma-separated finite numbers >= 0 (> 0 with ``positive``); one-line error naming ``name``."""
     try:
         vals = [float(t) for t in str(text).split(",") if t.strip()]
     except ValueError:
@@ -60,8 +53,8 @@ def parse_floats(text: str, name: str) -> list[float]:
     if not vals:
         raise ValveLutError(f"{name}: no values given")
     for v in vals:
-        if not math.isfinite(v) or v < 0:
-            raise ValveLutError(f"{name}: values must be finite and >= 0, got {v:g}")
+        if not math.isfinite(v) or v < 0 or (positive and v == 0):
+            raise ValveLutError(f"{name}: values must be finite and {'> 0' if positive else '>= 0'}, got {v:g}")
     return vals
 
 
@@ -122,7 +115,7 @@ def cmd_simulate(args) -> int:
     from . import steady
 
     cfg = config.load(args.valve, args.set)
-    q = parse_floats(args.q_lpm, "--q-lpm")
+    q = parse_floats(args.q_lpm, "--q-lpm", positive=True)
     model = load_model(args, cfg)
     ch = steady.characteristic(cfg, model, [v * LPM for v in q], direction=args.direction, method=args.method)
     text = _rows_to_csv(ch.rows())

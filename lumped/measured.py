@@ -30,13 +30,13 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from valvelut.errors import ValveLutError
+from valvelut.io import atomic_write
 
 LPM = 1.0 / 60000.0  # m3/s per l/min
 BAR = 1.0e5  # Pa per bar
@@ -136,15 +136,7 @@ class Measured:
 
 def atomic_write_text(path: str | Path, text: str) -> None:
     """Write a text file through a temporary file and ``os.replace`` (never half-written)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    atomic_write(path, text)
 
 
 def _number(text: str, src: str, line: int, col: str) -> float:

@@ -7,10 +7,11 @@ All write atomically (temporary file + os.replace).
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
+
+from valvelut.io import atomic_path
 
 
 def _fig():
@@ -23,15 +24,8 @@ def _fig():
 
 
 def _save(fig, path):
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
-    try:
+    with atomic_path(path) as tmp:  # temp file + os.replace (valvelut/io.py)
         fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def transient(tr, path, title: str = "") -> None:

@@ -83,7 +83,10 @@ def _title(lut) -> str:
 
 
 def _save(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=DPI)
+    from valvelut.io import atomic_path
+
+    with atomic_path(path) as tmp:  # temp file + os.replace: never a half-written PNG
+        fig.savefig(tmp, dpi=DPI)
     _mpl().close(fig)
     return path
 

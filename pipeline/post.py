@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from valvelut.errors import ValveLutError
+from valvelut.io import atomic_write
 
 POINT_KEYS = (
     "stroke", "pressure_drop", "pressure_drop_actual", "flow_rate", "flow_imbalance", "cd",
@@ -125,7 +126,7 @@ def point(cfg: dict, case_dir: str | Path) -> dict:
         "re_gap": 2.0 * q_in / (math.pi * d * nu),
     }
     assert tuple(out) == POINT_KEYS
-    (case_dir / "point.json").write_text(json.dumps(out, indent=1))
+    atomic_write(case_dir / "point.json", json.dumps(out, indent=1))
     return out
 
 

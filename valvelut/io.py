@@ -1,0 +1,51 @@
+"""Atomic file output: write to a temporary file beside the target, then ``os.replace``.
+
+A reader (or a rerun after ``kill -9``) sees either the old file or the complete new one, never
+a half-written file; on an error the temporary file is removed and the target is left as it was.
+Use it for every user-facing output (LUTs, reports, exports, CSV, PNG)::
+
+    from valvelut.io import atomic_path, atomic_write
+
+    atomic_write("out.csv", text)             # str (UTF-8) or bytes
+    with atomic_path("fig.png") as tmp:       # tmp keeps the suffix, so savefig picks PNG
+        fig.savefig(tmp)
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+from typing import Iterator
+
+
+def temp_name(path: str | Path) -> Path:
+    """The temporary file for ``path``: hidden, same folder and suffix, unique per process."""
+    path = Path(path)
+    return path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path to write; on success it replaces ``path``, on an error it is removed."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temp_name(path)
+    try:
+        yield tmp
+        if not tmp.exists():
+            raise FileNotFoundError(f"{tmp}: nothing was written for {path}")
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+def atomic_write(path: str | Path, data: str | bytes, encoding: str = "utf-8") -> Path:
+    """Write ``data`` (text or bytes) to ``path`` atomically (flushed to disk before the rename)."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data.encode(encoding) if isinstance(data, str) else data)
+            fh.flush()
+            os.fsync(fh.fileno())
+    return path
