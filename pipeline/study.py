@@ -865,3 +865,82 @@ def mesh_uncertainty_grid(study_points: list[dict], strokes, dps, quantity: str 
     g = [max(p["gci_default"][quantity] for p in study_points if p["stroke"] == x) for x in xs]
     col = np.interp(np.asarray(strokes, dtype=float), xs, g)
     return np.repeat(col[:, None], len(dps), axis=1)
+
+
+# ------------------------------------------------------------------------------------ report tables
+
+def gci_table(data: dict, default_refinement: float | None = None) -> str:
+    """Markdown table of a mesh study JSON (:func:`mesh_study`): values on each mesh, observed order,
+    extrapolated value and GCI of each mesh for Cd and the axial force."""
+    rows = ["| stroke mm | dp bar | model | cells | Cd per mesh | p | Cd ext | GCI Cd % per mesh | "
+            "F N per mesh | p | GCI F % per mesh |", "|" + "---|" * 11]
+    for r in data["points"]:
+        c, f = r.get("cd"), r.get("force_axial")
+        if not c or not f:
+            continue
+        rows.append(
+            f"| {r['stroke'] * 1e3:.2f} | {r['pressure_drop'] / 1e5:.0f} | {r['turbulence']} | "
+            f"{'/'.join(str(n) for n in r['cells'])} | {' / '.join(f'{v:.4f}' for v in c['phi'])} | "
+            f"{c['p_observed']:.2f}{'' if c['convergence'] == 'monotone' else ' (' + c['convergence'][:3] + ')'} | "
+            f"{c['phi_ext']:.4f} | {' / '.join(f'{100 * v:.2f}' for v in c['gci'])} | "
+            f"{' / '.join(f'{v:.1f}' for v in f['phi'])} | "
+            f"{f['p_observed']:.2f}{'' if f['convergence'] == 'monotone' else ' (' + f['convergence'][:3] + ')'} | "
+            f"{' / '.join(f'{100 * v:.2f}' for v in f['gci'])} |")
+    return "\n".join(rows)
+
+
+def model_table(data: dict) -> str:
+    rows = ["| stroke mm | dp bar | Re_gap | laminar: status, it, Cd, F N | kOmegaSST: status, it, Cd, F N | "
+            "dCd % | dF % |", "|" + "---|" * 7]
+    for r in data["points"]:
+        a, b = r.get("laminar"), r.get("kOmegaSST")
+        if not a or not b:
+            continue
+        rows.append(f"| {r['stroke'] * 1e3:.2f} | {r['pressure_drop'] / 1e5:.0f} | {a['re_gap']:.0f} | "
+                    f"{a['status']}, {a['iterations']}, {a['cd']:.4f} (+-{100 * a['sem_cd']:.2f} %), "
+                    f"{a['force_axial']:.1f} | {b['status']}, {b['iterations']}, {b['cd']:.4f}, "
+                    f"{b['force_axial']:.1f} | {100 * r['d_cd']:+.1f} | {100 * r['d_force']:+.1f} |")
+    return "\n".join(rows)
+
+
+def plot_cd_re(points: list[dict], path: str | Path, models: dict | None = None) -> Path:
+    """Cd and the force coefficient F/(dp A_seat) against the gap Reynolds number, one line per stroke
+    (the table's points), with the laminar / kOmegaSST comparison points when given."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from valvelut import config as vconfig
+
+    cfg = vconfig.load()
+    a_seat = math.pi * cfg["geometry"]["seat_diameter"] ** 2 / 4
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    xs = sorted({p["stroke"] for p in points})
+    for x in xs:
+        ps = sorted((p for p in points if p["stroke"] == x and p.get("cd") is not None
+                     and p.get("status") != "failed"), key=lambda p: p["re_gap"])
+        if not ps:
+            continue
+        re_ = [p["re_gap"] for p in ps]
+        ax[0].plot(re_, [p["cd"] for p in ps], "o-", ms=3, label=f"{x * 1e3:.2f} mm")
+        ax[1].plot(re_, [p["force_axial"] / (p["pressure_drop"] * a_seat) for p in ps], "o-", ms=3)
+    if models:
+        for m, mk in (("laminar", "k^"), ("kOmegaSST", "rv")):
+            pts = [r[m] for r in models["points"] if m in r]
+            ax[0].plot([p["re_gap"] for p in pts], [p["cd"] for p in pts], mk, mfc="none", label=m + " (4,460 cells)")
+            ax[1].plot([p["re_gap"] for p in pts], [p["force_axial"] / (p["pressure_drop"] * a_seat) for p in pts],
+                       mk, mfc="none")
+    ax[0].set_xlabel("gap Reynolds number 2Q/(pi d nu)")
+    ax[0].set_ylabel("Cd (referred to pi d x)")
+    ax[1].set_xlabel("gap Reynolds number 2Q/(pi d nu)")
+    ax[1].set_ylabel("F / (dp A_seat)")
+    ax[0].legend(fontsize=7)
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

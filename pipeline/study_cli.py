@@ -4,7 +4,9 @@
     valvelut study mesh   [--points 0.1:6,0.85:15] [--refinements 2,1.414,1] [--out FILE]
     valvelut study models [--points 0.1:6,0.55:9] [--out FILE]
     valvelut study snappy --stroke 0.85 --dp 9 [--background 1.0 --gap-level 3] [--out FILE]
+    valvelut study collapse [--stroke 0.55 --dp 9 --factors 0.5,1,2]
     valvelut study interp LUT [--tol 0.01]
+    valvelut study report          # markdown tables from reports/cfd_fidelity/*.json
     valvelut study replay CASE [--sem-tolerance 1e-3]
 
 Points are ``stroke_mm:dp_bar``.  Results are JSON (default reports/cfd_fidelity/<study>.json);
@@ -127,6 +129,29 @@ def cmd_replay(args) -> int:
     return 0
 
 
+def cmd_collapse(args) -> int:
+    from pipeline import study
+
+    cfg = config.load(args.valve, args.set)
+    out = args.out or study.REPORT_DIR / "re_collapse.json"
+    res = study.re_collapse(cfg, args.stroke * 1e-3, args.dp * 1e5, factors=_floats(args.factors, "--factors"), out=out)
+    print(json.dumps({k: res[k] for k in ("cd_spread", "force_coefficient_spread")}))
+    return 0
+
+
+def cmd_report(args) -> int:
+    """Markdown tables from the study JSON files (what docs/cfd_fidelity.md quotes)."""
+    from pipeline import study
+
+    d = Path(args.dir) if args.dir else study.REPORT_DIR
+    for name, fn in (("mesh_study.json", study.gci_table), ("models.json", study.model_table)):
+        if (d / name).is_file():
+            print(f"### {name}\n")
+            print(fn(json.loads((d / name).read_text())))
+            print()
+    return 0
+
+
 def _add_valve(p):
     p.add_argument("--valve", help="valve definition TOML (default: cases/reference_prv.toml)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
@@ -160,6 +185,16 @@ def register(sub) -> None:
     p.add_argument("--gap-level", type=int, default=3)
     p.add_argument("--out")
     p.set_defaults(func=cmd_snappy)
+    p = ss.add_parser("collapse", help="Cd and force coefficient at equal Re from different viscosities")
+    _add_valve(p)
+    p.add_argument("--stroke", type=float, default=0.55, help="mm")
+    p.add_argument("--dp", type=float, default=9.0, help="bar (at the valve's viscosity)")
+    p.add_argument("--factors", default="0.5,1,2", help="viscosity factors (dp scales with their square)")
+    p.add_argument("--out")
+    p.set_defaults(func=cmd_collapse)
+    p = ss.add_parser("report", help="markdown tables of the study results (reports/cfd_fidelity/*.json)")
+    p.add_argument("--dir")
+    p.set_defaults(func=cmd_report)
     p = ss.add_parser("interp", help="interpolation error between strokes of a LUT, strokes to add")
     p.add_argument("lut")
     p.add_argument("--tol", type=float, default=0.01, help="relative error to aim for")
