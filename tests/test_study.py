@@ -196,3 +196,20 @@ def test_mesh_uncertainty_grid():
     g = study.mesh_uncertainty_grid(pts, [0.05e-3, 0.1e-3, 0.3e-3, 0.9e-3], [1e5, 2e5])
     assert g.shape == (4, 2)
     assert np.allclose(g[:, 0], [0.02, 0.02, 0.012, 0.004])
+
+
+def test_cli_gci_and_errors(capsys):
+    from valvelut import cli
+
+    hs = [1.0, math.sqrt(2), 2.0]
+    vals = _seq(2.0, hs, c=0.01)
+    cells = [h ** -2 * 1e4 for h in hs]
+    rc = cli.main(["study", "gci", "--values", ",".join(map(str, vals)), "--cells", ",".join(map(str, cells))])
+    assert rc == 0
+    import json
+
+    out = json.loads(capsys.readouterr().out)
+    assert out["p_observed"] == pytest.approx(2.0, rel=1e-6) and out["convergence"] == "monotone"
+    assert cli.main(["study", "gci", "--values", "1,2", "--cells", "1,2,3"]) == 2
+    assert cli.main(["study", "gci", "--values", "1,2,3", "--cells", "10,20,30"]) == 2  # coarse first: refused
+    assert "valvelut: error:" in capsys.readouterr().err
