@@ -209,7 +209,7 @@ def _check_consistency(cfg: dict, source: str) -> None:
     g, pop = cfg["geometry"], cfg["poppet"]
     if g["poppet_diameter"] <= g["seat_diameter"]:
         raise ValveLutError(f"{source}: geometry.poppet_diameter ({g['poppet_diameter']:g} m) must exceed "
-                            f"geometry.seat_diameter ({g['seat_diameter']:g} m)")
+                            f"geometry.seat_diameter ({g['seat_diameter']:g} m): the poppet would intersect the seat")
     if g["chamber_diameter"] <= g["poppet_diameter"]:
         raise ValveLutError(f"{source}: geometry.chamber_diameter ({g['chamber_diameter']:g} m) must exceed "
                             f"geometry.poppet_diameter ({g['poppet_diameter']:g} m)")
@@ -220,7 +220,8 @@ def _check_consistency(cfg: dict, source: str) -> None:
         raise ValveLutError(f"{source}: poppet.stroke_max must exceed poppet.stroke_min")
     for x in cfg["sweep"]["strokes"]:
         if x <= 0 or x > pop["stroke_max"]:
-            raise ValveLutError(f"{source}: sweep.strokes value {x:g} m is outside (0, poppet.stroke_max={pop['stroke_max']:g}]")
+            raise ValveLutError(f"{source}: sweep.strokes value {x:g} m is outside (0, poppet.stroke_max={pop['stroke_max']:g}]"
+                                + (" (the gap would be closed or negative)" if x <= 0 else ""))
     for dp in cfg["sweep"]["pressure_drops"]:
         if dp <= 0:
             raise ValveLutError(f"{source}: sweep.pressure_drops value {dp:g} Pa must be > 0")
