@@ -18,6 +18,7 @@ import argparse
 import json
 import math
 import multiprocessing as mp
+import os
 import shutil
 import sys
 import time
@@ -118,6 +119,10 @@ def main(argv=None):
 
     from pipeline import lut
 
+    ms = ROOT / "reports" / "cfd_fidelity" / "mesh_study.json"
+    if ms.is_file():  # per-point mesh uncertainty (GCI of this mesh) + iterative sem -> LUT uncertainty
+        study.attach_uncertainty([p for p in points if "cd" in p], json.loads(ms.read_text()),
+                                 cfg["mesh"]["refinement"])
     lut_path = None
     try:
         lut_path = lut.write(args.lut, [p for p in points if "cd" in p], cfg,
@@ -125,25 +130,28 @@ def main(argv=None):
     except Exception as exc:  # noqa: BLE001
         print(f"LUT not written: {exc}")
 
-    print("\n stroke_mm  dp_bar  model      status     cells  iter  case_s  s_per_it_ms   cd      F_N    cav")
+    print("\n stroke_mm  dp_bar  model      status     cells  iter  case_s  cpu_s  cpu_ms_per_it   cd      F_N    cav")
     for p in sorted(points, key=lambda p: (p["stroke"], p["pressure_drop"])):
         it = p.get("iterations") or 0
         wt = p.get("wall_time") or float("nan")
         print(f" {p['stroke'] * 1e3:8.3f} {p['pressure_drop'] / 1e5:7.2f}  {str(p.get('turbulence')):9s}  "
               f"{p.get('status'):9s} {p.get('cells') or 0:6d} {it:5d} {p['case_time']:7.1f} "
-              f"{(1e3 * wt / it if it else float('nan')):12.2f} {p.get('cd', float('nan')):7.4f} "
+              f"{p.get('cpu_time', float('nan')):6.1f} "
+              f"{(1e3 * p.get('cpu_time', float('nan')) / it if it else float('nan')):13.2f} {p.get('cd', float('nan')):7.4f} "
               f"{p.get('force_axial', float('nan')):7.1f}  {'yes' if p.get('cavitation') else 'no'}")
     by_cells = {}
     for p in ok:
         by_cells.setdefault(p["cells"], []).append(p)
-    print("\n cells  cases  mean_iter  mean_case_s  mean_ms_per_it")
+    print("\n cells  cases  mean_iter  mean_case_s  mean_cpu_s  cpu_ms_per_it")
     for c, ps in sorted(by_cells.items()):
         its = [p["iterations"] for p in ps]
+        cpu = [p.get("cpu_time", float("nan")) for p in ps]
         print(f" {c:6d} {len(ps):5d} {sum(its) / len(its):10.0f} {sum(p['case_time'] for p in ps) / len(ps):12.1f} "
-              f"{1e3 * sum(p['wall_time'] for p in ps) / sum(its):14.2f}")
-    cpu = sum(p["case_time"] for p in points) * args.mpi
+              f"{sum(cpu) / len(cpu):11.1f} {1e3 * sum(cpu) / sum(its):14.2f}")
+    cpu = sum(p.get("cpu_time", 0.0) for p in points if math.isfinite(p.get("cpu_time", float("nan"))))
     print(f"\nwall time {wall:.1f} s ({wall / 60:.2f} min) for {len(points)} cases, {len(ok)} ok, "
-          f"{len(points) - len(ok)} failed; sum of case times x ranks {cpu:.0f} s; LUT {lut_path}")
+          f"{len(points) - len(ok)} failed; solver CPU {cpu:.0f} s (= {cpu / 2 / 60:.2f} min on 2 cores); "
+          f"load average at the end {os.getloadavg()[0]:.1f}; LUT {lut_path}")
     if args.json:
         study._write_json(args.json, {"wall_time": wall, "jobs": args.jobs, "mpi": args.mpi, "init": args.init,
                                       "strokes": xs, "pressure_drops": dps, "overrides": overrides,

@@ -540,6 +540,7 @@ def run_point(cfg: dict, stroke: float, dp: float, root: str | Path, mesh_dir: s
     pt.update(point_extra(cfg, pt, info))
     pt["mesh_time"] = t_mesh
     pt["total_time"] = time.time() - t0
+    pt["cpu_time"] = cpu_time(case_dir) * int(cfg["solver"]["processes"])
     root.mkdir(parents=True, exist_ok=True)
     cache.write_text(json.dumps({"key": key, "spec": spec, "point": pt}, indent=1, default=float))
     return pt
@@ -571,7 +572,7 @@ def _with(cfg: dict, overrides: dict) -> dict:
 RESULTS = Path(os.environ.get("VALVELUT_STUDY_DIR", str(Path(__file__).resolve().parent.parent / "results" / "study")))
 REPORT_DIR = Path(__file__).resolve().parent.parent / "reports" / "cfd_fidelity"
 KEEP = ("stroke", "pressure_drop", "cd", "force_axial", "flow_force", "flow_rate", "jet_angle", "p_min", "p_min_abs",
-        "cavitation", "status", "iterations", "wall_time", "total_time", "cells", "sem_cd", "sem_force", "spread_cd",
+        "cavitation", "status", "iterations", "wall_time", "total_time", "cpu_time", "cells", "sem_cd", "sem_force", "spread_cd",
         "spread_force", "turbulence", "re_gap", "start")
 
 
@@ -944,3 +945,45 @@ def plot_cd_re(points: list[dict], path: str | Path, models: dict | None = None)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def default_gci(data: dict, refinement: float) -> list[dict]:
+    """Per study point, the GCI of Cd and force on the mesh of ``refinement`` (one of the study's meshes,
+    else :func:`gci_for_mesh` at its cell size, from the cell count scaling ~ refinement^2)."""
+    out = []
+    for r in data["points"]:
+        rec = {"stroke": r["stroke"], "pressure_drop": r["pressure_drop"], "gci_default": {}}
+        refs = [float(v) for v in r["refinements"]]
+        for q, key in (("cd", "cd"), ("force_axial", "force")):
+            if q not in r:
+                continue
+            g = r[q]
+            hit = [k for k, f in enumerate(refs) if abs(f - refinement) < 1e-6]
+            if hit:
+                rec["gci_default"][key] = g["gci"][hit[0]]
+            else:
+                res = GciResult(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in g.items()
+                                   if k in GciResult.__dataclass_fields__})
+                n = r["cells"][0] * (refinement / refs[0]) ** 2
+                rec["gci_default"][key] = gci_for_mesh(res, cell_size(n))
+        out.append(rec)
+    return out
+
+
+def attach_uncertainty(points: list[dict], data: dict, refinement: float) -> None:
+    """Per-point uncertainty for the LUT: gci_cd / gci_force from the mesh study (largest over dp at the
+    studied strokes, interpolated in stroke) and the combined relative standard uncertainty
+    uncertainty_* = sqrt(sem^2 + (GCI/2)^2) (GCI read as a ~95 % band, k = 2)."""
+    recs = default_gci(data, refinement)
+    xs = np.array([p["stroke"] for p in points])
+    for key in ("cd", "force"):
+        pts = [r for r in recs if key in r["gci_default"]]
+        if not pts:
+            continue
+        g = mesh_uncertainty_grid(pts, xs, [0.0], key)[:, 0]
+        for p, gi in zip(points, g):
+            p[f"gci_{key}"] = float(gi)
+            sem = p.get(f"sem_{key}")
+            sem = float(sem) if sem is not None and math.isfinite(float(sem)) else 0.0
+            name = "uncertainty_cd" if key == "cd" else "uncertainty_force"
+            p[name] = math.hypot(sem, gi / 2.0)
