@@ -1219,14 +1219,10 @@ def write_valve(path, cfg: dict, header: list[str]) -> None:
 
 
 def _savefig(fig, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
-    try:
+    from valvelut.io import atomic_path
+
+    with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def write_plots(result: dict, outdir, title: str = "") -> list[str]:
