@@ -987,3 +987,25 @@ def attach_uncertainty(points: list[dict], data: dict, refinement: float) -> Non
             sem = float(sem) if sem is not None and math.isfinite(float(sem)) else 0.0
             name = "uncertainty_cd" if key == "cd" else "uncertainty_force"
             p[name] = math.hypot(sem, gi / 2.0)
+
+
+RE_TURBULENT_RECOMMENDED = 700.0  # estimated gap Re above which laminar steady iterations stop settling (section 3)
+
+
+def model_rule_check(data: dict, re_turbulent: float = RE_TURBULENT_RECOMMENDED) -> list[dict]:
+    """For each laminar/SST comparison point: did laminar settle (stopped by the mean rule), and
+    which model does the rule pick with ``re_turbulent``?  The rule is right where it picks laminar
+    exactly at the points where laminar settled."""
+    from pipeline import solve
+    from valvelut import config as vconfig
+
+    cfg = vconfig.apply_overrides(vconfig.load(), {"solver.turbulence": "auto", "solver.re_turbulent": re_turbulent})
+    out = []
+    for r in data["points"]:
+        lam = r.get("laminar")
+        if not lam:
+            continue
+        picked, re_est = solve.choose_turbulence(cfg, r["stroke"], r["pressure_drop"])
+        out.append({"stroke": r["stroke"], "pressure_drop": r["pressure_drop"], "re_est": re_est,
+                    "laminar_settled": lam["status"] == "converged", "picked": picked})
+    return out

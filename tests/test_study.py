@@ -213,3 +213,31 @@ def test_cli_gci_and_errors(capsys):
     assert cli.main(["study", "gci", "--values", "1,2", "--cells", "1,2,3"]) == 2
     assert cli.main(["study", "gci", "--values", "1,2,3", "--cells", "10,20,30"]) == 2  # coarse first: refused
     assert "valvelut: error:" in capsys.readouterr().err
+
+
+def test_turbulence_rule_matches_where_laminar_settles():
+    """The recommended rule picks laminar exactly where the laminar steady iteration settled in the
+    laminar/SST comparison (reports/cfd_fidelity/models.json, docs/cfd_fidelity.md section 3)."""
+    import json
+
+    path = study.REPORT_DIR / "models.json"
+    if not path.is_file():
+        pytest.skip("no model study results")
+    rows = study.model_rule_check(json.loads(path.read_text()))
+    assert len(rows) >= 4
+    for r in rows:
+        assert (r["picked"] == "laminar") == r["laminar_settled"], r
+    # and the committed default threshold (2000) would not: it sends unsettled laminar cases to the limit
+    rows = study.model_rule_check(json.loads(path.read_text()), re_turbulent=2000.0)
+    assert any(r["picked"] == "laminar" and not r["laminar_settled"] for r in rows)
+
+
+def test_turbulence_rule_thresholds():
+    from pipeline import solve
+
+    cfg = valvelut.config.apply_overrides(valvelut.config.load(), {"solver.turbulence": "auto",
+                                                                    "solver.re_turbulent": 700.0})
+    assert solve.choose_turbulence(cfg, 0.1e-3, 6e5)[0] == "laminar"
+    assert solve.choose_turbulence(cfg, 0.85e-3, 6e5)[0] == "kOmegaSST"
+    _, re_est = solve.choose_turbulence(cfg, 0.4e-3, 6e5)
+    assert re_est == pytest.approx(1.4 * 0.4e-3 * math.sqrt(2 * 6e5 / 900) / 25e-6)
