@@ -167,13 +167,20 @@ def read_csv(path: str | Path) -> Measured:
     return parse_csv(text, src)
 
 
+def _fields(ln: str, src: str, line: int) -> list[str]:
+    try:
+        return next(csv.reader([ln]))
+    except csv.Error as exc:  # e.g. a field above the csv module's size limit
+        raise ValveLutError(f"{src}: line {line}: not a CSV row ({exc})") from None
+
+
 def parse_csv(text: str, src: str = "<text>") -> Measured:
     lines = [(i + 1, ln) for i, ln in enumerate(text.lstrip("\ufeff").splitlines())]
     lines = [(i, ln) for i, ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise ValveLutError(f"{src}: empty file (expected a header with {', '.join(REQUIRED)})")
     header_line, header_text = lines[0]
-    header = [h.strip().lower() for h in next(csv.reader([header_text]))]
+    header = [h.strip().lower() for h in _fields(header_text, src, header_line)]
     seen = set()
     for h in header:
         if h in seen:
@@ -193,7 +200,7 @@ def parse_csv(text: str, src: str = "<text>") -> Measured:
     extra_cols = [h for h in header if h not in REQUIRED + OPTIONAL]
     extra = {h: [] for h in extra_cols}
     for line, ln in body:
-        fields = next(csv.reader([ln]))
+        fields = _fields(ln, src, line)
         if len(fields) != len(header):
             raise ValveLutError(f"{src}: line {line}: {len(fields)} fields, the header has {len(header)}")
         vals = {}

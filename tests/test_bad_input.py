@@ -191,6 +191,8 @@ def test_missing_lut_for_export(tmp_path):
     ("[geometry\nseat_diameter = 0.016\n", "line 1"),
     ("spring = 3\n", "[spring]"),
     ("[nozzle]\nangle = 3\n", "[nozzle]"),
+    ("[fluid]\ndensity = " + "9" * 400 + "\n", "fluid.density"),
+    ("[fluid]\ndensity = " + "[" * 3000 + "]" * 3000 + "\n", "nested too deeply"),
 ])
 def test_malformed_valve_file(tmp_path, text, needle):
     valve = tmp_path / "v.toml"

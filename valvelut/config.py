@@ -167,7 +167,10 @@ def _check_value(section: str, key: str, p: Param, value: Any) -> Any:
 def _check_number(name: str, p: Param, value: Any) -> float | int:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ValveLutError(f"{name}: expected a number, got {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # a TOML integer beyond the float range
+        raise ValveLutError(f"{name}: must be finite, got an integer of {len(str(abs(value)))} digits") from None
     if not math.isfinite(v):
         raise ValveLutError(f"{name}: must be finite, got {value!r}")
     if p.kind == I:
@@ -238,13 +241,19 @@ def load_raw(path: str | Path) -> dict:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ValveLutError(f"{path}: malformed valve file ({exc})") from None
+    except RecursionError:  # tomllib recurses into nested arrays/tables
+        raise ValveLutError(f"{path}: malformed valve file (arrays or tables nested too deeply)") from None
 
 
 def load(path: str | Path | None = None, overrides: list[str] | dict | None = None) -> dict:
     """Load and validate a valve file (default: the reference valve), with ``--set`` overrides."""
     path = Path(path) if path else REFERENCE_VALVE
     raw = load_raw(path)
-    cfg = resolve(raw, str(path))
+    try:
+        cfg = resolve(raw, str(path))
+    except ValveLutError as exc:  # name the file in every message about its values
+        msg = str(exc)
+        raise ValveLutError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
     if overrides:
         cfg = apply_overrides(cfg, overrides, str(path))
     return cfg
