@@ -213,7 +213,7 @@ def test_valve_file_binary(tmp_path):
 def test_poppet_intersects_seat(tmp_path):
     out = tmp_path / "geo"
     r = cli("cfd", "geometry", "--stroke-index", "0", "--out", out, "--set", "geometry.poppet_diameter=0.012")
-    assert_user_error(r, "geometry.poppet_diameter", "0.012", "intersect the seat", out=out)
+    assert_user_error(r, "--set", "geometry.poppet_diameter", "0.012", "intersect the seat", out=out)
 
 
 def test_cone_tip_through_the_inlet(tmp_path):
@@ -244,8 +244,10 @@ def test_flow_outside_the_table(tmp_path, good_lut):
 
 def test_pressure_outside_the_table(tmp_path, good_lut):
     out = tmp_path / "t.csv"
-    r = cli("transient", "--lut", good_lut, "--input", "constant", "--p-bar", "40", "--t-end", "0.005", "--out", out)
-    assert_user_error(r, "outside the table", out=out)
+    # stroke_max at the table's last stroke: 40 bar opens the poppet to its stop, inside the strokes
+    r = cli("transient", "--lut", good_lut, "--input", "constant", "--p-bar", "40", "--t-end", "0.005", "--out", out,
+            "--set", "poppet.stroke_max=0.85e-3")
+    assert_user_error(r, "pressure drop", "40", "outside the table range 6..15 bar", out=out)
 
 
 def test_explicit_clamp_is_reported(tmp_path, good_lut):

@@ -255,7 +255,7 @@ def load(path: str | Path | None = None, overrides: list[str] | dict | None = No
         msg = str(exc)
         raise ValveLutError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
     if overrides:
-        cfg = apply_overrides(cfg, overrides, str(path))
+        cfg = apply_overrides(cfg, overrides, f"{path} with --set")
     return cfg
 
 
