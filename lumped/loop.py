@@ -1359,6 +1359,11 @@ def _plot_flow_area(result: dict, outdir: Path, plt) -> str:
     if result["report"]["selected"]:
         ax.plot(d.x / MM, area(result["cfg_final"], p1), "+", color="tab:blue", ms=10, mew=1.5,
                 label=f"+ {result['report']['selected']}")
+    elif result["report"].get("best_partial") and result.get("rows"):
+        f = result["rows"][0]["_fit"]
+        pb, _ = prob.predict(f.cfg, want_x=False)
+        ax.plot(d.x / MM, area(f.cfg, pb), "+", color="tab:orange", ms=10, mew=1.5,
+                label=f"+ {result['report']['best_partial']} (best partial, not selected)")
     ax.axhline(0, color="k", lw=0.6)
     ax.axvline(0, color="k", lw=0.6)
     ax.set_xlabel("reported stroke x [mm]")
