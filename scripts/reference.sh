@@ -10,4 +10,10 @@ start=$(date +%s)
 valvelut run --cores "${CORES:-2}" -- "$@"
 echo "[reference] workflow wall time: $(( $(date +%s) - start )) s"
 echo "[reference] steady characteristic of the reference valve (results/reference_prv/characteristic.csv):"
-column -s, -t < results/reference_prv/characteristic.csv
+python - <<'PY'
+import csv
+rows = list(csv.reader(open("results/reference_prv/characteristic.csv")))
+w = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+for r in rows:
+    print("  ".join(c.rjust(n) for c, n in zip(r, w)))
+PY
