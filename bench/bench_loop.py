@@ -29,7 +29,9 @@ def model_for(cfg):
         from lumped.forces import LutForceModel
         from pipeline import lut
 
-        return LutForceModel(lut.read(config.REFERENCE_LUT, fill="linear")), "reference LUT (failed points filled)"
+        table = lut.read(config.REFERENCE_LUT, fill="linear")
+        if table.valve["geometry"] == cfg["geometry"]:
+            return LutForceModel(table), "reference LUT (failed points filled)"
     return synth.reynolds_table_model(cfg), "analytic-array LUT (reference LUT not built yet)"
 
 

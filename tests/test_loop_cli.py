@@ -128,6 +128,11 @@ def test_seed_table_with_the_reference_lut(tmp_path):
     """The committed reference run (reports/loop_dalla_vedova): held stroke; the stroke offset is the
     effect the data point to (selected, or the best partial candidate when the table leaves a residual
     it cannot explain - then the report says unexplained, never a confident wrong answer)."""
+    from pipeline import lut as L
+
+    valve = L.read(config.REFERENCE_LUT, allow_holes=True).valve
+    if valve["geometry"] != config.load()["geometry"]:
+        pytest.skip("the reference LUT was computed for another geometry than cases/reference_prv.toml (being rebuilt)")
     rep_path = tmp_path / "rep.json"
     assert main(["loop", "--measured", SEED, "--fill", "linear", "--report", str(rep_path)]) == 0
     rep = json.loads(rep_path.read_text())
