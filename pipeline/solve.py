@@ -327,36 +327,36 @@ def write_control_dict(cfg: dict, case_dir: str | Path, stop_at: str = "endTime"
     return foam.write_dict(Path(case_dir) / "system" / "controlDict", cd)
 
 
+TEMPLATE = Path(__file__).resolve().parent.parent / "cases" / "template"
+
+
+def _template(name: str) -> dict:
+    """A dictionary of the case template ``cases/template/system/<name>`` (parsed by PyFoam)."""
+    path = TEMPLATE / "system" / name
+    if not path.is_file():
+        raise ValveLutError(f"{path}: case template file missing")
+    return foam.read_dict(path).content
+
+
 def _write_schemes(case_dir, turbulence) -> None:
-    div = {"default": "none",
-           "div(phi,U)": "bounded Gauss linearUpwind grad(U)",
-           "div((nuEff*dev2(T(grad(U)))))": "Gauss linear"}
-    if turbulence == "kOmegaSST":
-        div["div(phi,k)"] = "bounded Gauss upwind"
-        div["div(phi,omega)"] = "bounded Gauss upwind"
-    foam.write_dict(case_dir / "system" / "fvSchemes", {
-        "ddtSchemes": {"default": "steadyState"},
-        "gradSchemes": {"default": "Gauss linear", "grad(U)": "cellLimited Gauss linear 1"},
-        "divSchemes": {f'"{k}"' if "(" in k else k: v for k, v in div.items()},
-        "laplacianSchemes": {"default": "Gauss linear limited corrected 0.5"},
-        "interpolationSchemes": {"default": "linear"},
-        "snGradSchemes": {"default": "limited corrected 0.5"},
-        "wallDist": {"method": "meshWave"},
-    })
+    """fvSchemes of the case template, as is (laminar cases ignore the k/omega entries)."""
+    foam.write_dict(case_dir / "system" / "fvSchemes", _template("fvSchemes"))
 
 
 def _write_solution(cfg, case_dir, turbulence) -> None:
+    """fvSolution of the case template with the relaxation and correctors of the valve file."""
     s = cfg["solver"]
-    sym = {"solver": "smoothSolver", "smoother": "symGaussSeidel", "tolerance": 1e-10, "relTol": 0.1}
-    eqs = {"U": s["relax_U"]}
+    d = _template("fvSolution")
+    d["SIMPLE"]["nNonOrthogonalCorrectors"] = int(s["non_orthogonal_correctors"])
+    d["relaxationFactors"]["fields"]["p"] = s["relax_p"]
+    eqs = d["relaxationFactors"]["equations"]
+    eqs["U"] = s["relax_U"]
+    key = '"(k|omega)"'
     if turbulence == "kOmegaSST":
-        eqs['"(k|omega)"'] = s["relax_turbulence"]
-    foam.write_dict(case_dir / "system" / "fvSolution", {
-        "solvers": {"p": {"solver": "GAMG", "smoother": "GaussSeidel", "tolerance": 1e-9, "relTol": 0.05},
-                    '"(U|k|omega)"': sym},
-        "SIMPLE": {"nNonOrthogonalCorrectors": int(s["non_orthogonal_correctors"]), "consistent": "yes"},
-        "relaxationFactors": {"fields": {"p": s["relax_p"]}, "equations": eqs},
-    })
+        eqs[key] = s["relax_turbulence"]
+    elif key in eqs:
+        del eqs[key]
+    foam.write_dict(case_dir / "system" / "fvSolution", d)
 
 
 # ------------------------------------------------------------------------------------ .dat files
