@@ -240,7 +240,7 @@ def test_spread_edge_cases():
 # ------------------------------------------------------------------ turbulence rule
 
 def test_turbulence_rule_by_gap_reynolds_number():
-    cfg = valvelut.config.load()
+    cfg = valvelut.config.load(overrides={"solver.turbulence": "auto"})  # the reference valve fixes kOmegaSST
     rho, nu = cfg["fluid"]["density"], cfg["fluid"]["viscosity"]
     x, dp = 0.4e-3, 12e5
     q, re = solve.gap_reynolds_estimate(cfg, x, dp)
