@@ -904,7 +904,8 @@ def model_table(data: dict) -> str:
     return "\n".join(rows)
 
 
-def plot_cd_re(points: list[dict], path: str | Path, models: dict | None = None) -> Path:
+def plot_cd_re(points: list[dict], path: str | Path, models: dict | None = None,
+               seat_diameter: float | None = None) -> Path:
     """Cd and the force coefficient F/(dp A_seat) against the gap Reynolds number, one line per stroke
     (the table's points), with the laminar / kOmegaSST comparison points when given."""
     import matplotlib
@@ -914,8 +915,8 @@ def plot_cd_re(points: list[dict], path: str | Path, models: dict | None = None)
 
     from valvelut import config as vconfig
 
-    cfg = vconfig.load()
-    a_seat = math.pi * cfg["geometry"]["seat_diameter"] ** 2 / 4
+    d = seat_diameter or vconfig.load()["geometry"]["seat_diameter"]
+    a_seat = math.pi * d ** 2 / 4
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     xs = sorted({p["stroke"] for p in points})
     for x in xs:
