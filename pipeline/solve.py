@@ -625,6 +625,9 @@ def run(cfg: dict, case_dir: str | Path) -> dict:
     """Run a case made by :func:`setup`: ``solver.stop_rule`` "mean" hands it to
     :func:`pipeline.study.run_case` (running-mean rule for oscillating cases), "window" to
     :func:`run_window` below."""
+    case_dir = Path(case_dir)
+    if not (case_dir / "case.json").is_file() or not (case_dir / "system" / "controlDict").is_file():
+        raise ValveLutError(f"{case_dir}: not a case made by pipeline.solve.setup (case.json/controlDict missing)")
     if cfg["solver"].get("stop_rule", "window") == "mean":
         from pipeline import study
 

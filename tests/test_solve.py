@@ -30,7 +30,8 @@ def disc_cfg(**overrides) -> dict:
             "geometry.chamber_diameter": 32e-3, "geometry.inlet_length": 16e-3, "geometry.chamber_length": 20e-3,
             "solver.max_iterations": 1500,
             "solver.min_iterations": 60, "solver.window": 60, "solver.tolerance": 1e-3,
-            "solver.non_orthogonal_correctors": 0}  # the disc mesh is orthogonal
+            "solver.non_orthogonal_correctors": 0,  # the disc mesh is orthogonal
+            "solver.turbulence": "auto", "solver.stop_rule": "window", "solver.max_spread": 0.05}
     base.update(overrides)
     return valvelut.config.load(overrides=base)
 
