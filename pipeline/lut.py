@@ -88,6 +88,15 @@ TABLES: dict[str, TableSpec] = {
     "spread_cd": TableSpec("1", "relative max-min spread of cd over the final window", "diag"),
     "uncertainty_cd": TableSpec("1", "relative standard uncertainty of cd (iterative spread; + mesh GCI)", "diag"),
     "uncertainty_force": TableSpec("1", "relative standard uncertainty of the axial force", "diag"),
+    # mesh study (pipeline.study, docs/cfd_fidelity.md): GCI of the table's mesh, iterative standard error
+    "gci_cd": TableSpec("1", "grid convergence index (Roache, Fs 1.25) of cd on the table's mesh, relative", "diag"),
+    "gci_force": TableSpec("1", "grid convergence index of the axial force on the table's mesh, relative", "diag"),
+    "sem_cd": TableSpec("1", "relative standard error of the iteration mean of cd (autocorrelation-corrected)", "diag"),
+    "sem_force": TableSpec("1", "relative standard error of the iteration mean of the axial force", "diag"),
+    # cavitation flag: minimum absolute pressure against fluid.vapour_pressure
+    "p_min_abs": TableSpec("Pa", "minimum absolute pressure in the domain (p_min + fluid.atmospheric_pressure)", "diag"),
+    "cavitation": TableSpec("1", "minimum absolute pressure below the vapour pressure (single-phase result "
+                                 "not physical there)", "flag", "int8"),
 }
 RESULT_TABLES = tuple(k for k, s in TABLES.items() if s.kind == "result")
 REQUIRED_TABLES = ("cd", "force_axial", "force_pressure", "force_viscous", "flow_force", "flow_rate",
@@ -96,6 +105,7 @@ FLAG_META = {
     "status": (list(STATUS_CODES.values()), " ".join(STATUS_CODES)),
     "converged": ([0, 1], "failed_or_missing converged"),
     "turbulence": (list(TURBULENCE_CODES.values()), " ".join(TURBULENCE_CODES)),
+    "cavitation": ([0, 1], "no_cavitation p_min_abs_below_vapour_pressure"),
 }
 
 # 1-D tables over stroke (computed from the geometry of the valve).
@@ -222,8 +232,9 @@ def grid_points(points: list[dict], cfg: dict) -> dict[str, np.ndarray]:
         grids["status"][i, j] = STATUS_CODES[status]
         grids["converged"][i, j] = int(ok)
         grids["turbulence"][i, j] = _turbulence(p, label)
+        _cavitation(p, cfg, grids, i, j, label)
         for name, spec in TABLES.items():
-            if name in ("status", "converged", "turbulence"):
+            if name in ("status", "converged", "turbulence", "p_min_abs", "cavitation"):
                 continue
             if spec.kind == "result":
                 # failed points are masked: their values are never trusted
@@ -235,6 +246,17 @@ def grid_points(points: list[dict], cfg: dict) -> dict[str, np.ndarray]:
             else:
                 grids[name][i, j] = _float(p, name, label, required=False)
     return grids
+
+
+def _cavitation(p: dict, cfg: dict, grids: dict, i: int, j: int, label: str) -> None:
+    """p_min_abs = p_min (gauge) + fluid.atmospheric_pressure (or the point's own p_min_abs) and the
+    cavitation flag p_min_abs < fluid.vapour_pressure (-1 where p_min is unknown)."""
+    pa = _float(p, "p_min_abs", label, required=False)
+    if not math.isfinite(pa):
+        pm = _float(p, "p_min", label, required=False)
+        pa = pm + cfg["fluid"].get("atmospheric_pressure", 101325.0) if math.isfinite(pm) else math.nan
+    grids["p_min_abs"][i, j] = pa
+    grids["cavitation"][i, j] = int(pa < cfg["fluid"]["vapour_pressure"]) if math.isfinite(pa) else -1
 
 
 def stroke_tables(cfg: dict) -> dict[str, np.ndarray]:

@@ -241,3 +241,35 @@ def test_turbulence_rule_thresholds():
     assert solve.choose_turbulence(cfg, 0.85e-3, 6e5)[0] == "kOmegaSST"
     _, re_est = solve.choose_turbulence(cfg, 0.4e-3, 6e5)
     assert re_est == pytest.approx(1.4 * 0.4e-3 * math.sqrt(2 * 6e5 / 900) / 25e-6)
+
+
+def test_lut_carries_cavitation_and_mesh_uncertainty(tmp_path):
+    from pipeline import lut
+
+    if "cavitation" not in lut.TABLES:
+        pytest.skip("LUT without the cavitation table")
+    cfg = valvelut.config.apply_overrides(valvelut.config.load(), {"sweep.strokes": [0.1e-3, 0.5e-3],
+                                                                    "sweep.pressure_drops": [6e5, 12e5]})
+    pts = []
+    for x in cfg["sweep"]["strokes"]:
+        for dp in cfg["sweep"]["pressure_drops"]:
+            fa = 0.9 * dp * 2.8e-4
+            pts.append({"stroke": x, "pressure_drop": dp, "pressure_drop_actual": dp, "flow_rate": 1e-4,
+                        "flow_imbalance": 0.0, "cd": 0.5, "force_axial": fa, "force_pressure": fa,
+                        "force_viscous": 0.0, "flow_force": 1.0, "jet_angle": 45.0,
+                        "p_min": -50e3 if dp < 1e6 else -150e3, "status": "converged", "converged": True,
+                        "iterations": 300, "wall_time": 1.0, "cells": 100, "residual_p": 1e-4, "residual_U": 1e-4,
+                        "spread_flow": 1e-3, "spread_force": 1e-3, "spread_cd": 1e-3, "uncertainty_cd": 0.0,
+                        "uncertainty_force": 0.0, "turbulence": "laminar", "re_gap": 500.0,
+                        "sem_cd": 1e-3, "sem_force": 2e-3})
+    data = {"points": [{"stroke": 0.1e-3, "pressure_drop": 6e5, "refinements": [2.0, 1.4, 1.0], "cells": [400, 200, 100],
+                        "cd": study.gci([1.0, 1.01, 1.04], [1, 1.4, 2]).as_dict(),
+                        "force_axial": study.gci([1.0, 1.002, 1.008], [1, 1.4, 2]).as_dict()}]}
+    study.attach_uncertainty(pts, data, 2.0)
+    assert all(p["gci_cd"] > 0 and p["uncertainty_cd"] > p["gci_cd"] / 2 for p in pts)
+    path = lut.write(tmp_path / "t.h5", pts, cfg)
+    L = lut.read(path)
+    assert np.array_equal(L.tables["cavitation"], [[0, 1], [0, 1]])
+    assert L.tables["p_min_abs"][0, 0] == pytest.approx(101325 - 50e3)
+    assert np.all(L.tables["gci_cd"] > 0) and np.all(L.tables["sem_force"] == 2e-3)
+    assert L.tables["uncertainty_cd"][0, 0] == pytest.approx(math.hypot(1e-3, pts[0]["gci_cd"] / 2))
