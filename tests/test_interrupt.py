@@ -74,13 +74,10 @@ def test_kill_while_a_case_is_solving(reference, tmp_path, finished_before_kill)
     for p, mtime in finished.items():
         assert p.stat().st_mtime_ns == mtime, f"{p} was recomputed"
     a, b = lutmod.read(reference), lutmod.read(lut)
-    kept = np.zeros(a.converged.shape, dtype=bool)
-    for p in finished:
-        kept[int(p.parent.parent.name[1:]), int(p.parent.name[2:])] = True
     np.testing.assert_array_equal(a.tables["converged"], b.tables["converged"])
     for name in ("cd", "force_axial", "flow_rate"):
-        # cases re-solved after the kill: the mean rule stops at an iteration that depends on when the
-        # monitor polls (machine load), so a rerun agrees within the mean's tolerance, not to the bit
+        # the reference is a separate run: the mean rule stops at an iteration that depends on when the
+        # monitor polls (machine load), so two runs agree within the mean's tolerance, not to the bit
         # (3e-5 in Cd seen with load 10 on two cores); an idle machine gives identical numbers
         np.testing.assert_allclose(a.tables[name], b.tables[name], rtol=3e-3, equal_nan=True, err_msg=name)
     assert not list(tmp_path.glob("results/**/.*.tmp*")), "temporary files left behind"
