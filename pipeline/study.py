@@ -381,7 +381,12 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
     proc, log = foam.popen("simpleFoam", case_dir, parallel=nproc)
     status, reason, stats, stop_at = "running", "", {}, None
     killed = False
-    last_judge = 0
+    # The rule is judged at fixed checkpoints (every CHECK iterations) on the series truncated there,
+    # and the statistics use the series up to the stopping checkpoint: the result does not depend
+    # on when the monitor happened to poll (a rerun of a killed sweep reproduces the table).
+    check = 10
+    next_check = check
+    stop_iter = None
     try:
         while proc.poll() is None:
             time.sleep(solve.POLL)
@@ -400,14 +405,17 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
                 proc.terminate()
                 killed = True
                 break
-            n = len(s["iteration"])
-            if n - last_judge >= 10:  # the statistics cost a few ms: every 10 iterations is plenty
-                last_judge = n
-                action, st = judge_mean_drift(s, lim)
-                if action == "stop" or v.action == "stop":
+            last_it = s["iteration"][-1]
+            while stop_iter is None and next_check <= last_it:
+                keep = s["iteration"] <= next_check
+                sc = {k: val[keep] for k, val in s.items()}
+                action, st = judge_mean_drift(sc, lim)
+                if action == "stop" or solve.judge(sc, lim_div).action == "stop":
+                    stop_iter = next_check
                     status, stats = "converged", st
                     solve.request_stop(case_dir)
                     stop_at = time.time()
+                next_check += check
         try:
             proc.wait(timeout=30)
         except Exception:  # noqa: BLE001
@@ -421,11 +429,16 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
     wall = time.time() - t0
     reader.update()
     s = reader.series()
+    if stop_iter is not None and s:
+        keep = s["iteration"] <= stop_iter
+        s = {k: val[keep] for k, val in s.items()}
     rc = proc.returncode
     if status != "failed" and rc != 0 and not killed:
         status, reason = "failed", f"simpleFoam crashed (exit {rc}): {foam._last_error(log)}"
     n_it = int(s["iteration"][-1]) if s and len(s["iteration"]) else 0
-    out = {"status": status, "reason": reason, "iterations": max(n_it, solve._last_log_time(log)),
+    out = {"status": status, "reason": reason,
+           "iterations": stop_iter if stop_iter is not None else max(n_it, solve._last_log_time(log)),
+           "iterations_run": max(n_it, solve._last_log_time(log)),
            "wall_time": wall, "returncode": rc, "stopped_by_monitor": stop_at is not None,
            "turbulence": case["turbulence"], "pressure_drop": case["pressure_drop"], "stroke": case["stroke"],
            "stop_rule": "mean", "sem_tolerance": lim.sem_tolerance}

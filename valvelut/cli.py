@@ -207,7 +207,7 @@ def cmd_run(args) -> int:
     if not args.dry_run and (workdir / ".snakemake" / "locks").is_dir() and any((workdir / ".snakemake" / "locks").iterdir()):
         if _other_snakemake_running(workdir):
             raise ValveLutError(f"{workdir}: another snakemake run is working in this folder")
-        subprocess.run(base + ["--unlock"], capture_output=True, cwd=workdir)
+        subprocess.run(base + ["--unlock", "--config", f"valve={valve}"], capture_output=True, cwd=workdir)
     cmd = base + ["--cores", str(args.cores), "--rerun-incomplete"]
     extra = list(args.snakemake_args)
     conf = [f"valve={valve}"] + ([f"lut={Path(args.lut).resolve()}"] if args.lut else [])
