@@ -9,6 +9,11 @@ from valvelut import config
 LPM = steady.LPM
 
 
+# The valve these tests were written on (the reference valve's dimensions may change).
+PINNED = {"geometry.seat_diameter": 19e-3, "geometry.poppet_diameter": 26e-3, "geometry.chamber_diameter": 38e-3,
+          "spring.preload": 227.0}
+
+
 def routh_critical_damping(cfg, m, q):
     """Independent check: Routh-Hurwitz on the 3rd-order linear model (x, v, p)."""
     pt = steady.solve(cfg, m, q)
@@ -29,7 +34,7 @@ def routh_critical_damping(cfg, m, q):
 
 
 def test_linearised_eigenvalues_and_critical_damping():
-    cfg = config.load(overrides={"damping.viscous": 0.0})
+    cfg = config.load(overrides={**PINNED, "damping.viscous": 0.0})
     m = AnalyticForceModel(cfg)
     q = 2 * LPM
     lin = stability.linearise(cfg, m, q)
@@ -39,7 +44,7 @@ def test_linearised_eigenvalues_and_critical_damping():
     assert stability.linearise(config.apply_overrides(cfg, {"damping.viscous": 1.1 * cc}), m, q)["stable"]
     assert not stability.linearise(config.apply_overrides(cfg, {"damping.viscous": 0.9 * cc}), m, q)["stable"]
     # the seed paper's c = 50 N s/m is stable everywhere on the characteristic
-    seed = config.load()
+    seed = config.load(overrides=PINNED)
     for qq in (1, 10, 30, 65):
         assert stability.linearise(seed, m, qq * LPM)["stable"]
     # more flow (larger opening) is more stable
@@ -47,7 +52,7 @@ def test_linearised_eigenvalues_and_critical_damping():
 
 
 def test_map_friction_stabilises_low_damping():
-    cfg = config.load()
+    cfg = config.load(overrides=PINNED)
     m = AnalyticForceModel(cfg)
     res = stability.stability_map(cfg, m, 1 * LPM, frictions=[0.0, 1.0], dampings=[0.0, 50.0], t_end=0.02)
     assert res["classes"][0][0] == "chattering"  # no friction, no damping: hits the seat
@@ -57,7 +62,7 @@ def test_map_friction_stabilises_low_damping():
 
 
 def test_less_friction_narrower_loop_until_oscillation():
-    cfg = config.load()
+    cfg = config.load(overrides=PINNED)
     m = AnalyticForceModel(cfg)
     res = stability.loop_widths(cfg, m, 20 * LPM, [3.0, 1.0], damping=5.0, q_hi=70 * LPM, q_lo=5 * LPM,
                                 t_ramp=0.5)

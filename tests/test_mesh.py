@@ -62,7 +62,7 @@ def face_area_vector(p):
 TEST_GEOMETRY = {"geometry.seat_diameter": 16e-3, "geometry.poppet_diameter": 22e-3,
                  "geometry.chamber_diameter": 32e-3, "geometry.inlet_length": 16e-3,
                  "geometry.chamber_length": 20e-3, "geometry.cone_half_angle_deg": 45.0,
-                 "geometry.stem_diameter": 0.0}
+                 "geometry.stem_diameter": 0.0, "mesh.refinement": 1.0}
 
 
 @pytest.fixture(scope="module")
