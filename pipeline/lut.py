@@ -36,6 +36,7 @@ import h5py
 import numpy as np
 
 from valvelut.errors import ValveLutError
+from valvelut.io import json_default as _json_default
 
 LUT_FORMAT_VERSION = 1
 AXES = ("stroke", "pressure_drop")
@@ -327,16 +328,6 @@ def file_attrs(cfg: dict, extra_attrs: dict | None = None) -> dict[str, str]:
     for k, v in extra.items():
         attrs[str(k)] = v if isinstance(v, str) else json.dumps(v, sort_keys=True, default=_json_default)
     return attrs
-
-
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
 def _atomic(out: str | Path, writer: Callable[[Path], None]) -> Path:

@@ -13,9 +13,10 @@ Use it for every user-facing output (LUTs, reports, exports, CSV, PNG)::
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator
 
 
 def temp_name(path: str | Path) -> Path:
@@ -49,3 +50,21 @@ def atomic_write(path: str | Path, data: str | bytes, encoding: str = "utf-8") -
             fh.flush()
             os.fsync(fh.fileno())
     return path
+
+
+def json_default(obj: Any) -> Any:
+    """``json.dumps(default=...)`` for numpy scalars/arrays and paths."""
+    import numpy as np
+
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def write_json(path: str | Path, data: Any) -> Path:
+    """Write ``data`` as indented, key-sorted JSON, atomically."""
+    return atomic_write(path, json.dumps(data, indent=2, sort_keys=True, default=json_default) + "\n")
