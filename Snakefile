@@ -43,12 +43,13 @@ rule geometry:
         f"{CFD}/x{{ix}}/geometry/geometry.json",
     params:
         cfd=HASH,
+        valve=VALVE,
     log:
         f"{CFD}/logs/geometry_x{{ix}}.log",
     benchmark:
         f"{CFD}/benchmarks/geometry_x{{ix}}.tsv"
     shell:
-        "valvelut cfd geometry --valve {VALVE} --stroke-index {wildcards.ix} "
+        "valvelut cfd geometry --valve {params.valve} --stroke-index {wildcards.ix} "
         "--out $(dirname {output}) > {log} 2>&1"
 
 
@@ -59,12 +60,13 @@ rule mesh:
         f"{CFD}/x{{ix}}/mesh/mesh.json",
     params:
         cfd=HASH,
+        valve=VALVE,
     log:
         f"{CFD}/logs/mesh_x{{ix}}.log",
     benchmark:
         f"{CFD}/benchmarks/mesh_x{{ix}}.tsv"
     shell:
-        "valvelut cfd mesh --valve {VALVE} --stroke-index {wildcards.ix} "
+        "valvelut cfd mesh --valve {params.valve} --stroke-index {wildcards.ix} "
         "--out $(dirname {output}) > {log} 2>&1"
 
 
@@ -75,13 +77,17 @@ rule solve:
         f"{CFD}/x{{ix}}/dp{{jp}}/solve.json",
     params:
         cfd=HASH,
+        valve=VALVE,
     threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=60,
     log:
         f"{CFD}/logs/solve_x{{ix}}_dp{{jp}}.log",
     benchmark:
         f"{CFD}/benchmarks/solve_x{{ix}}_dp{{jp}}.tsv"
     shell:
-        "valvelut cfd solve --valve {VALVE} --mesh $(dirname {input}) --dp-index {wildcards.jp} "
+        "valvelut cfd solve --valve {params.valve} --mesh $(dirname {input}) --dp-index {wildcards.jp} "
         "--out $(dirname {output}) > {log} 2>&1"
 
 
@@ -92,12 +98,13 @@ rule post:
         f"{CFD}/x{{ix}}/dp{{jp}}/point.json",
     params:
         cfd=HASH,
+        valve=VALVE,
     log:
         f"{CFD}/logs/post_x{{ix}}_dp{{jp}}.log",
     benchmark:
         f"{CFD}/benchmarks/post_x{{ix}}_dp{{jp}}.tsv"
     shell:
-        "valvelut cfd post --valve {VALVE} --case $(dirname {input}) --out {output} > {log} 2>&1"
+        "valvelut cfd post --valve {params.valve} --case $(dirname {input}) --out {output} > {log} 2>&1"
 
 
 rule lut:
@@ -107,12 +114,13 @@ rule lut:
         LUT,
     params:
         cfd=HASH,
+        valve=VALVE,
     log:
         f"{CFD}/logs/lut.log",
     benchmark:
         f"{CFD}/benchmarks/lut.tsv"
     shell:
-        "valvelut cfd lut --valve {VALVE} --out {output} {input} > {log} 2>&1"
+        "valvelut cfd lut --valve {params.valve} --out {output} {input} > {log} 2>&1"
 
 
 rule characteristic:
@@ -121,10 +129,12 @@ rule characteristic:
         valve=VALVE,
     output:
         f"results/{NAME}/characteristic.csv",
+    params:
+        q_lpm=Q_LPM,
     log:
         f"results/{NAME}/logs/characteristic.log",
     benchmark:
         f"results/{NAME}/benchmarks/characteristic.tsv"
     shell:
-        "valvelut simulate --valve {input.valve} --lut {input.lut} --q-lpm {Q_LPM} "
+        "valvelut simulate --valve {input.valve} --lut {input.lut} --q-lpm {params.q_lpm} "
         "--out {output} > {log} 2>&1"
