@@ -410,6 +410,11 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
                 keep = s["iteration"] <= next_check
                 sc = {k: val[keep] for k, val in s.items()}
                 action, st = judge_mean_drift(sc, lim)
+                if next_check % 50 == 0:  # progress in the case's log (the workflow's solve log)
+                    scale = float(case.get("wedge_scale", 1.0))
+                    sem = st.get("flow", {}).get("rel_sem", float("nan")) if st else float("nan")
+                    print(f"[{case_dir.name}] iteration {next_check}: Q {sc['flow_in'][-1] * scale * 6e4:.3f} l/min, "
+                          f"F {sc['force_z'][-1] * scale:.2f} N, sem(Q) {sem:.2g}", flush=True)
                 if action == "stop" or solve.judge(sc, lim_div).action == "stop":
                     stop_iter = next_check
                     status, stats = "converged", st
