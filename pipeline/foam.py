@@ -83,6 +83,21 @@ def popen(app: str, case: str | Path, args: list[str] | None = None, log: str | 
     return proc, log
 
 
+def finish(proc: subprocess.Popen, timeout: float = 30.0) -> None:
+    """End a process started by :func:`popen`: wait up to ``timeout`` s for it to exit (after a
+    ``stopAt writeNow`` or a terminate), kill it otherwise, and close its log."""
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        close_popen(proc)
+
+
 def close_popen(proc: subprocess.Popen) -> None:
     fh = getattr(proc, "_valvelut_log", None)
     if fh is not None:

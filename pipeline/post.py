@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from valvelut.errors import ValveLutError
-from valvelut.io import atomic_write
+from valvelut.io import atomic_write, read_json
 
 POINT_KEYS = (
     "stroke", "pressure_drop", "pressure_drop_actual", "flow_rate", "flow_imbalance", "cd",
@@ -44,15 +44,6 @@ POINT_KEYS = (
 )
 NAN = float("nan")
 JET_SAMPLES = 60
-
-
-def _load(path: Path, what: str) -> dict:
-    if not path.is_file():
-        raise ValveLutError(f"{path}: {what} not found")
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValveLutError(f"{path}: malformed {what} ({exc})") from None
 
 
 def _f(v) -> float:
@@ -66,9 +57,9 @@ def _f(v) -> float:
 def point(cfg: dict, case_dir: str | Path) -> dict:
     """The point dict of a finished case (see the module docstring); also written to point.json."""
     case_dir = Path(case_dir)
-    case = _load(case_dir / "case.json", "case.json (run pipeline.solve.setup first)")
-    solve = _load(case_dir / "solve.json", "solve.json (run pipeline.solve.run first)")
-    mesh = _load(case_dir / "mesh.json", "mesh.json") if (case_dir / "mesh.json").is_file() else {}
+    case = read_json(case_dir / "case.json", "case.json (run pipeline.solve.setup first)")
+    solve = read_json(case_dir / "solve.json", "solve.json (run pipeline.solve.run first)")
+    mesh = read_json(case_dir / "mesh.json", "mesh.json") if (case_dir / "mesh.json").is_file() else {}
     _check_same(cfg, case, case_dir)
     rho, nu = cfg["fluid"]["density"], cfg["fluid"]["viscosity"]
     d = cfg["geometry"]["seat_diameter"]

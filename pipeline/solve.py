@@ -691,16 +691,8 @@ def run_window(cfg: dict, case_dir: str | Path) -> dict:
                 proc.terminate()
                 killed = True
                 break
-        try:
-            proc.wait(timeout=30)
-        except Exception:
-            proc.kill()
-            proc.wait()
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        foam.close_popen(proc)
+        foam.finish(proc)
     wall = time.time() - t0
     reader.update()
     s = reader.series()

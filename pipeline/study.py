@@ -421,16 +421,8 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
                     solve.request_stop(case_dir)
                     stop_at = time.time()
                 next_check += check
-        try:
-            proc.wait(timeout=30)
-        except Exception:  # noqa: BLE001
-            proc.kill()
-            proc.wait()
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        foam.close_popen(proc)
+        foam.finish(proc)
     wall = time.time() - t0
     reader.update()
     s = reader.series()

@@ -26,19 +26,9 @@ from pathlib import Path
 
 from . import __version__, config
 from .errors import ValveLutError
-from .io import write_json
+from .io import read_json, write_json
 
 COMMAND_MODULES = ("lumped.commands", "lumped.loop", "pipeline.lut_cli", "pipeline.study_cli")
-
-
-def read_json(path: str | Path):
-    path = Path(path)
-    if not path.is_file():
-        raise ValveLutError(f"{path}: file not found")
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValveLutError(f"{path}: not valid JSON ({exc})") from None
 
 
 # ----------------------------------------------------------------- config

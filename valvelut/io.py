@@ -68,3 +68,16 @@ def json_default(obj: Any) -> Any:
 def write_json(path: str | Path, data: Any) -> Path:
     """Write ``data`` as indented, key-sorted JSON, atomically."""
     return atomic_write(path, json.dumps(data, indent=2, sort_keys=True, default=json_default) + "\n")
+
+
+def read_json(path: str | Path, what: str = "JSON file") -> Any:
+    """Read a JSON file; a missing or malformed file is a one-line ValveLutError naming it."""
+    from .errors import ValveLutError
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValveLutError(f"{path}: {what} not found")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValveLutError(f"{path}: malformed {what} ({exc})") from None
