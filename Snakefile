@@ -1,8 +1,10 @@
 # valvelut workflow: valve definition -> geometry -> wedge mesh -> steady OpenFOAM cases
-# -> post-processing -> HDF5 LUT -> lumped steady characteristic.
+# -> post-processing -> HDF5 LUT -> LUT plots and lumped steady characteristic.
 #
 #   snakemake --cores 2                                  # reference valve
 #   snakemake --cores 2 --config valve=cases/my.toml     # another valve
+#   snakemake --report report.html                       # HTML report: LUT plots, characteristic
+#   snakemake --profile profiles/slurm                   # on a SLURM cluster (resources per rule)
 #
 # The sweep is computed in Python from the validated valve file. CFD results live under
 # results/<name>/cfd-<hash>/ where <hash> covers only the CFD-relevant sections
@@ -11,9 +13,17 @@
 # person can copy and rerun.
 
 from pathlib import Path
+from snakemake.exceptions import WorkflowError
+from snakemake.utils import validate
+from pipeline.plots import FIGURES
 from valvelut import config as vconfig
+from valvelut.errors import config_error_line
 
 configfile: str(Path(workflow.basedir) / "workflow" / "config.yaml")
+try:  # keys, types and defaults: workflow/config.schema.yaml
+    validate(config, "workflow/config.schema.yaml")
+except WorkflowError as e:
+    raise WorkflowError(config_error_line(e)) from None
 
 VALVE = str(Path(config["valve"]))
 CFG = vconfig.load(VALVE)
@@ -27,6 +37,11 @@ JP = [f"{j:02d}" for j in range(NP)]
 LUT = config.get("lut") or f"luts/{NAME}.h5"
 Q_LPM = ",".join(str(q) for q in config["q_lpm"])
 
+PLOTS = f"results/{NAME}/plots"
+PLOT_FILES = [f"{PLOTS}/{png}" for png in FIGURES]  # what valvelut inspect --plot writes
+
+report: "workflow/report/workflow.rst"
+
 wildcard_constraints:
     ix=r"\d\d",
     jp=r"\d\d",
@@ -36,6 +51,7 @@ rule all:
     input:
         LUT,
         f"results/{NAME}/characteristic.csv",
+        PLOT_FILES,
 
 
 rule geometry:
@@ -44,6 +60,10 @@ rule geometry:
     params:
         cfd=HASH,
         valve=VALVE,
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
     log:
         f"{CFD}/logs/geometry_x{{ix}}.log",
     benchmark:
@@ -61,6 +81,10 @@ rule mesh:
     params:
         cfd=HASH,
         valve=VALVE,
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
     log:
         f"{CFD}/logs/mesh_x{{ix}}.log",
     benchmark:
@@ -99,6 +123,10 @@ rule post:
     params:
         cfd=HASH,
         valve=VALVE,
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
     log:
         f"{CFD}/logs/post_x{{ix}}_dp{{jp}}.log",
     benchmark:
@@ -115,6 +143,10 @@ rule lut:
     params:
         cfd=HASH,
         valve=VALVE,
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
     log:
         f"{CFD}/logs/lut.log",
     benchmark:
@@ -128,9 +160,14 @@ rule characteristic:
         lut=LUT,
         valve=VALVE,
     output:
-        f"results/{NAME}/characteristic.csv",
+        report(f"results/{NAME}/characteristic.csv", category="Characteristic", labels={"valve": NAME},
+               caption="workflow/report/characteristic.rst"),
     params:
         q_lpm=Q_LPM,
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
     log:
         f"results/{NAME}/logs/characteristic.log",
     benchmark:
@@ -138,3 +175,21 @@ rule characteristic:
     shell:
         "valvelut simulate --valve {input.valve} --lut {input.lut} --q-lpm {params.q_lpm} "
         "--out {output} > {log} 2>&1"
+
+
+rule plots:
+    input:
+        LUT,
+    output:
+        **{Path(png).stem: report(png, category="LUT plots", labels={"valve": NAME, "figure": Path(png).stem},
+                                  caption="workflow/report/plots.rst") for png in PLOT_FILES},
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    log:
+        f"results/{NAME}/logs/plots.log",
+    benchmark:
+        f"results/{NAME}/benchmarks/plots.tsv"
+    shell:
+        "valvelut inspect {input} --plot $(dirname {output.cd}) > {log} 2>&1"

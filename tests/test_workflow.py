@@ -1,7 +1,9 @@
 """The Snakemake workflow: the DAG is right, and a change of lumped parameters reruns no CFD.
 
 The dry-run tests are fast; `test_tiny_workflow_runs_and_lumped_change_reruns_no_cfd` runs the real
-workflow (blockMesh, simpleFoam, post, LUT, characteristic) on a 2-stroke x 1-dp sweep.
+workflow (blockMesh, simpleFoam, post, LUT, plots, characteristic) on a 2-stroke x 2-dp sweep, the
+report test reuses that run, and the local-cluster test runs a 2-stroke x 1-dp sweep through the
+emulated scheduler of profiles/local-cluster.
 """
 import json
 import os
@@ -37,7 +39,7 @@ def dry_run(workdir: Path, valve: Path, *extra):
 
 def job_counts(text: str) -> Counter:
     counts = Counter()
-    for m in re.finditer(r"^\s*(all|geometry|mesh|solve|post|lut|characteristic)\s+(\d+)\s*$", text, re.M):
+    for m in re.finditer(r"^\s*(all|geometry|mesh|solve|post|lut|characteristic|plots)\s+(\d+)\s*$", text, re.M):
         counts[m.group(1)] = int(m.group(2))
     return counts
 
@@ -65,7 +67,59 @@ def test_dry_run_lists_the_whole_sweep(tmp_path):
     nx, npd = len(cfg["sweep"]["strokes"]), len(cfg["sweep"]["pressure_drops"])
     assert c["geometry"] == nx and c["mesh"] == nx
     assert c["solve"] == nx * npd and c["post"] == nx * npd
-    assert c["lut"] == 1 and c["characteristic"] == 1
+    assert c["lut"] == 1 and c["characteristic"] == 1 and c["plots"] == 1
+
+
+def _snakemake_fails(workdir: Path, *config):
+    cmd = SNAKEMAKE + ["--directory", str(workdir), "--cores", "1", "-n", "--config",
+                       f"valve={ROOT / 'cases' / 'reference_prv.toml'}", *config]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=_env(), cwd=workdir)
+    assert r.returncode != 0, r.stdout + r.stderr
+    return r.stdout + r.stderr
+
+
+@pytest.mark.parametrize("entry, line", [
+    ("bogus=1", "config: unknown key 'bogus' (allowed: valve, lut, q_lpm)"),
+    ("q_lpm=abc", "config q_lpm: 'abc' is not of type 'array'"),
+    ("q_lpm=[20,x]", "config q_lpm[1]: 'x' is not a flow > 0 [l/min]"),
+    ("q_lpm=[20,-5]", "config q_lpm[1]: '-5' is not a flow > 0 [l/min]"),
+    ("lut=3", "config lut: 3 is not of type"),
+])
+def test_config_schema_names_the_bad_key_on_one_line(tmp_path, entry, line):
+    out = _snakemake_fails(tmp_path, entry)
+    assert line in out, out
+    msg = next(ln for ln in out.splitlines() if ln.startswith(line.split(":")[0] + ":"))
+    assert "schema" not in msg and len(msg) < 200, msg  # the key and value, not the whole schema
+
+
+def test_config_schema_declares_every_key_with_description_and_default():
+    import yaml
+
+    schema = yaml.safe_load((ROOT / "workflow" / "config.schema.yaml").read_text())
+    config = yaml.safe_load((ROOT / "workflow" / "config.yaml").read_text())
+    assert schema["additionalProperties"] is False
+    assert set(schema["properties"]) == set(config) == {"valve", "lut", "q_lpm"}
+    for key, prop in schema["properties"].items():
+        assert prop["description"] and prop["default"] == config[key], key
+
+
+def test_every_rule_declares_threads_and_resources(tmp_path):
+    """threads in the Snakefile, and mem_mb and runtime as the scheduler sees them, on every rule."""
+    text = (ROOT / "Snakefile").read_text()
+    rules = dict(re.findall(r"^rule (\w+):\n((?:(?:    .*)?\n)+?)(?=^\S|\Z)", text, re.M))
+    rules.pop("all")
+    assert set(rules) == {"geometry", "mesh", "solve", "post", "lut", "characteristic", "plots"}
+    for rule, body in rules.items():
+        assert re.search(r"^    threads: \d+$", body, re.M), rule
+    cmd = SNAKEMAKE + ["--directory", str(tmp_path), "--cores", "1", "-n", "--config",
+                       f"valve={ROOT / 'cases' / 'reference_prv.toml'}", f"lut={tmp_path}/lut.h5"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=_env(), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    jobs = [(rule, res) for rule, res in re.findall(r"^rule (\w+):\n(?:    .*\n)*?    resources: (.*)$",
+                                                     r.stdout + r.stderr, re.M) if rule != "all"]
+    assert {rule for rule, _ in jobs} == set(rules)
+    for rule, res in jobs:
+        assert re.search(r"\bmem_mb=\d+", res) and re.search(r"\bruntime=\d+", res), (rule, res)
 
 
 def test_lumped_parameters_do_not_change_cfd_paths(tmp_path):
@@ -130,6 +184,50 @@ def test_tiny_workflow_runs_and_lumped_change_reruns_no_cfd(tiny_run):
         valve.write_text(original)
     assert c["characteristic"] == 1
     assert c["solve"] == 0 and c["mesh"] == 0 and c["post"] == 0 and c["lut"] == 0
+
+
+@pytest.mark.cfd
+def test_report_shows_the_lut_plots_and_the_characteristic(tiny_run):
+    """snakemake --report on the finished tiny workflow: one HTML file with the plots of the LUT,
+    the characteristic CSV and the workflow description."""
+    from pipeline.plots import FIGURES
+
+    work, valve, lut = tiny_run
+    assert sorted(p.name for p in (work / "results" / "tiny" / "plots").glob("*.png")) == sorted(FIGURES)
+    report = work / "report.html"
+    cmd = SNAKEMAKE + ["--directory", str(work), "--report", str(report),
+                       "--config", f"valve={valve}", f"lut={lut}", "q_lpm=[20,30]"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=_env(), cwd=work, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    html = report.read_text()
+    for name in (*FIGURES, "characteristic.csv", "LUT plots", "Characteristic", "valvelut workflow for the valve"):
+        assert name in html, name
+
+
+LOCAL_CLUSTER_TINY = {**TINY, "sweep": {**TINY["sweep"], "pressure_drops": [8e5]}}
+
+
+@pytest.mark.cfd
+def test_local_cluster_profile_submits_every_job_through_the_scheduler_scripts(tmp_path):
+    """The tiny workflow (2 strokes x 1 dp) with --profile profiles/local-cluster up to the LUT and its
+    plots (the characteristic needs >= 2 pressure drops): every job went through
+    scripts/local_submit.sh (one job record each, exit code 0) and the LUT is there."""
+    if not foam.available():
+        pytest.skip("OpenFOAM not installed")
+    valve = write_valve(tmp_path / "tiny.toml", **LOCAL_CLUSTER_TINY)
+    lut = tmp_path / "tiny.h5"
+    cmd = SNAKEMAKE + ["plots", "--directory", str(tmp_path), "--profile", str(ROOT / "profiles" / "local-cluster"),
+                       "--config", f"valve={valve}", f"lut={lut}"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=_env(), cwd=tmp_path, timeout=600)
+    out = r.stdout + r.stderr
+    assert r.returncode == 0, out[-4000:]
+    assert lut.is_file() and (tmp_path / "results" / "tiny" / "plots" / "cd.png").is_file()
+    jobs = [d for d in (tmp_path / ".snakemake" / "local-cluster").iterdir() if d.is_dir()]
+    rules = Counter(json.loads((d / "properties.json").read_text())["rule"] for d in jobs)
+    assert rules == {"geometry": 2, "mesh": 2, "solve": 2, "post": 2, "lut": 1, "plots": 1}
+    for d in jobs:
+        assert (d / "exit").read_text().strip() == "0", (d / "log").read_text()[-2000:]
+    assert len(re.findall(r"with external jobid '\d+'", out)) == len(jobs), out[-4000:]
 
 
 @pytest.mark.cfd

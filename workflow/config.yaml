@@ -1,4 +1,6 @@
-# Workflow configuration (override with: snakemake --config valve=cases/other.toml)
+# Workflow configuration (override with: snakemake --config valve=cases/other.toml).
+# Every key is declared, with its type, meaning and default, in workflow/config.schema.yaml;
+# an unknown key or a wrong type is an error.
 # valve: the valve definition (TOML, validated by valvelut.config)
 valve: cases/reference_prv.toml
 # lut: where the LUT is written; empty = luts/<valve name>.h5
