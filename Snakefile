@@ -94,14 +94,29 @@ rule mesh:
         "--out $(dirname {output}) > {log} 2>&1"
 
 
+def solve_inputs(wc):
+    """The stroke's mesh and, with solver.initial_fields = previous_dp, the previous pressure drop's
+    finished case: the pressure drops of a stroke are a chain (each starts from the previous
+    solution scaled), the strokes run in parallel."""
+    ins = {"mesh": f"{CFD}/x{wc.ix}/mesh/mesh.json"}
+    if CFG["solver"]["initial_fields"] == "previous_dp" and int(wc.jp) > 0:
+        ins["init"] = f"{CFD}/x{wc.ix}/dp{int(wc.jp) - 1:02d}/solve.json"
+    return ins
+
+
+def init_option(wc, input):
+    return f"--init-from {Path(input.init).parent}" if "init" in input.keys() else ""
+
+
 rule solve:
     input:
-        f"{CFD}/x{{ix}}/mesh/mesh.json",
+        unpack(solve_inputs),
     output:
         f"{CFD}/x{{ix}}/dp{{jp}}/solve.json",
     params:
         cfd=HASH,
         valve=VALVE,
+        init=init_option,
     threads: 1
     resources:
         mem_mb=2000,
@@ -111,8 +126,8 @@ rule solve:
     benchmark:
         f"{CFD}/benchmarks/solve_x{{ix}}_dp{{jp}}.tsv"
     shell:
-        "valvelut cfd solve --valve {params.valve} --mesh $(dirname {input}) --dp-index {wildcards.jp} "
-        "--out $(dirname {output}) > {log} 2>&1"
+        "valvelut cfd solve --valve {params.valve} --mesh $(dirname {input.mesh}) --dp-index {wildcards.jp} "
+        "{params.init} --out $(dirname {output}) > {log} 2>&1"
 
 
 rule post:

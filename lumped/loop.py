@@ -1190,32 +1190,8 @@ def write_report(path, report: dict) -> None:
     atomic_write_text(path, json.dumps(_jsonable(report), indent=2) + "\n")
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return repr(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return json.dumps(str(v))
-
-
-def valve_toml(cfg: dict, header: list[str]) -> str:
-    lines = [f"# {h}" for h in header] + [""]
-    for section, vals in cfg.items():
-        lines.append(f"[{section}]")
-        for k, v in vals.items():
-            lines.append(f"{k} = {_toml_value(v)}")
-        lines.append("")
-    return "\n".join(lines)
-
-
-def write_valve(path, cfg: dict, header: list[str]) -> None:
-    text = valve_toml(cfg, header)
-    vconfig.resolve(__import__("tomllib").loads(text), str(path))  # must load back
-    atomic_write_text(path, text)
+valve_toml = vconfig.valve_toml
+write_valve = vconfig.write_valve
 
 
 def _savefig(fig, path: Path) -> None:

@@ -164,13 +164,22 @@ def _clean_results(case_dir: Path) -> None:
 
 # ------------------------------------------------------------------------------------ set-up
 
-def setup(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path) -> dict:
+def setup(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path,
+          init_from: str | Path | None = None) -> dict:
     """Write a ready-to-run simpleFoam case for pressure drop ``dp`` [Pa] on the mesh in ``mesh_dir``.
+
+    ``init_from``: a finished case on the same mesh at another pressure drop (the previous one of the
+    sweep); its solution, scaled to ``dp`` (:func:`initialise_from`), is the initial field and the
+    inlet pressure is not ramped.  A source that failed or has no solution gives a cold start (from
+    rest, with the ramp); ``case.json`` says which (``initial_fields``).
 
     Returns (and writes ``case_dir/case.json``) the case description: dp, stroke, turbulence model,
     estimated gap Reynolds number, wedge angle, cells.
     """
     mesh_dir, case_dir = Path(mesh_dir), Path(case_dir)
+    source = _usable_source(init_from, mesh_dir) if init_from else None
+    if source is not None and int(cfg["solver"]["ramp_iterations"]) != 0:
+        cfg = {**cfg, "solver": {**cfg["solver"], "ramp_iterations": 0}}
     src = mesh_dir / "constant" / "polyMesh"
     for name in ("points", "faces", "owner", "neighbour", "boundary"):
         if not (src / name).is_file() and not (src / (name + ".gz")).is_file():
@@ -215,8 +224,98 @@ def setup(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path) -> d
     write_control_dict(cfg, case_dir)
     _write_schemes(case_dir, turbulence)
     _write_solution(cfg, case_dir, turbulence)
+    if init_from is None:
+        case["initial_fields"] = {"kind": "rest"}
+    elif source is None:
+        case["initial_fields"] = {"kind": "rest", "note": f"{init_from}: no usable solution (failed, missing "
+                                                          "or on another mesh); cold start"}
+    else:
+        src_dp = float(json.loads((source / "case.json").read_text())["pressure_drop"])
+        fields = initialise_from(source, case_dir, src_dp, dp, case["p_outlet_kinematic"])
+        case["initial_fields"] = {"kind": "scaled", "source": str(source), "source_pressure_drop": src_dp,
+                                  "fields": fields}
     (case_dir / "case.json").write_text(json.dumps(case, indent=1))
     return case
+
+
+def _usable_source(init_from: str | Path, mesh_dir: Path) -> Path | None:
+    """``init_from`` if it is a finished, not failed case on the same mesh as ``mesh_dir`` (same stroke
+    and cell count), with a solution time folder; else None."""
+    src = Path(init_from)
+    try:
+        case = json.loads((src / "case.json").read_text())
+        solved = json.loads((src / "solve.json").read_text())
+        here = _mesh_info(mesh_dir)
+    except (OSError, ValueError):
+        return None
+    if solved.get("status") == "failed" or not _solution_times(src):
+        return None
+    if case.get("cells") != here.get("cells") or not math.isclose(float(case.get("stroke", -1.0)),
+                                                                   float(here.get("stroke", -2.0)), rel_tol=1e-9):
+        return None
+    return src
+
+
+def _solution_times(case_dir: Path) -> list[Path]:
+    out = []
+    for p in Path(case_dir).iterdir():
+        if p.is_dir():
+            try:
+                if float(p.name) > 0:
+                    out.append(p)
+            except ValueError:
+                pass
+    return sorted(out, key=lambda p: float(p.name))
+
+
+_INTERNAL = re.compile(r"internalField\s+(nonuniform\s+List<(\w+)>\s*(\d+)\s*\((.*?)\)\s*;|uniform\s+([^;]+);)", re.S)
+
+
+def _scale_values(text: str, kind: str, factor: float, offset: float = 0.0) -> str:
+    if kind == "scalar":
+        vals = np.array(text.split(), dtype=float)
+        return "\n".join(f"{offset + factor * (v - offset):.9g}" for v in vals)
+    rows = re.findall(r"\(([^()]*)\)", text)
+    out = []
+    for r in rows:
+        v = np.array(r.split(), dtype=float) * factor
+        out.append("(" + " ".join(f"{c:.9g}" for c in v) + ")")
+    return "\n".join(out)
+
+
+def initialise_from(source_case: str | Path, case_dir: str | Path, dp_source: float, dp_new: float,
+                    p_out_kinematic: float = 0.0) -> list[str]:
+    """Initial internal fields of ``case_dir`` (same mesh) from the latest solution of ``source_case``
+    at another pressure drop, scaled to the new one (the flow pattern hardly changes with dp: Cd
+    depends on the Reynolds number only, which changes by the root of the dp ratio): p - p_out by
+    dp_new/dp_source, U, omega and nut by its square root, k by the ratio.  Boundary conditions stay
+    the new case's.  Returns the fields initialised.
+
+    Measured (reference valve, refinement 2, kOmegaSST, 0.4 mm): 15 bar from the 12 bar solution
+    stops after 210 iterations instead of 1,110 from rest, with Cd and force within 0.04 %."""
+    src, dst = Path(source_case), Path(case_dir)
+    times = _solution_times(src)
+    if not times:
+        raise ValveLutError(f"{src}: no solution to initialise from")
+    last = times[-1]
+    ratio = dp_new / dp_source
+    factors = {"p": (ratio, p_out_kinematic), "U": (math.sqrt(ratio), 0.0), "k": (ratio, 0.0),
+               "omega": (math.sqrt(ratio), 0.0), "nut": (math.sqrt(ratio), 0.0)}
+    done = []
+    for name, (f, off) in factors.items():
+        s, d = last / name, dst / "0" / name
+        if not (s.is_file() and d.is_file()):
+            continue
+        m = _INTERNAL.search(s.read_text())
+        if not m or not m.group(1).startswith("nonuniform"):
+            continue
+        kind, n, body = m.group(2), m.group(3), m.group(4)
+        new_internal = f"internalField nonuniform List<{kind}> {n}\n(\n{_scale_values(body, kind, f, off)}\n);"
+        dtext = d.read_text()
+        dtext = re.sub(r"internalField\s+uniform\s+[^;]+;", lambda _: new_internal, dtext, count=1)
+        d.write_text(dtext)
+        done.append(name)
+    return done
 
 
 def _bc(patches: dict, special: dict, wall: dict) -> dict:
@@ -348,6 +447,7 @@ def _write_solution(cfg, case_dir, turbulence) -> None:
     s = cfg["solver"]
     d = _template("fvSolution")
     d["SIMPLE"]["nNonOrthogonalCorrectors"] = int(s["non_orthogonal_correctors"])
+    d["solvers"]["p"]["relTol"] = s["p_relative_tolerance"]
     d["relaxationFactors"]["fields"]["p"] = s["relax_p"]
     eqs = d["relaxationFactors"]["equations"]
     eqs["U"] = s["relax_U"]

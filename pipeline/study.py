@@ -537,14 +537,12 @@ def run_point(cfg: dict, stroke: float, dp: float, root: str | Path, mesh_dir: s
         mesh.build(cfg, stroke, mesh_dir)
     t_mesh = time.time() - t0
     case_dir = root / "case"
-    if init_from:
+    if init_from and not init_dp:  # another stroke: interpolate its fields onto this mesh
         cfg = _with(cfg, {"solver.ramp_iterations": 0})
-    solve.setup(cfg, mesh_dir, dp, case_dir)
-    if init_from:
-        if init_dp:
-            init_from_solution(init_from, case_dir, init_dp, dp, cfg["outlet"]["pressure"] / cfg["fluid"]["density"])
-        else:
-            map_fields(init_from, case_dir)
+        solve.setup(cfg, mesh_dir, dp, case_dir)
+        map_fields(init_from, case_dir)
+    else:  # same mesh, another dp: its solution scaled (solve.initialise_from)
+        solve.setup(cfg, mesh_dir, dp, case_dir, init_from=init_from)
     info = run_case(cfg, case_dir) if rule == "mean" else solve.run(cfg, case_dir)
     pt = post.point(cfg, case_dir)
     pt.update(point_extra(cfg, pt, info))
@@ -639,51 +637,12 @@ def _json_default(o):
 
 # ------------------------------------------------------------------------------------ initial fields
 
-_INTERNAL = re.compile(r"internalField\s+(nonuniform\s+List<(\w+)>\s*(\d+)\s*\((.*?)\)\s*;|uniform\s+([^;]+);)", re.S)
-
-
-def _scale_values(text: str, kind: str, factor: float, offset: float = 0.0) -> str:
-    if kind == "scalar":
-        vals = np.array(text.split(), dtype=float)
-        return "\n".join(f"{offset + factor * (v - offset):.9g}" for v in vals)
-    rows = re.findall(r"\(([^()]*)\)", text)
-    out = []
-    for r in rows:
-        v = np.array(r.split(), dtype=float) * factor
-        out.append("(" + " ".join(f"{c:.9g}" for c in v) + ")")
-    return "\n".join(out)
-
-
 def init_from_solution(source_case: str | Path, case_dir: str | Path, dp_source: float, dp_new: float,
                        p_out_kinematic: float = 0.0) -> list[str]:
-    """Initial internal fields of ``case_dir`` (same mesh) from the latest solution of ``source_case``
-    at another pressure drop, scaled to the new one (the flow pattern hardly changes with dp: Cd is
-    nearly constant): p - p_out by dp_new/dp_source, U, omega and nut by its square root, k by the
-    ratio.  Boundary conditions stay the new case's.  Returns the fields initialised."""
-    src, dst = Path(source_case), Path(case_dir)
-    times = sorted((p for p in src.iterdir() if p.is_dir() and _is_num(p.name) and float(p.name) > 0),
-                   key=lambda p: float(p.name))
-    if not times:
-        raise ValveLutError(f"{src}: no solution to initialise from")
-    last = times[-1]
-    ratio = dp_new / dp_source
-    factors = {"p": (ratio, p_out_kinematic), "U": (math.sqrt(ratio), 0.0), "k": (ratio, 0.0),
-               "omega": (math.sqrt(ratio), 0.0), "nut": (math.sqrt(ratio), 0.0)}
-    done = []
-    for name, (f, off) in factors.items():
-        s, d = last / name, dst / "0" / name
-        if not (s.is_file() and d.is_file()):
-            continue
-        m = _INTERNAL.search(s.read_text())
-        if not m or not m.group(1).startswith("nonuniform"):
-            continue
-        kind, n, body = m.group(2), m.group(3), m.group(4)
-        new_internal = f"internalField nonuniform List<{kind}> {n}\n(\n{_scale_values(body, kind, f, off)}\n);"
-        dtext = d.read_text()
-        dtext = re.sub(r"internalField\s+uniform\s+[^;]+;", lambda _: new_internal, dtext, count=1)
-        d.write_text(dtext)
-        done.append(name)
-    return done
+    """:func:`pipeline.solve.initialise_from` (kept under this name for the study scripts)."""
+    from pipeline import solve
+
+    return solve.initialise_from(source_case, case_dir, dp_source, dp_new, p_out_kinematic)
 
 
 def replay(s: dict, lim: MeanLimits, every: int = 10) -> dict:

@@ -119,7 +119,7 @@ def test_loop_on_a_lut_file_with_holes(tmp_path, capsys):
     assert main(["loop", "--measured", str(csv), "--lut", str(path), "--fill", "nearest", "--smooth-lut",
                  "--report", str(rep)]) == 0
     sm = json.loads(rep.read_text())["lut_smoothing"]
-    assert sm["degree"] in (1, 2, 3) and sm["points"] == 23 and sm["cd_rms_rel_residual_pct"] < 5
+    assert sm["degree"] in (1, 2, 3) and sm["points"] == len(cfg["sweep"]["strokes"]) * len(cfg["sweep"]["pressure_drops"]) - 1 and sm["cd_rms_rel_residual_pct"] < 5
     assert sm["degree_loo_chi2_per_point"][str(sm["degree"])] == min(sm["degree_loo_chi2_per_point"].values())
 
 

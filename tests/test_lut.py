@@ -29,13 +29,10 @@ D = 16e-3
 # ----------------------------------------------------------------------------- helpers
 
 def make_cfg(strokes=None, dps=None) -> dict:
-    over = {}
-    if strokes is not None:
-        over["sweep.strokes"] = list(strokes)
-    if dps is not None:
-        over["sweep.pressure_drops"] = list(dps)
-    cfg = config.load()
-    return config.apply_overrides(cfg, over) if over else cfg
+    """The reference valve with a 6 x 4 sweep (the tests' shapes do not follow the valve file's sweep)."""
+    over = {"sweep.strokes": list(strokes if strokes is not None else [0.1e-3, 0.25e-3, 0.4e-3, 0.55e-3, 0.7e-3, 0.85e-3]),
+            "sweep.pressure_drops": list(dps if dps is not None else [6e5, 9e5, 12e5, 15e5])}
+    return config.apply_overrides(config.load(), over)
 
 
 def synth_point(x: float, dp: float, status: str = "converged") -> dict:

@@ -54,8 +54,9 @@ def synth_points(cfg: dict, failed=(), missing=()) -> list[dict]:
 
 
 @pytest.fixture(scope="module")
-def cfg():
-    return config.load()
+def cfg():  # a 6 x 4 sweep, whatever the reference valve's is
+    return config.apply_overrides(config.load(), {"sweep.strokes": [0.1e-3, 0.25e-3, 0.4e-3, 0.55e-3, 0.7e-3, 0.85e-3],
+                                                  "sweep.pressure_drops": [6e5, 9e5, 12e5, 15e5]})
 
 
 @pytest.fixture(scope="module")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 from pathlib import Path
 
@@ -407,3 +408,60 @@ def test_wall_clock_limit_stops_and_judges(disc_mesh, tmp_path):
     assert "solver.timeout" in r["reason"] and r["stopped_by_monitor"]
     assert r["status"] in ("averaged", "failed") and r["iterations"] < 100000
     assert r["wall_time"] < 30
+
+
+# ------------------------------------------------------------------ initial fields from the previous dp
+
+def _internal(path: Path) -> np.ndarray:
+    m = solve._INTERNAL.search(path.read_text())
+    assert m and m.group(1).startswith("nonuniform"), path
+    return np.array([float(v) for v in re.findall(r"[-+0-9.eE]+", m.group(4))])
+
+
+@pytest.mark.cfd
+def test_case_initialised_from_previous_dp_is_scaled_and_reaches_the_settled_state(disc_mesh, tmp_path):
+    """solver.initial_fields = previous_dp: the 12 bar case starts from the 8 bar solution with p - p_out
+    scaled by 12/8 and U by sqrt(12/8) exactly, no ramp.  It stops (mean rule) within 0.2 % of the state a
+    cold start reaches only after ~4,500 iterations (run here for 6,000), after ~200 iterations.
+    (A cold start under the mean rule stops after ~350 iterations 2 % away from it: the disc valve's
+    laminar start-up wanders for thousands of iterations.)"""
+    cfg, mesh_dir = disc_mesh
+    cfg = valvelut.config.apply_overrides(cfg, {"solver.stop_rule": "mean", "solver.min_iterations": 200})
+    solve.setup(cfg, mesh_dir, 8e5, tmp_path / "a")
+    ra = solve.run(cfg, tmp_path / "a")
+    assert ra["status"] in ("converged", "averaged"), ra["reason"]
+    case = solve.setup(cfg, mesh_dir, 12e5, tmp_path / "b", init_from=tmp_path / "a")
+    init = case["initial_fields"]
+    assert init["kind"] == "scaled" and init["source_pressure_drop"] == 8e5 and {"p", "U"} <= set(init["fields"])
+    last = solve._solution_times(tmp_path / "a")[-1]
+    p_out = case["p_outlet_kinematic"]
+    np.testing.assert_allclose(_internal(tmp_path / "b" / "0" / "p") - p_out,
+                               (_internal(last / "p") - p_out) * 1.5, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(_internal(tmp_path / "b" / "0" / "U"), _internal(last / "U") * math.sqrt(1.5),
+                               rtol=1e-7, atol=1e-12)
+    assert "uniformFixedValue" not in (tmp_path / "b" / "0" / "p").read_text()  # no ramp
+    rb = solve.run(cfg, tmp_path / "b")
+    assert rb["status"] == "converged"
+    # from rest: 6,000 iterations, the mean of the last 1,000 (the start-up has died out by ~4,500)
+    settled = valvelut.config.apply_overrides(cfg, {"solver.stop_rule": "window", "solver.window": 1000,
+                                                    "solver.tolerance": 1e-9, "solver.min_iterations": 6000,
+                                                    "solver.max_iterations": 6000, "solver.max_spread": 1.0})
+    solve.setup(settled, mesh_dir, 12e5, tmp_path / "c")
+    rc = solve.run(settled, tmp_path / "c")
+    assert rc["status"] == "averaged", rc["reason"]
+    print("iterations from the 8 bar solution", rb["iterations"], "from rest", rc["iterations"])
+    for k in ("flow_in", "force_z"):  # within twice the rule's sem_tolerance (1e-3): measured 0.13 %
+        assert rb["means"][k] == pytest.approx(rc["means"][k], rel=2e-3), k
+
+
+@pytest.mark.cfd
+def test_initialising_from_a_failed_or_missing_case_is_a_cold_start(disc_mesh, tmp_path):
+    cfg, mesh_dir = disc_mesh
+    bad = valvelut.config.apply_overrides(cfg, {"solver.ramp_iterations": 0, "solver.relax_U": 1.5,
+                                                "solver.relax_p": 2.0, "solver.max_iterations": 200})
+    solve.setup(bad, mesh_dir, 12e5, tmp_path / "bad")
+    assert solve.run(bad, tmp_path / "bad")["status"] == "failed"
+    for src in (tmp_path / "bad", tmp_path / "missing"):
+        case = solve.setup(cfg, mesh_dir, 9e5, tmp_path / "new", init_from=src)
+        assert case["initial_fields"]["kind"] == "rest" and "cold start" in case["initial_fields"]["note"]
+        assert "uniformFixedValue" in (tmp_path / "new" / "0" / "p").read_text()  # ramped from rest

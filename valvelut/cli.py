@@ -97,7 +97,11 @@ def cmd_solve(args) -> int:
     cfg = config.load(args.valve, args.set)
     dp = _index(cfg["sweep"]["pressure_drops"], args.dp_index, "sweep.pressure_drops")
     case = Path(args.out)
-    solve.setup(cfg, Path(args.mesh), dp, case)
+    c = solve.setup(cfg, Path(args.mesh), dp, case, init_from=args.init_from)
+    if args.init_from:
+        print(f"solve {case.name}: initial fields {c['initial_fields']['kind']}"
+              + (f" from {args.init_from}" if c["initial_fields"]["kind"] == "scaled" else
+                 f" ({c['initial_fields'].get('note', '')})"), file=sys.stderr)
     info = retry.run_with_retry(cfg, case, log=lambda msg: print(msg, file=sys.stderr))
     n = len(info.get("attempts", [])) or 1
     print(f"solve {case.name}: status={info.get('status')} iterations={info.get('iterations')} "
@@ -233,6 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mesh", required=True)
     p.add_argument("--dp-index", type=int, required=True)
     p.add_argument("--out", required=True)
+    p.add_argument("--init-from", help="finished case on the same mesh (another dp) whose solution, scaled, "
+                                       "starts this one (solver.initial_fields = previous_dp)")
     p.set_defaults(func=cmd_solve)
     p = csub.add_parser("post", help="integrate forces and flows of one case")
     _add_valve(p)

@@ -108,6 +108,9 @@ SCHEMA: dict[str, dict[str, Param]] = {
     "mesh": {
         "cells_across_gap": Param(10, "-", "cells across the gap at the smallest stroke (>= 10)", lo=4, kind=I),
         "refinement": Param(1.0, "-", "global refinement factor (mesh study)", positive=True),
+        "chamber_scale": Param(1.0, "-", "factor on the chamber cell counts (blocks 4-5: radial, block 5: axial) on top of "
+                               "mesh.refinement; < 1 coarsens the chamber, where the GCI of Cd and force is not decided, "
+                               "and keeps the gap resolution", positive=True, hi=4.0),
         "wedge_angle_deg": Param(5.0, "deg", "wedge opening angle", lo=0.5, hi=10.0),
     },
     "solver": {
@@ -117,6 +120,10 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "stop_rule": Param("mean", "", "mean: stop when the running mean of flow, dp and force is known to solver.sem_tolerance "
                            "(oscillating cases; pipeline.study.run_case) | window: stop when the max-min spread over "
                            "solver.window falls below solver.tolerance (pipeline.solve)", kind=C, choices=("mean", "window")),
+        "initial_fields": Param("previous_dp", "", "previous_dp: each case after the first pressure drop of a stroke starts "
+                                "from the previous one's solution scaled to its dp (the workflow chains the pressure drops "
+                                "of a stroke; 3-5x fewer iterations) | rest: every case from rest with the inlet ramp",
+                                kind=C, choices=("previous_dp", "rest")),
         "sem_tolerance": Param(1e-3, "-", "relative standard error of the mean (autocorrelation-corrected) at which the mean rule stops", positive=True),
         "max_iterations": Param(3000, "-", "iteration limit per case", lo=10, kind=I),
         "min_iterations": Param(100, "-", "iterations before convergence is judged", lo=1, kind=I),
@@ -130,6 +137,7 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "turbulence_intensity": Param(0.05, "-", "kOmegaSST inlet turbulence intensity", positive=True, hi=1.0),
         "turbulence_length_fraction": Param(0.07, "-", "kOmegaSST inlet mixing length as a fraction of seat_diameter", positive=True, hi=1.0),
         "ramp_iterations": Param(50, "-", "iterations over which the inlet pressure ramps from 1 % to dp (a sudden start from rest blows up SIMPLEC into a spurious state); 0 = no ramp", lo=0, kind=I),
+        "p_relative_tolerance": Param(0.05, "-", "relTol of the GAMG pressure solve per SIMPLEC iteration (the case template's value)", positive=True, hi=0.9),
         "non_orthogonal_correctors": Param(1, "-", "SIMPLE nNonOrthogonalCorrectors (the blockMesh valve wedge has ~43 deg non-orthogonality)", lo=0, hi=5, kind=I),
         "timeout": Param(0.0, "s", "wall-clock limit per case: a case still running then is stopped (writeNow) and judged on its last window like one at max_iterations; 0 = none", lo=0.0),
         "max_imbalance": Param(0.5, "-", "relative flow imbalance |in-out|/in that, still growing over a window past min_iterations, marks divergence", positive=True),
@@ -322,3 +330,35 @@ def describe() -> list[dict]:
         for s, params in SCHEMA.items()
         for k, p in params.items()
     ]
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return json.dumps(str(v))
+
+
+def valve_toml(cfg: dict, header: list[str]) -> str:
+    """A resolved config as valve-definition TOML (every parameter written out), ``header`` as comments."""
+    lines = [f"# {h}" for h in header] + [""]
+    for section, vals in cfg.items():
+        lines.append(f"[{section}]")
+        for k, v in vals.items():
+            lines.append(f"{k} = {_toml_value(v)}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_valve(path, cfg: dict, header: list[str]) -> None:
+    """Write ``cfg`` as a valve file that loads back to the same values (checked before writing)."""
+    from valvelut.io import atomic_write
+
+    text = valve_toml(cfg, header)
+    resolve(tomllib.loads(text), str(path))
+    atomic_write(path, text)
