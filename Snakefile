@@ -150,9 +150,13 @@ rule post:
         "valvelut cfd post --valve {params.valve} --case $(dirname {input}) --out {output} > {log} 2>&1"
 
 
+MESH_STUDY = CFG["uncertainty"]["mesh_study"]  # GCI of this mesh -> the LUT's uncertainty (absolute path)
+
+
 rule lut:
     input:
-        expand(f"{CFD}/x{{ix}}/dp{{jp}}/point.json", ix=IX, jp=JP),
+        points=expand(f"{CFD}/x{{ix}}/dp{{jp}}/point.json", ix=IX, jp=JP),
+        mesh_study=[MESH_STUDY] if MESH_STUDY else [],
     output:
         LUT,
     params:
@@ -167,7 +171,7 @@ rule lut:
     benchmark:
         f"{CFD}/benchmarks/lut.tsv"
     shell:
-        "valvelut cfd lut --valve {params.valve} --out {output} {input} > {log} 2>&1"
+        "valvelut cfd lut --valve {params.valve} --out {output} {input.points} > {log} 2>&1"
 
 
 rule characteristic:

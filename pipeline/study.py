@@ -697,8 +697,8 @@ def mesh_study(cfg: dict, points=MESH_STUDY_POINTS, refinements=REFINEMENTS, out
                 rec[q]["sem"] = [runs[f].get("sem_cd" if q == "cd" else "sem_force") for f in fs]
         recs.append(rec)
         if out:
-            _write_json(out, {"points": recs, "refinements": list(fs)})
-    return {"points": recs}
+            _write_json(out, {"points": recs, "refinements": list(fs), "family": gci_family(cfg)})
+    return {"points": recs, "refinements": list(sorted(refinements, reverse=True)), "family": gci_family(cfg)}
 
 
 MODEL_STUDY_POINTS = ((0.1e-3, 6e5), (0.25e-3, 9e5), (0.4e-3, 6e5), (0.55e-3, 9e5), (0.4e-3, 15e5),
@@ -940,6 +940,43 @@ def default_gci(data: dict, refinement: float) -> list[dict]:
     return out
 
 
+# What a mesh study's GCI is about: the valve, flow model and mesh family, not the sweep, the refinement
+# of one mesh, or how long cases run.
+GCI_FAMILY_IGNORE = {"sweep": None, "mesh": ("refinement",),
+                     "solver": ("initial_fields", "max_iterations", "min_iterations", "timeout", "processes",
+                                "sem_tolerance", "max_spread", "window", "tolerance", "stop_rule")}
+
+
+def gci_family(cfg: dict) -> dict:
+    """The part of a valve's CFD spec that a mesh study's GCI holds for (see ``GCI_FAMILY_IGNORE``)."""
+    from valvelut import config as vconfig
+
+    spec = json.loads(json.dumps(vconfig.cfd_spec(cfg), default=float))
+    for sec, keys in GCI_FAMILY_IGNORE.items():
+        if keys is None:
+            spec.pop(sec, None)
+        else:
+            for k in keys:
+                spec.get(sec, {}).pop(k, None)
+    return spec
+
+
+def check_family(data: dict, cfg: dict, source: str) -> None:
+    """ValveLutError unless the mesh study ``data`` was run on ``cfg``'s valve and mesh family."""
+    fam = data.get("family")
+    if fam is None:
+        raise ValveLutError(f"{source}: mesh study without a 'family' record (rerun valvelut study mesh)")
+    mine = gci_family(cfg)
+    diff = [f"{s}.{k}: {fam.get(s, {}).get(k)!r} vs {v!r}" for s, vals in mine.items() for k, v in vals.items()
+            if fam.get(s, {}).get(k) != v]
+    if diff:
+        raise ValveLutError(f"{source}: mesh study of another valve or mesh family (differs in {'; '.join(diff[:3])})")
+    refs = [float(r) for r in data.get("refinements", [])]
+    f = float(cfg["mesh"]["refinement"])
+    if refs and not min(refs) - 1e-9 <= f <= max(refs) + 1e-9:
+        raise ValveLutError(f"{source}: mesh.refinement {f:g} outside the study's meshes {min(refs):g}..{max(refs):g}")
+
+
 def attach_uncertainty(points: list[dict], data: dict, refinement: float) -> None:
     """Per-point uncertainty for the LUT: gci_cd / gci_force from the mesh study (largest over dp at the
     studied strokes, interpolated in stroke) and the combined relative standard uncertainty
@@ -953,9 +990,12 @@ def attach_uncertainty(points: list[dict], data: dict, refinement: float) -> Non
         g = mesh_uncertainty_grid(pts, xs, [0.0], key)[:, 0]
         for p, gi in zip(points, g):
             p[f"gci_{key}"] = float(gi)
-            sem = p.get(f"sem_{key}")
-            sem = float(sem) if sem is not None and math.isfinite(float(sem)) else 0.0
             name = "uncertainty_cd" if key == "cd" else "uncertainty_force"
+            sem = p.get(f"sem_{key}")
+            if sem is None:  # a workflow point (pipeline.post): its uncertainty so far is the iterative one
+                sem = p.get(name)
+            sem = float(sem) if sem is not None and math.isfinite(float(sem)) else 0.0
+            p[f"sem_{key}"] = sem
             p[name] = math.hypot(sem, gi / 2.0)
 
 

@@ -9,6 +9,7 @@ import pytest
 
 import valvelut.config
 from pipeline import study
+from valvelut.errors import ValveLutError
 
 
 def _seq(p, hs, phi0=1.0, c=0.3):
@@ -273,3 +274,77 @@ def test_lut_carries_cavitation_and_mesh_uncertainty(tmp_path):
     assert L.tables["p_min_abs"][0, 0] == pytest.approx(101325 - 50e3)
     assert np.all(L.tables["gci_cd"] > 0) and np.all(L.tables["sem_force"] == 2e-3)
     assert L.tables["uncertainty_cd"][0, 0] == pytest.approx(math.hypot(1e-3, pts[0]["gci_cd"] / 2))
+
+
+def _study_data(cfg, refinements=(2.0, 1.4, 1.0)):
+    return {"refinements": list(refinements), "family": study.gci_family(cfg),
+            "points": [{"stroke": 0.1e-3, "pressure_drop": 6e5, "refinements": list(refinements), "cells": [400, 200, 100],
+                        "cd": study.gci([1.0, 1.01, 1.04], [1, 1.4, 2]).as_dict(),
+                        "force_axial": study.gci([1.0, 1.002, 1.008], [1, 1.4, 2]).as_dict()}]}
+
+
+def test_mesh_study_family_check():
+    cfg = valvelut.config.load()
+    data = _study_data(cfg)
+    # another sweep, refinement inside the study, longer runs: the same family
+    other = valvelut.config.apply_overrides(cfg, {"sweep.strokes": [0.2e-3, 0.3e-3], "mesh.refinement": 1.4,
+                                                  "solver.max_iterations": 5000, "solver.initial_fields": "rest"})
+    study.check_family(data, other, "study.json")
+    for over, word in (({"geometry.seat_diameter": 0.019}, "geometry.seat_diameter"),
+                       ({"solver.turbulence": "laminar"}, "solver.turbulence"),
+                       ({"mesh.chamber_scale": 0.5}, "mesh.chamber_scale"),
+                       ({"mesh.refinement": 3.0}, "outside the study's meshes")):
+        with pytest.raises(ValveLutError, match=word) as e:
+            study.check_family(data, valvelut.config.apply_overrides(cfg, over), "study.json")
+        assert "\n" not in str(e.value) and str(e.value).startswith("study.json")
+    with pytest.raises(ValveLutError, match="family"):
+        study.check_family({"points": []}, cfg, "old.json")
+
+
+def test_cli_lut_takes_the_mesh_uncertainty_from_the_valve_file(tmp_path):
+    """uncertainty.mesh_study in the valve file (relative to it): `valvelut cfd lut` puts the GCI of the
+    table's mesh and the combined uncertainty sqrt(sem^2 + (GCI/2)^2) in the LUT."""
+    import json
+    import subprocess
+    import sys
+
+    from pipeline import lut
+
+    cfg = valvelut.config.apply_overrides(valvelut.config.load(), {"sweep.strokes": [0.1e-3, 0.5e-3],
+                                                                    "sweep.pressure_drops": [6e5, 12e5],
+                                                                    "mesh.refinement": 2.0})
+    (tmp_path / "studies").mkdir()
+    (tmp_path / "studies" / "ms.json").write_text(json.dumps(_study_data(cfg)))
+    cfg["uncertainty"]["mesh_study"] = "studies/ms.json"
+    valve = tmp_path / "v.toml"
+    valvelut.config.write_valve(valve, cfg, ["test"])
+    files = []
+    for x in cfg["sweep"]["strokes"]:
+        for dp in cfg["sweep"]["pressure_drops"]:
+            fa = 0.9 * dp * 2.8e-4
+            pt = {"stroke": x, "pressure_drop": dp, "pressure_drop_actual": dp, "flow_rate": 1e-4,
+                  "flow_imbalance": 0.0, "cd": 0.5, "force_axial": fa, "force_pressure": fa, "force_viscous": 0.0,
+                  "flow_force": 1.0, "jet_angle": 45.0, "p_min": -5e3, "status": "converged", "converged": True,
+                  "iterations": 300, "wall_time": 1.0, "cells": 100, "residual_p": 1e-4, "residual_U": 1e-4,
+                  "spread_flow": 1e-3, "spread_force": 1e-3, "spread_cd": 1e-3, "uncertainty_cd": 1e-3,
+                  "uncertainty_force": 2e-3, "turbulence": "kOmegaSST", "re_gap": 500.0}
+            f = tmp_path / f"p{len(files)}.json"
+            f.write_text(json.dumps(pt))
+            files.append(str(f))
+    out = tmp_path / "t.h5"
+    r = subprocess.run([sys.executable, "-m", "valvelut.cli", "cfd", "lut", "--valve", str(valve), "--out", str(out),
+                        *files], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    L = lut.read(out)
+    gci = study.gci([1.0, 1.01, 1.04], [1, 1.4, 2]).gci[0]
+    np.testing.assert_allclose(L.tables["gci_cd"], gci, rtol=1e-12)
+    np.testing.assert_allclose(L.tables["sem_cd"], 1e-3)
+    np.testing.assert_allclose(L.tables["uncertainty_cd"], math.hypot(1e-3, gci / 2), rtol=1e-12)
+    # a study of another valve is refused, in one line, and no LUT is written
+    bad = _study_data(valvelut.config.apply_overrides(cfg, {"geometry.seat_diameter": 0.019}))
+    (tmp_path / "studies" / "ms.json").write_text(json.dumps(bad))
+    out2 = tmp_path / "t2.h5"
+    r = subprocess.run([sys.executable, "-m", "valvelut.cli", "cfd", "lut", "--valve", str(valve), "--out", str(out2),
+                        *files], capture_output=True, text=True)
+    assert r.returncode == 2 and "geometry.seat_diameter" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not out2.exists()

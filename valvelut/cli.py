@@ -128,6 +128,13 @@ def cmd_lut(args) -> int:
 
     cfg = config.load(args.valve, args.set)
     points = [read_json(p) for p in args.points]
+    ms = cfg["uncertainty"]["mesh_study"]
+    if ms:  # mesh uncertainty (GCI of this mesh) per point, with the iterative one: pipeline.study
+        from pipeline import study
+
+        data = read_json(ms)
+        study.check_family(data, cfg, f"uncertainty.mesh_study {ms}")
+        study.attach_uncertainty([p for p in points if p.get("cd") is not None], data, cfg["mesh"]["refinement"])
     lut.write(args.out, points, cfg)
     failed = [f"x={p['stroke'] * 1e3:.3f}mm dp={p['pressure_drop'] / 1e5:.2f}bar" for p in points
               if not p.get("converged")]

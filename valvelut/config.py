@@ -98,6 +98,11 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "clearance": Param(1e-5, "m", "radial clearance c of the von Mises jet-angle fit alpha = 0.3663 + 0.8373 (1 - exp(-h / (1.848 c)))", positive=True),
         "switch_stroke": Param(0.2e-3, "m", "stroke where the flow force switches from seed eq. (4) to the momentum form", lo=0.0),
     },
+    "uncertainty": {
+        "mesh_study": Param("", "", "mesh-study JSON (valvelut study mesh) on this valve's mesh family: the GCI of the table's "
+                            "mesh (mesh.refinement) goes into the LUT's per-point uncertainty; relative to the valve file; "
+                            "empty = the iterative uncertainty only", kind=S),
+    },
     "sensor": {
         "stroke_offset": Param(0.0, "m", "reported stroke = true stroke + stroke_offset (effect stroke_offset)", lo=-1e-3, hi=1e-3),
     },
@@ -264,6 +269,9 @@ def load(path: str | Path | None = None, overrides: list[str] | dict | None = No
         raise ValveLutError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
     if overrides:
         cfg = apply_overrides(cfg, overrides, f"{path} with --set")
+    study = cfg["uncertainty"]["mesh_study"]
+    if study and not Path(study).is_absolute():  # files named in a valve file are relative to it
+        cfg["uncertainty"]["mesh_study"] = str((path.parent / study).resolve())
     return cfg
 
 
