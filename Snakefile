@@ -94,13 +94,21 @@ rule mesh:
         "--out $(dirname {output}) > {log} 2>&1"
 
 
+INIT = CFG["solver"]["initial_fields"]
+STROKE_CHAIN_STARTS = {0, NX // 2} if NX > 3 else {0}  # initial_fields = neighbours: cold starts
+
+
 def solve_inputs(wc):
-    """The stroke's mesh and, with solver.initial_fields = previous_dp, the previous pressure drop's
-    finished case: the pressure drops of a stroke are a chain (each starts from the previous
-    solution scaled), the strokes run in parallel."""
+    """The stroke's mesh and the finished case this one starts from (solver.initial_fields):
+    previous_dp / neighbours: the previous pressure drop of the stroke (solution scaled), so the
+    pressure drops of a stroke are a chain and the strokes run in parallel; neighbours: the first
+    pressure drop of a stroke from the previous stroke's (mapped), in two chains of strokes."""
     ins = {"mesh": f"{CFD}/x{wc.ix}/mesh/mesh.json"}
-    if CFG["solver"]["initial_fields"] == "previous_dp" and int(wc.jp) > 0:
-        ins["init"] = f"{CFD}/x{wc.ix}/dp{int(wc.jp) - 1:02d}/solve.json"
+    i, j = int(wc.ix), int(wc.jp)
+    if INIT in ("previous_dp", "neighbours") and j > 0:
+        ins["init"] = f"{CFD}/x{wc.ix}/dp{j - 1:02d}/solve.json"
+    elif INIT == "neighbours" and j == 0 and i not in STROKE_CHAIN_STARTS:
+        ins["init"] = f"{CFD}/x{i - 1:02d}/dp00/solve.json"
     return ins
 
 

@@ -177,7 +177,7 @@ def setup(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path,
     estimated gap Reynolds number, wedge angle, cells.
     """
     mesh_dir, case_dir = Path(mesh_dir), Path(case_dir)
-    source = _usable_source(init_from, mesh_dir) if init_from else None
+    source, kind = _usable_source(init_from, mesh_dir, dp) if init_from else (None, None)
     if source is not None and int(cfg["solver"]["ramp_iterations"]) != 0:
         cfg = {**cfg, "solver": {**cfg["solver"], "ramp_iterations": 0}}
     src = mesh_dir / "constant" / "polyMesh"
@@ -227,33 +227,41 @@ def setup(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path,
     if init_from is None:
         case["initial_fields"] = {"kind": "rest"}
     elif source is None:
-        case["initial_fields"] = {"kind": "rest", "note": f"{init_from}: no usable solution (failed, missing "
-                                                          "or on another mesh); cold start"}
-    else:
+        case["initial_fields"] = {"kind": "rest", "note": f"{init_from}: no usable solution (failed, missing, "
+                                                          "or another mesh family or pressure drop); cold start"}
+    else:  # scaled: same mesh; morphed: another stroke of the same blockMesh topology, cell by cell
         src_dp = float(json.loads((source / "case.json").read_text())["pressure_drop"])
         fields = initialise_from(source, case_dir, src_dp, dp, case["p_outlet_kinematic"])
-        case["initial_fields"] = {"kind": "scaled", "source": str(source), "source_pressure_drop": src_dp,
+        case["initial_fields"] = {"kind": kind, "source": str(source), "source_pressure_drop": src_dp,
                                   "fields": fields}
     (case_dir / "case.json").write_text(json.dumps(case, indent=1))
     return case
 
 
-def _usable_source(init_from: str | Path, mesh_dir: Path) -> Path | None:
-    """``init_from`` if it is a finished, not failed case on the same mesh as ``mesh_dir`` (same stroke
-    and cell count), with a solution time folder; else None."""
+def _usable_source(init_from: str | Path, mesh_dir: Path, dp: float) -> tuple[Path | None, str | None]:
+    """(``init_from``, how) if it is a finished, not failed case with a solution time folder that can
+    start a case on ``mesh_dir`` at ``dp``: ``scaled`` on the same mesh (same stroke and cells),
+    ``morphed`` from another stroke of the same blockMesh family (same cell count and block counts:
+    cell i is the same logical cell, so the fields are copied cell by cell, as if the mesh had moved
+    with the poppet; ``mapFields`` crashes on the wedge's empty axis patch in v1912); else (None, None)."""
     src = Path(init_from)
     try:
         case = json.loads((src / "case.json").read_text())
         solved = json.loads((src / "solve.json").read_text())
         here = _mesh_info(mesh_dir)
-    except (OSError, ValueError):
-        return None
-    if solved.get("status") == "failed" or not _solution_times(src):
-        return None
-    if case.get("cells") != here.get("cells") or not math.isclose(float(case.get("stroke", -1.0)),
-                                                                   float(here.get("stroke", -2.0)), rel_tol=1e-9):
-        return None
-    return src
+    except (OSError, ValueError, ValveLutError):
+        return None, None
+    if solved.get("status") == "failed" or not _solution_times(src) or case.get("cells") != here.get("cells"):
+        return None, None
+    if math.isclose(float(case.get("stroke", -1.0)), float(here.get("stroke", -2.0)), rel_tol=1e-9):
+        return src, "scaled"
+    try:
+        there = _mesh_info(src)
+    except (OSError, ValueError, ValveLutError):
+        return None, None
+    if there.get("counts") and there.get("counts") == here.get("counts"):
+        return src, "morphed"
+    return None, None
 
 
 def _solution_times(case_dir: Path) -> list[Path]:

@@ -670,21 +670,26 @@ REFINEMENTS = (2.0, math.sqrt(2.0), 1.0)  # fine, medium, coarse: h ratio sqrt(2
 GCI_QUANTITIES = ("cd", "force_axial", "flow_force")
 
 
-def mesh_study(cfg: dict, points=MESH_STUDY_POINTS, refinements=REFINEMENTS, out: str | Path | None = None,
-               root: str | Path | None = None, log=print) -> dict:
-    """Three systematically refined meshes at each (stroke, dp); GCI of Cd, axial force and flow force
-    per point (cell size h = cells^-1/2).  Coarse meshes first (cheap results early)."""
-    root = Path(root) if root else RESULTS / "mesh_study"
+def _mesh_study_stroke(task) -> list[dict]:
+    """The study points of one stroke, by dp, on every mesh (a worker of :func:`mesh_study`)."""
+    cfg, x, dps, refinements, root, log = task
+    chain = cfg["solver"].get("initial_fields") == "previous_dp"
+    previous: dict[float, tuple[Path, float]] = {}
     recs = []
-    for x, dp in points:
+    for dp in dps:
         runs = {}
         for f in sorted(refinements):
             c = _with(cfg, {"mesh.refinement": f})
             tag = f"ref{f:.3f}"
-            pt = run_point(c, x, dp, root / tag / _tag(x, dp), mesh_dir=root / tag / "mesh" / f"x{x * 1e6:04.0f}um")
+            src, src_dp = previous.get(f, (None, None)) if chain else (None, None)
+            pt = run_point(c, x, dp, root / tag / _tag(x, dp), mesh_dir=root / tag / "mesh" / f"x{x * 1e6:04.0f}um",
+                           init_from=src, init_dp=src_dp)
+            if pt.get("status") != "failed":
+                previous[f] = (root / tag / _tag(x, dp) / "case", dp)
             runs[f] = _slim(pt)
-            log(f"mesh {tag} {_tag(x, dp)}: {pt['status']} cells={pt['cells']} it={pt['iterations']} "
-                f"t={pt['wall_time']:.0f}s cd={pt['cd']:.5f} F={pt['force_axial']:.3f} sem_cd={pt['sem_cd']:.2g}")
+            (log or print)(f"mesh {tag} {_tag(x, dp)}: {pt['status']} cells={pt['cells']} it={pt['iterations']} "
+                           f"t={pt['wall_time']:.0f}s cd={pt['cd']:.5f} F={pt['force_axial']:.3f} "
+                           f"sem_cd={pt['sem_cd']:.2g}")
         fs = sorted(refinements, reverse=True)  # fine first
         rec = {"stroke": x, "pressure_drop": dp, "turbulence": runs[fs[0]]["turbulence"],
                "refinements": fs, "cells": [runs[f]["cells"] for f in fs], "runs": [runs[f] for f in fs]}
@@ -696,9 +701,36 @@ def mesh_study(cfg: dict, points=MESH_STUDY_POINTS, refinements=REFINEMENTS, out
                 rec[q] = g.as_dict()
                 rec[q]["sem"] = [runs[f].get("sem_cd" if q == "cd" else "sem_force") for f in fs]
         recs.append(rec)
-        if out:
-            _write_json(out, {"points": recs, "refinements": list(fs), "family": gci_family(cfg)})
-    return {"points": recs, "refinements": list(sorted(refinements, reverse=True)), "family": gci_family(cfg)}
+    return recs
+
+
+def mesh_study(cfg: dict, points=MESH_STUDY_POINTS, refinements=REFINEMENTS, out: str | Path | None = None,
+               root: str | Path | None = None, log=None, jobs: int = 1) -> dict:
+    """Three systematically refined meshes at each (stroke, dp); GCI of Cd, axial force and flow force
+    per point (cell size h = cells^-1/2).  Coarse meshes first (cheap results early).
+
+    Points are taken by stroke, then dp; with ``solver.initial_fields = previous_dp`` (as the workflow
+    runs the table) a point starts from the solution of the previous dp at the same stroke and mesh.
+    ``jobs`` > 1 runs the strokes in that many worker processes (one OpenFOAM case each)."""
+    root = Path(root) if root else RESULTS / "mesh_study"
+    by_stroke: dict[float, list[float]] = {}
+    for x, dp in sorted(points):
+        by_stroke.setdefault(x, []).append(dp)
+    # largest strokes first (they take the most iterations): the workers finish together
+    tasks = [(cfg, x, dps, tuple(refinements), root, log) for x, dps in sorted(by_stroke.items(), reverse=True)]
+    if jobs > 1 and len(tasks) > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("fork").Pool(min(jobs, len(tasks))) as pool:
+            parts = pool.map(_mesh_study_stroke, tasks, chunksize=1)
+    else:
+        parts = [_mesh_study_stroke(t) for t in tasks]
+    recs = sorted((r for part in parts for r in part), key=lambda r: (r["stroke"], r["pressure_drop"]))
+    data = {"points": recs, "refinements": sorted(refinements, reverse=True),
+            "family": gci_family(cfg)}
+    if out:
+        _write_json(out, data)
+    return data
 
 
 MODEL_STUDY_POINTS = ((0.1e-3, 6e5), (0.25e-3, 9e5), (0.4e-3, 6e5), (0.55e-3, 9e5), (0.4e-3, 15e5),

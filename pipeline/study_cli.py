@@ -64,7 +64,7 @@ def cmd_mesh(args) -> int:
     pts = _points(args.points) or study.MESH_STUDY_POINTS
     refs = _floats(args.refinements, "--refinements") if args.refinements else study.REFINEMENTS
     out = args.out or study.REPORT_DIR / "mesh_study.json"
-    study.mesh_study(cfg, pts, refs, out=out)
+    study.mesh_study(cfg, pts, refs, out=out, jobs=args.jobs, root=args.root)
     print(f"study mesh: {out}")
     return 0
 
@@ -171,6 +171,8 @@ def register(sub) -> None:
     p.add_argument("--points")
     p.add_argument("--refinements")
     p.add_argument("--out")
+    p.add_argument("--jobs", type=int, default=1, help="strokes run at once (one OpenFOAM case each)")
+    p.add_argument("--root", help="case folder (default results/study/mesh_study)")
     p.set_defaults(func=cmd_mesh)
     p = ss.add_parser("models", help="laminar versus kOmegaSST")
     _add_valve(p)

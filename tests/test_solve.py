@@ -465,3 +465,30 @@ def test_initialising_from_a_failed_or_missing_case_is_a_cold_start(disc_mesh, t
         case = solve.setup(cfg, mesh_dir, 9e5, tmp_path / "new", init_from=src)
         assert case["initial_fields"]["kind"] == "rest" and "cold start" in case["initial_fields"]["note"]
         assert "uniformFixedValue" in (tmp_path / "new" / "0" / "p").read_text()  # ramped from rest
+
+
+@pytest.mark.cfd
+def test_case_of_another_stroke_starts_from_the_neighbouring_stroke_cell_by_cell(tmp_path):
+    """solver.initial_fields = neighbours: the first pressure drop of a stroke starts from the previous
+    stroke's solution copied cell by cell (same blockMesh counts: the same logical cell) and scaled to its
+    dp; a mesh of another refinement is not a source (cold start with a note)."""
+    from pipeline import mesh
+
+    cfg = valvelut.config.load(overrides={"mesh.refinement": 0.5, "solver.turbulence": "laminar",
+                                          "solver.max_iterations": 300, "solver.min_iterations": 100})
+    mesh.build(cfg, 0.3e-3, tmp_path / "m03")
+    mesh.build(cfg, 0.4e-3, tmp_path / "m04")
+    solve.setup(cfg, tmp_path / "m03", 6e5, tmp_path / "a")
+    ra = solve.run(cfg, tmp_path / "a")
+    assert ra["status"] != "failed", ra["reason"]
+    case = solve.setup(cfg, tmp_path / "m04", 8e5, tmp_path / "b", init_from=tmp_path / "a")
+    assert case["initial_fields"]["kind"] == "morphed"
+    last = solve._solution_times(tmp_path / "a")[-1]
+    np.testing.assert_allclose(_internal(tmp_path / "b" / "0" / "U"), _internal(last / "U") * math.sqrt(8 / 6),
+                               rtol=1e-7, atol=1e-12)
+    rb = solve.run(cfg, tmp_path / "b")
+    assert rb["status"] != "failed", rb["reason"]
+    finer = valvelut.config.apply_overrides(cfg, {"mesh.refinement": 0.6})
+    mesh.build(finer, 0.4e-3, tmp_path / "m04f")
+    case = solve.setup(finer, tmp_path / "m04f", 6e5, tmp_path / "c", init_from=tmp_path / "a")
+    assert case["initial_fields"]["kind"] == "rest" and "cold start" in case["initial_fields"]["note"]

@@ -127,8 +127,11 @@ SCHEMA: dict[str, dict[str, Param]] = {
                            "solver.window falls below solver.tolerance (pipeline.solve)", kind=C, choices=("mean", "window")),
         "initial_fields": Param("previous_dp", "", "previous_dp: each case after the first pressure drop of a stroke starts "
                                 "from the previous one's solution scaled to its dp (the workflow chains the pressure drops "
-                                "of a stroke; 3-5x fewer iterations) | rest: every case from rest with the inlet ramp",
-                                kind=C, choices=("previous_dp", "rest")),
+                                "of a stroke; 3-5x fewer iterations) | neighbours: the same, and the first pressure drop of "
+                                "a stroke starts from the previous stroke's (mapFields), in two chains of strokes "
+                                "(from the smallest and from the middle one, so that two run at once) | rest: every case "
+                                "from rest with the inlet ramp",
+                                kind=C, choices=("previous_dp", "neighbours", "rest")),
         "sem_tolerance": Param(1e-3, "-", "relative standard error of the mean (autocorrelation-corrected) at which the mean rule stops", positive=True),
         "max_iterations": Param(3000, "-", "iteration limit per case", lo=10, kind=I),
         "min_iterations": Param(100, "-", "iterations before convergence is judged", lo=1, kind=I),
