@@ -95,19 +95,22 @@ rule mesh:
 
 
 INIT = CFG["solver"]["initial_fields"]
-STROKE_CHAIN_STARTS = {0, NX // 2} if NX > 3 else {0}  # initial_fields = neighbours: cold starts
+XS = CFG["sweep"]["strokes"]
+# initial_fields = neighbours: stroke i starts from stroke i-1 where they are close enough
+MORPH_FROM_PREVIOUS = {i for i in range(1, NX) if XS[i] / XS[i - 1] <= CFG["solver"]["neighbour_stroke_ratio"]}
 
 
 def solve_inputs(wc):
     """The stroke's mesh and the finished case this one starts from (solver.initial_fields):
     previous_dp / neighbours: the previous pressure drop of the stroke (solution scaled), so the
     pressure drops of a stroke are a chain and the strokes run in parallel; neighbours: the first
-    pressure drop of a stroke from the previous stroke's (mapped), in two chains of strokes."""
+    pressure drop of a stroke from the previous stroke's (copied cell by cell) where the strokes are
+    within solver.neighbour_stroke_ratio."""
     ins = {"mesh": f"{CFD}/x{wc.ix}/mesh/mesh.json"}
     i, j = int(wc.ix), int(wc.jp)
     if INIT in ("previous_dp", "neighbours") and j > 0:
         ins["init"] = f"{CFD}/x{wc.ix}/dp{j - 1:02d}/solve.json"
-    elif INIT == "neighbours" and j == 0 and i not in STROKE_CHAIN_STARTS:
+    elif INIT == "neighbours" and j == 0 and i in MORPH_FROM_PREVIOUS:
         ins["init"] = f"{CFD}/x{i - 1:02d}/dp00/solve.json"
     return ins
 

@@ -66,7 +66,8 @@ def collect(work: Path, cfg: dict) -> list[dict]:
                        status=solved.get("status"), iterations=solved.get("iterations"),
                        attempts=len(solved.get("attempts", [])) or 1,
                        cpu_time=study.cpu_time(d), solve_rule_s=_rule_seconds(cfd / "benchmarks" / f"solve_x{i:02d}_dp{j:02d}.tsv"),
-                       cd=pt.get("cd"), force_axial=pt.get("force_axial"), cavitation=pt.get("cavitation"))
+                       cd=pt.get("cd"), force_axial=pt.get("force_axial"),
+                       cavitation=study.cavitation(cfg, pt["p_min"])[1] if pt.get("p_min") is not None else None)
             rows.append(row)
     return rows
 

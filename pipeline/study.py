@@ -673,7 +673,7 @@ GCI_QUANTITIES = ("cd", "force_axial", "flow_force")
 def _mesh_study_stroke(task) -> list[dict]:
     """The study points of one stroke, by dp, on every mesh (a worker of :func:`mesh_study`)."""
     cfg, x, dps, refinements, root, log = task
-    chain = cfg["solver"].get("initial_fields") == "previous_dp"
+    chain = cfg["solver"].get("initial_fields") in ("previous_dp", "neighbours")
     previous: dict[float, tuple[Path, float]] = {}
     recs = []
     for dp in dps:

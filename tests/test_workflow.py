@@ -266,3 +266,24 @@ def test_killed_workflow_resumes_without_recomputing_and_gives_the_same_lut(tiny
     a, b = lutmod.read(ref_lut), lutmod.read(lut)
     for name in ("cd", "force_axial", "flow_rate", "converged"):
         np.testing.assert_allclose(a.tables[name], b.tables[name], rtol=1e-12, equal_nan=True, err_msg=name)
+
+
+def test_dry_run_chains_the_cases_by_initial_fields(tmp_path):
+    """solver.initial_fields: previous_dp chains the pressure drops of each stroke; neighbours also starts
+    the first dp of a stroke from the previous stroke's when x_i / x_(i-1) <= neighbour_stroke_ratio;
+    rest starts every case from rest."""
+    def inits(kind):
+        valve = write_valve(tmp_path / f"{kind}.toml", sweep={"strokes": [0.1e-3, 0.12e-3, 0.3e-3],
+                                                             "pressure_drops": [6e5, 9e5]},
+                            solver={"initial_fields": kind, "neighbour_stroke_ratio": 1.3})
+        cmd = SNAKEMAKE + ["--directory", str(tmp_path), "--cores", "2", "-n", "-p", "--config", f"valve={valve}",
+                           f"lut={tmp_path}/{kind}.h5"]
+        r = subprocess.run(cmd, capture_output=True, text=True, env=_env(), cwd=tmp_path)
+        assert r.returncode == 0, r.stdout + r.stderr
+        pairs = re.findall(r"--mesh \$\(dirname \S+/x(\d\d)/mesh/mesh\.json\) --dp-index (\d\d) --init-from \S+/x(\d\d)/dp(\d\d) ",
+                           r.stdout)
+        return {(int(a), int(b)): (int(c), int(d)) for a, b, c, d in pairs}
+
+    assert inits("rest") == {}
+    assert inits("previous_dp") == {(0, 1): (0, 0), (1, 1): (1, 0), (2, 1): (2, 0)}
+    assert inits("neighbours") == {(0, 1): (0, 0), (1, 1): (1, 0), (2, 1): (2, 0), (1, 0): (0, 0)}

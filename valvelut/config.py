@@ -128,10 +128,13 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "initial_fields": Param("previous_dp", "", "previous_dp: each case after the first pressure drop of a stroke starts "
                                 "from the previous one's solution scaled to its dp (the workflow chains the pressure drops "
                                 "of a stroke; 3-5x fewer iterations) | neighbours: the same, and the first pressure drop of "
-                                "a stroke starts from the previous stroke's (mapFields), in two chains of strokes "
-                                "(from the smallest and from the middle one, so that two run at once) | rest: every case "
-                                "from rest with the inlet ramp",
+                                "a stroke starts from the previous (smaller) stroke's, copied cell by cell, where the two "
+                                "strokes are within solver.neighbour_stroke_ratio | rest: every case from rest with the "
+                                "inlet ramp",
                                 kind=C, choices=("previous_dp", "neighbours", "rest")),
+        "neighbour_stroke_ratio": Param(1.35, "-", "initial_fields = neighbours: largest stroke ratio x_i / x_(i-1) at which "
+                                        "stroke i starts from stroke i-1 (measured on the reference valve: 1.22-1.27 cut "
+                                        "the iterations 4-5x, 1.75 (0.1 -> 0.175 mm) made them 3x more)", lo=1.0),
         "sem_tolerance": Param(1e-3, "-", "relative standard error of the mean (autocorrelation-corrected) at which the mean rule stops", positive=True),
         "max_iterations": Param(3000, "-", "iteration limit per case", lo=10, kind=I),
         "min_iterations": Param(100, "-", "iterations before convergence is judged", lo=1, kind=I),
