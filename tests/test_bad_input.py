@@ -247,7 +247,8 @@ def test_pressure_outside_the_table(tmp_path, good_lut):
     # stroke_max at the table's last stroke: 40 bar opens the poppet to its stop, inside the strokes
     r = cli("transient", "--lut", good_lut, "--input", "constant", "--p-bar", "40", "--t-end", "0.005", "--out", out,
             "--set", "poppet.stroke_max=0.85e-3")
-    assert_user_error(r, "pressure drop", "40", "outside the table range 6..15 bar", out=out)
+    dps = config.load()["sweep"]["pressure_drops"]
+    assert_user_error(r, "pressure drop", "40", f"outside the table range {dps[0] / 1e5:g}..{dps[-1] / 1e5:g} bar", out=out)
 
 
 def test_explicit_clamp_is_reported(tmp_path, good_lut):

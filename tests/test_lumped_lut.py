@@ -47,7 +47,9 @@ def test_lut_model_reproduces_analytic_steady(lut_path):
     cfg = config.load()
     am = AnalyticForceModel(cfg)
     lm = LutForceModel(lutmod.read(lut_path))
-    assert lm.x_range == (0.1e-3, 0.85e-3) and lm.dp_range == (6e5, 15e5)
+    sw = cfg["sweep"]
+    assert lm.x_range == (sw["strokes"][0], sw["strokes"][-1])
+    assert lm.dp_range == (sw["pressure_drops"][0], sw["pressure_drops"][-1])
     for q in (20, 40, 60):
         a = steady.solve(cfg, am, q * LPM)
         b = steady.solve(cfg, lm, q * LPM)
@@ -57,7 +59,7 @@ def test_lut_model_reproduces_analytic_steady(lut_path):
 def test_lut_transient_counts_clamps(lut_path):
     cfg = config.load()
     lm = LutForceModel(lutmod.read(lut_path), clamp=True)
-    # a step to a low flow: the pressure drop leaves the table (6..15 bar) while the valve closes
+    # a step to a low flow: the pressure drop leaves the table (4..15 bar) while the valve closes
     tr = dynamics.simulate(cfg, lm, 0.02, q_in=inputs.Step(0.005, 30 * LPM, 0.5 * LPM))
     assert tr.clamped > 0
     strict = LutForceModel(lutmod.read(lut_path))

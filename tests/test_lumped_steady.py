@@ -70,7 +70,8 @@ def test_out_of_table_error_and_counted_clamp(cfg):
     m = LutForceModel.from_arrays(xs, ps, cd, f, cfg)
     with pytest.raises(OutOfTableError, match=r"stroke 0\.9 mm outside the table range 0\.\.0\.85 mm"):
         m.force(0.9e-3, 10e5)
-    with pytest.raises(OutOfTableError, match=r"pressure drop 20 bar outside the table range 6\.\.15 bar"):
+    lo = cfg["sweep"]["pressure_drops"][0] / 1e5
+    with pytest.raises(OutOfTableError, match=rf"pressure drop 20 bar outside the table range {lo:g}\.\.15 bar"):
         m.flow(0.5e-3, 20e5)
     assert issubclass(OutOfTableError, ValveLutError)
     mc = LutForceModel.from_arrays(xs, ps, cd, f, cfg, clamp=True)
