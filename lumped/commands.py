@@ -37,7 +37,7 @@ from valvelut import config
 from valvelut.errors import ValveLutError
 from valvelut.io import atomic_write
 
-LPM = 1.0 / 60000.0
+from .steady import BAR, LPM, MM  # noqa: E402  (one place for the CLI units)
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
@@ -118,13 +118,45 @@ def cmd_simulate(args) -> int:
     q = parse_floats(args.q_lpm, "--q-lpm", positive=True)
     model = load_model(args, cfg)
     ch = steady.characteristic(cfg, model, [v * LPM for v in q], direction=args.direction, method=args.method)
-    text = _rows_to_csv(ch.rows())
+    rows = ch.rows()
+    if args.band:
+        rows = _with_band(args, cfg, rows, [v * LPM for v in q])
+    text = _rows_to_csv(rows)
     _report_clamps(model)
     if args.out:
         atomic_write_text(args.out, text)
     else:
         print(text, end="")
     return 0
+
+
+BAND_COVERAGE = 2.0  # the LUT stores standard uncertainties; the band is +-2u (~95 %)
+
+
+def _with_band(args, cfg: dict, rows: list[dict], q) -> list[dict]:
+    """Rows with p_band_bar, x_band_mm: the half-widths of the ~95 % band (+-2u of the LUT's per-point
+    uncertainty_cd / uncertainty_force: iterative and, when the LUT carries a mesh study, the GCI)."""
+    from . import steady
+
+    if getattr(args, "model", "lut") == "analytic":
+        raise ValveLutError("--band needs a LUT (its per-point uncertainty); the analytic model has none")
+    from pipeline import lut as lutmod
+
+    t = lutmod.read(Path(args.lut) if args.lut else config.REFERENCE_LUT)
+    for name in ("uncertainty_cd", "uncertainty_force"):
+        if name not in t.tables:
+            raise ValveLutError(f"{t.path}: --band: the LUT has no {name} table")
+    b = steady.characteristic_band(cfg, t.axes["stroke"], t.axes["pressure_drop"], t.tables["cd"],
+                                   t.tables["force_axial"], BAND_COVERAGE * t.tables["uncertainty_cd"],
+                                   BAND_COVERAGE * t.tables["uncertainty_force"], q, t.valve, args.direction,
+                                   args.method)
+    out = []
+    for r, dp_, dx in zip(rows, b["p_band"], b["x_band"]):
+        r = dict(r)
+        r["p_band_bar"] = float(dp_) / BAR
+        r["x_band_mm"] = float(dx) / MM
+        out.append(r)
+    return out
 
 
 def register(subparsers) -> None:
@@ -134,6 +166,8 @@ def register(subparsers) -> None:
     p.add_argument("--direction", choices=("up", "down"), default="up",
                    help="branch: approached from lower (up) or higher (down) flow; matters with friction")
     p.add_argument("--method", choices=("direct", "pseudo-dynamic"), default="direct")
+    p.add_argument("--band", action="store_true",
+                   help="add p_band_bar, x_band_mm: ~95 %% band (+-2u) from the LUT's per-point uncertainty")
     p.add_argument("--out", help="CSV file (default: stdout)")
     p.set_defaults(func=cmd_simulate)
     _register_dynamic(subparsers)

@@ -330,3 +330,31 @@ def characteristic(cfg: dict, model, q_array, direction: str = "up", method: str
     arr = {f.name: np.array([getattr(p, f.name) for p in pts], dtype=float)
            for f in fields(SteadyPoint) if f.name in ("q", "x", "p", "dp", "p_out", "x_sensor", "residual")}
     return Characteristic(status=[p.status for p in pts], direction=direction, method=method, points=pts, **arr)
+
+
+def characteristic_band(cfg: dict, stroke, dp, cd, force, u_cd, u_force, q_array, cfg_of_lut: dict | None = None,
+                        direction: str = "up", method: str = "direct") -> dict:
+    """How a table's uncertainty carries into the steady characteristic: the characteristic with the Cd
+    and force tables perturbed by +-u (relative, per point: scalars or grids on (stroke, dp)) in the four
+    sign combinations; returns the nominal q, p, x (true stroke), x_sensor and the largest deviations
+    ``p_band``, ``x_band`` [Pa, m] (the band half-widths for that u)."""
+    from .forces import LutForceModel
+
+    base = cfg_of_lut or cfg
+    cd, force = np.asarray(cd, dtype=float), np.asarray(force, dtype=float)
+    u_cd = np.nan_to_num(np.broadcast_to(np.asarray(u_cd, dtype=float), cd.shape))
+    u_f = np.nan_to_num(np.broadcast_to(np.asarray(u_force, dtype=float), cd.shape))
+
+    def char(sc, sf):
+        m = LutForceModel.from_arrays(stroke, dp, cd * (1 + sc * u_cd), force * (1 + sf * u_f), base, clamp=True)
+        return characteristic(cfg, m, q_array, direction, method)
+
+    nom = char(0, 0)
+    dps, dxs = np.zeros(len(nom.p)), np.zeros(len(nom.p))
+    for sc in (-1, 1):
+        for sf in (-1, 1):
+            c = char(sc, sf)
+            dps = np.maximum(dps, np.abs(c.p - nom.p))
+            dxs = np.maximum(dxs, np.abs(c.x - nom.x))
+    return {"q": np.asarray(nom.q), "p": np.asarray(nom.p), "x": np.asarray(nom.x), "p_band": dps, "x_band": dxs,
+            "status": list(nom.status)}

@@ -832,30 +832,11 @@ def cpu_time(case_dir: str | Path, app: str = "simpleFoam") -> float:
 
 def prediction_band(cfg: dict, stroke, dp, cd, force, u_cd, u_force, q_array, cfg_of_lut: dict | None = None,
                     direction: str = "up") -> dict:
-    """How the table's uncertainty carries into the lumped steady characteristic: the characteristic
-    with Cd and force tables perturbed by +-u (relative, per point: scalars or grids) in the four sign
-    combinations; returns the nominal p(q), x(q) and the largest deviations (the band half-widths)."""
-    from lumped import forces, steady
+    """:func:`lumped.steady.characteristic_band` (how the table's uncertainty carries into the lumped
+    steady characteristic)."""
+    from lumped import steady
 
-    base = cfg_of_lut or cfg
-    cd, force = np.asarray(cd, dtype=float), np.asarray(force, dtype=float)
-    u_cd = np.broadcast_to(np.asarray(u_cd, dtype=float), cd.shape)
-    u_f = np.broadcast_to(np.asarray(u_force, dtype=float), cd.shape)
-
-    def char(sc, sf):
-        m = forces.LutForceModel.from_arrays(stroke, dp, cd * (1 + sc * u_cd), force * (1 + sf * u_f), base,
-                                             clamp=True)
-        return steady.characteristic(cfg, m, q_array, direction)
-
-    nom = char(0, 0)
-    dps, dxs = np.zeros(len(nom.p)), np.zeros(len(nom.p))
-    for sc in (-1, 1):
-        for sf in (-1, 1):
-            c = char(sc, sf)
-            dps = np.maximum(dps, np.abs(c.p - nom.p))
-            dxs = np.maximum(dxs, np.abs(c.x - nom.x))
-    return {"q": np.asarray(nom.q), "p": np.asarray(nom.p), "x": np.asarray(nom.x), "p_band": dps, "x_band": dxs,
-            "status": list(nom.status)}
+    return steady.characteristic_band(cfg, stroke, dp, cd, force, u_cd, u_force, q_array, cfg_of_lut, direction)
 
 
 def mesh_uncertainty_grid(study_points: list[dict], strokes, dps, quantity: str = "cd") -> np.ndarray:

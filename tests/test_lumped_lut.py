@@ -105,3 +105,30 @@ def test_reference_lut_characteristic():
         b = steady.solve(cfg, lm, q * LPM, method="pseudo-dynamic")
         assert a.status == "open"
         assert b.p == pytest.approx(a.p, rel=1e-3) and b.x == pytest.approx(a.x, rel=1e-3)
+
+
+def test_simulate_band_from_the_lut_uncertainty(lut_path, tmp_path):
+    """valvelut simulate --band: p_band_bar / x_band_mm are the largest deviations of the characteristic
+    with Cd and force perturbed by +-2u (u = 1 % in this table): positive, about 2 % of the opening
+    pressure's flow-dependent part at most, and equal to steady.characteristic_band's."""
+    import csv
+
+    from valvelut.cli import main
+
+    out = tmp_path / "b.csv"
+    assert main(["simulate", "--lut", str(lut_path), "--q-lpm", "20,40,60", "--band", "--out", str(out)]) == 0
+    rows = list(csv.DictReader(open(out)))
+    assert [float(r["q_lpm"]) for r in rows] == [20, 40, 60]
+    pb = np.array([float(r["p_band_bar"]) for r in rows])
+    xb = np.array([float(r["x_band_mm"]) for r in rows])
+    assert np.all(pb > 0) and np.all(xb > 0)
+    cfg = config.load()
+    t = lutmod.read(lut_path)
+    b = steady.characteristic_band(cfg, t.axes["stroke"], t.axes["pressure_drop"], t.tables["cd"],
+                                   t.tables["force_axial"], 0.02, 0.02, [q * LPM for q in (20, 40, 60)], t.valve)
+    np.testing.assert_allclose(pb, b["p_band"] / 1e5, rtol=1e-6)
+    np.testing.assert_allclose(xb, b["x_band"] / 1e-3, rtol=1e-6)
+    # 2 % on Cd moves the stroke by about 2 % at a given flow (x ~ 1/Cd): the band says so
+    x = np.array([float(r["x_true_mm"]) for r in rows])
+    assert np.all((xb / x > 0.01) & (xb / x < 0.04))
+    assert main(["simulate", "--model", "analytic", "--q-lpm", "20", "--band"]) == 2
