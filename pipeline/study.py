@@ -993,7 +993,8 @@ def check_family(data: dict, cfg: dict, source: str) -> None:
 def attach_uncertainty(points: list[dict], data: dict, refinement: float) -> None:
     """Per-point uncertainty for the LUT: gci_cd / gci_force from the mesh study (largest over dp at the
     studied strokes, interpolated in stroke) and the combined relative standard uncertainty
-    uncertainty_* = sqrt(sem^2 + (GCI/2)^2) (GCI read as a ~95 % band, k = 2)."""
+    uncertainty_* = sqrt(sem^2 + (GCI/2)^2) (GCI read as a ~95 % band, k = 2), for Cd also
+    + flow_imbalance^2 / 3 (the inlet-outlet imbalance of the averaged solution, rectangular)."""
     recs = default_gci(data, refinement)
     xs = np.array([p["stroke"] for p in points])
     for key in ("cd", "force"):
@@ -1009,7 +1010,11 @@ def attach_uncertainty(points: list[dict], data: dict, refinement: float) -> Non
                 sem = p.get(name)
             sem = float(sem) if sem is not None and math.isfinite(float(sem)) else 0.0
             p[f"sem_{key}"] = sem
-            p[name] = math.hypot(sem, gi / 2.0)
+            # Cd is from the inlet flow; an inlet-outlet imbalance left in the averaged solution is a
+            # type-B uncertainty of it (rectangular over the imbalance: |imb| / sqrt(3))
+            imb = abs(float(p.get("flow_imbalance") or 0.0)) if key == "cd" else 0.0
+            imb = imb if math.isfinite(imb) else 0.0
+            p[name] = math.sqrt(sem ** 2 + (gi / 2.0) ** 2 + imb ** 2 / 3.0)
 
 
 RE_TURBULENT_RECOMMENDED = 700.0  # estimated gap Re above which laminar steady iterations stop settling (section 3)

@@ -144,7 +144,8 @@ def test_jet_line_is_the_gap_line_shifted_downstream():
 @needs_foam
 @pytest.mark.cfd
 def test_point_on_a_real_disc_case(tmp_path):
-    cfg = disc_cfg()
+    # the template's pressure solve (relTol 0.05): the looser 0.2 leaves ~0.6 % imbalance here
+    cfg = disc_cfg(**{"solver.p_relative_tolerance": 0.05})
     make_disc_mesh(cfg, 0.4e-3, tmp_path / "m")
     solve.setup(cfg, tmp_path / "m", 12e5, tmp_path / "c")
     r = solve.run(cfg, tmp_path / "c")

@@ -303,7 +303,7 @@ def test_mesh_study_family_check():
 
 def test_cli_lut_takes_the_mesh_uncertainty_from_the_valve_file(tmp_path):
     """uncertainty.mesh_study in the valve file (relative to it): `valvelut cfd lut` puts the GCI of the
-    table's mesh and the combined uncertainty sqrt(sem^2 + (GCI/2)^2) in the LUT."""
+    table's mesh and the combined uncertainty sqrt(sem^2 + (GCI/2)^2 (+ imbalance^2/3 for Cd)) in the LUT."""
     import json
     import subprocess
     import sys
@@ -323,7 +323,7 @@ def test_cli_lut_takes_the_mesh_uncertainty_from_the_valve_file(tmp_path):
         for dp in cfg["sweep"]["pressure_drops"]:
             fa = 0.9 * dp * 2.8e-4
             pt = {"stroke": x, "pressure_drop": dp, "pressure_drop_actual": dp, "flow_rate": 1e-4,
-                  "flow_imbalance": 0.0, "cd": 0.5, "force_axial": fa, "force_pressure": fa, "force_viscous": 0.0,
+                  "flow_imbalance": -0.003, "cd": 0.5, "force_axial": fa, "force_pressure": fa, "force_viscous": 0.0,
                   "flow_force": 1.0, "jet_angle": 45.0, "p_min": -5e3, "status": "converged", "converged": True,
                   "iterations": 300, "wall_time": 1.0, "cells": 100, "residual_p": 1e-4, "residual_U": 1e-4,
                   "spread_flow": 1e-3, "spread_force": 1e-3, "spread_cd": 1e-3, "uncertainty_cd": 1e-3,
@@ -339,7 +339,8 @@ def test_cli_lut_takes_the_mesh_uncertainty_from_the_valve_file(tmp_path):
     gci = study.gci([1.0, 1.01, 1.04], [1, 1.4, 2]).gci[0]
     np.testing.assert_allclose(L.tables["gci_cd"], gci, rtol=1e-12)
     np.testing.assert_allclose(L.tables["sem_cd"], 1e-3)
-    np.testing.assert_allclose(L.tables["uncertainty_cd"], math.hypot(1e-3, gci / 2), rtol=1e-12)
+    # + the inlet-outlet imbalance (0.3 %) as a rectangular type-B term
+    np.testing.assert_allclose(L.tables["uncertainty_cd"], math.sqrt(1e-6 + (gci / 2) ** 2 + 0.003 ** 2 / 3), rtol=1e-12)
     # a study of another valve is refused, in one line, and no LUT is written
     bad = _study_data(valvelut.config.apply_overrides(cfg, {"geometry.seat_diameter": 0.019}))
     (tmp_path / "studies" / "ms.json").write_text(json.dumps(bad))
