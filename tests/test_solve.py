@@ -32,6 +32,8 @@ def disc_cfg(**overrides) -> dict:
             "solver.max_iterations": 1500,
             "solver.min_iterations": 60, "solver.window": 60, "solver.tolerance": 1e-3,
             "solver.non_orthogonal_correctors": 0,  # the disc mesh is orthogonal
+            "solver.p_relative_tolerance": 0.05,  # the template's (0.2 leaves ~0.6 % imbalance here)
+            "solver.initial_fields": "previous_dp",
             "solver.turbulence": "auto", "solver.stop_rule": "window", "solver.max_spread": 0.05}
     base.update(overrides)
     return valvelut.config.load(overrides=base)

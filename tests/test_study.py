@@ -349,3 +349,13 @@ def test_cli_lut_takes_the_mesh_uncertainty_from_the_valve_file(tmp_path):
                         *files], capture_output=True, text=True)
     assert r.returncode == 2 and "geometry.seat_diameter" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not out2.exists()
+
+
+def test_valve_naming_a_missing_mesh_study_is_a_one_line_error(tmp_path):
+    cfg = valvelut.config.load()
+    cfg["uncertainty"]["mesh_study"] = "nowhere/ms.json"
+    valve = tmp_path / "v.toml"
+    valve.write_text(valvelut.config.valve_toml(cfg, ["test"]))  # write_valve would refuse it
+    with pytest.raises(ValveLutError, match=r"uncertainty\.mesh_study: .*nowhere/ms\.json not found") as e:
+        valvelut.config.load(valve)
+    assert "\n" not in str(e.value)

@@ -46,6 +46,7 @@ def job_counts(text: str) -> Counter:
 
 def write_valve(path: Path, **sections):
     raw = tomllib.loads((ROOT / "cases" / "reference_prv.toml").read_text())
+    raw.pop("uncertainty", None)  # its mesh study is named relative to cases/
     for sec, vals in sections.items():
         raw.setdefault(sec, {}).update(vals)
     lines = []

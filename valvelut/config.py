@@ -278,6 +278,8 @@ def load(path: str | Path | None = None, overrides: list[str] | dict | None = No
     study = cfg["uncertainty"]["mesh_study"]
     if study and not Path(study).is_absolute():  # files named in a valve file are relative to it
         cfg["uncertainty"]["mesh_study"] = str((path.parent / study).resolve())
+    if study and not Path(cfg["uncertainty"]["mesh_study"]).is_file():
+        raise ValveLutError(f"{path}: uncertainty.mesh_study: {cfg['uncertainty']['mesh_study']} not found")
     return cfg
 
 
@@ -371,8 +373,14 @@ def valve_toml(cfg: dict, header: list[str]) -> str:
 
 def write_valve(path, cfg: dict, header: list[str]) -> None:
     """Write ``cfg`` as a valve file that loads back to the same values (checked before writing)."""
+    import os
+
     from valvelut.io import atomic_write
 
+    study = cfg.get("uncertainty", {}).get("mesh_study")
+    if study and Path(study).is_absolute():  # files named in a valve file are relative to it
+        cfg = copy.deepcopy(cfg)
+        cfg["uncertainty"]["mesh_study"] = os.path.relpath(study, Path(path).resolve().parent)
     text = valve_toml(cfg, header)
     resolve(tomllib.loads(text), str(path))
     atomic_write(path, text)
