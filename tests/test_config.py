@@ -90,3 +90,18 @@ def test_schema_every_parameter_documented():
         d = row["default"]
         if isinstance(d, float):
             assert math.isfinite(d)
+
+
+def test_written_valve_names_its_mesh_study_relative_to_itself(tmp_path):
+    """A resolved valve carries the mesh study as an absolute path; write_valve puts it back relative to
+    the written file, so the file still loads after the folder moves with its study."""
+    import shutil
+
+    (tmp_path / "a" / "studies").mkdir(parents=True)
+    (tmp_path / "a" / "studies" / "ms.json").write_text("{}")
+    cfg = config.load()
+    cfg["uncertainty"]["mesh_study"] = str(tmp_path / "a" / "studies" / "ms.json")
+    config.write_valve(tmp_path / "a" / "v.toml", cfg, ["test"])
+    assert 'mesh_study = "studies/ms.json"' in (tmp_path / "a" / "v.toml").read_text()
+    shutil.move(tmp_path / "a", tmp_path / "b")
+    assert config.load(tmp_path / "b" / "v.toml")["uncertainty"]["mesh_study"] == str(tmp_path / "b" / "studies" / "ms.json")
