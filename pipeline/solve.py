@@ -139,13 +139,9 @@ def read_boundary(case_dir: str | Path) -> dict[str, dict]:
 
 
 def _mesh_info(mesh_dir: Path) -> dict:
-    path = mesh_dir / "mesh.json"
-    if not path.is_file():
-        raise ValveLutError(f"{path}: mesh.json not found (pipeline.mesh.build writes it)")
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValveLutError(f"{path}: malformed mesh.json ({exc})") from None
+    from valvelut.io import read_json
+
+    return read_json(Path(mesh_dir) / "mesh.json", "mesh description (pipeline.mesh.build writes it)")
 
 
 def _clean_results(case_dir: Path) -> None:

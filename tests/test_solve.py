@@ -332,11 +332,16 @@ def test_run_turbulent_disc_valve(disc_mesh, tmp_path):
     assert r["turbulence"] == "kOmegaSST"
 
 
+def _diverging(cfg: dict, max_iterations: int) -> dict:
+    """Settings that blow SIMPLEC up: no ramp, over-relaxed U and p."""
+    return valvelut.config.apply_overrides(cfg, {"solver.ramp_iterations": 0, "solver.relax_U": 1.5,
+                                                 "solver.relax_p": 2.0, "solver.max_iterations": max_iterations})
+
+
 @pytest.mark.cfd
 def test_diverged_case_is_reported_failed_not_raised(disc_mesh, tmp_path):
     cfg, mesh_dir = disc_mesh
-    bad = valvelut.config.apply_overrides(cfg, {"solver.ramp_iterations": 0, "solver.relax_U": 1.5,
-                                                "solver.relax_p": 2.0, "solver.max_iterations": 400})
+    bad = _diverging(cfg, 400)
     solve.setup(bad, mesh_dir, 12e5, tmp_path / "bad")
     r = solve.run(bad, tmp_path / "bad")
     assert r["status"] == "failed" and not r["converged"]
@@ -459,8 +464,7 @@ def test_case_initialised_from_previous_dp_is_scaled_and_reaches_the_settled_sta
 @pytest.mark.cfd
 def test_initialising_from_a_failed_or_missing_case_is_a_cold_start(disc_mesh, tmp_path):
     cfg, mesh_dir = disc_mesh
-    bad = valvelut.config.apply_overrides(cfg, {"solver.ramp_iterations": 0, "solver.relax_U": 1.5,
-                                                "solver.relax_p": 2.0, "solver.max_iterations": 200})
+    bad = _diverging(cfg, 200)
     solve.setup(bad, mesh_dir, 12e5, tmp_path / "bad")
     assert solve.run(bad, tmp_path / "bad")["status"] == "failed"
     for src in (tmp_path / "bad", tmp_path / "missing"):
