@@ -12,6 +12,7 @@
 # the characteristic only, never a CFD case. Every shell line is a `valvelut` command a
 # person can copy and rerun.
 
+import os
 from pathlib import Path
 from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
@@ -42,6 +43,12 @@ PLOT_FILES = [f"{PLOTS}/{png}" for png in FIGURES]  # what valvelut inspect --pl
 
 report: "workflow/report/workflow.rst"
 
+# Software of every rule (used with --software-deployment-method conda; ignored otherwise):
+# the Python side from the environment file, valvelut itself installed from this source tree
+# by its post-deploy script, OpenFOAM from the machine.
+ENV = "workflow/envs/valvelut.yaml"
+os.environ.setdefault("VALVELUT_SOURCE", str(Path(workflow.basedir).resolve()))
+
 wildcard_constraints:
     ix=r"\d\d",
     jp=r"\d\d",
@@ -55,6 +62,8 @@ rule all:
 
 
 rule geometry:
+    conda:
+        ENV
     output:
         f"{CFD}/x{{ix}}/geometry/geometry.json",
     params:
@@ -74,6 +83,8 @@ rule geometry:
 
 
 rule mesh:
+    conda:
+        ENV
     input:
         f"{CFD}/x{{ix}}/geometry/geometry.json",
     output:
@@ -120,6 +131,8 @@ def init_option(wc, input):
 
 
 rule solve:
+    conda:
+        ENV
     input:
         unpack(solve_inputs),
     output:
@@ -142,6 +155,8 @@ rule solve:
 
 
 rule post:
+    conda:
+        ENV
     input:
         f"{CFD}/x{{ix}}/dp{{jp}}/solve.json",
     output:
@@ -165,6 +180,8 @@ MESH_STUDY = CFG["uncertainty"]["mesh_study"]  # GCI of this mesh -> the LUT's u
 
 
 rule lut:
+    conda:
+        ENV
     input:
         points=expand(f"{CFD}/x{{ix}}/dp{{jp}}/point.json", ix=IX, jp=JP),
         mesh_study=[MESH_STUDY] if MESH_STUDY else [],
@@ -186,6 +203,8 @@ rule lut:
 
 
 rule characteristic:
+    conda:
+        ENV
     input:
         lut=LUT,
         valve=VALVE,
@@ -208,6 +227,8 @@ rule characteristic:
 
 
 rule plots:
+    conda:
+        ENV
     input:
         LUT,
     output:

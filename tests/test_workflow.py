@@ -123,6 +123,49 @@ def test_every_rule_declares_threads_and_resources(tmp_path):
         assert re.search(r"\bmem_mb=\d+", res) and re.search(r"\bruntime=\d+", res), (rule, res)
 
 
+def test_lint_is_clean(tmp_path):
+    """snakemake --lint finds nothing: every rule names its software (workflow/envs/valvelut.yaml)."""
+    cmd = SNAKEMAKE + ["--directory", str(tmp_path), "--lint", "--config",
+                       f"valve={ROOT / 'cases' / 'reference_prv.toml'}"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=_env(), cwd=tmp_path)
+    out = r.stdout + r.stderr
+    assert r.returncode == 0 and "Lints for" not in out and "good condition" in out, out
+
+
+def _requirement(line: str) -> tuple[str, str]:
+    m = re.match(r"\s*([A-Za-z0-9_.-]+)(?:\[[^]]*\])?\s*(.*)", line)
+    return m.group(1).lower(), m.group(2).replace(" ", "")
+
+
+def test_conda_environment_has_every_dependency_of_the_package():
+    """The rules' conda environment pins the same packages, at the same lower bounds, as pyproject."""
+    import yaml
+
+    env = yaml.safe_load((ROOT / "workflow" / "envs" / "valvelut.yaml").read_text())
+    assert "conda-forge" in env["channels"]
+    conda, pip = {}, {}
+    for dep in env["dependencies"]:
+        if isinstance(dep, dict):
+            pip.update(_requirement(d) for d in dep["pip"])
+        else:
+            name, spec = _requirement(dep.replace("=", "==", 1) if re.match(r"^python=", dep) else dep)
+            conda[name] = spec
+    assert conda["python"].startswith("==3.11")
+    conda_name = {"snakemake": "snakemake-minimal"}  # the reports extra: pygments, listed on its own
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    for line in project["dependencies"]:
+        name, spec = _requirement(line)
+        name = conda_name.get(name, name)
+        got = conda.get(name, pip.get(name))
+        assert got == spec, f"{name}: environment {got!r}, pyproject {spec!r}"
+    assert "pygments" in conda
+    hook = ROOT / "workflow" / "envs" / "valvelut.post-deploy.sh"
+    assert os.access(hook, os.X_OK)
+    r = subprocess.run(["bash", str(hook)], capture_output=True, text=True,
+                       env={k: v for k, v in os.environ.items() if k != "VALVELUT_SOURCE"})
+    assert r.returncode != 0 and "VALVELUT_SOURCE" in r.stderr, r.stderr
+
+
 def test_lumped_parameters_do_not_change_cfd_paths(tmp_path):
     a = write_valve(tmp_path / "a.toml")
     b = write_valve(tmp_path / "b.toml", spring={"stiffness": 5000.0, "preload": 100.0},
