@@ -126,6 +126,14 @@ def solve_inputs(wc):
     return ins
 
 
+def solve_priority(wc):
+    """Order of the ready cases on the cores: pressure drop by pressure drop (a chain's next case is
+    ready by the time the others of its level are done, so no core waits at the end for the last
+    stroke's chain), and within one, the larger strokes first (their oscillating jet makes them the
+    slowest cases: longest job first keeps the last ones short)."""
+    return (NP - int(wc.jp)) * NX + int(wc.ix)
+
+
 def init_option(wc, input):
     return f"--init-from {Path(input.init).parent}" if "init" in input.keys() else ""
 
@@ -141,6 +149,7 @@ rule solve:
         cfd=HASH,
         valve=VALVE,
         init=init_option,
+    priority: solve_priority
     threads: 1
     resources:
         mem_mb=2000,
@@ -164,6 +173,7 @@ rule post:
     params:
         cfd=HASH,
         valve=VALVE,
+    priority: (NP + 1) * NX  # above every solve: a finished case is post-processed at once (a bad one shows early)
     threads: 1
     resources:
         mem_mb=1000,

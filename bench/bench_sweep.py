@@ -10,7 +10,7 @@ It writes the valve (with the ``--set`` overrides) into a fresh work folder (def
 --directory WORK --lut LUT`` (Snakemake: geometry -> mesh -> solve -> post -> lut -> plots and
 characteristic, ``--cores``), and reads back what each case recorded: cells (``case.json``),
 initial fields (rest or scaled from the previous pressure drop), status and iterations
-(``solve.json``), solver CPU time (``ExecutionTime`` of ``log.simpleFoam``), the rule's wall time
+(``solve.json``), solver CPU time (``ExecutionTime`` of ``log.simpleFoam``, plus the coarse case's for a coarse-mesh start), the rule's wall time
 (Snakemake's ``benchmark:`` file), Cd and force (``point.json``).  Medians per cell count and per
 kind of start, the total wall time and the machine's load average are printed; ``--json`` keeps it.
 The goal of issue 5 is <= 20 min for 8 x 5 on this 2-core machine at the default mesh (GCI <= 2 %).
@@ -61,11 +61,15 @@ def collect(work: Path, cfg: dict) -> list[dict]:
                 row.update(status="missing", reason=str(exc))
                 rows.append(row)
                 continue
+            # a coarse-mesh start (solver.coarse_start) ran its own solver in CASE/coarse/case
+            coarse_cpu = study.cpu_time(d / "coarse" / "case") if (d / "coarse" / "case").is_dir() else 0.0
             row.update(cells=case.get("cells"), turbulence=case.get("turbulence"),
                        start=case.get("initial_fields", {}).get("kind", "rest"),
                        status=solved.get("status"), iterations=solved.get("iterations"),
                        attempts=len(solved.get("attempts", [])) or 1,
-                       cpu_time=study.cpu_time(d), solve_rule_s=_rule_seconds(cfd / "benchmarks" / f"solve_x{i:02d}_dp{j:02d}.tsv"),
+                       cpu_time=study.cpu_time(d) + coarse_cpu, coarse_cpu_time=coarse_cpu,
+                       coarse_iterations=(solved.get("start", {}).get("coarse") or {}).get("iterations"),
+                       solve_rule_s=_rule_seconds(cfd / "benchmarks" / f"solve_x{i:02d}_dp{j:02d}.tsv"),
                        cd=pt.get("cd"), force_axial=pt.get("force_axial"),
                        cavitation=study.cavitation(cfg, pt["p_min"])[1] if pt.get("p_min") is not None else None)
             rows.append(row)

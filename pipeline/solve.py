@@ -225,9 +225,10 @@ def setup(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path,
     elif source is None:
         case["initial_fields"] = {"kind": "rest", "note": f"{init_from}: no usable solution (failed, missing, "
                                                           "or another mesh family or pressure drop); cold start"}
-    else:  # scaled: same mesh; morphed: another stroke of the same blockMesh topology, cell by cell
+    else:  # scaled: same mesh; morphed: another stroke of the same blockMesh topology, cell by cell;
+        # mapped: the same stroke on another mesh, interpolated
         src_dp = float(json.loads((source / "case.json").read_text())["pressure_drop"])
-        fields = initialise_from(source, case_dir, src_dp, dp, case["p_outlet_kinematic"])
+        fields = initialise_from(source, case_dir, src_dp, dp, case["p_outlet_kinematic"], mapped=kind == "mapped")
         case["initial_fields"] = {"kind": kind, "source": str(source), "source_pressure_drop": src_dp,
                                   "fields": fields}
     (case_dir / "case.json").write_text(json.dumps(case, indent=1))
@@ -237,6 +238,7 @@ def setup(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path,
 def _usable_source(init_from: str | Path, mesh_dir: Path, dp: float) -> tuple[Path | None, str | None]:
     """(``init_from``, how) if it is a finished, not failed case with a solution time folder that can
     start a case on ``mesh_dir`` at ``dp``: ``scaled`` on the same mesh (same stroke and cells),
+    ``mapped`` from the same stroke on another mesh of the family (interpolated, :func:`cell_map`),
     ``morphed`` from another stroke of the same blockMesh family (same cell count and block counts:
     cell i is the same logical cell, so the fields are copied cell by cell, as if the mesh had moved
     with the poppet; ``mapFields`` crashes on the wedge's empty axis patch in v1912); else (None, None)."""
@@ -247,9 +249,13 @@ def _usable_source(init_from: str | Path, mesh_dir: Path, dp: float) -> tuple[Pa
         here = _mesh_info(mesh_dir)
     except (OSError, ValueError, ValveLutError):
         return None, None
-    if solved.get("status") == "failed" or not _solution_times(src) or case.get("cells") != here.get("cells"):
+    if solved.get("status") == "failed" or not _solution_times(src):
         return None, None
-    if math.isclose(float(case.get("stroke", -1.0)), float(here.get("stroke", -2.0)), rel_tol=1e-9):
+    same_stroke = math.isclose(float(case.get("stroke", -1.0)), float(here.get("stroke", -2.0)), rel_tol=1e-9)
+    if case.get("cells") != here.get("cells"):
+        # the same stroke on another mesh (the coarse-mesh start, pipeline.start): interpolated
+        return (src, "mapped") if same_stroke else (None, None)
+    if same_stroke:
         return src, "scaled"
     try:
         there = _mesh_info(src)
@@ -287,13 +293,68 @@ def _scale_values(text: str, kind: str, factor: float, offset: float = 0.0) -> s
     return "\n".join(out)
 
 
+def cell_centres_rz(case_dir: str | Path) -> np.ndarray:
+    """(n, 2) axial z and radius r of the cell centres of a wedge case (the wedge is about the z axis,
+    symmetric about the x-z plane: pipeline.mesh), in OpenFOAM's cell order."""
+    import pyvista
+
+    case_dir = Path(case_dir)
+    foam_file = case_dir / "case.foam"
+    if not foam_file.exists():
+        foam_file.touch()
+    reader = pyvista.POpenFOAMReader(str(foam_file))
+    reader.disable_all_patch_arrays()
+    reader.enable_patch_array("internalMesh")
+    reader.cell_to_point_creation = False
+    mesh = reader.read()["internalMesh"]
+    c = np.asarray(mesh.cell_centers().points, dtype=float)
+    return np.column_stack([c[:, 2], np.hypot(c[:, 0], c[:, 1])])
+
+
+def cell_map(source_rz: np.ndarray, target_rz: np.ndarray):
+    """Linear interpolation from one cell set to another in the (z, r) plane: ``(index, weights)``
+    arrays of shape (n_target, 3), so that ``(values[index] * weights).sum(1)`` (scalars) is the
+    value at each target centre.  A target centre outside the source centres' hull (next to walls,
+    where the centres of the finer mesh are nearer the wall) takes its nearest source cell."""
+    from scipy.spatial import Delaunay, cKDTree
+
+    scale = np.ptp(source_rz, axis=0)
+    scale[scale == 0] = 1.0
+    src, dst = source_rz / scale, target_rz / scale
+    tri = Delaunay(src)
+    simplex = tri.find_simplex(dst)
+    index = np.zeros((len(dst), 3), dtype=int)
+    weights = np.zeros((len(dst), 3))
+    inside = simplex >= 0
+    t = tri.transform[simplex[inside]]
+    b = np.einsum("nij,nj->ni", t[:, :2], dst[inside] - t[:, 2])
+    weights[inside] = np.column_stack([b, 1.0 - b.sum(1)])
+    index[inside] = tri.simplices[simplex[inside]]
+    _, near = cKDTree(src).query(dst[~inside])
+    index[~inside, 0] = near
+    weights[~inside, 0] = 1.0
+    return index, weights
+
+
+def _map_values(text: str, kind: str, index: np.ndarray, weights: np.ndarray) -> str:
+    if kind == "scalar":
+        v = np.array(text.split(), dtype=float)
+        return "\n".join(f"{x:.9g}" for x in (v[index] * weights).sum(1))
+    v = np.array([r.split() for r in re.findall(r"\(([^()]*)\)", text)], dtype=float)
+    out = (v[index] * weights[..., None]).sum(1)
+    return "\n".join("(" + " ".join(f"{c:.9g}" for c in row) + ")" for row in out)
+
+
 def initialise_from(source_case: str | Path, case_dir: str | Path, dp_source: float, dp_new: float,
-                    p_out_kinematic: float = 0.0) -> list[str]:
+                    p_out_kinematic: float = 0.0, mapped: bool = False) -> list[str]:
     """Initial internal fields of ``case_dir`` (same mesh) from the latest solution of ``source_case``
     at another pressure drop, scaled to the new one (the flow pattern hardly changes with dp: Cd
     depends on the Reynolds number only, which changes by the root of the dp ratio): p - p_out by
     dp_new/dp_source, U, omega and nut by its square root, k by the ratio.  Boundary conditions stay
     the new case's.  Returns the fields initialised.
+
+    ``mapped``: the source is another mesh of the same stroke (the coarse-mesh start): the fields
+    are interpolated to this mesh's cell centres (:func:`cell_map`) before scaling.
 
     Measured (reference valve, refinement 2, kOmegaSST, 0.4 mm): 15 bar from the 12 bar solution
     stops after 210 iterations instead of 1,110 from rest, with Cd and force within 0.04 %."""
@@ -305,6 +366,9 @@ def initialise_from(source_case: str | Path, case_dir: str | Path, dp_source: fl
     ratio = dp_new / dp_source
     factors = {"p": (ratio, p_out_kinematic), "U": (math.sqrt(ratio), 0.0), "k": (ratio, 0.0),
                "omega": (math.sqrt(ratio), 0.0), "nut": (math.sqrt(ratio), 0.0)}
+    index = weights = None
+    if mapped:
+        index, weights = cell_map(cell_centres_rz(src), cell_centres_rz(dst))
     done = []
     for name, (f, off) in factors.items():
         s, d = last / name, dst / "0" / name
@@ -314,6 +378,9 @@ def initialise_from(source_case: str | Path, case_dir: str | Path, dp_source: fl
         if not m or not m.group(1).startswith("nonuniform"):
             continue
         kind, n, body = m.group(2), m.group(3), m.group(4)
+        if mapped:
+            n = str(len(index))
+            body = _map_values(body, kind, index, weights)
         new_internal = f"internalField nonuniform List<{kind}> {n}\n(\n{_scale_values(body, kind, f, off)}\n);"
         dtext = d.read_text()
         dtext = re.sub(r"internalField\s+uniform\s+[^;]+;", lambda _: new_internal, dtext, count=1)

@@ -181,3 +181,22 @@ def test_lut_uncertainty_enters_the_noise_level(cfg, model):
     assert rep["noise"]["p_pct"] > 6.0  # 2 x 3 % at a held stroke (p ~ 1/Cd^2) on top of the readings
     off = loop.run_loop(data, m, cfg, model_uncertainty=False)["report"]
     assert "model_cd_pct" not in off["noise"] and off["noise"]["p_pct"] < 1.0
+
+
+def test_free_orifice_reference_recovers_a_constant_cd_orifice_with_offset_and_series_restriction():
+    """The data-only reference of held-stroke mode: points made by p = R Q^2 + rho/2 (Q/(k (x - s)))^2
+    are followed exactly by the three-parameter law (and its parameters come back), while the
+    two-parameter one (no R) leaves a residual; leave-one-out is given where a point can be left out."""
+    from lumped.loop import free_orifice_reference
+
+    rho, k, s, r = 870.0, 0.035, 0.15e-3, 2e5 / (1e-3) ** 2
+    x = np.linspace(0.25e-3, 0.8e-3, 7)
+    q = np.linspace(10, 70, 7) / 6e4
+    p = 1e5 + r * q ** 2 + 0.5 * rho * (q / (k * (x - s))) ** 2
+    out = free_orifice_reference(q, p, x, np.full(7, 1e5), rho)
+    three = out["k_s_R"]
+    assert three["p_max_pct"] < 1e-4 and three["loo_p_max_pct"] < 1e-3
+    assert three["params"]["k_m"] == pytest.approx(k, rel=1e-5)
+    assert three["params"]["s_mm"] == pytest.approx(0.15, rel=1e-5)
+    assert three["params"]["R_bar_at_60_lpm"] == pytest.approx(r * 1e-6 / 1e5, rel=1e-4)
+    assert out["k_s"]["p_rms_pct"] > 0.1 and out["k_s"]["loo_p_max_pct"] >= out["k_s"]["p_max_pct"]

@@ -498,3 +498,54 @@ def test_case_of_another_stroke_starts_from_the_neighbouring_stroke_cell_by_cell
     mesh.build(finer, 0.4e-3, tmp_path / "m04f")
     case = solve.setup(finer, tmp_path / "m04f", 6e5, tmp_path / "c", init_from=tmp_path / "a")
     assert case["initial_fields"]["kind"] == "rest" and "cold start" in case["initial_fields"]["note"]
+
+
+# ------------------------------------------------------------------ coarse-mesh start of a cold case
+
+def test_cell_map_interpolates_a_linear_field_exactly_and_takes_the_nearest_cell_outside():
+    rng = np.random.default_rng(3)
+    src = rng.uniform(0.0, 1.0, (400, 2)) * [2e-3, 1e-2]
+    dst = np.vstack([rng.uniform(0.2, 0.8, (300, 2)) * [2e-3, 1e-2], [[3e-3, 2e-2]]])  # the last one outside
+    index, weights = solve.cell_map(src, dst)
+    f = lambda p: 3.0 + 2e3 * p[:, 0] - 5e2 * p[:, 1]
+    got = (f(src)[index] * weights).sum(1)
+    np.testing.assert_allclose(got[:-1], f(dst[:-1]), rtol=1e-10)
+    nearest = np.argmin(np.hypot(*((src - dst[-1]) / [2e-3, 1e-2]).T))
+    assert index[-1, 0] == nearest and weights[-1].tolist() == [1.0, 0.0, 0.0]
+    assert np.allclose(weights.sum(1), 1.0) and (weights >= -1e-12).all()
+
+
+@pytest.mark.cfd
+def test_cold_case_starts_from_the_coarse_mesh_solution_and_reaches_the_cold_start_state(tmp_path):
+    """solver.coarse_start: the first case of a stroke runs first on the same stroke at a coarser
+    refinement, then starts from that solution interpolated to its own cells (kind ``mapped``); it
+    ends in the state a start from rest reaches (within the mean rule's tolerance), in fewer
+    iterations."""
+    from pipeline import mesh, start
+
+    cfg = valvelut.config.load(overrides={"mesh.refinement": 0.7, "solver.turbulence": "kOmegaSST",
+                                          "solver.max_iterations": 2000, "solver.min_iterations": 100})
+    mesh.build(cfg, 0.3e-3, tmp_path / "m")
+    cold = start.solve_case(cfg, tmp_path / "m", 6e5, tmp_path / "cold")
+    assert cold["start"] == {"kind": "rest"} and cold["status"] == "converged", cold.get("reason")
+    warm_cfg = valvelut.config.apply_overrides(cfg, {"solver.coarse_start": 0.7})
+    warm = start.solve_case(warm_cfg, tmp_path / "m", 6e5, tmp_path / "warm")
+    st = warm["start"]
+    assert st["kind"] == "mapped" and {"p", "U"} <= set(st["fields"]) and st["coarse"]["status"] == "converged"
+    coarse_cells = json.loads((tmp_path / "warm" / "coarse" / "mesh" / "mesh.json").read_text())["cells"]
+    fine_cells = json.loads((tmp_path / "m" / "mesh.json").read_text())["cells"]
+    assert st["coarse"]["cells"] == coarse_cells < 0.7 * fine_cells
+    # the mapped initial pressure spans the coarse solution's range (not the uniform rest field)
+    p0 = _internal(tmp_path / "warm" / "0" / "p")
+    pc = _internal(solve._solution_times(tmp_path / "warm" / "coarse" / "case")[-1] / "p")
+    tol = 1e-7 * np.ptp(pc)  # values written to 9 digits
+    assert len(p0) == fine_cells and p0.min() >= pc.min() - tol and p0.max() <= pc.max() + tol
+    assert np.ptp(p0) > 0.5 * np.ptp(pc)
+    assert "uniformFixedValue" not in (tmp_path / "warm" / "0" / "p").read_text()  # no ramp
+    assert warm["status"] == "converged"
+    print("iterations: cold", cold["iterations"], "coarse start", st["coarse"]["iterations"], "+", warm["iterations"])
+    assert warm["iterations"] < cold["iterations"]
+    for k in ("flow_in", "force_z"):
+        assert warm["means"][k] == pytest.approx(cold["means"][k], rel=2e-3), k
+    on_disk = json.loads((tmp_path / "warm" / "solve.json").read_text())
+    assert on_disk["start"]["kind"] == "mapped"

@@ -92,17 +92,17 @@ def cmd_mesh(args) -> int:
 
 def cmd_solve(args) -> int:
     """Set up and run one case; a failed case is retried once with safer settings (pipeline.retry)."""
-    from pipeline import retry, solve
+    from pipeline import start
 
     cfg = config.load(args.valve, args.set)
     dp = _index(cfg["sweep"]["pressure_drops"], args.dp_index, "sweep.pressure_drops")
     case = Path(args.out)
-    c = solve.setup(cfg, Path(args.mesh), dp, case, init_from=args.init_from)
-    if args.init_from:
-        print(f"solve {case.name}: initial fields {c['initial_fields']['kind']}"
-              + (f" from {args.init_from}" if c["initial_fields"]["kind"] == "scaled" else
-                 f" ({c['initial_fields'].get('note', '')})"), file=sys.stderr)
-    info = retry.run_with_retry(cfg, case, log=lambda msg: print(msg, file=sys.stderr))
+    info = start.solve_case(cfg, Path(args.mesh), dp, case, init_from=args.init_from,
+                            log=lambda msg: print(msg, file=sys.stderr))
+    st = info["start"]
+    print(f"solve {case.name}: initial fields {st['kind']}"
+          + (f" from {st['source']}" if st.get("source") else "") + (f" ({st['note']})" if st.get("note") else ""),
+          file=sys.stderr)
     n = len(info.get("attempts", [])) or 1
     print(f"solve {case.name}: status={info.get('status')} iterations={info.get('iterations')} "
           f"wall={info.get('wall_time', float('nan')):.1f}s attempts={n}")

@@ -135,6 +135,10 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "neighbour_stroke_ratio": Param(1.35, "-", "initial_fields = neighbours: largest stroke ratio x_i / x_(i-1) at which "
                                         "stroke i starts from stroke i-1 (measured on the reference valve: 1.22-1.27 cut "
                                         "the iterations 4-5x, 1.75 (0.1 -> 0.175 mm) made them 3x more)", lo=1.0),
+        "coarse_start": Param(0.0, "-", "a case with no solution to start from (the first pressure drop of a stroke) "
+                              "first runs on the same stroke's mesh at mesh.refinement times this factor (0.5: a "
+                              "quarter of the cells) and starts from that solution interpolated (pipeline.start); "
+                              "0 = from rest", lo=0.0, hi=1.0),
         "sem_tolerance": Param(1e-3, "-", "relative standard error of the mean (autocorrelation-corrected) at which the mean rule stops", positive=True),
         "max_iterations": Param(3000, "-", "iteration limit per case", lo=10, kind=I),
         "min_iterations": Param(100, "-", "iterations before convergence is judged", lo=1, kind=I),
