@@ -81,6 +81,26 @@ def _med(vals):
     return statistics.median(vals) if vals else float("nan")
 
 
+def cpu_ticks() -> dict[str, int]:
+    """The machine's CPU time counters (/proc/stat, all cores): busy, idle and steal ticks."""
+    try:
+        f = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    except (OSError, ValueError):
+        return {}
+    user, nice, system, idle, iowait, irq, softirq, steal = (f + [0] * 8)[:8]
+    return {"busy": user + nice + system + irq + softirq, "idle": idle + iowait, "steal": steal}
+
+
+def steal_fraction(a: dict, b: dict) -> float:
+    """Share of the machine's CPU time taken by the hypervisor between two :func:`cpu_ticks` (on a
+    shared host the wall time of the run is stretched by about 1 / (1 - steal))."""
+    if not a or not b:
+        return float("nan")
+    d = {k: b[k] - a[k] for k in a}
+    tot = sum(d.values())
+    return d["steal"] / tot if tot else float("nan")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--valve", default=str(config.REFERENCE_VALVE))
@@ -110,9 +130,9 @@ def main(argv=None) -> int:
 
     env = foam.foam_env()
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"  # the rules call `valvelut`
-    t0 = time.time()
+    t0, ticks0 = time.time(), cpu_ticks()
     rc = subprocess.call(cmd, cwd=work, env=env)
-    wall = time.time() - t0
+    wall, steal = time.time() - t0, steal_fraction(ticks0, cpu_ticks())
     rows = collect(work, cfg)
     print("\n stroke_mm  dp_bar  start   status     cells  iter  rule_s  cpu_s  cpu_ms/it    cd      F_N    cav")
     for r in rows:
@@ -139,10 +159,11 @@ def main(argv=None) -> int:
     cpu = sum(r["cpu_time"] for r in done if r["cpu_time"] == r["cpu_time"])
     print(f"\nworkflow wall time {wall:.1f} s ({wall / 60:.2f} min) for {len(rows)} cases: {len(ok)} ok, "
           f"{len(rows) - len(ok)} not; solver CPU {cpu:.0f} s; exit code {rc}; load average at the end "
-          f"{os.getloadavg()[0]:.1f}; LUT {lut if lut.is_file() else '(not written)'}")
+          f"{os.getloadavg()[0]:.1f}; CPU stolen by the host {100 * steal:.0f} %; "
+          f"LUT {lut if lut.is_file() else '(not written)'}")
     if args.json:
         write_json(args.json, {"wall_time": wall, "cores": args.cores, "overrides": args.set, "exit_code": rc,
-                               "solver_cpu_time": cpu, "strokes": cfg["sweep"]["strokes"],
+                               "solver_cpu_time": cpu, "steal_fraction": steal, "strokes": cfg["sweep"]["strokes"],
                                "pressure_drops": cfg["sweep"]["pressure_drops"], "cases": rows})
     return 0 if rc == 0 and len(ok) == len(rows) else 1
 

@@ -136,7 +136,11 @@ mergePatchPairs
     return text, nx * nx * nz
 
 
-def snappy_dict(cfg: dict, stroke: float, gap_level: int, surface_level: int, feature_level: int) -> dict:
+def snappy_dict(cfg: dict, stroke: float, gap_level: int, surface_level: int, feature_level: int,
+                layers: int = 0) -> dict:
+    """snappyHexMeshDict.  ``layers`` > 0: that many prism layers on the seat and the poppet (the
+    walls whose shear and pressure recovery set Cd and the force), relative sizes, expansion 1.2,
+    the outermost layer 0.4 of the wall cell."""
     p = profile(cfg, stroke)
     # a point inside the fluid: in the chamber, halfway between poppet and chamber wall, 45 deg
     r_in = 0.5 * (p.poppet_radius + p.chamber_radius)
@@ -148,7 +152,7 @@ def snappy_dict(cfg: dict, stroke: float, gap_level: int, surface_level: int, fe
           "poppet": (surface_level, surface_level)}
     surfaces = {n: {"level": f"({a} {b})", "patchInfo": {"type": PATCH_TYPES[n]}} for n, (a, b) in lv.items()}
     return {
-        "castellatedMesh": "true", "snap": "true", "addLayers": "false",
+        "castellatedMesh": "true", "snap": "true", "addLayers": "true" if layers > 0 else "false",
         "geometry": geom,
         "castellatedMeshControls": {
             "maxLocalCells": 2000000, "maxGlobalCells": 4000000, "minRefinementCells": 0,
@@ -161,8 +165,10 @@ def snappy_dict(cfg: dict, stroke: float, gap_level: int, surface_level: int, fe
         "snapControls": {"nSmoothPatch": 3, "tolerance": 2.0, "nSolveIter": 50, "nRelaxIter": 5,
                          "nFeatureSnapIter": 10, "implicitFeatureSnap": "false", "explicitFeatureSnap": "true",
                          "multiRegionFeatureSnap": "true"},
-        "addLayersControls": {"relativeSizes": "true", "layers": {}, "expansionRatio": 1.0,
-                              "finalLayerThickness": 0.3, "minThickness": 0.1, "nGrow": 0,
+        "addLayersControls": {"relativeSizes": "true",
+                              "layers": {n: {"nSurfaceLayers": layers} for n in ("seat", "poppet")} if layers > 0 else {},
+                              "expansionRatio": 1.2 if layers > 0 else 1.0,
+                              "finalLayerThickness": 0.4 if layers > 0 else 0.3, "minThickness": 0.1, "nGrow": 0,
                               "featureAngle": 60, "nRelaxIter": 3, "nSmoothSurfaceNormals": 1,
                               "nSmoothNormals": 3, "nSmoothThickness": 10, "maxFaceThicknessRatio": 0.5,
                               "maxThicknessToMedialRatio": 0.3, "minMedialAxisAngle": 90,
@@ -185,8 +191,9 @@ def feature_dict() -> dict:
 
 def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.0e-3, gap_level: int = 3,
           surface_level: int = 2, feature_level: int | None = None, sections: int = SECTIONS,
-          ring_margin: float | None = None) -> dict:
-    """Quarter-body 3-D mesh of the valve at ``stroke`` in ``case_dir`` (module docstring)."""
+          ring_margin: float | None = None, layers: int = 0) -> dict:
+    """Quarter-body 3-D mesh of the valve at ``stroke`` in ``case_dir`` (module docstring); ``layers``
+    prism layers on the seat and poppet (0: none)."""
     case = Path(case_dir)
     for sub in ("constant/polyMesh", "constant/extendedFeatureEdgeMesh"):
         if (case / sub).exists():
@@ -201,7 +208,7 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
     foam.write_dict(case / "system" / "surfaceFeatureExtractDict", feature_dict())
     foam.write_dict(case / "system" / "snappyHexMeshDict",
                     snappy_dict(cfg, stroke, gap_level, surface_level,
-                                feature_level if feature_level is not None else gap_level))
+                                feature_level if feature_level is not None else gap_level, layers=layers))
     import time
 
     t0 = time.time()
@@ -215,6 +222,7 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
     prof = profile(cfg, stroke)
     out = {
         "cells": res["cells"], "background_cells": n_bg, "background": background, "gap_level": gap_level,
+        "layers": layers, "layer_coverage": _layer_coverage(case / "log.snappyHexMesh") if layers else None,
         "surface_level": surface_level, "ring_margin": ring_margin, "gap_cell": background / 2 ** gap_level,
         "cells_across_gap": prof.gap / (background / 2 ** gap_level),
         "max_non_orthogonality": res["max_non_orthogonality"], "max_skewness": res["max_skewness"],
@@ -224,6 +232,22 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
         "volume_expected": prof.fluid_volume / 4, "surface_areas": areas, "mesh_time": t_mesh, "kind": "snappy-quarter",
     }
     (case / "mesh.json").write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+def _layer_coverage(log: Path) -> dict:
+    """Per patch, the fraction of the requested layers snappyHexMesh added (its layer summary table:
+    patch, faces, layers, overall thickness)."""
+    try:
+        text = log.read_text(errors="replace")
+    except OSError:
+        return {}
+    out = {}
+    block = text[text.rfind("Layer mesh"):] if "Layer mesh" in text else text
+    for m in re.finditer(r"^(\w+)\s+(\d+)\s+([0-9.eE+-]+)\s+([0-9.eE+-]+)\s+([0-9.eE+-]+)\s*$", block, re.M):
+        if m.group(1) in PATCH_TYPES:
+            out[m.group(1)] = {"faces": int(m.group(2)), "layers": float(m.group(3)),
+                               "thickness_m": float(m.group(4)), "thickness_fraction": float(m.group(5))}
     return out
 
 

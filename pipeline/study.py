@@ -739,7 +739,8 @@ MODEL_STUDY_POINTS = ((0.1e-3, 6e5), (0.25e-3, 9e5), (0.4e-3, 6e5), (0.55e-3, 9e
 
 def compare_3d(cfg: dict, stroke: float, dp: float, background: float = 1.0e-3, gap_level: int = 3,
                out: str | Path | None = None, root: str | Path | None = None, processes: int | None = None,
-               ring_margin: float | None = None, feature_level: int | None = None, log=print) -> dict:
+               ring_margin: float | None = None, feature_level: int | None = None, layers: int = 0,
+               log=print) -> dict:
     """The 3-D snappyHexMesh quarter body (:mod:`pipeline.snappy`) against the 2-D wedge at one point,
     same turbulence model, same set-up, stop rule and post-processing.  CPU time = wall x MPI ranks."""
     from pipeline import post, snappy, solve
@@ -750,12 +751,13 @@ def compare_3d(cfg: dict, stroke: float, dp: float, background: float = 1.0e-3, 
         f"t={wedge['wall_time']:.0f}s ({wedge['turbulence']})")
     nproc = processes or int(cfg["solver"]["processes"])
     c3 = _with(cfg, {"solver.turbulence": wedge["turbulence"], "solver.processes": nproc})
-    mtag = f"mesh_bg{background * 1e3:.2f}mm_l{gap_level}" + (f"_m{ring_margin * 1e3:.2f}mm" if ring_margin else "")
+    mtag = (f"mesh_bg{background * 1e3:.2f}mm_l{gap_level}" + (f"_m{ring_margin * 1e3:.2f}mm" if ring_margin else "")
+            + (f"_layers{layers}" if layers else ""))
     mdir = root / mtag / _tag(stroke, dp)
     t0 = time.time()
     if not (mdir / "mesh.json").is_file():
         minfo = snappy.build(c3, stroke, mdir, background=background, gap_level=gap_level,
-                             ring_margin=ring_margin, feature_level=feature_level)
+                             ring_margin=ring_margin, feature_level=feature_level, layers=layers)
     else:
         minfo = json.loads((mdir / "mesh.json").read_text())
     t_mesh = time.time() - t0
@@ -956,7 +958,8 @@ def default_gci(data: dict, refinement: float) -> list[dict]:
 # What a mesh study's GCI is about: the valve, flow model and mesh family, not the sweep, the refinement
 # of one mesh, or how long cases run.
 GCI_FAMILY_IGNORE = {"sweep": None, "mesh": ("refinement",),
-                     "solver": ("initial_fields", "max_iterations", "min_iterations", "timeout", "processes",
+                     "solver": ("initial_fields", "neighbour_stroke_ratio", "coarse_start", "max_iterations",
+                                "min_iterations", "timeout", "processes",
                                 "sem_tolerance", "max_spread", "window", "tolerance", "stop_rule")}
 
 

@@ -3,7 +3,7 @@
     valvelut study gci --values 0.5312,0.5298,0.5261 --cells 17840,8920,4460
     valvelut study mesh   [--points 0.1:6,0.85:15] [--refinements 2,1.414,1] [--out FILE]
     valvelut study models [--points 0.1:6,0.55:9] [--out FILE]
-    valvelut study snappy --stroke 0.85 --dp 9 [--background 1.0 --gap-level 3] [--out FILE]
+    valvelut study snappy --stroke 0.85 --dp 9 [--background 1.0 --gap-level 3 --layers 3] [--out FILE]
     valvelut study collapse [--stroke 0.55 --dp 9 --factors 0.5,1,2]
     valvelut study interp LUT [--tol 0.01]
     valvelut study report          # markdown tables from reports/cfd_fidelity/*.json
@@ -86,7 +86,9 @@ def cmd_snappy(args) -> int:
     cfg = config.load(args.valve, args.set)
     out = args.out or study.REPORT_DIR / "snappy_3d.json"
     rec = study.compare_3d(cfg, args.stroke * 1e-3, args.dp * 1e5, background=args.background * 1e-3,
-                           gap_level=args.gap_level, out=out)
+                           gap_level=args.gap_level, out=out, layers=args.layers,
+                           ring_margin=args.ring_margin * 1e-3 if args.ring_margin else None,
+                           feature_level=args.feature_level)
     print(json.dumps({k: rec[k] for k in ("d_cd", "d_force", "cpu_ratio")}, indent=1))
     return 0
 
@@ -185,6 +187,9 @@ def register(sub) -> None:
     p.add_argument("--dp", type=float, default=9.0, help="bar")
     p.add_argument("--background", type=float, default=1.0, help="background cell size, mm")
     p.add_argument("--gap-level", type=int, default=3)
+    p.add_argument("--feature-level", type=int, help="refinement level at the seat and poppet edges (default: the gap level)")
+    p.add_argument("--ring-margin", type=float, help="margin of the refined ring around the gap, mm")
+    p.add_argument("--layers", type=int, default=0, help="prism layers on the seat and poppet (0: none)")
     p.add_argument("--out")
     p.set_defaults(func=cmd_snappy)
     p = ss.add_parser("collapse", help="Cd and force coefficient at equal Re from different viscosities")

@@ -288,7 +288,8 @@ def test_mesh_study_family_check():
     data = _study_data(cfg)
     # another sweep, refinement inside the study, longer runs: the same family
     other = valvelut.config.apply_overrides(cfg, {"sweep.strokes": [0.2e-3, 0.3e-3], "mesh.refinement": 1.4,
-                                                  "solver.max_iterations": 5000, "solver.initial_fields": "rest"})
+                                                  "solver.max_iterations": 5000, "solver.initial_fields": "rest",
+                                                  "solver.coarse_start": 0.5, "solver.neighbour_stroke_ratio": 2.0})
     study.check_family(data, other, "study.json")
     for over, word in (({"geometry.seat_diameter": 0.019}, "geometry.seat_diameter"),
                        ({"solver.turbulence": "laminar"}, "solver.turbulence"),
@@ -299,6 +300,17 @@ def test_mesh_study_family_check():
         assert "\n" not in str(e.value) and str(e.value).startswith("study.json")
     with pytest.raises(ValveLutError, match="family"):
         study.check_family({"points": []}, cfg, "old.json")
+
+
+def test_committed_mesh_study_belongs_to_the_reference_valve():
+    """The study the reference valve names (uncertainty.mesh_study) passes the family check that
+    `valvelut cfd lut` makes: the workflow's LUT step would refuse it otherwise."""
+    import json
+    from pathlib import Path
+
+    cfg = valvelut.config.load()
+    data = json.loads(Path(cfg["uncertainty"]["mesh_study"]).read_text())
+    study.check_family(data, cfg, cfg["uncertainty"]["mesh_study"])
 
 
 def test_cli_lut_takes_the_mesh_uncertainty_from_the_valve_file(tmp_path):
