@@ -24,6 +24,7 @@ import json
 import math
 import os
 import re
+import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -533,8 +534,10 @@ def run_point(cfg: dict, stroke: float, dp: float, root: str | Path, mesh_dir: s
             return old["point"]
     mesh_dir = Path(mesh_dir) if mesh_dir else root / "mesh"
     t0 = time.time()
-    if not (mesh_dir / "mesh.json").is_file():
+    mesh_spec = {"stroke": stroke, "geometry": spec.get("geometry"), "mesh": spec.get("mesh")}
+    if not _mesh_is_current(mesh_dir, mesh_spec):
         mesh.build(cfg, stroke, mesh_dir)
+        _write_json(mesh_dir / MESH_SPEC, mesh_spec)
     t_mesh = time.time() - t0
     case_dir = root / "case"
     if init_from and not init_dp:  # another stroke: interpolate its fields onto this mesh
@@ -552,6 +555,25 @@ def run_point(cfg: dict, stroke: float, dp: float, root: str | Path, mesh_dir: s
     root.mkdir(parents=True, exist_ok=True)
     cache.write_text(json.dumps({"key": key, "spec": spec, "point": pt}, indent=1, default=float))
     return pt
+
+
+MESH_SPEC = "mesh_spec.json"  # what a study's cached mesh was built for
+
+
+def _mesh_is_current(mesh_dir: Path, mesh_spec: dict) -> bool:
+    """True when ``mesh_dir`` holds a mesh built for ``mesh_spec`` (geometry, mesh settings, stroke);
+    a mesh of another valve or refinement left under the same folder name is removed (a study's
+    folders are named by stroke and pressure drop only)."""
+    mesh_dir = Path(mesh_dir)
+    if not (mesh_dir / "mesh.json").is_file():
+        return False
+    try:
+        if json.loads((mesh_dir / MESH_SPEC).read_text()) == json.loads(json.dumps(mesh_spec, default=float)):
+            return True
+    except (OSError, ValueError):
+        pass
+    shutil.rmtree(mesh_dir)
+    return False
 
 
 def _same_spec(old: dict, key: dict, spec: dict) -> bool:
@@ -755,9 +777,15 @@ def compare_3d(cfg: dict, stroke: float, dp: float, background: float = 1.0e-3, 
             + (f"_layers{layers}" if layers else ""))
     mdir = root / mtag / _tag(stroke, dp)
     t0 = time.time()
-    if not (mdir / "mesh.json").is_file():
+    from valvelut import config as vconfig
+
+    spec3 = json.loads(json.dumps(vconfig.cfd_spec(c3), default=str))
+    mspec = {"stroke": stroke, "geometry": spec3.get("geometry"), "background": background, "gap_level": gap_level,
+             "ring_margin": ring_margin, "feature_level": feature_level, "layers": layers}
+    if not _mesh_is_current(mdir, mspec):
         minfo = snappy.build(c3, stroke, mdir, background=background, gap_level=gap_level,
                              ring_margin=ring_margin, feature_level=feature_level, layers=layers)
+        _write_json(mdir / MESH_SPEC, mspec)
     else:
         minfo = json.loads((mdir / "mesh.json").read_text())
     t_mesh = time.time() - t0

@@ -371,3 +371,20 @@ def test_valve_naming_a_missing_mesh_study_is_a_one_line_error(tmp_path):
     with pytest.raises(ValveLutError, match=r"uncertainty\.mesh_study: .*nowhere/ms\.json not found") as e:
         valvelut.config.load(valve)
     assert "\n" not in str(e.value)
+
+
+def test_a_cached_study_mesh_of_another_valve_is_rebuilt_not_reused(tmp_path):
+    """Study folders are named by stroke and pressure drop only: a mesh left there by another valve
+    (or refinement) must not be reused (pipeline.study._mesh_is_current removes it)."""
+    mesh_dir = tmp_path / "x0850um" / "mesh"
+    spec = {"stroke": 0.85e-3, "geometry": {"seat_diameter": 0.0213}, "mesh": {"refinement": 2.0}}
+    assert not study._mesh_is_current(mesh_dir, spec)  # nothing there
+    mesh_dir.mkdir(parents=True)
+    (mesh_dir / "mesh.json").write_text("{}")
+    assert not study._mesh_is_current(mesh_dir, spec) and not mesh_dir.exists()  # no record: removed
+    mesh_dir.mkdir(parents=True)
+    (mesh_dir / "mesh.json").write_text("{}")
+    (mesh_dir / study.MESH_SPEC).write_text(__import__("json").dumps(spec))
+    assert study._mesh_is_current(mesh_dir, spec)
+    other = {**spec, "geometry": {"seat_diameter": 0.019}}
+    assert not study._mesh_is_current(mesh_dir, other) and not mesh_dir.exists()
