@@ -243,7 +243,10 @@ def _layer_coverage(log: Path) -> dict:
     except OSError:
         return {}
     out = {}
-    block = text[text.rfind("Layer mesh"):] if "Layer mesh" in text else text
+    head = text.rfind("overall thickness")  # the last layer summary table
+    if head < 0:
+        return {}
+    block = text[head:]
     for m in re.finditer(r"^(\w+)\s+(\d+)\s+([0-9.eE+-]+)\s+([0-9.eE+-]+)\s+([0-9.eE+-]+)\s*$", block, re.M):
         if m.group(1) in PATCH_TYPES:
             out[m.group(1)] = {"faces": int(m.group(2)), "layers": float(m.group(3)),

@@ -57,6 +57,29 @@ def test_background_and_dict(cfg):
     assert set(d["castellatedMeshControls"]["refinementSurfaces"]) == set(snappy.PATCH_TYPES)
 
 
+def test_prism_layers_are_asked_for_on_seat_and_poppet_and_their_coverage_is_read(cfg, tmp_path):
+    d0 = snappy.snappy_dict(cfg, 0.85e-3, gap_level=4, surface_level=2, feature_level=3)
+    assert d0["addLayers"] == "false" and d0["addLayersControls"]["layers"] == {}
+    d3 = snappy.snappy_dict(cfg, 0.85e-3, gap_level=4, surface_level=2, feature_level=3, layers=3)
+    assert d3["addLayers"] == "true"
+    assert d3["addLayersControls"]["layers"] == {"seat": {"nSurfaceLayers": 3}, "poppet": {"nSurfaceLayers": 3}}
+    # the layer summary table as snappyHexMesh v1912 prints it (two tables: the last one counts)
+    table = """patch  faces    layers   overall thickness
+                         [m]       [%]
+-----  -----    ------   ---       ---
+{rows}
+"""
+    log = tmp_path / "log.snappyHexMesh"
+    log.write_text("Doing initial layer pass\n" + table.format(rows="poppet 16914    1.5      5e-05     40\n")
+                   + "Layer addition iteration 1\n"
+                   + table.format(rows="poppet 16914    2.98     0.000139  98.2    \nseat   17029    2.9      0.000132  95      ")
+                   + "\nLayer mesh : cells:355299  faces:1115405  points:409767\n")
+    cov = snappy._layer_coverage(log)
+    assert cov == {"poppet": {"faces": 16914, "layers": 2.98, "thickness_m": 0.000139, "thickness_fraction": 98.2},
+                   "seat": {"faces": 17029, "layers": 2.9, "thickness_m": 0.000132, "thickness_fraction": 95.0}}
+    assert snappy._layer_coverage(tmp_path / "missing.log") == {}
+
+
 @pytest.mark.cfd
 @pytest.mark.slow
 @pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")
