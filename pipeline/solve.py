@@ -266,6 +266,23 @@ def _usable_source(init_from: str | Path, mesh_dir: Path, dp: float) -> tuple[Pa
     return None, None
 
 
+def keep_solution(case_dir: str | Path, iteration: int | None = None) -> Path | None:
+    """Leave one solution time folder in ``case_dir``: the one of ``iteration`` if it was written,
+    else the latest; returns it (None when there is none)."""
+    times = _solution_times(Path(case_dir))
+    if not times:
+        return None
+    chosen = times[-1]
+    if iteration is not None:
+        exact = [t for t in times if abs(float(t.name) - iteration) < 1e-9]
+        if exact:
+            chosen = exact[0]
+    for t in times:
+        if t != chosen:
+            shutil.rmtree(t)
+    return chosen
+
+
 def _solution_times(case_dir: Path) -> list[Path]:
     out = []
     for p in Path(case_dir).iterdir():
@@ -488,10 +505,14 @@ def _function_objects(cfg: dict) -> dict:
     return fos
 
 
-def write_control_dict(cfg: dict, case_dir: str | Path, stop_at: str = "endTime") -> Path:
+def write_control_dict(cfg: dict, case_dir: str | Path, stop_at: str = "endTime", write_every: int | None = None,
+                       keep: int = 0) -> Path:
+    """controlDict of a case: ``max_iterations`` steps, written at the end, or every ``write_every``
+    steps keeping the last ``keep`` solutions (purgeWrite; the running-mean monitor uses that to end
+    on the solution of the iteration its rule stopped at, whenever the solver saw the stop)."""
     n = int(cfg["solver"]["max_iterations"])
     cd = {"application": "simpleFoam", "startFrom": "startTime", "startTime": 0, "stopAt": stop_at,
-          "endTime": n, "deltaT": 1, "writeControl": "timeStep", "writeInterval": n, "purgeWrite": 0,
+          "endTime": n, "deltaT": 1, "writeControl": "timeStep", "writeInterval": write_every or n, "purgeWrite": keep,
           "writeFormat": "ascii", "writePrecision": 10, "writeCompression": "off", "timeFormat": "general",
           "timePrecision": 8, "runTimeModifiable": "true", "functions": _function_objects(cfg)}
     return foam.write_dict(Path(case_dir) / "system" / "controlDict", cd)

@@ -356,6 +356,9 @@ def mean_limits(cfg: dict) -> MeanLimits:
                       min_window=int(st.get("min_window", 100)))
 
 
+KEEP_SOLUTIONS = 30  # solutions kept while a case runs (purgeWrite): the monitor may lag the solver by a poll
+
+
 def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> dict:
     """Run simpleFoam on a case made by :func:`pipeline.solve.setup` and stop it on the running-mean
     rule (:func:`judge_mean_drift`); divergence checks are pipeline.solve's.  Writes ``solve.json`` in
@@ -369,13 +372,21 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
     case_dir = Path(case_dir)
     case = json.loads((case_dir / "case.json").read_text())
     solve._clean_results(case_dir)
-    solve.write_control_dict(cfg, case_dir)
+    nproc = int(cfg["solver"]["processes"])
+    # The rule is judged every CHECK iterations; the solver writes at the same iterations (keeping
+    # the last KEEP), so the case ends on the solution of the checkpoint the rule stopped at, not on
+    # whatever iteration the solver had reached when it saw the stop: the next case chained to this
+    # one starts from the same fields in every run (a resumed sweep reproduces the table).
+    check = 10
+    if nproc == 1:
+        solve.write_control_dict(cfg, case_dir, write_every=check, keep=KEEP_SOLUTIONS)
+    else:
+        solve.write_control_dict(cfg, case_dir)
     old = time.time() - 3600
     os.utime(case_dir / "system" / "controlDict", (old, old))
     lim_div = solve.Limits.from_cfg(cfg, case)
     lim = lim or mean_limits(cfg)
     reader = solve.CaseReader(case_dir)
-    nproc = int(cfg["solver"]["processes"])
     if nproc > 1:
         solve._decompose(case_dir, nproc)
     t0 = time.time()
@@ -385,7 +396,6 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
     # The rule is judged at fixed checkpoints (every CHECK iterations) on the series truncated there,
     # and the statistics use the series up to the stopping checkpoint: the result does not depend
     # on when the monitor happened to poll (a rerun of a killed sweep reproduces the table).
-    check = 10
     next_check = check
     stop_iter = None
     try:
@@ -425,6 +435,7 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
     finally:
         foam.finish(proc)
     wall = time.time() - t0
+    solution = solve.keep_solution(case_dir, stop_iter) if nproc == 1 else None
     reader.update()
     s = reader.series()
     if stop_iter is not None and s:
@@ -439,7 +450,8 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
            "iterations_run": max(n_it, solve._last_log_time(log)),
            "wall_time": wall, "returncode": rc, "stopped_by_monitor": stop_at is not None,
            "turbulence": case["turbulence"], "pressure_drop": case["pressure_drop"], "stroke": case["stroke"],
-           "stop_rule": "mean", "sem_tolerance": lim.sem_tolerance}
+           "stop_rule": "mean", "sem_tolerance": lim.sem_tolerance,
+           "solution_time": float(solution.name) if solution is not None else None}
     if s and len(s["iteration"]) > lim.skip + 8 and status != "failed":
         st = series_stats(s, lim.skip)
         start = max(st[k]["start"] for k in ("flow", "dp", "force"))

@@ -524,10 +524,14 @@ def test_cold_case_starts_from_the_coarse_mesh_solution_and_reaches_the_cold_sta
     from pipeline import mesh, start
 
     cfg = valvelut.config.load(overrides={"mesh.refinement": 0.7, "solver.turbulence": "kOmegaSST",
-                                          "solver.max_iterations": 2000, "solver.min_iterations": 100})
+                                          "solver.max_iterations": 2000, "solver.min_iterations": 100,
+                                          "solver.coarse_start": 0.0})
     mesh.build(cfg, 0.3e-3, tmp_path / "m")
     cold = start.solve_case(cfg, tmp_path / "m", 6e5, tmp_path / "cold")
     assert cold["start"] == {"kind": "rest"} and cold["status"] == "converged", cold.get("reason")
+    # the case ends on the solution of the checkpoint the rule stopped at, the only one kept
+    assert cold["solution_time"] == cold["iterations"]
+    assert [float(t.name) for t in solve._solution_times(tmp_path / "cold")] == [cold["iterations"]]
     warm_cfg = valvelut.config.apply_overrides(cfg, {"solver.coarse_start": 0.7})
     warm = start.solve_case(warm_cfg, tmp_path / "m", 6e5, tmp_path / "warm")
     st = warm["start"]
