@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Callable
 
 from valvelut import config
+from valvelut.errors import CaseFailedError, ValveLutError
 from valvelut.io import atomic_write
 
 COARSE = "coarse"
@@ -46,19 +47,25 @@ def solve_case(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path,
     if case["initial_fields"]["kind"] == "rest" and float(cfg["solver"]["coarse_start"]) > 0:
         ccfg = coarse_config(cfg)
         root = case_dir / COARSE
-        minfo = mesh.build(ccfg, float(case["stroke"]), root / "mesh")
-        solve.setup(ccfg, root / "mesh", dp, root / "case")
-        if log:
-            log(f"start {case_dir.name}: coarse-mesh start on {minfo['cells']} cells "
-                f"(refinement {ccfg['mesh']['refinement']:g})")
-        cinfo = retry.run_with_retry(ccfg, root / "case", log=log)
-        coarse_info = {"cells": minfo["cells"], "refinement": ccfg["mesh"]["refinement"],
-                       "status": cinfo.get("status"), "iterations": cinfo.get("iterations"),
-                       "wall_time": cinfo.get("wall_time")}
-        case = solve.setup(cfg, mesh_dir, dp, case_dir, init_from=root / "case")
-        if log:
-            log(f"start {case_dir.name}: initial fields {case['initial_fields']['kind']} from the coarse "
-                f"case ({coarse_info['status']}, {coarse_info['iterations']} iterations)")
+        try:
+            minfo = mesh.build(ccfg, float(case["stroke"]), root / "mesh")
+        except (CaseFailedError, ValveLutError) as exc:  # no coarse mesh: the case starts from rest
+            coarse_info = {"status": "failed", "reason": f"coarse mesh: {exc}"}
+            if log:
+                log(f"start {case_dir.name}: no coarse-mesh start ({exc}); from rest")
+        else:
+            solve.setup(ccfg, root / "mesh", dp, root / "case")
+            if log:
+                log(f"start {case_dir.name}: coarse-mesh start on {minfo['cells']} cells "
+                    f"(refinement {ccfg['mesh']['refinement']:g})")
+            cinfo = retry.run_with_retry(ccfg, root / "case", log=log)
+            coarse_info = {"cells": minfo["cells"], "refinement": ccfg["mesh"]["refinement"],
+                           "status": cinfo.get("status"), "iterations": cinfo.get("iterations"),
+                           "wall_time": cinfo.get("wall_time")}
+            case = solve.setup(cfg, mesh_dir, dp, case_dir, init_from=root / "case")
+            if log:
+                log(f"start {case_dir.name}: initial fields {case['initial_fields']['kind']} from the coarse "
+                    f"case ({coarse_info['status']}, {coarse_info['iterations']} iterations)")
     info = retry.run_with_retry(cfg, case_dir, log=log)
     info["start"] = {**case["initial_fields"], **({"coarse": coarse_info} if coarse_info else {})}
     atomic_write(case_dir / "solve.json", json.dumps(info, indent=1, default=float))

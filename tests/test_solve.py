@@ -553,3 +553,23 @@ def test_cold_case_starts_from_the_coarse_mesh_solution_and_reaches_the_cold_sta
         assert warm["means"][k] == pytest.approx(cold["means"][k], rel=2e-3), k
     on_disk = json.loads((tmp_path / "warm" / "solve.json").read_text())
     assert on_disk["start"]["kind"] == "mapped"
+
+
+@pytest.mark.cfd
+def test_a_coarse_mesh_that_cannot_be_built_leaves_a_start_from_rest(tmp_path, monkeypatch):
+    from pipeline import mesh, start
+    from valvelut.errors import CaseFailedError
+
+    cfg = valvelut.config.load(overrides={"mesh.refinement": 0.7, "solver.turbulence": "kOmegaSST",
+                                          "solver.max_iterations": 300, "solver.min_iterations": 100,
+                                          "solver.coarse_start": 0.5})
+    mesh.build(cfg, 0.3e-3, tmp_path / "m")
+
+    def no_mesh(*_a, **_k):
+        raise CaseFailedError("checkMesh failed (test)")
+
+    monkeypatch.setattr(mesh, "build", no_mesh)
+    info = start.solve_case(cfg, tmp_path / "m", 6e5, tmp_path / "c")
+    assert info["start"]["kind"] == "rest" and info["start"]["coarse"]["status"] == "failed"
+    assert "checkMesh failed (test)" in info["start"]["coarse"]["reason"]
+    assert info["status"] in ("converged", "averaged"), info.get("reason")
