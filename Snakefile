@@ -69,6 +69,8 @@ rule geometry:
     params:
         cfd=HASH,
         valve=VALVE,
+    priority: (NP + 2) * NX  # geometry and meshes first (cheap): otherwise the strokes meshed first run
+    # their whole chains while the others wait for a mesh job of priority 0
     threads: 1
     resources:
         mem_mb=500,
@@ -92,6 +94,7 @@ rule mesh:
     params:
         cfd=HASH,
         valve=VALVE,
+    priority: (NP + 2) * NX  # cheap; its stroke's solves cannot start without it
     threads: 1
     resources:
         mem_mb=1000,

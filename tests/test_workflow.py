@@ -334,8 +334,9 @@ def test_dry_run_chains_the_cases_by_initial_fields(tmp_path):
 
 
 def test_dry_run_orders_the_cases_level_by_level_largest_stroke_first(tmp_path):
-    """Job priorities (what Snakemake starts first when cores free up): every case of pressure drop
-    j before any of j + 1, the larger strokes first within a level, post-processing before any solve."""
+    """Job priorities (what Snakemake starts first when cores free up): geometry and meshes first,
+    every case of pressure drop j before any of j + 1, the larger strokes first within a level,
+    post-processing before any solve."""
     valve = write_valve(tmp_path / "v.toml", sweep={"strokes": [0.1e-3, 0.3e-3, 0.5e-3],
                                                     "pressure_drops": [6e5, 9e5]})
     cmd = SNAKEMAKE + ["--directory", str(tmp_path), "--cores", "2", "-n", "--config", f"valve={valve}",
@@ -347,6 +348,14 @@ def test_dry_run_orders_the_cases_level_by_level_largest_stroke_first(tmp_path):
         m = re.search(r"rule (solve|post):.*?wildcards: ix=(\d\d), jp=(\d\d)(?:.*?priority: (\d+))?", block, re.S)
         if m:
             jobs[(m.group(1), int(m.group(2)), int(m.group(3)))] = int(m.group(4) or 0)
+        m = re.search(r"rule (geometry|mesh):.*?wildcards: ix=(\d\d)(?:\n.*?priority: (\d+))?", block, re.S)
+        if m:
+            jobs[(m.group(1), int(m.group(2)), -1)] = int(m.group(3) or 0)
     solve_order = sorted((k for k in jobs if k[0] == "solve"), key=lambda k: -jobs[k])
     assert [(i, j) for _, i, j in solve_order] == [(2, 0), (1, 0), (0, 0), (2, 1), (1, 1), (0, 1)], jobs
     assert min(v for k, v in jobs.items() if k[0] == "post") > max(v for k, v in jobs.items() if k[0] == "solve")
+    # every mesh before any solve: else the strokes meshed first run their whole chains while the
+    # others' solves wait for a mesh job (measured: the largest strokes came last)
+    assert {k[:2] for k in jobs if k[0] == "mesh"} == {("mesh", i) for i in range(3)}
+    assert min(v for k, v in jobs.items() if k[0] in ("geometry", "mesh")) > \
+        max(v for k, v in jobs.items() if k[0] in ("solve", "post"))
