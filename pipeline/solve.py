@@ -283,6 +283,26 @@ def keep_solution(case_dir: str | Path, iteration: int | None = None) -> Path | 
     return chosen
 
 
+_BINARY = re.compile(rb"^\s*format\s+binary\s*;", re.M)
+
+
+def to_ascii(case_dir: str | Path, time_dir: str | Path) -> bool:
+    """Rewrite the solution in ``time_dir`` (written in binary) in ASCII with the case's precision
+    (``foamFormatConvert``; the values are the same to the 10 digits an ASCII run writes), so that the
+    text-level field tools (:func:`initialise_from`, :func:`cell_map` users) read it; the case's
+    controlDict says ascii afterwards.  False when it was ASCII already."""
+    case_dir, time_dir = Path(case_dir), Path(time_dir)
+    fields = [f for f in time_dir.iterdir() if f.is_file()]
+    if not any(_BINARY.search(f.read_bytes()[:2000]) for f in fields):
+        return False
+    cd = case_dir / "system" / "controlDict"
+    cd.write_text(re.sub(r"(\bwriteFormat\s+)binary", r"\1ascii", cd.read_text()))
+    foam.run("foamFormatConvert", case_dir, ["-time", time_dir.name, "-noConstant"])
+    if any(_BINARY.search(f.read_bytes()[:2000]) for f in time_dir.iterdir() if f.is_file()):
+        raise ValveLutError(f"{time_dir}: foamFormatConvert left binary fields (see {case_dir / 'log.foamFormatConvert'})")
+    return True
+
+
 def _solution_times(case_dir: Path) -> list[Path]:
     out = []
     for p in Path(case_dir).iterdir():
@@ -506,14 +526,18 @@ def _function_objects(cfg: dict) -> dict:
 
 
 def write_control_dict(cfg: dict, case_dir: str | Path, stop_at: str = "endTime", write_every: int | None = None,
-                       keep: int = 0) -> Path:
+                       keep: int = 0, write_format: str = "ascii") -> Path:
     """controlDict of a case: ``max_iterations`` steps, written at the end, or every ``write_every``
     steps keeping the last ``keep`` solutions (purgeWrite; the running-mean monitor uses that to end
-    on the solution of the iteration its rule stopped at, whenever the solver saw the stop)."""
+    on the solution of the iteration its rule stopped at, whenever the solver saw the stop).
+    ``write_format`` "binary" for those checkpoints (the monitor converts the one it keeps back to
+    ASCII, :func:`to_ascii`): ASCII checkpoints every 10 iterations cost 6-8 % of the solver time."""
     n = int(cfg["solver"]["max_iterations"])
+    if write_format not in ("ascii", "binary"):
+        raise ValveLutError(f"write_format must be ascii or binary, got {write_format!r}")
     cd = {"application": "simpleFoam", "startFrom": "startTime", "startTime": 0, "stopAt": stop_at,
           "endTime": n, "deltaT": 1, "writeControl": "timeStep", "writeInterval": write_every or n, "purgeWrite": keep,
-          "writeFormat": "ascii", "writePrecision": 10, "writeCompression": "off", "timeFormat": "general",
+          "writeFormat": write_format, "writePrecision": 10, "writeCompression": "off", "timeFormat": "general",
           "timePrecision": 8, "runTimeModifiable": "true", "functions": _function_objects(cfg)}
     return foam.write_dict(Path(case_dir) / "system" / "controlDict", cd)
 

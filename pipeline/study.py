@@ -347,12 +347,17 @@ def judge_mean_drift(s: dict, lim: "MeanLimits") -> tuple[str, dict]:
 
 # ------------------------------------------------------------------------------------ running cases
 
-def mean_limits(cfg: dict) -> MeanLimits:
+def mean_limits(cfg: dict, case: dict | None = None) -> MeanLimits:
+    """The mean rule's limits for a case (``case.json``): a case started from another solution
+    (``initial_fields`` kind other than rest) has no pressure ramp to skip and is judged from
+    ``solver.min_iterations_started``; a cold start skips the ramp and waits ``solver.min_iterations``."""
     s = cfg["solver"]
     st = cfg.get("study", {})
-    return MeanLimits(min_iterations=int(s["min_iterations"]),
+    started = bool(case) and (case.get("initial_fields") or {}).get("kind", "rest") != "rest"
+    return MeanLimits(min_iterations=int(s.get("min_iterations_started", s["min_iterations"]) if started
+                                         else s["min_iterations"]),
                       sem_tolerance=float(s.get("sem_tolerance", st.get("sem_tolerance", 1e-3))),
-                      skip=max(int(s["ramp_iterations"]), 1),
+                      skip=1 if started else max(int(s["ramp_iterations"]), 1),
                       min_window=int(st.get("min_window", 100)))
 
 
@@ -379,13 +384,13 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
     # one starts from the same fields in every run (a resumed sweep reproduces the table).
     check = 10
     if nproc == 1:
-        solve.write_control_dict(cfg, case_dir, write_every=check, keep=KEEP_SOLUTIONS)
+        solve.write_control_dict(cfg, case_dir, write_every=check, keep=KEEP_SOLUTIONS, write_format="binary")
     else:
         solve.write_control_dict(cfg, case_dir)
     old = time.time() - 3600
     os.utime(case_dir / "system" / "controlDict", (old, old))
     lim_div = solve.Limits.from_cfg(cfg, case)
-    lim = lim or mean_limits(cfg)
+    lim = lim or mean_limits(cfg, case)
     reader = solve.CaseReader(case_dir)
     if nproc > 1:
         solve._decompose(case_dir, nproc)
@@ -436,6 +441,8 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
         foam.finish(proc)
     wall = time.time() - t0
     solution = solve.keep_solution(case_dir, stop_iter) if nproc == 1 else None
+    if solution is not None:
+        solve.to_ascii(case_dir, solution)
     reader.update()
     s = reader.series()
     if stop_iter is not None and s:
@@ -999,7 +1006,7 @@ def default_gci(data: dict, refinement: float) -> list[dict]:
 # of one mesh, or how long cases run.
 GCI_FAMILY_IGNORE = {"sweep": None, "mesh": ("refinement",),
                      "solver": ("initial_fields", "neighbour_stroke_ratio", "coarse_start", "max_iterations",
-                                "min_iterations", "timeout", "processes",
+                                "min_iterations", "min_iterations_started", "timeout", "processes",
                                 "sem_tolerance", "max_spread", "window", "tolerance", "stop_rule")}
 
 

@@ -441,6 +441,9 @@ def test_case_initialised_from_previous_dp_is_scaled_and_reaches_the_settled_sta
     init = case["initial_fields"]
     assert init["kind"] == "scaled" and init["source_pressure_drop"] == 8e5 and {"p", "U"} <= set(init["fields"])
     last = solve._solution_times(tmp_path / "a")[-1]
+    # the mean rule's checkpoints are written in binary (cheaper); the one kept is converted to ASCII
+    assert (tmp_path / "a" / "log.foamFormatConvert").is_file()
+    assert not solve._BINARY.search((last / "p").read_bytes()[:2000]) and b"ascii" in (last / "p").read_bytes()[:2000]
     p_out = case["p_outlet_kinematic"]
     np.testing.assert_allclose(_internal(tmp_path / "b" / "0" / "p") - p_out,
                                (_internal(last / "p") - p_out) * 1.5, rtol=1e-7, atol=1e-9)

@@ -138,6 +138,25 @@ def test_judge_mean_stops_on_noisy_stationary_and_not_on_drift():
     assert action == "continue"  # before min_iterations
 
 
+def test_a_started_case_is_judged_from_its_own_minimum_without_the_ramp():
+    """A case started from another solution (chained, mapped) has no pressure ramp and no cold-start
+    transient: the mean rule judges it from solver.min_iterations_started with nothing skipped, a cold
+    start from min_iterations after the ramp; a settled series of 160 iterations stops only the former."""
+    cfg = valvelut.config.load(overrides={"solver.min_iterations": 200, "solver.min_iterations_started": 100,
+                                          "solver.ramp_iterations": 50})
+    cold = study.mean_limits(cfg, {"initial_fields": {"kind": "rest"}})
+    assert (cold.min_iterations, cold.skip) == (200, 50)
+    assert study.mean_limits(cfg).min_iterations == 200  # no case: as cold
+    for kind in ("scaled", "mapped", "morphed"):
+        lim = study.mean_limits(cfg, {"initial_fields": {"kind": kind}})
+        assert (lim.min_iterations, lim.skip) == (100, 1), kind
+    rng = np.random.default_rng(7)
+    flow = 1.0 + 1e-4 * rng.normal(size=160)
+    s = _series(flow, 2 * flow)
+    assert study.judge_mean_drift(s, study.mean_limits(cfg, {"initial_fields": {"kind": "scaled"}}))[0] == "stop"
+    assert study.judge_mean_drift(s, cold)[0] == "continue"
+
+
 # ------------------------------------------------------------------ cavitation, interpolation
 
 def test_cavitation_flag():

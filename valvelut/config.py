@@ -142,6 +142,11 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "sem_tolerance": Param(1e-3, "-", "relative standard error of the mean (autocorrelation-corrected) at which the mean rule stops", positive=True),
         "max_iterations": Param(3000, "-", "iteration limit per case", lo=10, kind=I),
         "min_iterations": Param(100, "-", "iterations before convergence is judged", lo=1, kind=I),
+        "min_iterations_started": Param(100, "-", "stop_rule = mean: iterations before convergence is judged in a case "
+                                        "started from another solution (scaled, mapped, morphed: no pressure ramp, "
+                                        "no cold-start transient, which min_iterations guards against); replayed on "
+                                        "the reference sweep, 100 stopped chained cases 40-110 iterations earlier "
+                                        "within 0.09 % of their means at 200", lo=1, kind=I),
         "window": Param(100, "-", "iterations in the settling window", lo=5, kind=I),
         "tolerance": Param(1e-3, "-", "relative spread of flow and force over the window to call a case settled", positive=True),
         "max_spread": Param(0.05, "-", "relative spread above which an unsettled case is marked failed", positive=True),
