@@ -64,7 +64,11 @@ def _ratio(length: float, n: int, first: float) -> float:
         return 1.0
 
     def frac(r):  # first cell / length for growth factor r
-        return (r - 1.0) / (r ** n - 1.0) if abs(r - 1.0) > 1e-12 else 1.0 / n
+        if abs(r - 1.0) <= 1e-12:
+            return 1.0 / n
+        if n * math.log(r) > 700.0:  # r**n would overflow (fine meshes: many cells): the first cell is ~0
+            return math.exp(math.log(r - 1.0) - n * math.log(r))
+        return (r - 1.0) / (r ** n - 1.0)
 
     lo, hi = 1e-3, 1e3  # frac decreases with r
     for _ in range(200):

@@ -197,3 +197,17 @@ def test_exact_full_circle_scale(cfg, built, x):
     _, res = built[x]
     v360 = res["wedge_volume"] * res["scale_to_360"]
     assert v360 == pytest.approx(geometry.profile(cfg, x).fluid_volume, rel=1e-4)
+
+
+def test_grading_of_fine_meshes_does_not_overflow():
+    """Many cells along an edge with a small first cell (refinement 4, the fourth mesh of the study)
+    used to overflow r**n in the grading solve; the first cell must still come out as asked."""
+    from pipeline import mesh
+
+    for n, first in ((400, 1e-5), (120, 1e-3), (10, 0.05), (10, 0.2)):
+        ratio = mesh._ratio(1.0, n, first)
+        got, _ = mesh._geometric_sizes(1.0, n, ratio)
+        assert got == pytest.approx(first, rel=1e-6), (n, first)
+    cfg = vc.load(overrides={"mesh.refinement": 4.0})
+    text, summary = mesh.block_mesh_dict(cfg, 0.85e-3)
+    assert "blocks" in text and summary
