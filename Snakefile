@@ -190,6 +190,7 @@ rule post:
 
 
 MESH_STUDY = CFG["uncertainty"]["mesh_study"]  # GCI of this mesh -> the LUT's uncertainty (absolute path)
+PATH_STUDY = CFG["uncertainty"]["path_study"]  # start-path differences -> the LUT's uncertainty
 
 
 rule lut:
@@ -198,6 +199,7 @@ rule lut:
     input:
         points=expand(f"{CFD}/x{{ix}}/dp{{jp}}/point.json", ix=IX, jp=JP),
         mesh_study=[MESH_STUDY] if MESH_STUDY else [],
+        path_study=[PATH_STUDY] if PATH_STUDY else [],
     output:
         LUT,
     params:

@@ -94,6 +94,9 @@ TABLES: dict[str, TableSpec] = {
     "gci_force": TableSpec("1", "grid convergence index of the axial force on the table's mesh, relative", "diag"),
     "sem_cd": TableSpec("1", "relative standard error of the iteration mean of cd (autocorrelation-corrected)", "diag"),
     "sem_force": TableSpec("1", "relative standard error of the iteration mean of the axial force", "diag"),
+    # start path (pipeline.study.path_study): the table's value against the same point solved from rest
+    "path_cd": TableSpec("1", "start-path difference of cd, |table / from rest - 1| (NaN: not studied)", "diag"),
+    "path_force": TableSpec("1", "start-path difference of the axial force, |table / from rest - 1| (NaN: not studied)", "diag"),
     # cavitation flag: minimum absolute pressure against fluid.vapour_pressure
     "p_min_abs": TableSpec("Pa", "minimum absolute pressure in the domain (p_min + fluid.atmospheric_pressure)", "diag"),
     "cavitation": TableSpec("1", "minimum absolute pressure below the vapour pressure (single-phase result "

@@ -1067,6 +1067,117 @@ def attach_uncertainty(points: list[dict], data: dict, refinement: float) -> Non
             p[name] = math.sqrt(sem ** 2 + (gi / 2.0) ** 2 + imb ** 2 / 3.0)
 
 
+# ------------------------------------------------------------------------------------ start path
+
+PATH_START_KEYS = ("initial_fields", "coarse_start", "neighbour_stroke_ratio", "min_iterations",
+                   "min_iterations_started", "sem_tolerance", "max_iterations")
+
+
+def path_points(cfg: dict) -> list[tuple[float, float]]:
+    """The table points the workflow does not chain along a stroke: the first pressure drop of every
+    stroke (they start from rest, from the coarse mesh or from the neighbouring stroke)."""
+    dp0 = float(min(cfg["sweep"]["pressure_drops"]))
+    return [(float(x), dp0) for x in cfg["sweep"]["strokes"]]
+
+
+def _path_point(task) -> dict:
+    cfg, x, dp, root, log = task
+    pt = run_point(cfg, x, dp, root / _tag(x, dp))
+    (log or print)(f"path {_tag(x, dp)}: from rest {pt['status']} it={pt['iterations']} cd={pt['cd']:.5f} "
+                   f"F={pt['force_axial']:.3f}")
+    return pt
+
+
+def path_study(cfg: dict, lut_path: str | Path, points=None, root: str | Path | None = None,
+               out: str | Path | None = None, jobs: int = 1, log=None) -> dict:
+    """Start-path uncertainty of a table: each point solved again from rest (no coarse-mesh start, no
+    chain, the cold ramp) on the table's mesh, and compared with the value the table holds.
+
+    Where the steady problem has more than one solution (the jet's attachment at Re ~ 550-650 on the
+    reference valve) the value a table holds depends on the path to it; that difference is not in the
+    iterative or mesh uncertainty.  ``path_cd`` / ``path_force`` = table / from rest - 1.  The LUT of
+    ``lut_path`` must be of ``cfg``'s CFD spec (same cfd hash).  Default points: :func:`path_points`."""
+    from pipeline import lut as plut
+    from valvelut import config as vconfig
+
+    table = plut.read(lut_path, allow_holes=True)
+    want = vconfig.cfd_hash(cfg)
+    if table.attrs.get("cfd_hash") != want:
+        raise ValveLutError(f"{lut_path}: table of cfd hash {table.attrs.get('cfd_hash')}, the valve's is {want} "
+                            "(the path study compares against the table the valve builds)")
+    pts = [(float(x), float(dp)) for x, dp in (points or path_points(cfg))]
+    idx = []
+    for x, dp in pts:
+        i = np.flatnonzero(np.isclose(table.stroke, x, rtol=1e-9, atol=0))
+        j = np.flatnonzero(np.isclose(table.pressure_drop, dp, rtol=1e-9, atol=0))
+        if not (len(i) and len(j)):
+            raise ValveLutError(f"path study point x={x * 1e3:g} mm dp={dp / 1e5:g} bar is not a point of {lut_path}")
+        idx.append((int(i[0]), int(j[0])))
+    root = Path(root) if root else RESULTS / "path"
+    rest = _with(cfg, {"solver.coarse_start": 0.0})
+    tasks = [(rest, x, dp, root, log) for x, dp in pts]
+    order = sorted(range(len(tasks)), key=lambda k: -pts[k][0])  # largest strokes first (the costliest)
+    if jobs > 1 and len(tasks) > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("fork").Pool(min(jobs, len(tasks))) as pool:
+            res = pool.map(_path_point, [tasks[k] for k in order], chunksize=1)
+        runs = dict(zip(order, res))
+    else:
+        runs = {k: _path_point(tasks[k]) for k in order}
+    recs = []
+    for k, ((x, dp), (i, j)) in enumerate(zip(pts, idx)):
+        pt = runs[k]
+        rec = {"stroke": x, "pressure_drop": dp, "status_rest": pt["status"], "iterations_rest": pt["iterations"],
+               "cpu_time_rest": pt.get("cpu_time"), "status_table": int(table.tables["status"][i, j])}
+        ok = bool(table.converged[i, j]) and pt["status"] != "failed"
+        for q, tq in (("cd", "cd"), ("force", "force_axial")):
+            vt, vr = float(table.tables[tq][i, j]), float(pt[tq])
+            rec[f"{q}_table"], rec[f"{q}_rest"] = vt, vr
+            rec[f"path_{q}"] = vt / vr - 1.0 if ok and vr else None
+        recs.append(rec)
+    data = {"points": recs, "lut": str(lut_path), "cfd_hash": want, "family": gci_family(cfg),
+            "start": {k: cfg["solver"].get(k) for k in PATH_START_KEYS}}
+    if out:
+        _write_json(out, data)
+    return data
+
+
+def check_path_study(data: dict, cfg: dict, source: str = "path study") -> None:
+    """ValveLutError unless the path study ``data`` was run on ``cfg``'s valve and mesh with the same
+    start settings (it measures what those settings put in the table)."""
+    if "family" not in data or "start" not in data:
+        raise ValveLutError(f"{source}: not a path study (no 'family'/'start' record; rerun valvelut study path)")
+    check_family(data, cfg, source)
+    start = {k: cfg["solver"].get(k) for k in PATH_START_KEYS}
+    diff = [f"solver.{k}: {data['start'].get(k)!r} vs {v!r}" for k, v in start.items() if data["start"].get(k) != v]
+    if diff:
+        raise ValveLutError(f"{source}: path study of other start settings (differs in {'; '.join(diff[:3])})")
+
+
+def attach_path(points: list[dict], data: dict) -> int:
+    """Start-path term of the LUT's per-point uncertainty: at each point of the path study,
+    ``path_cd`` / ``path_force`` = |table / from rest - 1| and uncertainty_* grows by it, read as the
+    half-width of the two states' band: u = sqrt(u^2 + (path/2)^2).  Points not in the study keep
+    theirs (their tables hold NaN there).  Returns the number of points touched."""
+    n = 0
+    for rec in data.get("points", []):
+        for p in points:
+            if not (math.isclose(p.get("stroke", math.nan), rec["stroke"], rel_tol=1e-9)
+                    and math.isclose(p.get("pressure_drop", math.nan), rec["pressure_drop"], rel_tol=1e-9)):
+                continue
+            for q, name in (("cd", "uncertainty_cd"), ("force", "uncertainty_force")):
+                d = rec.get(f"path_{q}")
+                if d is None or not math.isfinite(float(d)):
+                    continue
+                p[f"path_{q}"] = abs(float(d))
+                u = p.get(name)
+                u = float(u) if u is not None and math.isfinite(float(u)) else 0.0
+                p[name] = math.sqrt(u ** 2 + (abs(float(d)) / 2.0) ** 2)
+            n += 1
+    return n
+
+
 RE_TURBULENT_RECOMMENDED = 700.0  # estimated gap Re above which laminar steady iterations stop settling (section 3)
 
 

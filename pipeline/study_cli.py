@@ -8,6 +8,7 @@
     valvelut study interp LUT [--tol 0.01]
     valvelut study report          # markdown tables from reports/cfd_fidelity/*.json
     valvelut study replay CASE [--sem-tolerance 1e-3]
+    valvelut study path LUT [--points 0.55:4] [--jobs 2] [--out FILE]   # table vs from rest
 
 Points are ``stroke_mm:dp_bar``.  Results are JSON (default reports/cfd_fidelity/<study>.json);
 cases go under results/study/.
@@ -90,6 +91,24 @@ def cmd_snappy(args) -> int:
                            ring_margin=args.ring_margin * 1e-3 if args.ring_margin else None,
                            feature_level=args.feature_level, root=args.root)
     print(json.dumps({k: rec[k] for k in ("d_cd", "d_force", "cpu_ratio")}, indent=1))
+    return 0
+
+
+def cmd_path(args) -> int:
+    from pipeline import study
+
+    cfg = config.load(args.valve, args.set)
+    out = args.out or study.REPORT_DIR / "path_study.json"
+    data = study.path_study(cfg, args.lut, _points(args.points), root=args.root, out=out, jobs=args.jobs)
+    print("| stroke mm | dp bar | table status | from rest | Cd table | Cd from rest | path Cd % | F table N | F from rest N | path F % |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in data["points"]:
+        pc = "–" if r["path_cd"] is None else f"{100 * r['path_cd']:+.2f}"
+        pf = "–" if r["path_force"] is None else f"{100 * r['path_force']:+.2f}"
+        print(f"| {r['stroke'] * 1e3:.3g} | {r['pressure_drop'] / 1e5:.4g} | {r['status_table']} | {r['status_rest']} "
+              f"({r['iterations_rest']} it) | {r['cd_table']:.4f} | {r['cd_rest']:.4f} | {pc} | {r['force_table']:.2f} | "
+              f"{r['force_rest']:.2f} | {pf} |")
+    print(f"study path: {out}")
     return 0
 
 
@@ -207,6 +226,14 @@ def register(sub) -> None:
     p.add_argument("lut")
     p.add_argument("--tol", type=float, default=0.01, help="relative error to aim for")
     p.set_defaults(func=cmd_interp)
+    p = ss.add_parser("path", help="start-path uncertainty: table points solved again from rest, compared")
+    _add_valve(p)
+    p.add_argument("lut", help="the valve's table (same cfd hash)")
+    p.add_argument("--points", help="stroke_mm:dp_bar,... (default: the first pressure drop of every stroke)")
+    p.add_argument("--jobs", type=int, default=1, help="points run at once (one OpenFOAM case each)")
+    p.add_argument("--root", help="case folder (default results/study/path)")
+    p.add_argument("--out")
+    p.set_defaults(func=cmd_path)
     p = ss.add_parser("replay", help="where the running-mean stop rule would stop a finished case")
     p.add_argument("case")
     p.add_argument("--sem-tolerance", type=float, default=1e-3)

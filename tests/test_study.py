@@ -3,6 +3,7 @@ series, cavitation flag, interpolation-error estimate.  No OpenFOAM (CFD runs ar
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -407,3 +408,95 @@ def test_a_cached_study_mesh_of_another_valve_is_rebuilt_not_reused(tmp_path):
     assert study._mesh_is_current(mesh_dir, spec)
     other = {**spec, "geometry": {"seat_diameter": 0.019}}
     assert not study._mesh_is_current(mesh_dir, other) and not mesh_dir.exists()
+
+
+# ------------------------------------------------------------------ start path
+
+def _point(x, dp, cd=0.5, u_cd=1e-3, u_force=2e-3):
+    fa = 0.9 * dp * 2.8e-4
+    return {"stroke": x, "pressure_drop": dp, "pressure_drop_actual": dp, "flow_rate": 1e-4,
+            "flow_imbalance": 0.0, "cd": cd, "force_axial": fa, "force_pressure": fa, "force_viscous": 0.0,
+            "flow_force": 1.0, "jet_angle": 45.0, "p_min": -5e3, "status": "converged", "converged": True,
+            "iterations": 300, "wall_time": 1.0, "cells": 100, "residual_p": 1e-4, "residual_U": 1e-4,
+            "spread_flow": 1e-3, "spread_force": 1e-3, "spread_cd": 1e-3, "uncertainty_cd": u_cd,
+            "uncertainty_force": u_force, "turbulence": "laminar", "re_gap": 500.0}
+
+
+def test_attach_path_adds_half_the_start_path_difference_where_studied():
+    pts = [_point(0.1e-3, 6e5), _point(0.5e-3, 6e5), _point(0.5e-3, 12e5)]
+    data = {"points": [{"stroke": 0.5e-3, "pressure_drop": 6e5, "path_cd": -0.012, "path_force": 0.004},
+                       {"stroke": 0.1e-3, "pressure_drop": 6e5, "path_cd": None, "path_force": None}]}
+    assert study.attach_path(pts, data) == 2
+    assert pts[1]["path_cd"] == pytest.approx(0.012) and pts[1]["path_force"] == pytest.approx(0.004)
+    assert pts[1]["uncertainty_cd"] == pytest.approx(math.sqrt(1e-6 + 0.006 ** 2))
+    assert pts[1]["uncertainty_force"] == pytest.approx(math.sqrt(4e-6 + 0.002 ** 2))
+    assert "path_cd" not in pts[0] and pts[0]["uncertainty_cd"] == 1e-3  # from rest failed there: nothing known
+    assert "path_cd" not in pts[2] and pts[2]["uncertainty_cd"] == 1e-3  # not studied
+
+
+def test_path_study_refuses_a_table_of_another_valve_or_a_point_off_it(tmp_path):
+    from pipeline import lut
+
+    cfg = valvelut.config.apply_overrides(valvelut.config.load(), {"sweep.strokes": [0.3e-3, 0.5e-3],
+                                                                    "sweep.pressure_drops": [6e5, 9e5]})
+    out = tmp_path / "t.h5"
+    lut.write(out, [_point(x, dp) for x in cfg["sweep"]["strokes"] for dp in cfg["sweep"]["pressure_drops"]], cfg)
+    other = valvelut.config.apply_overrides(cfg, {"geometry.seat_diameter": 0.019})
+    with pytest.raises(ValveLutError, match="cfd hash") as e:
+        study.path_study(other, out, root=tmp_path / "r")
+    assert "\n" not in str(e.value)
+    with pytest.raises(ValveLutError, match="not a point of"):
+        study.path_study(cfg, out, points=[(0.4e-3, 6e5)], root=tmp_path / "r")
+    assert not (tmp_path / "r").exists()  # nothing run
+    assert study.path_points(cfg) == [(0.3e-3, 6e5), (0.5e-3, 6e5)]
+
+
+@pytest.mark.cfd
+def test_path_study_solves_from_rest_and_the_lut_carries_the_difference(tmp_path):
+    """A real path study on a small wedge: the point is solved from rest (OpenFOAM), compared with the
+    value the table holds (here a table written with Cd 0.5), and `valvelut cfd lut` with the valve file
+    naming the study puts |table / from rest - 1| and the grown uncertainty at that point only."""
+    import json
+    import subprocess
+    import sys
+
+    from pipeline import lut
+
+    cfg = valvelut.config.apply_overrides(valvelut.config.load(), {
+        "sweep.strokes": [0.3e-3, 0.5e-3], "sweep.pressure_drops": [6e5, 9e5], "mesh.refinement": 0.5,
+        "solver.turbulence": "laminar", "solver.max_iterations": 400, "solver.min_iterations": 100,
+        "solver.max_spread": 1.0})
+    files = []
+    for x in cfg["sweep"]["strokes"]:
+        for dp in cfg["sweep"]["pressure_drops"]:
+            f = tmp_path / f"p{len(files)}.json"
+            f.write_text(json.dumps(_point(x, dp)))
+            files.append(str(f))
+    table = tmp_path / "t.h5"
+    lut.write(table, [json.loads(Path(f).read_text()) for f in files], cfg)
+    data = study.path_study(cfg, table, points=[(0.3e-3, 6e5)], root=tmp_path / "path",
+                            out=tmp_path / "studies" / "path.json")
+    (rec,) = data["points"]
+    run = json.loads((tmp_path / "path" / "x0300um_dp06.0bar" / "result.json").read_text())["point"]
+    assert rec["status_rest"] == run["status"] != "failed"
+    assert rec["cd_rest"] == run["cd"] and 0.3 < run["cd"] < 1.0  # the solver's own value
+    assert rec["path_cd"] == pytest.approx(0.5 / run["cd"] - 1.0, rel=1e-12)
+    case = json.loads((tmp_path / "path" / "x0300um_dp06.0bar" / "case" / "case.json").read_text())
+    assert case["initial_fields"]["kind"] == "rest"
+    study.check_path_study(data, cfg)
+    with pytest.raises(ValveLutError, match="coarse_start"):
+        study.check_path_study(data, valvelut.config.apply_overrides(cfg, {"solver.coarse_start": 0.25}))
+    cfg["uncertainty"]["path_study"] = "studies/path.json"
+    cfg["uncertainty"]["mesh_study"] = ""  # the reference valve names its own
+    valve = tmp_path / "v.toml"
+    valvelut.config.write_valve(valve, cfg, ["test"])
+    out = tmp_path / "t2.h5"
+    r = subprocess.run([sys.executable, "-m", "valvelut.cli", "cfd", "lut", "--valve", str(valve), "--out", str(out),
+                        *files], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    L = lut.read(out)
+    d = abs(rec["path_cd"])
+    assert L.tables["path_cd"][0, 0] == pytest.approx(d)
+    assert np.isnan(L.tables["path_cd"][1:, :]).all() and np.isnan(L.tables["path_cd"][0, 1])
+    assert L.tables["uncertainty_cd"][0, 0] == pytest.approx(math.sqrt(1e-6 + (d / 2) ** 2))
+    assert L.tables["uncertainty_cd"][1, 1] == pytest.approx(1e-3)

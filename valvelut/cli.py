@@ -135,6 +135,13 @@ def cmd_lut(args) -> int:
         data = read_json(ms)
         study.check_family(data, cfg, f"uncertainty.mesh_study {ms}")
         study.attach_uncertainty([p for p in points if p.get("cd") is not None], data, cfg["mesh"]["refinement"])
+    ps = cfg["uncertainty"]["path_study"]
+    if ps:  # start-path differences (two steady states) at the points studied: pipeline.study
+        from pipeline import study
+
+        data = read_json(ps)
+        study.check_path_study(data, cfg, f"uncertainty.path_study {ps}")
+        study.attach_path([p for p in points if p.get("cd") is not None], data)
     lut.write(args.out, points, cfg)
     failed = [f"x={p['stroke'] * 1e3:.3f}mm dp={p['pressure_drop'] / 1e5:.2f}bar" for p in points
               if not p.get("converged")]

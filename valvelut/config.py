@@ -102,6 +102,9 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "mesh_study": Param("", "", "mesh-study JSON (valvelut study mesh) on this valve's mesh family: the GCI of the table's "
                             "mesh (mesh.refinement) goes into the LUT's per-point uncertainty; relative to the valve file; "
                             "empty = the iterative uncertainty only", kind=S),
+        "path_study": Param("", "", "path-study JSON (valvelut study path) of this valve's table: where a point solved "
+                            "from rest differs from the table's value (two steady states), the difference goes into "
+                            "the LUT's per-point uncertainty; relative to the valve file; empty = none", kind=S),
     },
     "sensor": {
         "stroke_offset": Param(0.0, "m", "reported stroke = true stroke + stroke_offset (effect stroke_offset)", lo=-1e-3, hi=1e-3),
@@ -284,12 +287,16 @@ def load(path: str | Path | None = None, overrides: list[str] | dict | None = No
         raise ValveLutError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
     if overrides:
         cfg = apply_overrides(cfg, overrides, f"{path} with --set")
-    study = cfg["uncertainty"]["mesh_study"]
-    if study and not Path(study).is_absolute():  # files named in a valve file are relative to it
-        cfg["uncertainty"]["mesh_study"] = str((path.parent / study).resolve())
-    if study and not Path(cfg["uncertainty"]["mesh_study"]).is_file():
-        raise ValveLutError(f"{path}: uncertainty.mesh_study: {cfg['uncertainty']['mesh_study']} not found")
+    for key in UNCERTAINTY_FILES:
+        study = cfg["uncertainty"][key]
+        if study and not Path(study).is_absolute():  # files named in a valve file are relative to it
+            cfg["uncertainty"][key] = str((path.parent / study).resolve())
+        if study and not Path(cfg["uncertainty"][key]).is_file():
+            raise ValveLutError(f"{path}: uncertainty.{key}: {cfg['uncertainty'][key]} not found")
     return cfg
+
+
+UNCERTAINTY_FILES = ("mesh_study", "path_study")  # study files a valve file names, relative to it
 
 
 def parse_set(item: str) -> tuple[str, str, Any]:
@@ -386,10 +393,11 @@ def write_valve(path, cfg: dict, header: list[str]) -> None:
 
     from valvelut.io import atomic_write
 
-    study = cfg.get("uncertainty", {}).get("mesh_study")
-    if study and Path(study).is_absolute():  # files named in a valve file are relative to it
-        cfg = copy.deepcopy(cfg)
-        cfg["uncertainty"]["mesh_study"] = os.path.relpath(study, Path(path).resolve().parent)
+    for key in UNCERTAINTY_FILES:
+        study = cfg.get("uncertainty", {}).get(key)
+        if study and Path(study).is_absolute():  # files named in a valve file are relative to it
+            cfg = copy.deepcopy(cfg)
+            cfg["uncertainty"][key] = os.path.relpath(study, Path(path).resolve().parent)
     text = valve_toml(cfg, header)
     resolve(tomllib.loads(text), str(path))
     atomic_write(path, text)
