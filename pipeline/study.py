@@ -979,6 +979,48 @@ def plot_cd_re(points: list[dict], path: str | Path, models: dict | None = None,
     return path
 
 
+def merge_mesh_studies(studies: list[dict], sources: list[str] | None = None) -> dict:
+    """One mesh study from several of the same valve and mesh family (:func:`check_family` on each
+    other): at every (stroke, dp) the record whose finest mesh has the most cells (a fourth, finer
+    triplet run at some points supersedes the first study there); the others are kept."""
+    if not studies:
+        raise ValveLutError("merge: no mesh study given")
+    sources = sources or [f"study #{k}" for k in range(len(studies))]
+    fam = studies[0].get("family")
+    if fam is None:
+        raise ValveLutError(f"{sources[0]}: mesh study without a 'family' record (rerun valvelut study mesh)")
+    best: dict[tuple[float, float], tuple[dict, str]] = {}
+    for data, src in zip(studies, sources):
+        other = data.get("family")
+        if other is None:
+            raise ValveLutError(f"{src}: mesh study without a 'family' record (rerun valvelut study mesh)")
+        diff = _family_diff(fam, other)
+        if diff:
+            raise ValveLutError(f"{src}: mesh study of another valve or mesh family than {sources[0]} "
+                                f"(differs in {', '.join(diff[:3])})")
+        for r in data["points"]:
+            key = (round(float(r["stroke"]), 12), round(float(r["pressure_drop"]), 6))
+            if key not in best or max(r["cells"]) > max(best[key][0]["cells"]):
+                best[key] = (r, src)
+    recs = [dict(r, source=src) for _, (r, src) in sorted(best.items())]
+    return {"points": recs, "refinements": sorted({float(f) for r in recs for f in r["refinements"]}, reverse=True),
+            "family": fam, "merged_from": list(sources)}
+
+
+def _family_diff(a: dict, b: dict) -> list[str]:
+    """Keys (section.key) on which two mesh-study family records differ: those both hold and the family
+    does not ignore (a key only one holds is schema growth between the studies, at its default)."""
+    out = []
+    for sec in sorted(set(a) & set(b)):
+        skip = GCI_FAMILY_IGNORE.get(sec, ())
+        if skip is None:
+            continue
+        for k in sorted(set(a[sec]) & set(b[sec])):
+            if k not in skip and a[sec][k] != b[sec][k]:
+                out.append(f"{sec}.{k}")
+    return out
+
+
 def default_gci(data: dict, refinement: float) -> list[dict]:
     """Per study point, the GCI of Cd and force on the mesh of ``refinement`` (one of the study's meshes,
     else :func:`gci_for_mesh` at its cell size, from the cell count scaling ~ refinement^2)."""

@@ -9,6 +9,7 @@
     valvelut study report          # markdown tables from reports/cfd_fidelity/*.json
     valvelut study replay CASE [--sem-tolerance 1e-3]
     valvelut study path LUT [--points 0.55:4] [--jobs 2] [--out FILE]   # table vs from rest
+    valvelut study merge A.json B.json --out C.json   # mesh studies: the finest triplet per point
 
 Points are ``stroke_mm:dp_bar``.  Results are JSON (default reports/cfd_fidelity/<study>.json);
 cases go under results/study/.
@@ -109,6 +110,19 @@ def cmd_path(args) -> int:
               f"({r['iterations_rest']} it) | {r['cd_table']:.4f} | {r['cd_rest']:.4f} | {pc} | {r['force_table']:.2f} | "
               f"{r['force_rest']:.2f} | {pf} |")
     print(f"study path: {out}")
+    return 0
+
+
+def cmd_merge(args) -> int:
+    from pipeline import study
+    from valvelut.io import read_json, write_json
+
+    data = study.merge_mesh_studies([read_json(f) for f in args.studies], [str(f) for f in args.studies])
+    write_json(args.out, data)
+    for r in data["points"]:
+        print(f"x={r['stroke'] * 1e3:g} mm dp={r['pressure_drop'] / 1e5:g} bar: refinements "
+              f"{'/'.join(f'{f:.3g}' for f in r['refinements'])} from {r['source']}")
+    print(f"study merge: {args.out}")
     return 0
 
 
@@ -234,6 +248,10 @@ def register(sub) -> None:
     p.add_argument("--root", help="case folder (default results/study/path)")
     p.add_argument("--out")
     p.set_defaults(func=cmd_path)
+    p = ss.add_parser("merge", help="mesh studies of one valve merged: the finest triplet at each point")
+    p.add_argument("studies", nargs="+")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_merge)
     p = ss.add_parser("replay", help="where the running-mean stop rule would stop a finished case")
     p.add_argument("case")
     p.add_argument("--sem-tolerance", type=float, default=1e-3)

@@ -331,6 +331,9 @@ def test_committed_mesh_study_belongs_to_the_reference_valve():
     cfg = valvelut.config.load()
     data = json.loads(Path(cfg["uncertainty"]["mesh_study"]).read_text())
     study.check_family(data, cfg, cfg["uncertainty"]["mesh_study"])
+    path = json.loads(Path(cfg["uncertainty"]["path_study"]).read_text())  # and the start-path study
+    study.check_path_study(path, cfg, cfg["uncertainty"]["path_study"])
+    assert path["cfd_hash"] == valvelut.config.cfd_hash(cfg)
 
 
 def test_cli_lut_takes_the_mesh_uncertainty_from_the_valve_file(tmp_path):
