@@ -1066,16 +1066,17 @@ def gci_family(cfg: dict) -> dict:
     return spec
 
 
-def check_family(data: dict, cfg: dict, source: str) -> None:
-    """ValveLutError unless the mesh study ``data`` was run on ``cfg``'s valve and mesh family."""
+def check_family(data: dict, cfg: dict, source: str, kind: str = "mesh") -> None:
+    """ValveLutError unless the ``kind`` ("mesh", "path") study ``data`` was run on ``cfg``'s valve and
+    mesh family."""
     fam = data.get("family")
     if fam is None:
-        raise ValveLutError(f"{source}: mesh study without a 'family' record (rerun valvelut study mesh)")
+        raise ValveLutError(f"{source}: {kind} study without a 'family' record (rerun valvelut study {kind})")
     mine = gci_family(cfg)
     diff = [f"{s}.{k}: {fam.get(s, {}).get(k)!r} vs {v!r}" for s, vals in mine.items() for k, v in vals.items()
             if fam.get(s, {}).get(k) != v]
     if diff:
-        raise ValveLutError(f"{source}: mesh study of another valve or mesh family (differs in {'; '.join(diff[:3])})")
+        raise ValveLutError(f"{source}: {kind} study of another valve or mesh family (differs in {'; '.join(diff[:3])})")
     refs = [float(r) for r in data.get("refinements", [])]
     f = float(cfg["mesh"]["refinement"])
     if refs and not min(refs) - 1e-9 <= f <= max(refs) + 1e-9:
@@ -1179,6 +1180,7 @@ def path_study(cfg: dict, lut_path: str | Path, points=None, root: str | Path | 
             rec[f"path_{q}"] = vt / vr - 1.0 if ok and vr else None
         recs.append(rec)
     data = {"points": recs, "lut": str(lut_path), "cfd_hash": want, "family": gci_family(cfg),
+            "refinement": float(cfg["mesh"]["refinement"]),
             "start": {k: cfg["solver"].get(k) for k in PATH_START_KEYS}}
     if out:
         _write_json(out, data)
@@ -1190,7 +1192,11 @@ def check_path_study(data: dict, cfg: dict, source: str = "path study") -> None:
     start settings (it measures what those settings put in the table)."""
     if "family" not in data or "start" not in data:
         raise ValveLutError(f"{source}: not a path study (no 'family'/'start' record; rerun valvelut study path)")
-    check_family(data, cfg, source)
+    check_family(data, cfg, source, kind="path")
+    f = float(cfg["mesh"]["refinement"])
+    if data.get("refinement") is None or abs(float(data["refinement"]) - f) > 1e-9:
+        raise ValveLutError(f"{source}: path study on mesh.refinement {data.get('refinement')}, the valve's table "
+                            f"is on {f:g}")
     start = {k: cfg["solver"].get(k) for k in PATH_START_KEYS}
     diff = [f"solver.{k}: {data['start'].get(k)!r} vs {v!r}" for k, v in start.items() if data["start"].get(k) != v]
     if diff:

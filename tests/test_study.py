@@ -489,6 +489,10 @@ def test_path_study_solves_from_rest_and_the_lut_carries_the_difference(tmp_path
     study.check_path_study(data, cfg)
     with pytest.raises(ValveLutError, match="coarse_start"):
         study.check_path_study(data, valvelut.config.apply_overrides(cfg, {"solver.coarse_start": 0.25}))
+    with pytest.raises(ValveLutError, match="refinement"):
+        study.check_path_study(data, valvelut.config.apply_overrides(cfg, {"mesh.refinement": 1.0}))
+    with pytest.raises(ValveLutError, match="path study of another valve"):
+        study.check_path_study(data, valvelut.config.apply_overrides(cfg, {"geometry.seat_diameter": 0.019}))
     cfg["uncertainty"]["path_study"] = "studies/path.json"
     cfg["uncertainty"]["mesh_study"] = ""  # the reference valve names its own
     valve = tmp_path / "v.toml"
