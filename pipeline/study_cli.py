@@ -3,7 +3,7 @@
     valvelut study gci --values 0.5312,0.5298,0.5261 --cells 17840,8920,4460
     valvelut study mesh   [--points 0.1:6,0.85:15] [--refinements 2,1.414,1] [--out FILE]
     valvelut study models [--points 0.1:6,0.55:9] [--out FILE]
-    valvelut study snappy --stroke 0.85 --dp 9 [--background 1.0 --gap-level 3 --layers 3] [--out FILE]
+    valvelut study snappy --stroke 0.85 --dp 9 [--background 1.0 --gap-level 3 --layers 3 --processes 2] [--out FILE]
     valvelut study collapse [--stroke 0.55 --dp 9 --factors 0.5,1,2]
     valvelut study interp LUT [--tol 0.01]
     valvelut study report          # markdown tables from reports/cfd_fidelity/*.json
@@ -90,7 +90,7 @@ def cmd_snappy(args) -> int:
     rec = study.compare_3d(cfg, args.stroke * 1e-3, args.dp * 1e5, background=args.background * 1e-3,
                            gap_level=args.gap_level, out=out, layers=args.layers,
                            ring_margin=args.ring_margin * 1e-3 if args.ring_margin else None,
-                           feature_level=args.feature_level, root=args.root)
+                           feature_level=args.feature_level, root=args.root, processes=args.processes)
     print(json.dumps({k: rec[k] for k in ("d_cd", "d_force", "cpu_ratio")}, indent=1))
     return 0
 
@@ -223,6 +223,7 @@ def register(sub) -> None:
     p.add_argument("--feature-level", type=int, help="refinement level at the seat and poppet edges (default: the gap level)")
     p.add_argument("--ring-margin", type=float, help="margin of the refined ring around the gap, mm")
     p.add_argument("--layers", type=int, default=0, help="prism layers on the seat and poppet (0: none)")
+    p.add_argument("--processes", type=int, help="MPI ranks of the 3-D case (default: solver.processes)")
     p.add_argument("--root", help="folder for the wedge and 3-D cases (default results/study/snappy)")
     p.add_argument("--out")
     p.set_defaults(func=cmd_snappy)

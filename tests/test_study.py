@@ -507,3 +507,22 @@ def test_path_study_solves_from_rest_and_the_lut_carries_the_difference(tmp_path
     assert np.isnan(L.tables["path_cd"][1:, :]).all() and np.isnan(L.tables["path_cd"][0, 1])
     assert L.tables["uncertainty_cd"][0, 0] == pytest.approx(math.sqrt(1e-6 + (d / 2) ** 2))
     assert L.tables["uncertainty_cd"][1, 1] == pytest.approx(1e-3)
+
+
+def test_cli_snappy_passes_the_3d_options_through(monkeypatch, tmp_path):
+    """`valvelut study snappy` hands the 3-D mesh options and the MPI ranks to compare_3d (wiring only:
+    the 3-D runs themselves are in tests/test_snappy.py and docs/cfd_fidelity.md section 5)."""
+    from valvelut import cli
+
+    seen = {}
+
+    def fake(cfg, stroke, dp, **kw):
+        seen.update(kw, stroke=stroke, dp=dp)
+        return {"d_cd": 0.0, "d_force": 0.0, "cpu_ratio": 1.0}
+
+    monkeypatch.setattr(study, "compare_3d", fake)
+    assert cli.main(["study", "snappy", "--stroke", "0.85", "--dp", "15", "--gap-level", "5", "--ring-margin", "0.4",
+                     "--feature-level", "3", "--processes", "2", "--root", str(tmp_path), "--out",
+                     str(tmp_path / "o.json")]) == 0
+    assert seen["processes"] == 2 and seen["gap_level"] == 5 and seen["feature_level"] == 3
+    assert seen["ring_margin"] == pytest.approx(0.4e-3) and seen["stroke"] == pytest.approx(0.85e-3)
