@@ -745,6 +745,17 @@ def _mesh_study_stroke(task) -> list[dict]:
     return recs
 
 
+def _map_cases(fn, tasks: list, jobs: int) -> list:
+    """``[fn(t) for t in tasks]``, in ``jobs`` forked worker processes when > 1 (one OpenFOAM case
+    each, taken in order)."""
+    if jobs > 1 and len(tasks) > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("fork").Pool(min(jobs, len(tasks))) as pool:
+            return pool.map(fn, tasks, chunksize=1)
+    return [fn(t) for t in tasks]
+
+
 def mesh_study(cfg: dict, points=MESH_STUDY_POINTS, refinements=REFINEMENTS, out: str | Path | None = None,
                root: str | Path | None = None, log=None, jobs: int = 1) -> dict:
     """Three systematically refined meshes at each (stroke, dp); GCI of Cd, axial force and flow force
@@ -759,13 +770,7 @@ def mesh_study(cfg: dict, points=MESH_STUDY_POINTS, refinements=REFINEMENTS, out
         by_stroke.setdefault(x, []).append(dp)
     # largest strokes first (they take the most iterations): the workers finish together
     tasks = [(cfg, x, dps, tuple(refinements), root, log) for x, dps in sorted(by_stroke.items(), reverse=True)]
-    if jobs > 1 and len(tasks) > 1:
-        import multiprocessing as mp
-
-        with mp.get_context("fork").Pool(min(jobs, len(tasks))) as pool:
-            parts = pool.map(_mesh_study_stroke, tasks, chunksize=1)
-    else:
-        parts = [_mesh_study_stroke(t) for t in tasks]
+    parts = _map_cases(_mesh_study_stroke, tasks, jobs)
     recs = sorted((r for part in parts for r in part), key=lambda r: (r["stroke"], r["pressure_drop"]))
     data = {"points": recs, "refinements": sorted(refinements, reverse=True),
             "family": gci_family(cfg)}
@@ -997,7 +1002,7 @@ def merge_mesh_studies(studies: list[dict], sources: list[str] | None = None) ->
         diff = _family_diff(fam, other)
         if diff:
             raise ValveLutError(f"{src}: mesh study of another valve or mesh family than {sources[0]} "
-                                f"(differs in {', '.join(diff[:3])})")
+                                f"(differs in {'; '.join(diff[:3])})")
         for r in data["points"]:
             key = (round(float(r["stroke"]), 12), round(float(r["pressure_drop"]), 6))
             if key not in best or max(r["cells"]) > max(best[key][0]["cells"]):
@@ -1007,17 +1012,21 @@ def merge_mesh_studies(studies: list[dict], sources: list[str] | None = None) ->
             "family": fam, "merged_from": list(sources)}
 
 
-def _family_diff(a: dict, b: dict) -> list[str]:
-    """Keys (section.key) on which two mesh-study family records differ: those both hold and the family
-    does not ignore (a key only one holds is schema growth between the studies, at its default)."""
+def _family_diff(a: dict, b: dict, every_key_of_a: bool = False) -> list[str]:
+    """"section.key: b's value vs a's" where two family records differ, on the keys the family does not
+    ignore: those both hold, or with ``every_key_of_a`` all of ``a``'s (a valve's own family against a
+    study's).  A key only ``b`` holds is schema growth since, at its default, and is not compared."""
     out = []
-    for sec in sorted(set(a) & set(b)):
+    for sec in sorted(a):
         skip = GCI_FAMILY_IGNORE.get(sec, ())
-        if skip is None:
+        if skip is None or (sec not in b and not every_key_of_a):
             continue
-        for k in sorted(set(a[sec]) & set(b[sec])):
-            if k not in skip and a[sec][k] != b[sec][k]:
-                out.append(f"{sec}.{k}")
+        bs = b.get(sec, {})
+        for k in sorted(a[sec]):
+            if k in skip or (k not in bs and not every_key_of_a):
+                continue
+            if bs.get(k) != a[sec][k]:
+                out.append(f"{sec}.{k}: {bs.get(k)!r} vs {a[sec][k]!r}")
     return out
 
 
@@ -1072,9 +1081,7 @@ def check_family(data: dict, cfg: dict, source: str, kind: str = "mesh") -> None
     fam = data.get("family")
     if fam is None:
         raise ValveLutError(f"{source}: {kind} study without a 'family' record (rerun valvelut study {kind})")
-    mine = gci_family(cfg)
-    diff = [f"{s}.{k}: {fam.get(s, {}).get(k)!r} vs {v!r}" for s, vals in mine.items() for k, v in vals.items()
-            if fam.get(s, {}).get(k) != v]
+    diff = _family_diff(gci_family(cfg), fam, every_key_of_a=True)
     if diff:
         raise ValveLutError(f"{source}: {kind} study of another valve or mesh family (differs in {'; '.join(diff[:3])})")
     refs = [float(r) for r in data.get("refinements", [])]
@@ -1160,14 +1167,7 @@ def path_study(cfg: dict, lut_path: str | Path, points=None, root: str | Path | 
     rest = _with(cfg, {"solver.coarse_start": 0.0})
     tasks = [(rest, x, dp, root, log) for x, dp in pts]
     order = sorted(range(len(tasks)), key=lambda k: -pts[k][0])  # largest strokes first (the costliest)
-    if jobs > 1 and len(tasks) > 1:
-        import multiprocessing as mp
-
-        with mp.get_context("fork").Pool(min(jobs, len(tasks))) as pool:
-            res = pool.map(_path_point, [tasks[k] for k in order], chunksize=1)
-        runs = dict(zip(order, res))
-    else:
-        runs = {k: _path_point(tasks[k]) for k in order}
+    runs = dict(zip(order, _map_cases(_path_point, [tasks[k] for k in order], jobs)))
     recs = []
     for k, ((x, dp), (i, j)) in enumerate(zip(pts, idx)):
         pt = runs[k]

@@ -393,10 +393,10 @@ def write_valve(path, cfg: dict, header: list[str]) -> None:
 
     from valvelut.io import atomic_write
 
+    cfg = copy.deepcopy(cfg)
     for key in UNCERTAINTY_FILES:
         study = cfg.get("uncertainty", {}).get(key)
         if study and Path(study).is_absolute():  # files named in a valve file are relative to it
-            cfg = copy.deepcopy(cfg)
             cfg["uncertainty"][key] = os.path.relpath(study, Path(path).resolve().parent)
     text = valve_toml(cfg, header)
     resolve(tomllib.loads(text), str(path))
