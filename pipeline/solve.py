@@ -575,6 +575,63 @@ def _write_solution(cfg, case_dir, turbulence) -> None:
     foam.write_dict(case_dir / "system" / "fvSolution", d)
 
 
+TRANSIENT_SCHEMES = ("backward", "Euler")
+
+
+def check_transient(duration: float, max_co: float, ddt: str) -> None:
+    """ValveLutError (one line) unless the transient settings are usable."""
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        raise ValveLutError(f"transient duration must be a finite time > 0 s, got {duration!r}")
+    if not (isinstance(max_co, (int, float)) and math.isfinite(max_co) and 0 < max_co <= 5):
+        raise ValveLutError(f"transient max_co must be in (0, 5], got {max_co!r}")
+    if ddt not in TRANSIENT_SCHEMES:
+        raise ValveLutError(f"transient ddt must be one of {', '.join(TRANSIENT_SCHEMES)}, got {ddt!r}")
+
+
+def make_transient(cfg: dict, case_dir: str | Path, duration: float, max_co: float = 1.0,
+                   ddt: str = "backward") -> dict:
+    """Turn a laminar case made by :func:`setup` (started from a steady solution: no ramp) into a
+    pimpleFoam case that runs ``duration`` seconds of physical time at Courant number ``max_co``
+    (adjustable time step), for the time mean of a flow that has no steady solution.
+
+    The same function objects as the steady case write every time step (their first column is the
+    time); only the final fields are written.  fvSchemes: the case template's with a ``ddt`` time
+    scheme and without ``bounded`` (a steady-state correction); fvSolution: PISO (one outer
+    corrector, two pressure correctors), no relaxation, tight final tolerances.  The first time step
+    is a fifth of the Courant limit in the gap at the orifice velocity sqrt(2 dp / rho).  Returns
+    (and adds to ``case.json`` as ``transient``) the settings."""
+    case_dir = Path(case_dir)
+    case = json.loads((case_dir / "case.json").read_text())
+    if case.get("turbulence") != "laminar":
+        raise ValveLutError(f"{case_dir}: a transient case must be laminar (set up with solver.turbulence = laminar), "
+                            f"got {case.get('turbulence')!r}")
+    check_transient(duration, max_co, ddt)
+    info = _mesh_info(case_dir)
+    n_gap = int(info.get("cells_across_gap") or cfg["mesh"]["cells_across_gap"])
+    u_jet = math.sqrt(2.0 * case["pressure_drop"] / case["density"])
+    dt0 = 0.2 * max_co * float(case["gap"]) / n_gap / u_jet
+    cd = {"application": "pimpleFoam", "startFrom": "startTime", "startTime": 0, "stopAt": "endTime",
+          "endTime": f"{duration:.10g}", "deltaT": f"{dt0:.6g}", "writeControl": "adjustableRunTime",
+          "writeInterval": f"{duration:.10g}", "purgeWrite": 0, "writeFormat": "ascii", "writePrecision": 10,
+          "writeCompression": "off", "timeFormat": "general", "timePrecision": 10, "runTimeModifiable": "true",
+          "adjustTimeStep": "yes", "maxCo": max_co, "maxDeltaT": 1, "functions": _function_objects(cfg)}
+    foam.write_dict(case_dir / "system" / "controlDict", cd)
+    path = foam.write_dict(case_dir / "system" / "fvSchemes", _template("fvSchemes"))
+    text = re.sub(r"\bsteadyState\b", ddt, path.read_text())
+    path.write_text(re.sub(r"\bbounded\s+Gauss\b", "Gauss", text))
+    sol = _template("fvSolution")
+    p = dict(sol["solvers"]["p"], relTol=0.01, tolerance=1e-8)
+    u = {"solver": "smoothSolver", "smoother": "symGaussSeidel", "tolerance": 1e-9, "relTol": 0}
+    sol = {"solvers": {"p": p, "pFinal": dict(p, relTol=0), "U": dict(u, relTol=0.1), "UFinal": u},
+           "PIMPLE": {"momentumPredictor": "yes", "nOuterCorrectors": 1, "nCorrectors": 2,
+                      "nNonOrthogonalCorrectors": int(cfg["solver"]["non_orthogonal_correctors"])}}
+    foam.write_dict(case_dir / "system" / "fvSolution", sol)
+    settings = {"duration": duration, "max_co": max_co, "ddt": ddt, "delta_t0": dt0, "u_orifice": u_jet}
+    case["transient"] = settings
+    (case_dir / "case.json").write_text(json.dumps(case, indent=1))
+    return settings
+
+
 # ------------------------------------------------------------------------------------ .dat files
 
 class DatFile:

@@ -1123,11 +1123,12 @@ PATH_START_KEYS = ("initial_fields", "coarse_start", "neighbour_stroke_ratio", "
                    "min_iterations_started", "sem_tolerance", "max_iterations")
 
 
-def path_points(cfg: dict) -> list[tuple[float, float]]:
+def path_points(cfg: dict, every: bool = False) -> list[tuple[float, float]]:
     """The table points the workflow does not chain along a stroke: the first pressure drop of every
-    stroke (they start from rest, from the coarse mesh or from the neighbouring stroke)."""
-    dp0 = float(min(cfg["sweep"]["pressure_drops"]))
-    return [(float(x), dp0) for x in cfg["sweep"]["strokes"]]
+    stroke (they start from rest, from the coarse mesh or from the neighbouring stroke); with
+    ``every``, all the table's points (the chained ones too: ``valvelut study path --points all``)."""
+    dps = sorted(float(v) for v in cfg["sweep"]["pressure_drops"])
+    return [(float(x), dp) for x in cfg["sweep"]["strokes"] for dp in (dps if every else dps[:1])]
 
 
 def _path_point(task) -> dict:
@@ -1246,3 +1247,202 @@ def model_rule_check(data: dict, re_turbulent: float = RE_TURBULENT_RECOMMENDED)
         out.append({"stroke": r["stroke"], "pressure_drop": r["pressure_drop"], "re_est": re_est,
                     "laminar_settled": lam["status"] == "converged", "picked": picked})
     return out
+
+
+# ------------------------------------------------------------------------------------ transient laminar
+
+def uniform_series(s: dict, dt: float | None = None) -> dict:
+    """A monitor series of an adjustable-time-step run (its 'iteration' column is the time)
+    resampled on a uniform time grid (step: the median step, or ``dt``), so that means are time
+    means and the autocorrelation time is in steps of one length.  Returns the same keys, 'time'
+    for 'iteration'."""
+    t = np.asarray(s["iteration"], dtype=float)
+    keep = np.concatenate(([True], np.diff(t) > 0))  # a repeated time (a restart) counts once
+    t = t[keep]
+    if t.size < 2:
+        raise ValveLutError("transient series: fewer than two time steps written")
+    step = float(dt) if dt else float(np.median(np.diff(t)))
+    grid = np.arange(t[0], t[-1] + 0.5 * step, step)
+    out = {"time": grid}
+    for k, v in s.items():
+        if k != "iteration":
+            out[k] = np.interp(grid, t, np.asarray(v, dtype=float)[keep])
+    return out
+
+
+def time_mean_stats(s: dict, start_fraction: float = 0.2) -> dict:
+    """Time-mean statistics of a transient monitor series: resampled (:func:`uniform_series`), the
+    first ``start_fraction`` of the duration (the start from the steady solution) always discarded,
+    then the stationary part by MSER-5 and the autocorrelation-corrected standard error of flow, dp,
+    force and Cd; plus the drift between the halves of the part averaged, in units of its sem."""
+    u = uniform_series(s)
+    t = u["time"]
+    i0 = int(np.searchsorted(t, t[0] + start_fraction * (t[-1] - t[0])))
+    w = {k: v[i0:] for k, v in u.items()}
+    w["iteration"] = w.pop("time")
+    st = series_stats(w)
+    start = max(st[k]["start"] for k in ("flow", "dp", "force"))
+    out = {"stats": st, "t_start": float(w["iteration"][start]), "t_end": float(t[-1]),
+           "n_resampled": int(len(t)), "dt_resampled": float(t[1] - t[0]) if len(t) > 1 else float("nan")}
+    win = {k: v[start:] for k, v in w.items()}
+    out["means"] = {k: float(np.mean(v)) for k, v in win.items() if k != "iteration"}
+    if "p_min" in win:
+        out["means"]["p_min_window"] = float(np.min(win["p_min"]))
+    half = len(win["iteration"]) // 2
+    out["drift"] = {}
+    for k, name in (("flow", "flow_in"), ("force", "force_z")):
+        a, b = win[name][:half], win[name][half:]
+        sem = st[k]["sem"]
+        out["drift"][k] = float(abs(np.mean(b) - np.mean(a)) / sem) if sem and math.isfinite(sem) else float("inf")
+    out["window"] = win
+    return out
+
+
+def run_transient(cfg: dict, case_dir: str | Path, timeout: float | None = None) -> dict:
+    """Run pimpleFoam on a case made by :func:`pipeline.solve.make_transient` to its end time and write
+    ``solve.json`` in pipeline.solve's format from the time means (:func:`time_mean_stats`), so
+    :func:`pipeline.post.point` reads it as it reads a steady case.  Status ``averaged`` when the
+    relative standard errors of flow, dp and force are below solver.max_spread / 10, else ``failed``
+    (as is a crash, a non-finite value or a flow imbalance of the means >= 5 %)."""
+    from pipeline import foam, solve
+
+    case_dir = Path(case_dir)
+    case = json.loads((case_dir / "case.json").read_text())
+    if "transient" not in case:
+        raise ValveLutError(f"{case_dir}: not a transient case (run pipeline.solve.make_transient first)")
+    solve._clean_results(case_dir)
+    t0 = time.time()
+    proc = foam.run("pimpleFoam", case_dir, check=False, timeout=timeout)
+    wall = time.time() - t0
+    log = case_dir / "log.pimpleFoam"
+    reader = solve.CaseReader(case_dir)
+    reader.update()
+    s = reader.series()
+    out = {"status": "failed", "reason": "", "iterations": 0, "wall_time": wall, "returncode": proc.returncode,
+           "turbulence": case["turbulence"], "pressure_drop": case["pressure_drop"], "stroke": case["stroke"],
+           "stop_rule": "time_mean", "transient": case["transient"], "cpu_time": cpu_time(case_dir, "pimpleFoam"),
+           "means": {}, "window": 0}
+    n_steps = len(s.get("iteration", [])) if s else 0
+    out["iterations"] = n_steps
+    end = float(case["transient"]["duration"])
+    if proc.returncode != 0:
+        out["reason"] = f"pimpleFoam crashed (exit {proc.returncode}): {foam._last_error(log)}"
+    elif n_steps < 50:
+        out["reason"] = f"only {n_steps} time steps written"
+    elif not all(np.all(np.isfinite(s[k])) for k in solve.REQUIRED):
+        out["reason"] = "non-finite value in the monitored integrals"
+    elif s["iteration"][-1] < 0.999 * end:
+        out["reason"] = f"stopped at t = {s['iteration'][-1]:.4g} s before the end time {end:.4g} s"
+    else:
+        tm = time_mean_stats(s)
+        st, m = tm["stats"], tm["means"]
+        worst = max(st[k]["rel_sem"] for k in ("flow", "dp", "force"))
+        imb = (m["flow_in"] - m["flow_out"]) / m["flow_in"] if m.get("flow_in") else float("inf")
+        dts = np.diff(np.asarray(s["iteration"], dtype=float))
+        out.update({"means": m, "window": int(len(tm["window"]["iteration"])), "t_start": tm["t_start"],
+                    "t_end": tm["t_end"], "dt_mean": float(np.mean(dts)), "dt_min": float(np.min(dts)),
+                    "drift": tm["drift"], "start": tm["t_start"]})
+        sp = solve.window_spreads(tm["window"], len(tm["window"]["iteration"]))
+        out.update({"spread_flow": sp["flow"], "spread_dp": sp["dp"], "spread_force": sp["force"], "spread_cd": sp["cd"]})
+        for k in ("flow", "dp", "force", "cd"):
+            out[f"sem_{k}"] = st[k]["rel_sem"]
+            out[f"tau_{k}"] = st[k]["tau"] * tm["dt_resampled"]  # in seconds
+        if not abs(imb) < solve.FINAL_IMBALANCE:
+            out["reason"] = f"flow imbalance {imb:.3g} of the time means >= {solve.FINAL_IMBALANCE}"
+        elif worst < 0.1 * float(cfg["solver"]["max_spread"]):
+            out["status"] = "averaged"
+            out["reason"] = (f"time mean over t = {tm['t_start'] * 1e3:.3g}-{tm['t_end'] * 1e3:.3g} ms, "
+                             f"relative standard error {worst:.2g}")
+        else:
+            out["reason"] = f"time mean not settled: relative standard error {worst:.2g}"
+    out["converged"] = out["status"] != "failed"
+    res = reader.residuals()
+    out.update({"residual_p": res.get("p", float("nan")),
+                "residual_U": max([v for k, v in res.items() if k in ("Ux", "Uz")] or [float("nan")]),
+                "latest_time": solve._latest_time(case_dir)})
+    (case_dir / "solve.json").write_text(json.dumps(out, indent=1, default=float))
+    return out
+
+
+TRANSIENT_KEEP = KEEP + ("sem_flow", "t_start", "t_end", "dt_mean", "drift", "time_steps")
+
+
+def transient_point(cfg: dict, stroke: float, dp: float, root: str | Path, duration: float,
+                    max_co: float = 1.0, ddt: str = "backward", log=None) -> dict:
+    """One point three ways on the valve's mesh: the steady solution of the valve's own model (the
+    table's, from rest), the steady laminar iteration (its pseudo-time mean) and the time mean of a
+    laminar pimpleFoam run of ``duration`` seconds started from the steady solution.  Returns the
+    three slim point records and the differences of the steady ones from the time mean."""
+    from pipeline import post, solve
+    from valvelut import config as vconfig
+
+    root = Path(root)
+    log = log or print
+    tag = _tag(stroke, dp)
+    steady = run_point(cfg, stroke, dp, root / "steady")
+    lam_cfg = _with(cfg, {"solver.turbulence": "laminar"})
+    lam = run_point(lam_cfg, stroke, dp, root / "steady_laminar", mesh_dir=root / "steady" / "mesh")
+    log(f"transient {tag}: steady {steady['turbulence']} {steady['status']} cd={steady['cd']:.4f}; "
+        f"steady laminar {lam['status']} cd={lam['cd']:.4f}")
+    key = {"cfd": vconfig.cfd_hash(cfg), "stroke": stroke, "dp": dp, "duration": duration, "max_co": max_co, "ddt": ddt}
+    case_dir = root / "transient"
+    cache = root / "transient.json"
+    if cache.is_file() and json.loads(cache.read_text()).get("key") == key:
+        tr = json.loads(cache.read_text())["point"]
+    else:
+        if steady["status"] == "failed":
+            raise ValveLutError(f"{tag}: the steady {steady['turbulence']} case failed; no solution to start the "
+                                "transient run from")
+        case = solve.setup(lam_cfg, root / "steady" / "mesh", dp, case_dir, init_from=root / "steady" / "case")
+        if case["initial_fields"]["kind"] != "scaled":
+            raise ValveLutError(f"{tag}: the transient case could not start from the steady solution "
+                                f"({case['initial_fields'].get('note', case['initial_fields']['kind'])})")
+        solve.make_transient(lam_cfg, case_dir, duration, max_co=max_co, ddt=ddt)
+        res = run_transient(lam_cfg, case_dir)
+        pt = post.point(lam_cfg, case_dir)
+        tr = dict(pt, cpu_time=res.get("cpu_time"), sem_flow=res.get("sem_flow"), t_start=res.get("t_start"),
+                  t_end=res.get("t_end"), dt_mean=res.get("dt_mean"), drift=res.get("drift"),
+                  time_steps=res.get("iterations"), sem_cd=res.get("sem_cd"), sem_force=res.get("sem_force"))
+        tr["p_min_abs"], tr["cavitation"] = cavitation(cfg, tr["p_min"])
+        _write_json(cache, {"key": key, "point": tr})
+    log(f"transient {tag}: {tr['status']} {tr.get('time_steps')} steps cd={tr['cd']:.4f} F={tr['force_axial']:.2f} "
+        f"sem_cd={tr.get('sem_cd') or float('nan'):.2g} cpu={tr.get('cpu_time') or float('nan'):.0f}s")
+    rec = {"stroke": stroke, "pressure_drop": dp, "steady": _slim(steady), "steady_laminar": _slim(lam),
+           "transient": {k: tr.get(k) for k in TRANSIENT_KEEP}}
+    ok = tr["status"] != "failed"
+    for name, pt in (("steady", steady), ("steady_laminar", lam)):
+        for q, col in (("cd", "cd"), ("force", "force_axial")):
+            good = ok and pt["status"] != "failed"
+            rec[f"d_{q}_{name}"] = pt[col] / tr[col] - 1.0 if good and tr[col] else None
+    return rec
+
+
+def _transient_task(task) -> dict:
+    cfg, x, dp, root, duration, max_co, ddt, log = task
+    return transient_point(cfg, x, dp, root / _tag(x, dp), duration, max_co=max_co, ddt=ddt, log=log)
+
+
+def transient_study(cfg: dict, points, duration: float, max_co: float = 1.0, ddt: str = "backward",
+                    root: str | Path | None = None, out: str | Path | None = None, jobs: int = 1, log=None) -> dict:
+    """Model-form check of the transitional band: at each (stroke, dp) the valve's steady model and
+    the steady laminar iteration against the time mean of a transient laminar run
+    (:func:`transient_point`); ``jobs`` points at once."""
+    from valvelut import config as vconfig
+
+    from pipeline import solve
+
+    solve.check_transient(duration, max_co, ddt)  # before any case runs
+    pts = [(float(x), float(dp)) for x, dp in points]
+    if not pts:
+        raise ValveLutError("transient study: no points (--points stroke_mm:dp_bar,...)")
+    for x, dp in pts:
+        if not (math.isfinite(x) and x > 0 and math.isfinite(dp) and dp > 0):
+            raise ValveLutError(f"transient study point x={x!r} m dp={dp!r} Pa: stroke and pressure drop must be > 0")
+    root = Path(root) if root else RESULTS / "transient"
+    tasks = [(cfg, x, dp, root, duration, max_co, ddt, log) for x, dp in pts]
+    recs = _map_cases(_transient_task, tasks, jobs)
+    data = {"points": recs, "cfd_hash": vconfig.cfd_hash(cfg), "family": gci_family(cfg),
+            "refinement": float(cfg["mesh"]["refinement"]), "duration": duration, "max_co": max_co, "ddt": ddt}
+    if out:
+        _write_json(out, data)
+    return data

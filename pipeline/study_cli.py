@@ -8,8 +8,9 @@
     valvelut study interp LUT [--tol 0.01]
     valvelut study report          # markdown tables from reports/cfd_fidelity/*.json
     valvelut study replay CASE [--sem-tolerance 1e-3]
-    valvelut study path LUT [--points 0.55:4] [--jobs 2] [--out FILE]   # table vs from rest
+    valvelut study path LUT [--points 0.55:4|all] [--jobs 2] [--out FILE]   # table vs from rest
     valvelut study merge A.json B.json --out C.json   # mesh studies: the finest triplet per point
+    valvelut study transient --points 0.55:4 [--duration 20 --max-co 1 --jobs 2]   # laminar time mean
 
 Points are ``stroke_mm:dp_bar``.  Results are JSON (default reports/cfd_fidelity/<study>.json);
 cases go under results/study/.
@@ -100,7 +101,8 @@ def cmd_path(args) -> int:
 
     cfg = config.load(args.valve, args.set)
     out = args.out or study.REPORT_DIR / "path_study.json"
-    data = study.path_study(cfg, args.lut, _points(args.points), root=args.root, out=out, jobs=args.jobs)
+    points = study.path_points(cfg, every=True) if args.points == "all" else _points(args.points)
+    data = study.path_study(cfg, args.lut, points, root=args.root, out=out, jobs=args.jobs)
     print("| stroke mm | dp bar | table status | from rest | Cd table | Cd from rest | path Cd % | F table N | F from rest N | path F % |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for r in data["points"]:
@@ -110,6 +112,36 @@ def cmd_path(args) -> int:
               f"({r['iterations_rest']} it) | {r['cd_table']:.4f} | {r['cd_rest']:.4f} | {pc} | {r['force_table']:.2f} | "
               f"{r['force_rest']:.2f} | {pf} |")
     print(f"study path: {out}")
+    return 0
+
+
+def cmd_transient(args) -> int:
+    from pipeline import study
+
+    cfg = config.load(args.valve, args.set)
+    pts = _points(args.points)
+    if not pts:
+        raise ValveLutError("--points: at least one stroke_mm:dp_bar")
+    out = args.out or study.REPORT_DIR / "transient.json"
+    data = study.transient_study(cfg, pts, args.duration * 1e-3, max_co=args.max_co, ddt=args.ddt, root=args.root,
+                                 out=out, jobs=args.jobs)
+    print("| stroke mm | dp bar | Re | steady model: Cd, F N | steady laminar: status, Cd, F N | transient laminar: "
+          "status, steps, Cd (sem), F N (sem), CPU s | steady model vs time mean Cd / F % | steady laminar vs "
+          "time mean Cd / F % |")
+    print("|---|---|---|---|---|---|---|---|")
+
+    def pct(v):
+        return "–" if v is None else f"{100 * v:+.2f}"
+
+    for r in data["points"]:
+        s, lam, tr = r["steady"], r["steady_laminar"], r["transient"]
+        print(f"| {r['stroke'] * 1e3:.3g} | {r['pressure_drop'] / 1e5:.4g} | {tr['re_gap']:.0f} | {s['turbulence']} "
+              f"{s['status']}, {s['cd']:.4f}, {s['force_axial']:.2f} | {lam['status']}, {lam['cd']:.4f}, "
+              f"{lam['force_axial']:.2f} | {tr['status']}, {tr['time_steps']}, {tr['cd']:.4f} "
+              f"({100 * (tr['sem_cd'] or math.nan):.2g} %), {tr['force_axial']:.2f} ({100 * (tr['sem_force'] or math.nan):.2g} %), "
+              f"{tr['cpu_time'] or math.nan:.0f} | {pct(r['d_cd_steady'])} / {pct(r['d_force_steady'])} | "
+              f"{pct(r['d_cd_steady_laminar'])} / {pct(r['d_force_steady_laminar'])} |")
+    print(f"study transient: {out}")
     return 0
 
 
@@ -244,11 +276,22 @@ def register(sub) -> None:
     p = ss.add_parser("path", help="start-path uncertainty: table points solved again from rest, compared")
     _add_valve(p)
     p.add_argument("lut", help="the valve's table (same cfd hash)")
-    p.add_argument("--points", help="stroke_mm:dp_bar,... (default: the first pressure drop of every stroke)")
+    p.add_argument("--points", help="stroke_mm:dp_bar,... or all (every table point; default: the first pressure drop of every stroke)")
     p.add_argument("--jobs", type=int, default=1, help="points run at once (one OpenFOAM case each)")
     p.add_argument("--root", help="case folder (default results/study/path)")
     p.add_argument("--out")
     p.set_defaults(func=cmd_path)
+    p = ss.add_parser("transient", help="transitional band: steady model and steady laminar against a transient "
+                                        "laminar (pimpleFoam) time mean")
+    _add_valve(p)
+    p.add_argument("--points", required=True, help="stroke_mm:dp_bar,...")
+    p.add_argument("--duration", type=float, default=20.0, help="physical time of the transient run, ms")
+    p.add_argument("--max-co", type=float, default=1.0, help="Courant number of the adjustable time step")
+    p.add_argument("--ddt", default="backward", help="time scheme: backward or Euler")
+    p.add_argument("--jobs", type=int, default=1, help="points run at once (one OpenFOAM case each)")
+    p.add_argument("--root", help="case folder (default results/study/transient)")
+    p.add_argument("--out")
+    p.set_defaults(func=cmd_transient)
     p = ss.add_parser("merge", help="mesh studies of one valve merged: the finest triplet at each point")
     p.add_argument("studies", nargs="+")
     p.add_argument("--out", required=True)

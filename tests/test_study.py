@@ -526,3 +526,70 @@ def test_cli_snappy_passes_the_3d_options_through(monkeypatch, tmp_path):
                      str(tmp_path / "o.json")]) == 0
     assert seen["processes"] == 2 and seen["gap_level"] == 5 and seen["feature_level"] == 3
     assert seen["ring_margin"] == pytest.approx(0.4e-3) and seen["stroke"] == pytest.approx(0.85e-3)
+
+
+def test_time_mean_of_an_adjustable_time_step_series_is_weighted_by_time():
+    """pimpleFoam's adjustable step samples a fast phase more densely than a slow one: the time mean
+    (resampled on a uniform grid) is the true mean of the signal, the plain mean of the rows is not."""
+    period = 1e-3
+    t, tt = [0.0], 0.0
+    while tt < 40 * period:  # fine steps in the first half of each period, coarse in the second
+        tt += 2e-6 if (tt % period) < period / 2 else 2e-5
+        t.append(tt)
+    t = np.array(t)
+    sig = 1.0 + 0.5 * np.sin(2 * np.pi * t / period)  # true time mean 1
+    s = {"iteration": t, "flow_in": sig, "flow_out": sig, "p_in": np.full_like(t, 2.0), "p_out": np.zeros_like(t),
+         "force_z": 3.0 * sig}
+    assert abs(np.mean(sig) - 1.0) > 0.2  # the rows are biased toward the first half (sin > 0)
+    tm = study.time_mean_stats(s)
+    assert tm["means"]["flow_in"] == pytest.approx(1.0, abs=5e-3)
+    assert tm["means"]["force_z"] == pytest.approx(3.0, abs=1.5e-2)
+    assert 0 < tm["stats"]["flow"]["rel_sem"] < 0.05  # a finite, honest-sized error of the mean
+    u = study.uniform_series(s)
+    assert np.allclose(np.diff(u["time"]), u["time"][1] - u["time"][0])
+
+
+def test_transient_settings_are_refused_before_any_case_runs(tmp_path):
+    cfg = valvelut.config.load()
+    for kw, word in (({"duration": 0.0}, "duration"), ({"duration": float("nan")}, "duration"),
+                     ({"duration": 1e-3, "max_co": 0.0}, "max_co"), ({"duration": 1e-3, "ddt": "CrankNicolson"}, "ddt")):
+        with pytest.raises(ValveLutError, match=word) as e:
+            study.transient_study(cfg, [(0.3e-3, 6e5)], root=tmp_path / "r", **kw)
+        assert "\n" not in str(e.value)
+    with pytest.raises(ValveLutError, match="stroke and pressure drop"):
+        study.transient_study(cfg, [(0.3e-3, -6e5)], 1e-3, root=tmp_path / "r")
+    assert not (tmp_path / "r").exists()  # nothing run, nothing written
+
+
+@pytest.mark.cfd
+def test_transient_laminar_time_mean_stays_on_the_steady_solution_where_one_exists(tmp_path):
+    """A real pimpleFoam run on a small wedge at a low gap Reynolds number (~170), where the steady
+    laminar iteration converges: started from that solution, the transient settles within 0.1 ms and
+    its time mean stays on it: force within 0.5 %, Cd within 1.2 % (measured 0.12 % / 0.78 % on these
+    1,530 cells: the transient solver's flux interpolation depends on the time step, SIMPLEC's on the
+    relaxation, a discretisation difference of the coarse mesh that bounds what this comparison can
+    resolve), with the time steps at the Courant limit asked for."""
+    import json
+    import re
+
+    cfg = valvelut.config.apply_overrides(valvelut.config.load(), {
+        "mesh.refinement": 0.5, "solver.turbulence": "laminar", "solver.max_iterations": 1500,
+        "solver.min_iterations": 100, "solver.p_relative_tolerance": 0.01})  # a steady solution that keeps continuity
+    data = study.transient_study(cfg, [(0.3e-3, 1e5)], 1e-3, max_co=1.0, root=tmp_path / "tr",
+                                 out=tmp_path / "transient.json")
+    (rec,) = data["points"]
+    lam, tr = rec["steady_laminar"], rec["transient"]
+    assert lam["status"] == "converged" and tr["status"] == "averaged"
+    assert 100 < tr["re_gap"] < 250 and tr["sem_cd"] < 1e-3
+    assert abs(rec["d_cd_steady_laminar"]) < 0.012 and abs(rec["d_force_steady_laminar"]) < 0.005
+    assert rec["d_cd_steady_laminar"] == pytest.approx(lam["cd"] / tr["cd"] - 1.0, rel=1e-12)
+    case = tmp_path / "tr" / "x0300um_dp01.0bar" / "transient"
+    assert "pimpleFoam" in (case / "system" / "controlDict").read_text()
+    assert "backward" in (case / "system" / "fvSchemes").read_text()
+    assert "bounded" not in (case / "system" / "fvSchemes").read_text()
+    solved = json.loads((case / "solve.json").read_text())
+    assert solved["stop_rule"] == "time_mean" and solved["t_end"] == pytest.approx(1e-3, rel=1e-3)
+    assert solved["t_start"] >= 0.2e-3  # the start from the steady fields is not averaged
+    co = [float(v) for v in re.findall(r"Courant Number mean: \S+ max: (\S+)", (case / "log.pimpleFoam").read_text())]
+    assert max(co[len(co) // 2:]) < 1.2 and np.median(co[len(co) // 2:]) > 0.8  # the step follows maxCo
+    assert json.loads((tmp_path / "transient.json").read_text())["points"][0]["transient"]["cd"] == tr["cd"]
