@@ -350,13 +350,17 @@ def judge_mean_drift(s: dict, lim: "MeanLimits") -> tuple[str, dict]:
 def mean_limits(cfg: dict, case: dict | None = None) -> MeanLimits:
     """The mean rule's limits for a case (``case.json``): a case started from another solution
     (``initial_fields`` kind other than rest) has no pressure ramp to skip and is judged from
-    ``solver.min_iterations_started``; a cold start skips the ramp and waits ``solver.min_iterations``."""
+    ``solver.min_iterations_started`` with ``solver.sem_tolerance_started`` (when > 0); a cold start
+    skips the ramp and waits ``solver.min_iterations``, judged with ``solver.sem_tolerance``."""
     s = cfg["solver"]
     st = cfg.get("study", {})
     started = bool(case) and (case.get("initial_fields") or {}).get("kind", "rest") != "rest"
+    tol = float(s.get("sem_tolerance", st.get("sem_tolerance", 1e-3)))
+    if started and float(s.get("sem_tolerance_started") or 0.0) > 0.0:
+        tol = float(s["sem_tolerance_started"])
     return MeanLimits(min_iterations=int(s.get("min_iterations_started", s["min_iterations"]) if started
                                          else s["min_iterations"]),
-                      sem_tolerance=float(s.get("sem_tolerance", st.get("sem_tolerance", 1e-3))),
+                      sem_tolerance=tol,
                       skip=1 if started else max(int(s["ramp_iterations"]), 1),
                       min_window=int(st.get("min_window", 100)))
 
@@ -1058,7 +1062,8 @@ def default_gci(data: dict, refinement: float) -> list[dict]:
 GCI_FAMILY_IGNORE = {"sweep": None, "mesh": ("refinement",),
                      "solver": ("initial_fields", "neighbour_stroke_ratio", "coarse_start", "max_iterations",
                                 "min_iterations", "min_iterations_started", "timeout", "processes",
-                                "sem_tolerance", "max_spread", "window", "tolerance", "stop_rule")}
+                                "sem_tolerance", "sem_tolerance_started", "max_spread", "window", "tolerance",
+                                "stop_rule")}
 
 
 def gci_family(cfg: dict) -> dict:
@@ -1120,7 +1125,7 @@ def attach_uncertainty(points: list[dict], data: dict, refinement: float) -> Non
 # ------------------------------------------------------------------------------------ start path
 
 PATH_START_KEYS = ("initial_fields", "coarse_start", "neighbour_stroke_ratio", "min_iterations",
-                   "min_iterations_started", "sem_tolerance", "max_iterations")
+                   "min_iterations_started", "sem_tolerance", "sem_tolerance_started", "max_iterations")
 
 
 def path_points(cfg: dict, every: bool = False) -> list[tuple[float, float]]:
@@ -1198,8 +1203,12 @@ def check_path_study(data: dict, cfg: dict, source: str = "path study") -> None:
     if data.get("refinement") is None or abs(float(data["refinement"]) - f) > 1e-9:
         raise ValveLutError(f"{source}: path study on mesh.refinement {data.get('refinement')}, the valve's table "
                             f"is on {f:g}")
+    from valvelut.config import SCHEMA
+
     start = {k: cfg["solver"].get(k) for k in PATH_START_KEYS}
-    diff = [f"solver.{k}: {data['start'].get(k)!r} vs {v!r}" for k, v in start.items() if data["start"].get(k) != v]
+    # a key added to the schema after the study was run: the study ran at its default
+    old = {k: data["start"].get(k, SCHEMA["solver"][k].default) for k in PATH_START_KEYS}
+    diff = [f"solver.{k}: {old[k]!r} vs {v!r}" for k, v in start.items() if old[k] != v]
     if diff:
         raise ValveLutError(f"{source}: path study of other start settings (differs in {'; '.join(diff[:3])})")
 

@@ -158,6 +158,29 @@ def test_a_started_case_is_judged_from_its_own_minimum_without_the_ramp():
     assert study.judge_mean_drift(s, cold)[0] == "continue"
 
 
+def test_a_started_case_may_stop_at_its_own_sem_tolerance():
+    """solver.sem_tolerance_started (> 0) is the mean rule's tolerance of started cases only; 0 keeps
+    solver.sem_tolerance.  A series whose mean's relative sem lies between 1e-3 and 1.5e-3 stops a
+    started case judged at 1.5e-3, not one judged at 1e-3, nor a cold start."""
+    base = {"solver.min_iterations": 200, "solver.min_iterations_started": 100, "solver.ramp_iterations": 50,
+            "solver.sem_tolerance": 1e-3}
+    cfg = valvelut.config.load(overrides={**base, "solver.sem_tolerance_started": 1.5e-3})
+    same = valvelut.config.load(overrides=base)
+    started = {"initial_fields": {"kind": "mapped"}}
+    assert study.mean_limits(cfg, started).sem_tolerance == 1.5e-3
+    assert study.mean_limits(cfg, {"initial_fields": {"kind": "rest"}}).sem_tolerance == 1e-3
+    assert study.mean_limits(same, started).sem_tolerance == 1e-3
+    rng = np.random.default_rng(2)
+    flow = 1.0 + 0.024 * rng.normal(size=400)
+    s = _series(flow, 2 * flow)
+    sem = study.series_stats(s, 1)["flow"]["rel_sem"]
+    assert 1e-3 < sem < 1.5e-3
+    assert study.judge_mean_drift(s, study.mean_limits(cfg, started))[0] == "stop"
+    assert study.judge_mean_drift(s, study.mean_limits(same, started))[0] == "continue"
+    with pytest.raises(ValveLutError, match="sem_tolerance_started"):
+        valvelut.config.load(overrides={"solver.sem_tolerance_started": -1e-3})
+
+
 # ------------------------------------------------------------------ cavitation, interpolation
 
 def test_cavitation_flag():
