@@ -51,15 +51,20 @@ def require() -> None:
         raise ValveLutError("OpenFOAM not found: install Debian's openfoam package (scripts/setup.sh does it)")
 
 
-def run(app: str, case: str | Path, args: list[str] | None = None, log: str | Path | None = None,
-        parallel: int = 1, check: bool = True, timeout: float | None = None) -> subprocess.CompletedProcess:
-    """Run an OpenFOAM application on ``case``; stdout+stderr go to ``log`` (default case/log.<app>)."""
+def _command(app: str, case: str | Path, args, log, parallel: int) -> tuple[list[str], Path]:
+    """Command line (under mpirun for ``parallel`` > 1 ranks) and log path of an application run."""
     require()
     case = Path(case)
-    log = Path(log) if log else case / f"log.{app}"
     cmd = [app, "-case", str(case)] + list(args or [])
     if parallel > 1:
         cmd = ["mpirun", "--allow-run-as-root", "--oversubscribe", "-np", str(parallel)] + cmd + ["-parallel"]
+    return cmd, Path(log) if log else case / f"log.{app}"
+
+
+def run(app: str, case: str | Path, args: list[str] | None = None, log: str | Path | None = None,
+        parallel: int = 1, check: bool = True, timeout: float | None = None) -> subprocess.CompletedProcess:
+    """Run an OpenFOAM application on ``case``; stdout+stderr go to ``log`` (default case/log.<app>)."""
+    cmd, log = _command(app, case, args, log, parallel)
     with open(log, "w") as fh:
         proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=foam_env(), timeout=timeout)
     if check and proc.returncode != 0:
@@ -71,12 +76,7 @@ def run(app: str, case: str | Path, args: list[str] | None = None, log: str | Pa
 def popen(app: str, case: str | Path, args: list[str] | None = None, log: str | Path | None = None,
           parallel: int = 1) -> tuple[subprocess.Popen, Path]:
     """Start an OpenFOAM application in the background (for solvers that are monitored while they run)."""
-    require()
-    case = Path(case)
-    log = Path(log) if log else case / f"log.{app}"
-    cmd = [app, "-case", str(case)] + list(args or [])
-    if parallel > 1:
-        cmd = ["mpirun", "--allow-run-as-root", "--oversubscribe", "-np", str(parallel)] + cmd + ["-parallel"]
+    cmd, log = _command(app, case, args, log, parallel)
     fh = open(log, "w")
     proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=foam_env())
     proc._valvelut_log = fh  # closed by the caller via close_popen

@@ -894,6 +894,56 @@ def request_stop(case_dir: str | Path) -> None:
     tmp.replace(path)
 
 
+@dataclass
+class MonitorEnd:
+    """How a monitored solver run ended (:func:`monitor`)."""
+    stop_requested: bool = False  # the monitor asked the solver to write and stop (stopAt writeNow)
+    killed: bool = False  # terminated: a failing verdict, or a stop not honoured within STOP_GRACE
+    timed_out: bool = False  # the wall-clock limit asked for the stop
+    failure: "Verdict | None" = None  # the failing verdict that ended it
+
+
+def monitor(proc, case_dir: str | Path, reader: "CaseReader", decide, timeout: float = 0.0) -> MonitorEnd:
+    """Poll a running solver (``proc`` from :func:`pipeline.foam.popen`) until it exits: every
+    ``POLL`` s read its .dat files and call ``decide(series)``, which returns None (go on), "stop"
+    (ask it to write its fields and stop: ``stopAt writeNow``) or a failing :class:`Verdict`
+    (terminate it).  A stop not honoured within ``STOP_GRACE`` s is enforced by terminating;
+    ``timeout`` > 0 s of wall clock asks for the stop as well.  The one polling loop of both stop
+    rules (:func:`run_window`, :func:`pipeline.study.run_case`)."""
+    end = MonitorEnd()
+    t0 = time.time()
+    asked = None
+    try:
+        while proc.poll() is None:
+            time.sleep(POLL)
+            reader.update()
+            if asked is not None:
+                if time.time() - asked > STOP_GRACE:
+                    proc.terminate()
+                    end.killed = True
+                continue
+            if timeout and time.time() - t0 > timeout:
+                end.timed_out = True
+                request_stop(case_dir)
+                asked, end.stop_requested = time.time(), True
+                continue
+            s = reader.series()
+            if not s:
+                continue
+            act = decide(s)
+            if act == "stop":
+                request_stop(case_dir)
+                asked, end.stop_requested = time.time(), True
+            elif isinstance(act, Verdict):
+                end.failure = act
+                proc.terminate()
+                end.killed = True
+                break
+    finally:
+        foam.finish(proc)
+    return end
+
+
 def run(cfg: dict, case_dir: str | Path) -> dict:
     """Run a case made by :func:`setup`: ``solver.stop_rule`` "mean" hands it to
     :func:`pipeline.study.run_case` (running-mean rule for oscillating cases), "window" to
@@ -934,38 +984,22 @@ def run_window(cfg: dict, case_dir: str | Path) -> dict:
     t0 = time.time()
     proc, log = foam.popen("simpleFoam", case_dir, parallel=nproc)
     verdict = Verdict("continue")
-    stop_requested = None
     stop_at = None
-    killed = False
-    timed_out = False
     timeout = float(cfg["solver"].get("timeout", 0.0) or 0.0)
-    try:
-        while proc.poll() is None:
-            time.sleep(POLL)
-            reader.update()
-            if stop_requested is not None:
-                if time.time() - stop_requested > STOP_GRACE:
-                    proc.terminate()
-                    killed = True
-                continue
-            if timeout and time.time() - t0 > timeout:
-                timed_out = True
-                request_stop(case_dir)
-                stop_requested = time.time()
-                continue
-            v = judge(reader.series(), lim)
-            if v.action == "stop":
-                verdict = v
-                stop_at = float(reader.series()["iteration"][-1])
-                request_stop(case_dir)
-                stop_requested = time.time()
-            elif v.action == "fail":
-                verdict = v
-                proc.terminate()
-                killed = True
-                break
-    finally:
-        foam.finish(proc)
+
+    def decide(s):
+        nonlocal verdict, stop_at
+        v = judge(s, lim)
+        if v.action == "stop":
+            verdict, stop_at = v, float(s["iteration"][-1])
+            return "stop"
+        if v.action == "fail":
+            verdict = v
+            return v
+        return None
+
+    end = monitor(proc, case_dir, reader, decide, timeout)
+    killed, timed_out = end.killed, end.timed_out
     wall = time.time() - t0
     reader.update()
     s = reader.series()
@@ -1003,7 +1037,7 @@ def run_window(cfg: dict, case_dir: str | Path) -> dict:
     res_u = [v for k, v in res.items() if k in ("Ux", "Uz")] or [v for k, v in res.items() if k.startswith("U")]
     out = {
         "status": verdict.status, "converged": verdict.status != "failed", "reason": verdict.reason,
-        "iterations": n_it, "wall_time": wall, "returncode": rc, "stopped_by_monitor": stop_requested is not None,
+        "iterations": n_it, "wall_time": wall, "returncode": rc, "stopped_by_monitor": end.stop_requested,
         "residual_p": res.get("p", float("nan")), "residual_U": max(res_u) if res_u else float("nan"),
         "residuals": res, "window": window,
         "spread_flow": verdict.spreads.get("flow", float("nan")),

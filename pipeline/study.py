@@ -400,49 +400,39 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
         solve._decompose(case_dir, nproc)
     t0 = time.time()
     proc, log = foam.popen("simpleFoam", case_dir, parallel=nproc)
-    status, reason, stats, stop_at = "running", "", {}, None
-    killed = False
+    status, reason, stats = "running", "", {}
     # The rule is judged at fixed checkpoints (every CHECK iterations) on the series truncated there,
     # and the statistics use the series up to the stopping checkpoint: the result does not depend
     # on when the monitor happened to poll (a rerun of a killed sweep reproduces the table).
     next_check = check
     stop_iter = None
-    try:
-        while proc.poll() is None:
-            time.sleep(solve.POLL)
-            reader.update()
-            if stop_at is not None:
-                if time.time() - stop_at > solve.STOP_GRACE:
-                    proc.terminate()
-                    killed = True
-                continue
-            s = reader.series()
-            if not s:
-                continue
-            v = solve.judge(s, lim_div)
-            if v.action == "fail":
-                status, reason = "failed", v.reason
-                proc.terminate()
-                killed = True
-                break
-            last_it = s["iteration"][-1]
-            while stop_iter is None and next_check <= last_it:
-                keep = s["iteration"] <= next_check
-                sc = {k: val[keep] for k, val in s.items()}
-                action, st = judge_mean_drift(sc, lim)
-                if next_check % 50 == 0:  # progress in the case's log (the workflow's solve log)
-                    scale = float(case.get("wedge_scale", 1.0))
-                    sem = st.get("flow", {}).get("rel_sem", float("nan")) if st else float("nan")
-                    print(f"[{case_dir.name}] iteration {next_check}: Q {sc['flow_in'][-1] * scale * 6e4:.3f} l/min, "
-                          f"F {sc['force_z'][-1] * scale:.2f} N, sem(Q) {sem:.2g}", flush=True)
-                if action == "stop" or solve.judge(sc, lim_div).action == "stop":
-                    stop_iter = next_check
-                    status, stats = "converged", st
-                    solve.request_stop(case_dir)
-                    stop_at = time.time()
-                next_check += check
-    finally:
-        foam.finish(proc)
+
+    def decide(s):
+        nonlocal status, reason, stats, stop_iter, next_check
+        v = solve.judge(s, lim_div)
+        if v.action == "fail":
+            status, reason = "failed", v.reason
+            return v
+        last_it = s["iteration"][-1]
+        while stop_iter is None and next_check <= last_it:
+            keep = s["iteration"] <= next_check
+            sc = {k: val[keep] for k, val in s.items()}
+            action, st = judge_mean_drift(sc, lim)
+            if next_check % 50 == 0:  # progress in the case's log (the workflow's solve log)
+                scale = float(case.get("wedge_scale", 1.0))
+                sem = st.get("flow", {}).get("rel_sem", float("nan")) if st else float("nan")
+                print(f"[{case_dir.name}] iteration {next_check}: Q {sc['flow_in'][-1] * scale * 6e4:.3f} l/min, "
+                      f"F {sc['force_z'][-1] * scale:.2f} N, sem(Q) {sem:.2g}", flush=True)
+            if action == "stop" or solve.judge(sc, lim_div).action == "stop":
+                stop_iter = next_check
+                status, stats = "converged", st
+                return "stop"
+            next_check += check
+        return None
+
+    timeout = float(cfg["solver"].get("timeout", 0.0) or 0.0)
+    end = solve.monitor(proc, case_dir, reader, decide, timeout)
+    killed = end.killed
     wall = time.time() - t0
     solution = solve.keep_solution(case_dir, stop_iter) if nproc == 1 else None
     if solution is not None:
@@ -459,7 +449,7 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
     out = {"status": status, "reason": reason,
            "iterations": stop_iter if stop_iter is not None else max(n_it, solve._last_log_time(log)),
            "iterations_run": max(n_it, solve._last_log_time(log)),
-           "wall_time": wall, "returncode": rc, "stopped_by_monitor": stop_at is not None,
+           "wall_time": wall, "returncode": rc, "stopped_by_monitor": end.stop_requested,
            "turbulence": case["turbulence"], "pressure_drop": case["pressure_drop"], "stroke": case["stroke"],
            "stop_rule": "mean", "sem_tolerance": lim.sem_tolerance,
            "solution_time": float(solution.name) if solution is not None else None}
@@ -474,11 +464,12 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
         sp = solve.window_spreads(w, len(w["iteration"]))
         worst_sem = max(st[k]["rel_sem"] for k in ("flow", "dp", "force"))
         if status == "running":
+            limit = f"wall-clock limit solver.timeout={timeout:g} s" if end.timed_out else "iteration limit"
             if worst_sem < 0.1 * float(cfg["solver"]["max_spread"]):
-                status, reason = "averaged", f"iteration limit; mean of {len(w['iteration'])} iterations, " \
+                status, reason = "averaged", f"{limit}; mean of {len(w['iteration'])} iterations, " \
                                              f"relative standard error {worst_sem:.2g}"
             else:
-                status, reason = "failed", f"not settled: relative standard error {worst_sem:.2g}"
+                status, reason = "failed", f"{limit}; not settled: relative standard error {worst_sem:.2g}"
         imb = (means["flow_in"] - means["flow_out"]) / means["flow_in"] if means.get("flow_in") else float("inf")
         if status != "failed" and not abs(imb) < 0.05:
             status, reason = "failed", f"flow imbalance {imb:.3g} of the means >= 0.05"

@@ -417,6 +417,21 @@ def test_wall_clock_limit_stops_and_judges(disc_mesh, tmp_path):
     assert r["wall_time"] < 30
 
 
+@pytest.mark.cfd
+def test_wall_clock_limit_stops_the_mean_rule_too(disc_mesh, tmp_path):
+    """Both stop rules run under one monitor loop (pipeline.solve.monitor): solver.timeout ends a
+    mean-rule case that cannot meet its tolerance, which is then judged like one at max_iterations."""
+    cfg, mesh_dir = disc_mesh
+    cfg = valvelut.config.apply_overrides(cfg, {"solver.timeout": 2.0, "solver.max_iterations": 100000,
+                                                "solver.stop_rule": "mean", "solver.sem_tolerance": 1e-12,
+                                                "solver.min_iterations": 20, "solver.ramp_iterations": 10})
+    solve.setup(cfg, mesh_dir, 12e5, tmp_path / "c")
+    r = solve.run(cfg, tmp_path / "c")
+    assert r["stop_rule"] == "mean" and r["stopped_by_monitor"]
+    assert "solver.timeout" in r["reason"] and r["iterations"] < 100000
+    assert r["status"] in ("averaged", "failed") and r["wall_time"] < 60
+
+
 # ------------------------------------------------------------------ initial fields from the previous dp
 
 def _internal(path: Path) -> np.ndarray:

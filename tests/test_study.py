@@ -165,7 +165,7 @@ def test_a_started_case_may_stop_at_its_own_sem_tolerance():
     base = {"solver.min_iterations": 200, "solver.min_iterations_started": 100, "solver.ramp_iterations": 50,
             "solver.sem_tolerance": 1e-3}
     cfg = valvelut.config.load(overrides={**base, "solver.sem_tolerance_started": 1.5e-3})
-    same = valvelut.config.load(overrides=base)
+    same = valvelut.config.load(overrides={**base, "solver.sem_tolerance_started": 0.0})
     started = {"initial_fields": {"kind": "mapped"}}
     assert study.mean_limits(cfg, started).sem_tolerance == 1.5e-3
     assert study.mean_limits(cfg, {"initial_fields": {"kind": "rest"}}).sem_tolerance == 1e-3
