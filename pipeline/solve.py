@@ -597,7 +597,7 @@ def make_transient(cfg: dict, case_dir: str | Path, duration: float, max_co: flo
     The same function objects as the steady case write every time step (their first column is the
     time); only the final fields are written.  fvSchemes: the case template's with a ``ddt`` time
     scheme and without ``bounded`` (a steady-state correction); fvSolution: PISO (one outer
-    corrector, two pressure correctors), no relaxation, tight final tolerances.  The first time step
+    corrector, two pressure correctors), no relaxation, final tolerances 1e-7 (p) and 1e-8 (U).  The first time step
     is a fifth of the Courant limit in the gap at the orifice velocity sqrt(2 dp / rho).  Returns
     (and adds to ``case.json`` as ``transient``) the settings."""
     case_dir = Path(case_dir)
@@ -620,8 +620,8 @@ def make_transient(cfg: dict, case_dir: str | Path, duration: float, max_co: flo
     text = re.sub(r"\bsteadyState\b", ddt, path.read_text())
     path.write_text(re.sub(r"\bbounded\s+Gauss\b", "Gauss", text))
     sol = _template("fvSolution")
-    p = dict(sol["solvers"]["p"], relTol=0.01, tolerance=1e-8)
-    u = {"solver": "smoothSolver", "smoother": "symGaussSeidel", "tolerance": 1e-9, "relTol": 0}
+    p = dict(sol["solvers"]["p"], relTol=0.01, tolerance=1e-7)
+    u = {"solver": "smoothSolver", "smoother": "symGaussSeidel", "tolerance": 1e-8, "relTol": 0}
     sol = {"solvers": {"p": p, "pFinal": dict(p, relTol=0), "U": dict(u, relTol=0.1), "UFinal": u},
            "PIMPLE": {"momentumPredictor": "yes", "nOuterCorrectors": 1, "nCorrectors": 2,
                       "nNonOrthogonalCorrectors": int(cfg["solver"]["non_orthogonal_correctors"])}}
