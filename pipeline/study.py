@@ -1446,3 +1446,53 @@ def transient_study(cfg: dict, points, duration: float, max_co: float = 1.0, ddt
     if out:
         _write_json(out, data)
     return data
+
+
+def plot_transient(data: dict, root: str | Path, path: str | Path) -> Path:
+    """Flow and axial force of each transient point against time (the cases under ``root``), with
+    the averaged part, its time mean and the steady models' values."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from pipeline import solve
+
+    recs = data["points"]
+    fig, ax = plt.subplots(2, len(recs), figsize=(5.5 * len(recs), 6), squeeze=False)
+    for j, r in enumerate(recs):
+        case = Path(root) / _tag(r["stroke"], r["pressure_drop"]) / "transient"
+        reader = solve.CaseReader(case)
+        reader.update()
+        s = reader.series()
+        scale = float(json.loads((case / "case.json").read_text())["wedge_scale"])
+        t = np.asarray(s["iteration"]) * 1e3
+        t0 = (r["transient"].get("t_start") or 0.0) * 1e3
+        for i, (key, f, label, col) in enumerate((("flow_in", scale * 6e4, "Q [l/min]", "flow_rate"),
+                                                   ("force_z", scale, "axial force [N]", "force_axial"))):
+            a = ax[i][j]
+            a.plot(t, np.asarray(s[key]) * f, lw=0.5, color="0.4", label="transient laminar")
+            a.axvspan(t0, t[-1], color="C0", alpha=0.08, label="averaged")
+            mean = r["transient"][col] * (6e4 if col == "flow_rate" else 1.0)
+            a.axhline(mean, color="C0", lw=1.5, label=f"time mean {mean:.2f}")
+            for name, c in (("steady", "C3"), ("steady_laminar", "C2")):
+                pt = r[name]
+                if pt["status"] != "failed":
+                    v = pt[col] * (6e4 if col == "flow_rate" else 1.0)
+                    a.axhline(v, color=c, ls="--", lw=1.2, label=f"steady {pt['turbulence']} {v:.2f}")
+            vals = np.asarray(s[key])[t >= t0] * f
+            if vals.size:
+                pad = 0.6 * (vals.max() - vals.min()) + 1e-9
+                a.set_ylim(vals.min() - pad, vals.max() + pad)
+            a.set_ylabel(label)
+            a.grid(alpha=0.3)
+            a.legend(fontsize=7, loc="lower right")
+        ax[0][j].set_title(f"x = {r['stroke'] * 1e3:g} mm, dp = {r['pressure_drop'] / 1e5:g} bar, "
+                           f"Re = {r['transient']['re_gap']:.0f}")
+        ax[1][j].set_xlabel("time [ms]")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

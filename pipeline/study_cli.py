@@ -141,7 +141,9 @@ def cmd_transient(args) -> int:
               f"({100 * (tr['sem_cd'] or math.nan):.2g} %), {tr['force_axial']:.2f} ({100 * (tr['sem_force'] or math.nan):.2g} %), "
               f"{tr['cpu_time'] or math.nan:.0f} | {pct(r['d_cd_steady'])} / {pct(r['d_force_steady'])} | "
               f"{pct(r['d_cd_steady_laminar'])} / {pct(r['d_force_steady_laminar'])} |")
-    print(f"study transient: {out}")
+    png = study.plot_transient(data, Path(args.root) if args.root else study.RESULTS / "transient",
+                               Path(out).with_suffix(".png"))
+    print(f"study transient: {out}, {png}")
     return 0
 
 
