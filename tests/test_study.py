@@ -616,3 +616,5 @@ def test_transient_laminar_time_mean_stays_on_the_steady_solution_where_one_exis
     co = [float(v) for v in re.findall(r"Courant Number mean: \S+ max: (\S+)", (case / "log.pimpleFoam").read_text())]
     assert max(co[len(co) // 2:]) < 1.2 and np.median(co[len(co) // 2:]) > 0.8  # the step follows maxCo
     assert json.loads((tmp_path / "transient.json").read_text())["points"][0]["transient"]["cd"] == tr["cd"]
+    png = study.plot_transient(data, tmp_path / "tr", tmp_path / "transient.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
