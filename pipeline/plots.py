@@ -82,7 +82,9 @@ def _title(lut) -> str:
     return text
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: str | Path) -> Path:
+    """Write ``fig`` to ``path`` (PNG, atomically: never a half-written file) and close it."""
+    path = Path(path)
     from valvelut.io import atomic_path
 
     with atomic_path(path) as tmp:  # temp file + os.replace: never a half-written PNG
@@ -148,7 +150,7 @@ def plot_cd(lut, path: Path) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     ax.set_title(f"Cd against stroke — {_title(lut)}", fontsize=10)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_force(lut, path: Path) -> Path:
@@ -210,7 +212,7 @@ def plot_force(lut, path: Path) -> Path:
         a.set_xlim(-0.02 * x_mm[-1], x_mm[-1] * 1.05)
         a.grid(alpha=0.3)
     fig.suptitle(f"Forces against stroke — {_title(lut)}", fontsize=11)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_jet_angle(lut, path: Path) -> Path:
@@ -242,7 +244,7 @@ def plot_jet_angle(lut, path: Path) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     ax.set_title(f"Jet angle at the gap exit — {_title(lut)}", fontsize=10)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_uncertainty(lut, path: Path) -> Path:
@@ -302,7 +304,7 @@ def plot_uncertainty(lut, path: Path) -> Path:
         fig.colorbar(im, ax=ax, label="[%]", shrink=0.9)
         frame(ax, title)
     fig.suptitle(f"Convergence and uncertainty — {_title(lut)}; red ×: failed/missing point", fontsize=11)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_lut(lut, out_dir: str | Path) -> list[Path]:

@@ -972,11 +972,9 @@ def plot_cd_re(points: list[dict], path: str | Path, models: dict | None = None,
     for a in ax:
         a.grid(alpha=0.3)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    from pipeline.plots import save_figure
+
+    return save_figure(fig, path)
 
 
 def merge_mesh_studies(studies: list[dict], sources: list[str] | None = None) -> dict:
@@ -1491,8 +1489,6 @@ def plot_transient(data: dict, root: str | Path, path: str | Path) -> Path:
                            f"Re = {r['transient']['re_gap']:.0f}")
         ax[1][j].set_xlabel("time [ms]")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    from pipeline.plots import save_figure
+
+    return save_figure(fig, path)
