@@ -763,6 +763,16 @@ class CaseReader:
         return out
 
 
+def final_residuals(reader: "CaseReader") -> dict:
+    """``residual_p``, ``residual_U`` and all ``residuals`` (initial ones of the last iteration or time
+    step) of a run, for its solve.json.  U: the (r, z) components (Ux, Uz); the tangential Uy of a
+    wedge is ~0 and its normalised residual is noise."""
+    res = reader.residuals()
+    res_u = [v for k, v in res.items() if k in ("Ux", "Uz")] or [v for k, v in res.items() if k.startswith("U")]
+    return {"residual_p": res.get("p", float("nan")), "residual_U": max(res_u) if res_u else float("nan"),
+            "residuals": res}
+
+
 # ------------------------------------------------------------------------------------ monitor
 
 def spread(a: np.ndarray) -> float:
@@ -1032,14 +1042,10 @@ def run_window(cfg: dict, case_dir: str | Path) -> dict:
     n_it = max(n_it, _last_log_time(log))  # .dat rows are buffered: a crash can lose the last ones
     window = min(lim.window, len(s["iteration"])) if s else 0
     means = window_means(s, window) if window else {}
-    res = reader.residuals()
-    # U: the (r, z) components (Ux, Uz); the tangential Uy of a wedge is ~0 and its normalised residual is noise
-    res_u = [v for k, v in res.items() if k in ("Ux", "Uz")] or [v for k, v in res.items() if k.startswith("U")]
     out = {
         "status": verdict.status, "converged": verdict.status != "failed", "reason": verdict.reason,
         "iterations": n_it, "wall_time": wall, "returncode": rc, "stopped_by_monitor": end.stop_requested,
-        "residual_p": res.get("p", float("nan")), "residual_U": max(res_u) if res_u else float("nan"),
-        "residuals": res, "window": window,
+        **final_residuals(reader), "window": window,
         "spread_flow": verdict.spreads.get("flow", float("nan")),
         "spread_dp": verdict.spreads.get("dp", float("nan")),
         "spread_force": verdict.spreads.get("force", float("nan")),

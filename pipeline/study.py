@@ -368,6 +368,19 @@ def mean_limits(cfg: dict, case: dict | None = None) -> MeanLimits:
 KEEP_SOLUTIONS = 30  # solutions kept while a case runs (purgeWrite): the monitor may lag the solver by a poll
 
 
+def _window_record(w: dict, st: dict, tau_unit: float = 1.0) -> dict:
+    """solve.json entries of an averaged window ``w`` with its :func:`series_stats` ``st``: max-min
+    spreads, relative standard errors and autocorrelation times (in ``tau_unit`` per sample)."""
+    from pipeline import solve
+
+    sp = solve.window_spreads(w, len(w["iteration"]))
+    out = {f"spread_{k}": sp[k] for k in ("flow", "dp", "force", "cd")}
+    for k in ("flow", "dp", "force", "cd"):
+        out[f"sem_{k}"] = st[k]["rel_sem"]
+        out[f"tau_{k}"] = st[k]["tau"] * tau_unit
+    return out
+
+
 def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> dict:
     """Run simpleFoam on a case made by :func:`pipeline.solve.setup` and stop it on the running-mean
     rule (:func:`judge_mean_drift`); divergence checks are pipeline.solve's.  Writes ``solve.json`` in
@@ -458,10 +471,7 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
         start = max(st[k]["start"] for k in ("flow", "dp", "force"))
         i0 = int(np.searchsorted(s["iteration"], start + 1))
         w = {k: v[i0:] for k, v in s.items()}
-        means = {k: float(np.mean(v)) for k, v in w.items() if k != "iteration" and len(v)}
-        if "p_min" in w and len(w["p_min"]):
-            means["p_min_window"] = float(np.min(w["p_min"]))
-        sp = solve.window_spreads(w, len(w["iteration"]))
+        means = solve.window_means(w, len(w["iteration"]))
         worst_sem = max(st[k]["rel_sem"] for k in ("flow", "dp", "force"))
         if status == "running":
             limit = f"wall-clock limit solver.timeout={timeout:g} s" if end.timed_out else "iteration limit"
@@ -471,24 +481,16 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
             else:
                 status, reason = "failed", f"{limit}; not settled: relative standard error {worst_sem:.2g}"
         imb = (means["flow_in"] - means["flow_out"]) / means["flow_in"] if means.get("flow_in") else float("inf")
-        if status != "failed" and not abs(imb) < 0.05:
-            status, reason = "failed", f"flow imbalance {imb:.3g} of the means >= 0.05"
-        out.update({"means": means, "window": len(w["iteration"]), "start": int(start),
-                    "spread_flow": sp["flow"], "spread_dp": sp["dp"], "spread_force": sp["force"],
-                    "spread_cd": sp["cd"]})
-        for k in ("flow", "dp", "force", "cd"):
-            out[f"sem_{k}"] = st[k]["rel_sem"]
-            out[f"tau_{k}"] = st[k]["tau"]
+        if status != "failed" and not abs(imb) < solve.FINAL_IMBALANCE:
+            status, reason = "failed", f"flow imbalance {imb:.3g} of the means >= {solve.FINAL_IMBALANCE:g}"
+        out.update({"means": means, "window": len(w["iteration"]), "start": int(start), **_window_record(w, st)})
     else:
         if status == "running":
             status, reason = "failed", "too few iterations written"
         out.update({"means": {}, "window": 0})
     out["status"], out["reason"] = status, reason
     out["converged"] = status != "failed"
-    res = reader.residuals()
-    res_u = [v for k, v in res.items() if k in ("Ux", "Uz")]
-    out.update({"residual_p": res.get("p", float("nan")), "residual_U": max(res_u) if res_u else float("nan"),
-                "residuals": res, "latest_time": solve._latest_time(case_dir)})
+    out.update({**solve.final_residuals(reader), "latest_time": solve._latest_time(case_dir)})
     if nproc > 1 and status != "failed":
         foam.run("reconstructPar", case_dir, ["-latestTime"], check=False)
         out["latest_time"] = solve._latest_time(case_dir)
@@ -1273,6 +1275,8 @@ def time_mean_stats(s: dict, start_fraction: float = 0.2) -> dict:
     first ``start_fraction`` of the duration (the start from the steady solution) always discarded,
     then the stationary part by MSER-5 and the autocorrelation-corrected standard error of flow, dp,
     force and Cd; plus the drift between the halves of the part averaged, in units of its sem."""
+    from pipeline import solve
+
     u = uniform_series(s)
     t = u["time"]
     i0 = int(np.searchsorted(t, t[0] + start_fraction * (t[-1] - t[0])))
@@ -1283,9 +1287,7 @@ def time_mean_stats(s: dict, start_fraction: float = 0.2) -> dict:
     out = {"stats": st, "t_start": float(w["iteration"][start]), "t_end": float(t[-1]),
            "n_resampled": int(len(t)), "dt_resampled": float(t[1] - t[0]) if len(t) > 1 else float("nan")}
     win = {k: v[start:] for k, v in w.items()}
-    out["means"] = {k: float(np.mean(v)) for k, v in win.items() if k != "iteration"}
-    if "p_min" in win:
-        out["means"]["p_min_window"] = float(np.min(win["p_min"]))
+    out["means"] = solve.window_means(win, len(win["iteration"]))
     half = len(win["iteration"]) // 2
     out["drift"] = {}
     for k, name in (("flow", "flow_in"), ("force", "force_z")):
@@ -1340,11 +1342,7 @@ def run_transient(cfg: dict, case_dir: str | Path, timeout: float | None = None)
         out.update({"means": m, "window": int(len(tm["window"]["iteration"])), "t_start": tm["t_start"],
                     "t_end": tm["t_end"], "dt_mean": float(np.mean(dts)), "dt_min": float(np.min(dts)),
                     "drift": tm["drift"], "start": tm["t_start"]})
-        sp = solve.window_spreads(tm["window"], len(tm["window"]["iteration"]))
-        out.update({"spread_flow": sp["flow"], "spread_dp": sp["dp"], "spread_force": sp["force"], "spread_cd": sp["cd"]})
-        for k in ("flow", "dp", "force", "cd"):
-            out[f"sem_{k}"] = st[k]["rel_sem"]
-            out[f"tau_{k}"] = st[k]["tau"] * tm["dt_resampled"]  # in seconds
+        out.update(_window_record(tm["window"], st, tau_unit=tm["dt_resampled"]))  # tau in seconds
         if not abs(imb) < solve.FINAL_IMBALANCE:
             out["reason"] = f"flow imbalance {imb:.3g} of the time means >= {solve.FINAL_IMBALANCE}"
         elif worst < 0.1 * float(cfg["solver"]["max_spread"]):
@@ -1354,10 +1352,7 @@ def run_transient(cfg: dict, case_dir: str | Path, timeout: float | None = None)
         else:
             out["reason"] = f"time mean not settled: relative standard error {worst:.2g}"
     out["converged"] = out["status"] != "failed"
-    res = reader.residuals()
-    out.update({"residual_p": res.get("p", float("nan")),
-                "residual_U": max([v for k, v in res.items() if k in ("Ux", "Uz")] or [float("nan")]),
-                "latest_time": solve._latest_time(case_dir)})
+    out.update({**solve.final_residuals(reader), "latest_time": solve._latest_time(case_dir)})
     (case_dir / "solve.json").write_text(json.dumps(out, indent=1, default=float))
     return out
 
