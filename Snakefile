@@ -191,6 +191,8 @@ rule post:
 
 MESH_STUDY = CFG["uncertainty"]["mesh_study"]  # GCI of this mesh -> the LUT's uncertainty (absolute path)
 PATH_STUDY = CFG["uncertainty"]["path_study"]  # start-path differences -> the LUT's uncertainty
+FINE_MESH_STUDY = CFG["uncertainty"]["fine_mesh_study"]  # table mesh vs a finer mesh -> floor of the mesh term
+MODEL_STUDY = CFG["uncertainty"]["model_study"]  # steady model vs transient laminar time means -> model-form term
 
 
 rule lut:
@@ -200,6 +202,8 @@ rule lut:
         points=expand(f"{CFD}/x{{ix}}/dp{{jp}}/point.json", ix=IX, jp=JP),
         mesh_study=[MESH_STUDY] if MESH_STUDY else [],
         path_study=[PATH_STUDY] if PATH_STUDY else [],
+        fine_mesh_study=[FINE_MESH_STUDY] if FINE_MESH_STUDY else [],
+        model_study=[MODEL_STUDY] if MODEL_STUDY else [],
     output:
         LUT,
     params:

@@ -97,6 +97,15 @@ TABLES: dict[str, TableSpec] = {
     # start path (pipeline.study.path_study): the table's value against the same point solved from rest
     "path_cd": TableSpec("1", "start-path difference of cd, |table / from rest - 1| (NaN: not studied)", "diag"),
     "path_force": TableSpec("1", "start-path difference of the axial force, |table / from rest - 1| (NaN: not studied)", "diag"),
+    # finer mesh (pipeline.study.attach_fine_mesh): the table mesh against a study's finest mesh
+    "mesh_dev_cd": TableSpec("1", "|cd on the table's mesh / cd on the finest studied mesh - 1|, a floor of the mesh "
+                                  "uncertainty (NaN: outside the studied strokes)", "diag"),
+    "mesh_dev_force": TableSpec("1", "|axial force on the table's mesh / on the finest studied mesh - 1| (NaN: outside "
+                                     "the studied strokes)", "diag"),
+    # model form (pipeline.study.attach_model): the steady model against transient laminar time means
+    "model_cd": TableSpec("1", "model-form difference of cd, |steady model / transient laminar time mean - 1|, "
+                               "interpolated in log Re (NaN: not studied)", "diag"),
+    "model_force": TableSpec("1", "model-form difference of the axial force (NaN: not studied)", "diag"),
     # cavitation flag: minimum absolute pressure against fluid.vapour_pressure
     "p_min_abs": TableSpec("Pa", "minimum absolute pressure in the domain (p_min + fluid.atmospheric_pressure)", "diag"),
     "cavitation": TableSpec("1", "minimum absolute pressure below the vapour pressure (single-phase result "

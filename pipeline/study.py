@@ -1227,6 +1227,148 @@ def attach_path(points: list[dict], data: dict) -> int:
     return n
 
 
+# ------------------------------------------------------------------------------ finer-mesh check
+
+def fine_mesh_deviation(data: dict, refinement: float) -> list[dict]:
+    """Per point of a mesh study that has meshes finer than ``refinement`` (the table's, which must be
+    one of its meshes there): the table mesh's observed relative difference from the finest mesh,
+    ``dev_cd`` / ``dev_force`` = f(table mesh) / f(finest) - 1.  Points without a finer mesh, or
+    without the table's mesh, are skipped."""
+    out = []
+    for r in data.get("points", []):
+        refs = [float(v) for v in r["refinements"]]
+        hit = [k for k, f in enumerate(refs) if abs(f - refinement) < 1e-6]
+        fine = int(np.argmax(refs))
+        if not hit or refs[fine] <= refinement + 1e-6:
+            continue
+        rec = {"stroke": float(r["stroke"]), "pressure_drop": float(r["pressure_drop"]), "finest": refs[fine]}
+        for q, key in (("cd", "cd"), ("force_axial", "force")):
+            phi = (r.get(q) or {}).get("phi")
+            if phi and all(v is not None and math.isfinite(float(v)) for v in (phi[hit[0]], phi[fine])) and phi[fine]:
+                rec[f"dev_{key}"] = float(phi[hit[0]]) / float(phi[fine]) - 1.0
+        out.append(rec)
+    return out
+
+
+def attach_fine_mesh(points: list[dict], data: dict, refinement: float) -> int:
+    """Finer-mesh term of the LUT's per-point uncertainty.  A three-mesh GCI can understate the error
+    (on the reference valve the table's Cd at 0.85 mm is 1.3-1.8 % above a 4x finer mesh, where the
+    first triplet's GCI said 0.55-0.89 %): where ``data`` (a mesh study with meshes finer than the
+    table's) shows the table mesh's difference from its finest mesh, that difference is a floor of the
+    mesh part of the uncertainty: u_mesh = max(GCI / 2, |dev|), u = sqrt(u^2 - (GCI/2)^2 + u_mesh^2).
+    ``mesh_dev_cd`` / ``mesh_dev_force``: |dev|, largest over dp at each studied stroke, linear in
+    stroke between the studied strokes and nothing outside them (no evidence there; the GCI stands).
+    Call after :func:`attach_uncertainty`.  Returns the number of points touched."""
+    recs = fine_mesh_deviation(data, refinement)
+    n = set()
+    for key in ("cd", "force"):
+        rs = [r for r in recs if f"dev_{key}" in r]
+        xs = sorted({r["stroke"] for r in rs})
+        if not xs:
+            continue
+        dev = [max(abs(r[f"dev_{key}"]) for r in rs if r["stroke"] == x) for x in xs]
+        name = "uncertainty_cd" if key == "cd" else "uncertainty_force"
+        for k, p in enumerate(points):
+            x = float(p.get("stroke", math.nan))
+            if not (xs[0] * (1 - 1e-9) <= x <= xs[-1] * (1 + 1e-9)):
+                continue
+            d = float(np.interp(x, xs, dev))
+            p[f"mesh_dev_{key}"] = d
+            g = p.get(f"gci_{key}")
+            half = float(g) / 2.0 if g is not None and math.isfinite(float(g)) else 0.0
+            u = p.get(name)
+            u = float(u) if u is not None and math.isfinite(float(u)) else 0.0
+            if d > half:
+                p[name] = math.sqrt(max(u ** 2 - half ** 2, 0.0) + d ** 2)
+            n.add(k)
+    return len(n)
+
+
+# ------------------------------------------------------------------------------ model form
+
+def merge_transient_studies(studies: list[dict], sources: list[str] | None = None) -> dict:
+    """One transient (model-form) study from several of the same valve, mesh family and mesh
+    (:func:`transient_study` results): every point with its own ``duration``; a point in several, the
+    longest run."""
+    if not studies:
+        raise ValveLutError("merge: no transient study given")
+    sources = sources or [f"study #{k}" for k in range(len(studies))]
+    first = studies[0]
+    best: dict[tuple[float, float], dict] = {}
+    for data, src in zip(studies, sources):
+        if "family" not in data or "duration" not in data:
+            raise ValveLutError(f"{src}: not a transient study (no 'family'/'duration' record)")
+        diff = _family_diff(first["family"], data["family"])
+        if diff:
+            raise ValveLutError(f"{src}: transient study of another valve or mesh family than {sources[0]} "
+                                f"(differs in {'; '.join(diff[:3])})")
+        if abs(float(data["refinement"]) - float(first["refinement"])) > 1e-9:
+            raise ValveLutError(f"{src}: transient study on mesh.refinement {data['refinement']}, {sources[0]} "
+                                f"on {first['refinement']}")
+        for r in data["points"]:
+            rec = dict(r, duration=float(r.get("duration", data["duration"])), source=src)
+            key = (round(float(r["stroke"]), 12), round(float(r["pressure_drop"]), 6))
+            if key not in best or rec["duration"] > best[key]["duration"]:
+                best[key] = rec
+    return {"points": [best[k] for k in sorted(best)], "family": first["family"],
+            "refinement": float(first["refinement"]), "cfd_hash": first.get("cfd_hash"),
+            "max_co": first.get("max_co"), "ddt": first.get("ddt"), "duration": None,
+            "merged_from": list(sources)}
+
+
+def check_model_study(data: dict, cfg: dict, source: str = "model study") -> None:
+    """ValveLutError unless ``data`` is a transient study (:func:`transient_study`, or merged) of
+    ``cfg``'s valve, flow model and table mesh with at least one usable point."""
+    if "family" not in data or "points" not in data or not any("transient" in r for r in data["points"]):
+        raise ValveLutError(f"{source}: not a transient study (rerun valvelut study transient)")
+    check_family(data, cfg, source, kind="transient")
+    f = float(cfg["mesh"]["refinement"])
+    if data.get("refinement") is None or abs(float(data["refinement"]) - f) > 1e-9:
+        raise ValveLutError(f"{source}: transient study on mesh.refinement {data.get('refinement')}, the valve's "
+                            f"table is on {f:g}")
+    if not model_form_terms(data):
+        raise ValveLutError(f"{source}: no point with both a steady and a transient result")
+
+
+def model_form_terms(data: dict) -> list[tuple[float, float, float]]:
+    """(gap Re, |d_cd|, |d_force|) of each usable transient-study point, sorted by Re: the steady
+    model's (the table's) relative difference from the laminar time mean."""
+    out = []
+    for r in data.get("points", []):
+        dc, df = r.get("d_cd_steady"), r.get("d_force_steady")
+        re_ = (r.get("steady") or {}).get("re_gap")
+        if None in (dc, df, re_) or not all(math.isfinite(float(v)) for v in (dc, df, re_)) or float(re_) <= 0:
+            continue
+        out.append((float(re_), abs(float(dc)), abs(float(df))))
+    return sorted(out)
+
+
+def attach_model(points: list[dict], data: dict) -> int:
+    """Model-form term of the LUT's per-point uncertainty: at each point the steady model's difference
+    from a transient laminar time mean (:func:`transient_study`), interpolated in log gap Reynolds
+    number between the studied points and constant beyond them (the band's Re sets it, not the
+    stroke: both the jet's unsteadiness and the turbulence model's effect follow Re).  Read as a
+    rectangular half-width (the table may be off by up to d either way): u = sqrt(u^2 + d^2 / 3);
+    ``model_cd`` / ``model_force`` = d.  Returns the number of points touched."""
+    terms = model_form_terms(data)
+    if not terms:
+        return 0
+    lre = np.log([t[0] for t in terms])
+    n = 0
+    for p in points:
+        re_ = p.get("re_gap")
+        if re_ is None or not math.isfinite(float(re_)) or float(re_) <= 0:
+            continue
+        for col, q, name in ((1, "cd", "uncertainty_cd"), (2, "force", "uncertainty_force")):
+            d = float(np.interp(math.log(float(re_)), lre, [t[col] for t in terms]))
+            p[f"model_{q}"] = d
+            u = p.get(name)
+            u = float(u) if u is not None and math.isfinite(float(u)) else 0.0
+            p[name] = math.sqrt(u ** 2 + d ** 2 / 3.0)
+        n += 1
+    return n
+
+
 RE_TURBULENT_RECOMMENDED = 700.0  # estimated gap Re above which laminar steady iterations stop settling (section 3)
 
 
@@ -1400,7 +1542,7 @@ def transient_point(cfg: dict, stroke: float, dp: float, root: str | Path, durat
         _write_json(cache, {"key": key, "point": tr})
     log(f"transient {tag}: {tr['status']} {tr.get('time_steps')} steps cd={tr['cd']:.4f} F={tr['force_axial']:.2f} "
         f"sem_cd={tr.get('sem_cd') or float('nan'):.2g} cpu={tr.get('cpu_time') or float('nan'):.0f}s")
-    rec = {"stroke": stroke, "pressure_drop": dp, "steady": _slim(steady), "steady_laminar": _slim(lam),
+    rec = {"stroke": stroke, "pressure_drop": dp, "duration": duration, "steady": _slim(steady), "steady_laminar": _slim(lam),
            "transient": {k: tr.get(k) for k in TRANSIENT_KEEP}}
     ok = tr["status"] != "failed"
     for name, pt in (("steady", steady), ("steady_laminar", lam)):

@@ -9,7 +9,7 @@
     valvelut study report          # markdown tables from reports/cfd_fidelity/*.json
     valvelut study replay CASE [--sem-tolerance 1e-3]
     valvelut study path LUT [--points 0.55:4|all] [--jobs 2] [--out FILE]   # table vs from rest
-    valvelut study merge A.json B.json --out C.json   # mesh studies: the finest triplet per point
+    valvelut study merge A.json B.json --out C.json   # mesh studies: the finest triplet per point; transient: all points
     valvelut study transient --points 0.55:4 [--duration 20 --max-co 1 --jobs 2]   # laminar time mean
 
 Points are ``stroke_mm:dp_bar``.  Results are JSON (default reports/cfd_fidelity/<study>.json);
@@ -151,7 +151,16 @@ def cmd_merge(args) -> int:
     from pipeline import study
     from valvelut.io import read_json, write_json
 
-    data = study.merge_mesh_studies([read_json(f) for f in args.studies], [str(f) for f in args.studies])
+    studies = [read_json(f) for f in args.studies]
+    if any("duration" in d for d in studies):  # transient (model-form) studies: every point, with its duration
+        data = study.merge_transient_studies(studies, [str(f) for f in args.studies])
+        write_json(args.out, data)
+        for r in data["points"]:
+            print(f"x={r['stroke'] * 1e3:g} mm dp={r['pressure_drop'] / 1e5:g} bar: {r['duration'] * 1e3:g} ms "
+                  f"from {r['source']}")
+        print(f"study merge: {args.out}")
+        return 0
+    data = study.merge_mesh_studies(studies, [str(f) for f in args.studies])
     write_json(args.out, data)
     for r in data["points"]:
         print(f"x={r['stroke'] * 1e3:g} mm dp={r['pressure_drop'] / 1e5:g} bar: refinements "
@@ -294,7 +303,8 @@ def register(sub) -> None:
     p.add_argument("--root", help="case folder (default results/study/transient)")
     p.add_argument("--out")
     p.set_defaults(func=cmd_transient)
-    p = ss.add_parser("merge", help="mesh studies of one valve merged: the finest triplet at each point")
+    p = ss.add_parser("merge", help="mesh studies of one valve merged: the finest triplet at each point; "
+                                    "transient studies: all their points (the longest run of a repeated one)")
     p.add_argument("studies", nargs="+")
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_merge)

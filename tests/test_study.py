@@ -357,6 +357,11 @@ def test_committed_mesh_study_belongs_to_the_reference_valve():
     path = json.loads(Path(cfg["uncertainty"]["path_study"]).read_text())  # and the start-path study
     study.check_path_study(path, cfg, cfg["uncertainty"]["path_study"])
     assert path["cfd_hash"] == valvelut.config.cfd_hash(cfg)
+    fine = json.loads(Path(cfg["uncertainty"]["fine_mesh_study"]).read_text())  # the finer-mesh check
+    study.check_family(fine, cfg, cfg["uncertainty"]["fine_mesh_study"])
+    assert study.fine_mesh_deviation(fine, cfg["mesh"]["refinement"])
+    model = json.loads(Path(cfg["uncertainty"]["model_study"]).read_text())  # and the model-form study
+    study.check_model_study(model, cfg, cfg["uncertainty"]["model_study"])
 
 
 def test_cli_lut_takes_the_mesh_uncertainty_from_the_valve_file(tmp_path):
@@ -374,6 +379,7 @@ def test_cli_lut_takes_the_mesh_uncertainty_from_the_valve_file(tmp_path):
     (tmp_path / "studies").mkdir()
     (tmp_path / "studies" / "ms.json").write_text(json.dumps(_study_data(cfg)))
     cfg["uncertainty"]["mesh_study"] = "studies/ms.json"
+    cfg["uncertainty"]["fine_mesh_study"] = cfg["uncertainty"]["model_study"] = ""  # their own test below
     valve = tmp_path / "v.toml"
     valvelut.config.write_valve(valve, cfg, ["test"])
     files = []
@@ -618,3 +624,142 @@ def test_transient_laminar_time_mean_stays_on_the_steady_solution_where_one_exis
     assert json.loads((tmp_path / "transient.json").read_text())["points"][0]["transient"]["cd"] == tr["cd"]
     png = study.plot_transient(data, tmp_path / "tr", tmp_path / "transient.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+
+
+# ------------------------------------------------------------------ finer mesh, model form
+
+def _fine_study(cfg, points):
+    """A mesh study with refinements 4 / 2.83 / 2 (the table's mesh 2 the coarsest): ``points`` =
+    {(stroke, dp): (cd per mesh, force per mesh)}."""
+    recs = []
+    for (x, dp), (cd, fa) in points.items():
+        recs.append({"stroke": x, "pressure_drop": dp, "refinements": [4.0, 2 ** 1.5, 2.0],
+                     "cells": [1600, 800, 400], "cd": study.gci(cd, [1, 1.41, 2]).as_dict(),
+                     "force_axial": study.gci(fa, [1, 1.41, 2]).as_dict()})
+    return {"refinements": [4.0, 2 ** 1.5, 2.0], "family": study.gci_family(cfg), "points": recs}
+
+
+def test_attach_fine_mesh_floors_the_mesh_term_by_the_difference_from_the_finest_mesh():
+    """Where a finer mesh shows the table's mesh further off than its GCI says, that difference is the
+    mesh term (u_mesh = max(GCI/2, |dev|)); linear between studied strokes, nothing outside them."""
+    cfg = valvelut.config.load()
+    data = _fine_study(cfg, {(0.45e-3, 6e5): ([0.500, 0.501, 0.503], [100.0, 100.2, 100.1]),
+                             (0.45e-3, 12e5): ([0.500, 0.501, 0.502], [100.0, 100.2, 100.3]),
+                             (0.85e-3, 6e5): ([0.500, 0.504, 0.509], [100.0, 100.2, 100.1])})
+    devs = study.fine_mesh_deviation(data, 2.0)
+    assert [round(r["dev_cd"], 9) for r in devs] == [0.006, 0.004, 0.018]
+    assert study.fine_mesh_deviation(data, 1.0) == []  # the table's mesh is not in the study
+    u_cd, u_f = math.sqrt(1e-6 + 0.005 ** 2), math.sqrt(4e-6 + 0.005 ** 2)  # iterative and GCI/2 (0.5 %)
+    pts = [_point(x, 6e5, u_cd=u_cd, u_force=u_f) | {"gci_cd": 0.01, "gci_force": 0.01}
+           for x in (0.1e-3, 0.45e-3, 0.65e-3, 0.85e-3, 1.0e-3)]
+    base = [p["uncertainty_cd"] for p in pts]
+    assert study.attach_fine_mesh(pts, data, 2.0) == 3
+    assert "mesh_dev_cd" not in pts[0] and "mesh_dev_cd" not in pts[4]  # outside 0.45..0.85 mm: GCI only
+    assert pts[0]["uncertainty_cd"] == base[0] and pts[4]["uncertainty_cd"] == base[4]
+    assert pts[1]["mesh_dev_cd"] == pytest.approx(0.006)  # the largest over dp at the stroke
+    assert pts[2]["mesh_dev_cd"] == pytest.approx(0.012)  # halfway to 0.85 mm
+    assert pts[3]["mesh_dev_cd"] == pytest.approx(0.018)
+    # u^2 = 1e-6 (iterative) + (GCI/2)^2 before; the GCI half (0.005) is replaced by the larger dev
+    assert pts[1]["uncertainty_cd"] == pytest.approx(math.sqrt(1e-6 + 0.006 ** 2))
+    assert pts[3]["uncertainty_cd"] == pytest.approx(math.sqrt(1e-6 + 0.018 ** 2))
+    # force: dev 0.1-0.3 % < GCI/2 = 0.5 %: the GCI stands
+    assert pts[1]["mesh_dev_force"] == pytest.approx(0.003) and pts[1]["uncertainty_force"] == u_f
+
+
+def _transient_study(cfg, terms, refinement=None, duration=5e-3):
+    """A transient study record set: ``terms`` = [(stroke, dp, re, d_cd, d_force)]."""
+    recs = [{"stroke": x, "pressure_drop": dp, "steady": {"re_gap": re_, "cd": 0.5}, "steady_laminar": {},
+             "transient": {"cd": 0.5 / (1 + (dc or 0.0))}, "d_cd_steady": dc, "d_force_steady": df}
+            for x, dp, re_, dc, df in terms]
+    return {"points": recs, "family": study.gci_family(cfg), "cfd_hash": valvelut.config.cfd_hash(cfg),
+            "refinement": float(refinement if refinement is not None else cfg["mesh"]["refinement"]),
+            "duration": duration, "max_co": 1.0, "ddt": "backward"}
+
+
+def test_attach_model_interpolates_the_model_form_term_in_log_reynolds():
+    cfg = valvelut.config.load()
+    data = _transient_study(cfg, [(0.55e-3, 4e5, 650.0, 0.023, -0.002), (0.25e-3, 4e5, 300.0, 0.007, -0.0006),
+                                  (0.85e-3, 4e5, 1050.0, 0.0217, -0.008), (0.1e-3, 4e5, 110.0, None, None)])
+    assert [t[0] for t in study.model_form_terms(data)] == [300.0, 650.0, 1050.0]  # sorted, unusable dropped
+    pts = [dict(_point(0.5e-3, 6e5), re_gap=re_) for re_ in (100.0, 300.0, math.sqrt(300 * 650), 650.0, 5000.0)]
+    pts.append(dict(_point(0.5e-3, 9e5), re_gap=None))
+    assert study.attach_model(pts, data) == 5
+    d = [p["model_cd"] for p in pts[:5]]
+    assert d == pytest.approx([0.007, 0.007, 0.015, 0.023, 0.0217])  # constant beyond, log-Re midpoint halfway
+    assert pts[3]["model_force"] == pytest.approx(0.002)
+    assert pts[3]["uncertainty_cd"] == pytest.approx(math.sqrt(1e-6 + 0.023 ** 2 / 3))
+    assert pts[3]["uncertainty_force"] == pytest.approx(math.sqrt(4e-6 + 0.002 ** 2 / 3))
+    assert "model_cd" not in pts[5] and pts[5]["uncertainty_cd"] == 1e-3  # no Reynolds number: nothing known
+
+
+def test_model_study_checks_and_merge(tmp_path):
+    cfg = valvelut.config.load()
+    a = _transient_study(cfg, [(0.55e-3, 4e5, 650.0, 0.023, -0.002)], duration=5e-3)
+    b = _transient_study(cfg, [(0.25e-3, 4e5, 300.0, 0.007, -0.0006), (0.55e-3, 4e5, 650.0, 0.02, -0.001)],
+                         duration=1e-3)
+    m = study.merge_transient_studies([a, b], ["a.json", "b.json"])
+    assert [(r["stroke"], r["duration"], r["source"]) for r in m["points"]] == [(0.25e-3, 1e-3, "b.json"),
+                                                                               (0.55e-3, 5e-3, "a.json")]
+    study.check_model_study(m, cfg, "m.json")
+    for bad, word in ((_transient_study(valvelut.config.apply_overrides(cfg, {"geometry.seat_diameter": 0.019}),
+                                        [(0.55e-3, 4e5, 650.0, 0.02, 0.0)]), "geometry.seat_diameter"),
+                      (_transient_study(cfg, [(0.55e-3, 4e5, 650.0, 0.02, 0.0)], refinement=1.0), "refinement"),
+                      (_transient_study(cfg, [(0.55e-3, 4e5, 650.0, None, None)]), "no point"),
+                      (_study_data(cfg), "not a transient study")):
+        with pytest.raises(ValveLutError, match=word) as e:
+            study.check_model_study(bad, cfg, "m.json")
+        assert "\n" not in str(e.value) and str(e.value).startswith("m.json")
+    with pytest.raises(ValveLutError, match="another valve"):
+        study.merge_transient_studies([a, _transient_study(valvelut.config.apply_overrides(
+            cfg, {"solver.turbulence": "laminar"}), [(0.1e-3, 4e5, 100.0, 0.0, 0.0)])], ["a.json", "c.json"])
+
+
+def test_cli_lut_takes_the_finer_mesh_and_model_form_terms_from_the_valve_file(tmp_path):
+    """`valvelut cfd lut` with a valve naming all four studies: mesh GCI, finer mesh, model form; the
+    tables mesh_dev_* and model_* are in the LUT; a model study on another mesh is refused in one line."""
+    import json
+    import subprocess
+    import sys
+
+    from pipeline import lut
+
+    cfg = valvelut.config.apply_overrides(valvelut.config.load(), {"sweep.strokes": [0.45e-3, 0.85e-3],
+                                                                    "sweep.pressure_drops": [6e5, 12e5],
+                                                                    "mesh.refinement": 2.0})
+    (tmp_path / "studies").mkdir()
+    (tmp_path / "studies" / "ms.json").write_text(json.dumps(_study_data(cfg, (2.0, 1.4, 1.0))))
+    (tmp_path / "studies" / "fine.json").write_text(json.dumps(_fine_study(
+        cfg, {(0.45e-3, 6e5): ([0.500, 0.501, 0.503], [100.0, 100.2, 100.1]),
+              (0.85e-3, 6e5): ([0.500, 0.504, 0.509], [100.0, 100.2, 100.1])})))
+    (tmp_path / "studies" / "model.json").write_text(json.dumps(_transient_study(
+        cfg, [(0.55e-3, 4e5, 300.0, 0.01, 0.004), (0.85e-3, 4e5, 900.0, 0.02, 0.008)])))
+    for key, f in (("mesh_study", "ms"), ("fine_mesh_study", "fine"), ("model_study", "model")):
+        cfg["uncertainty"][key] = f"studies/{f}.json"
+    cfg["uncertainty"]["path_study"] = ""
+    valve = tmp_path / "v.toml"
+    valvelut.config.write_valve(valve, cfg, ["test"])
+    files = []
+    for x in cfg["sweep"]["strokes"]:
+        for dp, re_ in zip(cfg["sweep"]["pressure_drops"], (300.0, 900.0)):
+            f = tmp_path / f"p{len(files)}.json"
+            f.write_text(json.dumps(dict(_point(x, dp), re_gap=re_, turbulence="kOmegaSST")))
+            files.append(str(f))
+    out = tmp_path / "t.h5"
+    cmd = [sys.executable, "-m", "valvelut.cli", "cfd", "lut", "--valve", str(valve), "--out", str(out), *files]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    L = lut.read(out)
+    np.testing.assert_allclose(L.tables["mesh_dev_cd"], [[0.006, 0.006], [0.018, 0.018]], rtol=1e-9)
+    np.testing.assert_allclose(L.tables["model_cd"], [[0.01, 0.02], [0.01, 0.02]], rtol=1e-12)
+    np.testing.assert_allclose(L.tables["model_force"], [[0.004, 0.008], [0.004, 0.008]], rtol=1e-12)
+    gci = study.gci([1.0, 1.01, 1.04], [1, 1.4, 2]).gci[0]
+    u_mesh = np.maximum(gci / 2, [[0.006], [0.018]])
+    want = np.sqrt(1e-6 + u_mesh ** 2 + np.array([[0.01, 0.02]]) ** 2 / 3)
+    np.testing.assert_allclose(L.tables["uncertainty_cd"], want, rtol=1e-9)
+    # a model study on another mesh: refused in one line, nothing written
+    (tmp_path / "studies" / "model.json").write_text(json.dumps(_transient_study(
+        cfg, [(0.55e-3, 4e5, 300.0, 0.01, 0.004)], refinement=1.0)))
+    out.unlink()
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode == 2 and "refinement" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not out.exists()

@@ -142,6 +142,23 @@ def cmd_lut(args) -> int:
         data = read_json(ps)
         study.check_path_study(data, cfg, f"uncertainty.path_study {ps}")
         study.attach_path([p for p in points if p.get("cd") is not None], data)
+    fm = cfg["uncertainty"]["fine_mesh_study"]
+    if fm:  # the table mesh against a finer mesh: a floor of the mesh term (after the GCI above)
+        from pipeline import study
+
+        data = read_json(fm)
+        study.check_family(data, cfg, f"uncertainty.fine_mesh_study {fm}")
+        if not study.fine_mesh_deviation(data, cfg["mesh"]["refinement"]):
+            raise ValveLutError(f"uncertainty.fine_mesh_study {fm}: no point with both the table's mesh "
+                                f"(refinement {cfg['mesh']['refinement']:g}) and a finer one")
+        study.attach_fine_mesh([p for p in points if p.get("cd") is not None], data, cfg["mesh"]["refinement"])
+    mf = cfg["uncertainty"]["model_study"]
+    if mf:  # steady model against transient laminar time means: the model-form term
+        from pipeline import study
+
+        data = read_json(mf)
+        study.check_model_study(data, cfg, f"uncertainty.model_study {mf}")
+        study.attach_model([p for p in points if p.get("cd") is not None], data)
     lut.write(args.out, points, cfg)
     failed = [f"x={p['stroke'] * 1e3:.3f}mm dp={p['pressure_drop'] / 1e5:.2f}bar" for p in points
               if not p.get("converged")]

@@ -105,6 +105,14 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "path_study": Param("", "", "path-study JSON (valvelut study path) of this valve's table: where a point solved "
                             "from rest differs from the table's value (two steady states), the difference goes into "
                             "the LUT's per-point uncertainty; relative to the valve file; empty = none", kind=S),
+        "fine_mesh_study": Param("", "", "mesh-study JSON with meshes finer than the table's (valvelut study mesh, e.g. "
+                                 "refinements 4 / 2.83 / 2): the table mesh's difference from the finest mesh is a "
+                                 "floor of the mesh uncertainty, max(GCI/2, |difference|), between the studied "
+                                 "strokes; relative to the valve file; empty = none", kind=S),
+        "model_study": Param("", "", "transient-study JSON (valvelut study transient, or several merged with valvelut "
+                             "study merge) on the table's mesh: the steady model's difference from the laminar time "
+                             "mean, interpolated in log gap Re, goes into the LUT's per-point uncertainty as a "
+                             "rectangular half-width; relative to the valve file; empty = none", kind=S),
     },
     "sensor": {
         "stroke_offset": Param(0.0, "m", "reported stroke = true stroke + stroke_offset (effect stroke_offset)", lo=-1e-3, hi=1e-3),
@@ -301,7 +309,7 @@ def load(path: str | Path | None = None, overrides: list[str] | dict | None = No
     return cfg
 
 
-UNCERTAINTY_FILES = ("mesh_study", "path_study")  # study files a valve file names, relative to it
+UNCERTAINTY_FILES = ("mesh_study", "path_study", "fine_mesh_study", "model_study")  # study files a valve file names, relative to it
 
 
 def parse_set(item: str) -> tuple[str, str, Any]:
