@@ -1086,6 +1086,16 @@ def check_family(data: dict, cfg: dict, source: str, kind: str = "mesh") -> None
         raise ValveLutError(f"{source}: mesh.refinement {f:g} outside the study's meshes {min(refs):g}..{max(refs):g}")
 
 
+def check_table_mesh(data: dict, cfg: dict, source: str, kind: str) -> None:
+    """ValveLutError unless the ``kind`` study ``data`` (one run on a single mesh: path, transient) is of
+    ``cfg``'s valve and mesh family (:func:`check_family`) and on the table's own mesh."""
+    check_family(data, cfg, source, kind=kind)
+    f = float(cfg["mesh"]["refinement"])
+    if data.get("refinement") is None or abs(float(data["refinement"]) - f) > 1e-9:
+        raise ValveLutError(f"{source}: {kind} study on mesh.refinement {data.get('refinement')}, the valve's table "
+                            f"is on {f:g}")
+
+
 def attach_uncertainty(points: list[dict], data: dict, refinement: float) -> None:
     """Per-point uncertainty for the LUT: gci_cd / gci_force from the mesh study (largest over dp at the
     studied strokes, interpolated in stroke) and the combined relative standard uncertainty
@@ -1189,11 +1199,7 @@ def check_path_study(data: dict, cfg: dict, source: str = "path study") -> None:
     start settings (it measures what those settings put in the table)."""
     if "family" not in data or "start" not in data:
         raise ValveLutError(f"{source}: not a path study (no 'family'/'start' record; rerun valvelut study path)")
-    check_family(data, cfg, source, kind="path")
-    f = float(cfg["mesh"]["refinement"])
-    if data.get("refinement") is None or abs(float(data["refinement"]) - f) > 1e-9:
-        raise ValveLutError(f"{source}: path study on mesh.refinement {data.get('refinement')}, the valve's table "
-                            f"is on {f:g}")
+    check_table_mesh(data, cfg, source, kind="path")
     from valvelut.config import SCHEMA
 
     start = {k: cfg["solver"].get(k) for k in PATH_START_KEYS}
@@ -1321,11 +1327,7 @@ def check_model_study(data: dict, cfg: dict, source: str = "model study") -> Non
     ``cfg``'s valve, flow model and table mesh with at least one usable point."""
     if "family" not in data or "points" not in data or not any("transient" in r for r in data["points"]):
         raise ValveLutError(f"{source}: not a transient study (rerun valvelut study transient)")
-    check_family(data, cfg, source, kind="transient")
-    f = float(cfg["mesh"]["refinement"])
-    if data.get("refinement") is None or abs(float(data["refinement"]) - f) > 1e-9:
-        raise ValveLutError(f"{source}: transient study on mesh.refinement {data.get('refinement')}, the valve's "
-                            f"table is on {f:g}")
+    check_table_mesh(data, cfg, source, kind="transient")
     if not model_form_terms(data):
         raise ValveLutError(f"{source}: no point with both a steady and a transient result")
 

@@ -154,17 +154,13 @@ def cmd_merge(args) -> int:
     studies = [read_json(f) for f in args.studies]
     if any("duration" in d for d in studies):  # transient (model-form) studies: every point, with its duration
         data = study.merge_transient_studies(studies, [str(f) for f in args.studies])
-        write_json(args.out, data)
-        for r in data["points"]:
-            print(f"x={r['stroke'] * 1e3:g} mm dp={r['pressure_drop'] / 1e5:g} bar: {r['duration'] * 1e3:g} ms "
-                  f"from {r['source']}")
-        print(f"study merge: {args.out}")
-        return 0
-    data = study.merge_mesh_studies(studies, [str(f) for f in args.studies])
+        what = [f"{r['duration'] * 1e3:g} ms" for r in data["points"]]
+    else:
+        data = study.merge_mesh_studies(studies, [str(f) for f in args.studies])
+        what = [f"refinements {'/'.join(f'{f:.3g}' for f in r['refinements'])}" for r in data["points"]]
     write_json(args.out, data)
-    for r in data["points"]:
-        print(f"x={r['stroke'] * 1e3:g} mm dp={r['pressure_drop'] / 1e5:g} bar: refinements "
-              f"{'/'.join(f'{f:.3g}' for f in r['refinements'])} from {r['source']}")
+    for r, w in zip(data["points"], what):
+        print(f"x={r['stroke'] * 1e3:g} mm dp={r['pressure_drop'] / 1e5:g} bar: {w} from {r['source']}")
     print(f"study merge: {args.out}")
     return 0
 

@@ -701,6 +701,17 @@ def test_model_study_checks_and_merge(tmp_path):
     assert [(r["stroke"], r["duration"], r["source"]) for r in m["points"]] == [(0.25e-3, 1e-3, "b.json"),
                                                                                (0.55e-3, 5e-3, "a.json")]
     study.check_model_study(m, cfg, "m.json")
+    import json
+    import subprocess
+    import sys
+
+    (tmp_path / "a.json").write_text(json.dumps(a))
+    (tmp_path / "b.json").write_text(json.dumps(b))
+    r = subprocess.run([sys.executable, "-m", "valvelut.cli", "study", "merge", str(tmp_path / "a.json"),
+                        str(tmp_path / "b.json"), "--out", str(tmp_path / "m.json")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "x=0.25 mm dp=4 bar: 1 ms from" in r.stdout and "x=0.55 mm dp=4 bar: 5 ms from" in r.stdout
+    assert [p["duration"] for p in json.loads((tmp_path / "m.json").read_text())["points"]] == [1e-3, 5e-3]
     for bad, word in ((_transient_study(valvelut.config.apply_overrides(cfg, {"geometry.seat_diameter": 0.019}),
                                         [(0.55e-3, 4e5, 650.0, 0.02, 0.0)]), "geometry.seat_diameter"),
                       (_transient_study(cfg, [(0.55e-3, 4e5, 650.0, 0.02, 0.0)], refinement=1.0), "refinement"),
