@@ -637,6 +637,37 @@ def _range(a: np.ndarray) -> tuple[float | None, float | None]:
     return float(a.min()), float(a.max())
 
 
+UNCERTAINTY_TERMS = ("iterative", "mesh", "imbalance", "start path", "model form")
+
+
+def uncertainty_budget(lut: Lut, quantity: str = "cd") -> dict[str, np.ndarray]:
+    """The relative standard uncertainty ``uncertainty_<quantity>`` ("cd" or "force") split into the
+    terms `valvelut cfd lut` combined in quadrature (pipeline.study.attach_*): iterative (sem of the
+    mean), mesh (max(GCI/2, finer-mesh difference)), imbalance (Cd only: |in - out|/in / sqrt 3),
+    start path (path/2) and model form (model/sqrt 3); a term the table does not hold is 0.  A table
+    without ``sem_<quantity>`` (no mesh study named) holds the iterative uncertainty only."""
+    if quantity not in ("cd", "force"):
+        raise ValveLutError(f"uncertainty budget of {quantity!r}: cd or force")
+    t = lut.tables
+    total = t.get(f"uncertainty_{quantity}")
+    if total is None:
+        raise ValveLutError(f"{lut.path}: no uncertainty_{quantity} table")
+
+    def get(name):
+        a = t.get(name)
+        return np.zeros(lut.shape) if a is None else np.where(np.isfinite(a), np.abs(a), 0.0)
+
+    zero = np.zeros(lut.shape)
+    sem = t.get(f"sem_{quantity}")
+    if sem is None or not np.isfinite(sem).any():
+        return {"iterative": np.where(np.isfinite(total), total, 0.0), "mesh": zero, "imbalance": zero,
+                "start path": zero, "model form": zero}
+    return {"iterative": get(f"sem_{quantity}"),
+            "mesh": np.maximum(get(f"gci_{quantity}") / 2.0, get(f"mesh_dev_{quantity}")),
+            "imbalance": get("flow_imbalance") / math.sqrt(3.0) if quantity == "cd" else zero,
+            "start path": get(f"path_{quantity}") / 2.0,
+            "model form": get(f"model_{quantity}") / math.sqrt(3.0)}
+
 def summary_dict(lut: Lut) -> dict:
     """Everything :func:`summary` prints, as plain JSON-able data (``inspect --json``)."""
     tables = {}

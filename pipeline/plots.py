@@ -16,7 +16,8 @@
   von Mises line for a sharp edge at large openings and the Simscape von Mises fit over the gap.
 - ``uncertainty.png``: maps over (stroke, pressure drop) of the point status (converged /
   averaged / failed / missing, iterations written in), the relative uncertainty of Cd and of the
-  force [%]; failed and missing points are crossed out.
+  force [%]; failed and missing points are crossed out; below, the uncertainty budget against
+  stroke (each term of :func:`pipeline.lut.uncertainty_budget`, median over the pressure drops).
 
 Failed/missing points are gaps in the line plots, marked with a cross at the bottom edge.
 matplotlib is imported inside the functions (``pipeline.lut`` and ``lumped`` stay light).
@@ -260,7 +261,10 @@ def plot_uncertainty(lut, path: Path) -> Path:
     status = lut.tables.get("status")
     if status is None:
         status = np.where(lut.converged, STATUS_CODES["converged"], STATUS_CODES["failed"])
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.6), constrained_layout=True)
+    fig, ax_d = plt.subplot_mosaic([["status", "cd", "force"], ["note", "budget_cd", "budget_force"]],
+                                   figsize=(14, 8.6), constrained_layout=True,
+                                   gridspec_kw={"height_ratios": [1.0, 0.85]})
+    axes = [ax_d["status"], ax_d["cd"], ax_d["force"]]
 
     def frame(ax, title):
         ax.set_xticks(range(nd), [f"{v:.4g}" for v in dp_bar])
@@ -303,8 +307,46 @@ def plot_uncertainty(lut, path: Path) -> Path:
                             color="white" if pct[i, j] > 0.55 * vmax else "black")
         fig.colorbar(im, ax=ax, label="[%]", shrink=0.9)
         frame(ax, title)
+    _plot_budget(lut, ax_d["budget_cd"], ax_d["budget_force"], ax_d["note"])
     fig.suptitle(f"Convergence and uncertainty — {_title(lut)}; red ×: failed/missing point", fontsize=11)
     return save_figure(fig, path)
+
+
+def _plot_budget(lut, ax_cd, ax_force, ax_note) -> None:
+    """The uncertainty budget (pipeline.lut.uncertainty_budget) against stroke: each term's median over
+    the pressure drops of the converged points, and the total's."""
+    from pipeline.lut import UNCERTAINTY_TERMS, uncertainty_budget
+
+    x_mm = lut.stroke * 1e3
+    handles: dict[str, object] = {}
+    for ax, q, title in ((ax_cd, "cd", "budget of the Cd uncertainty"), (ax_force, "force", "budget of the force uncertainty")):
+        name = f"uncertainty_{q}"
+        if name not in lut.tables:
+            ax.set_axis_off()
+            continue
+        budget = uncertainty_budget(lut, q)
+
+        def med(a):
+            a = np.where(lut.converged, a, np.nan)
+            return np.array([np.nanmedian(r) if np.isfinite(r).any() else np.nan for r in a]) * 100.0
+
+        handles["total"] = ax.plot(x_mm, med(lut.tables[name]), "k-", lw=2.2, label="total")[0]
+        for k, term in enumerate(UNCERTAINTY_TERMS):
+            v = med(budget[term])
+            if np.nanmax(v, initial=0.0) > 0:
+                handles[term] = ax.plot(x_mm, v, "o-", ms=3.5, lw=1.2, color=f"C{k}", label=term)[0]
+        ax.set_xlabel("stroke x [mm]")
+        ax.set_ylabel("relative standard uncertainty [%] (median over Δp)")
+        ax.set_ylim(bottom=0.0)
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+    ax_note.set_axis_off()
+    if handles:
+        ax_note.legend(handles=[handles[k] for k in ("total", *UNCERTAINTY_TERMS) if k in handles], loc="center", fontsize=9, title="terms, added in quadrature")
+        ax_note.text(0.5, 0.05, "iterative: sem of the mean; mesh: max(GCI/2, finer-mesh difference);\n"
+                     "imbalance: |in-out|/in/sqrt3 (Cd); start path: path/2;\nmodel form: "
+                     "(steady model vs transient laminar)/sqrt3", ha="center", va="bottom", fontsize=7.5,
+                     transform=ax_note.transAxes)
 
 
 def plot_lut(lut, out_dir: str | Path) -> list[Path]:

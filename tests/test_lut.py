@@ -716,3 +716,26 @@ def test_reference_lut_inspect_xarray_export(tmp_path):
     out = L.export(lut, "csv", tmp_path / "ref.csv")
     assert len(out.read_text().splitlines()) == lut.converged.size + 1
     L.export(lut, "mat", tmp_path / "ref.mat")
+
+
+@pytest.mark.skipif(not REFERENCE_LUT.is_file(), reason="luts/reference_prv.h5 not produced yet")
+def test_reference_lut_uncertainty_is_its_budget_and_covers_the_finer_mesh():
+    """The committed table's uncertainty is the quadrature sum of its terms (iterative, mesh, imbalance,
+    start path, model form: pipeline.lut.uncertainty_budget), and where the valve's finer mesh was run
+    the ±2u band of Cd covers the table mesh's difference from it."""
+    import valvelut.config
+
+    from pipeline import study
+
+    lut = L.read(REFERENCE_LUT, allow_holes=True)
+    cfg = valvelut.config.load()
+    for q in ("cd", "force"):
+        b = L.uncertainty_budget(lut, q)
+        total = np.sqrt(sum(v ** 2 for v in b.values()))
+        np.testing.assert_allclose(total, lut.tables[f"uncertainty_{q}"], rtol=1e-9)
+        assert all(np.all(v >= 0) for v in b.values()) and np.all(b["mesh"] > 0) and np.all(b["model form"] > 0)
+    fine = json.loads(Path(cfg["uncertainty"]["fine_mesh_study"]).read_text())
+    for r in study.fine_mesh_deviation(fine, cfg["mesh"]["refinement"]):
+        i = int(np.argmin(abs(lut.stroke - r["stroke"])))
+        j = int(np.argmin(abs(lut.pressure_drop - r["pressure_drop"])))
+        assert abs(r["dev_cd"]) <= 2 * lut.tables["uncertainty_cd"][i, j]

@@ -767,6 +767,11 @@ def test_cli_lut_takes_the_finer_mesh_and_model_form_terms_from_the_valve_file(t
     u_mesh = np.maximum(gci / 2, [[0.006], [0.018]])
     want = np.sqrt(1e-6 + u_mesh ** 2 + np.array([[0.01, 0.02]]) ** 2 / 3)
     np.testing.assert_allclose(L.tables["uncertainty_cd"], want, rtol=1e-9)
+    for q in ("cd", "force"):  # the budget's terms add up to the total in quadrature
+        b = lut.uncertainty_budget(L, q)
+        assert list(b) == list(lut.UNCERTAINTY_TERMS)
+        np.testing.assert_allclose(np.sqrt(sum(v ** 2 for v in b.values())), L.tables[f"uncertainty_{q}"], rtol=1e-9)
+    np.testing.assert_allclose(lut.uncertainty_budget(L, "cd")["model form"], L.tables["model_cd"] / math.sqrt(3))
     # a model study on another mesh: refused in one line, nothing written
     (tmp_path / "studies" / "model.json").write_text(json.dumps(_transient_study(
         cfg, [(0.55e-3, 4e5, 300.0, 0.01, 0.004)], refinement=1.0)))
