@@ -434,7 +434,7 @@ def estimate_noise(prob: Problem, cfg: dict, p0: np.ndarray, x0: np.ndarray) -> 
         out["rel_var"] = max(out["rel_var"], INSTRUMENT_VAR)  # the table's uncertainty is itself an estimate
         out["source"] += " + LUT uncertainty"
         out["explanation"] += ("; plus the LUT's own relative uncertainty of Cd at the data (rms "
-                               f"{out['model_cd_pct']:.2f} %: iterative spread/mesh study of the CFD points)")
+                               f"{out['model_cd_pct']:.2f} %: the table's uncertainty budget, iterative, mesh, start path and model form)")
     out["sigma_p"] = sig_p
     out["sigma_x"] = sig_x
     out["p_pct"] = 100 * float(np.sqrt(np.mean(sig_p ** 2)))
