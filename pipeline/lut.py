@@ -692,6 +692,11 @@ def summary_dict(lut: Lut) -> dict:
             lo, hi = _range(np.where(lut.converged, lut.tables[name], np.nan))
             vals = lut.tables[name][lut.converged & np.isfinite(lut.tables[name])]
             unc[name] = {"min": lo, "max": hi, "median": float(np.median(vals)) if vals.size else None}
+    budget = {}
+    for q in ("cd", "force"):
+        if f"uncertainty_{q}" in lut.tables and lut.converged.any():
+            budget[q] = {term: {"median": float(np.median(v[lut.converged])), "max": float(np.max(v[lut.converged]))}
+                         for term, v in uncertainty_budget(lut, q).items()}
     a = lut.attrs
     return {
         "path": str(lut.path),
@@ -705,6 +710,7 @@ def summary_dict(lut: Lut) -> dict:
         "filled_points": [{"stroke": x, "pressure_drop": dp} for x, dp in lut.filled],
         "fill": lut.fill,
         "uncertainty": unc,
+        "uncertainty_budget": budget,
         "provenance": {k: a.get(k, "unknown") for k in
                        ("valve_name", "title", "source", "openfoam_version", "valvelut_version", "git_commit",
                         "git_dirty", "cfd_hash", "date_created", "history")},
@@ -740,6 +746,11 @@ def summary(lut: Lut) -> str:
         lines.append(f"  filled ({d['fill']}): {len(d['filled_points'])} point(s)")
     for n, u in d["uncertainty"].items():
         lines.append(f"{n:<22} {_g(u['min'], 100)} .. {_g(u['max'], 100)} % (median {_g(u['median'], 100)} %)")
+    if d["uncertainty_budget"]:
+        lines.append("uncertainty budget     median / max % over the points, terms added in quadrature")
+        for q, terms in d["uncertainty_budget"].items():
+            lines.append(f"  {q:<20} " + "; ".join(f"{t} {100 * v['median']:.2f} / {100 * v['max']:.2f}"
+                                                   for t, v in terms.items() if v["max"] > 0))
     return "\n".join(lines)
 
 

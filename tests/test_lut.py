@@ -739,3 +739,7 @@ def test_reference_lut_uncertainty_is_its_budget_and_covers_the_finer_mesh():
         i = int(np.argmin(abs(lut.stroke - r["stroke"])))
         j = int(np.argmin(abs(lut.pressure_drop - r["pressure_drop"])))
         assert abs(r["dev_cd"]) <= 2 * lut.tables["uncertainty_cd"][i, j]
+    text = L.summary(lut)  # valvelut inspect shows the budget
+    assert "uncertainty budget" in text and "model form" in text.splitlines()[-2]
+    d = L.summary_dict(lut)["uncertainty_budget"]
+    assert set(d) == {"cd", "force"} and list(d["cd"]) == list(L.UNCERTAINTY_TERMS)
