@@ -81,7 +81,8 @@ def test_cli_solve_failing_twice_stays_failed_and_lut_masks_it(tmp_path):
             "geometry.chamber_length": 20e-3, "solver.non_orthogonal_correctors": 0, "solver.ramp_iterations": 0,
             "solver.relax_U": 1.5, "solver.relax_p": 2.0, "solver.max_iterations": 20, "solver.min_iterations": 10,
             "solver.window": 10, "sweep.strokes": "0.4e-3", "sweep.pressure_drops": "12e5",
-            "uncertainty.mesh_study": "", "uncertainty.path_study": ""}  # the reference valve's studies are of another geometry
+            "uncertainty.mesh_study": "", "uncertainty.path_study": "", "uncertainty.fine_mesh_study": "",
+            "uncertainty.model_study": ""}  # the reference valve's studies are of another geometry
     args = [a for k, v in sets.items() for a in ("--set", f"{k}={v}")]
     case = tmp_path / "x0" / "dp0"
     r = subprocess.run([sys.executable, "-m", "valvelut.cli", "cfd", "solve", *args, "--mesh", str(mesh),

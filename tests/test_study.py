@@ -524,6 +524,7 @@ def test_path_study_solves_from_rest_and_the_lut_carries_the_difference(tmp_path
         study.check_path_study(data, valvelut.config.apply_overrides(cfg, {"geometry.seat_diameter": 0.019}))
     cfg["uncertainty"]["path_study"] = "studies/path.json"
     cfg["uncertainty"]["mesh_study"] = ""  # the reference valve names its own
+    cfg["uncertainty"]["fine_mesh_study"] = cfg["uncertainty"]["model_study"] = ""
     valve = tmp_path / "v.toml"
     valvelut.config.write_valve(valve, cfg, ["test"])
     out = tmp_path / "t2.h5"
