@@ -193,6 +193,14 @@ MESH_STUDY = CFG["uncertainty"]["mesh_study"]  # GCI of this mesh -> the LUT's u
 PATH_STUDY = CFG["uncertainty"]["path_study"]  # start-path differences -> the LUT's uncertainty
 FINE_MESH_STUDY = CFG["uncertainty"]["fine_mesh_study"]  # table mesh vs a finer mesh -> floor of the mesh term
 MODEL_STUDY = CFG["uncertainty"]["model_study"]  # steady model vs transient laminar time means -> model-form term
+if MESH_STUDY or PATH_STUDY or FINE_MESH_STUDY or MODEL_STUDY:  # refuse a study of another valve now, not at the LUT
+    from pipeline import study as _study
+    from valvelut.errors import ValveLutError
+
+    try:
+        _study.uncertainty_studies(CFG)
+    except ValveLutError as e:
+        raise WorkflowError(f"{VALVE}: {e}") from None
 
 
 rule lut:

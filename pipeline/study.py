@@ -1371,6 +1371,58 @@ def attach_model(points: list[dict], data: dict) -> int:
     return n
 
 
+
+# ------------------------------------------------------------------------------ the valve's studies
+
+def uncertainty_studies(cfg: dict) -> dict[str, dict]:
+    """The studies a valve names (``uncertainty.mesh_study``, ``path_study``, ``fine_mesh_study``,
+    ``model_study``), read and checked against it: {key: data}.  A study of another valve, mesh or
+    start setting is a one-line ValveLutError naming the key and the file (``valvelut run`` calls this
+    before any case runs, ``valvelut cfd lut`` before it writes)."""
+    from valvelut import config as vconfig
+    from valvelut.io import read_json
+
+    out = {}
+    f = float(cfg["mesh"]["refinement"])
+    for key in vconfig.UNCERTAINTY_FILES:
+        path = cfg["uncertainty"][key]
+        if not path:
+            continue
+        src = f"uncertainty.{key} {path}"
+        data = read_json(path, "study")
+        if not isinstance(data, dict):
+            raise ValveLutError(f"{src}: not a study (a JSON object expected)")
+        if key == "mesh_study":
+            check_family(data, cfg, src)
+        elif key == "path_study":
+            check_path_study(data, cfg, src)
+        elif key == "fine_mesh_study":
+            check_family(data, cfg, src)
+            if not fine_mesh_deviation(data, f):
+                raise ValveLutError(f"{src}: no point with both the table's mesh (refinement {f:g}) and a finer one")
+        elif key == "model_study":
+            check_model_study(data, cfg, src)
+        out[key] = data
+    return out
+
+
+def attach_studies(points: list[dict], cfg: dict, studies: dict[str, dict] | None = None) -> None:
+    """Every uncertainty term the valve's studies give (:func:`uncertainty_studies`), on the points
+    with a result: the mesh GCI with the iterative and imbalance terms (:func:`attach_uncertainty`),
+    the start path (:func:`attach_path`), the finer-mesh floor (:func:`attach_fine_mesh`) and the
+    model form (:func:`attach_model`)."""
+    studies = uncertainty_studies(cfg) if studies is None else studies
+    pts = [p for p in points if p.get("cd") is not None]
+    f = float(cfg["mesh"]["refinement"])
+    if "mesh_study" in studies:
+        attach_uncertainty(pts, studies["mesh_study"], f)
+    if "path_study" in studies:
+        attach_path(pts, studies["path_study"])
+    if "fine_mesh_study" in studies:
+        attach_fine_mesh(pts, studies["fine_mesh_study"], f)
+    if "model_study" in studies:
+        attach_model(pts, studies["model_study"])
+
 RE_TURBULENT_RECOMMENDED = 700.0  # estimated gap Re above which laminar steady iterations stop settling (section 3)
 
 

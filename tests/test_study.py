@@ -780,3 +780,29 @@ def test_cli_lut_takes_the_finer_mesh_and_model_form_terms_from_the_valve_file(t
     r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 2 and "refinement" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_a_valve_naming_a_study_of_another_valve_is_refused_before_any_case_runs(tmp_path):
+    """A valve copied from the reference one with another geometry but its studies still named:
+    `valvelut run` (and snakemake on the Snakefile directly) stop at once with a one-line error
+    naming the study key, instead of at the LUT step after the whole sweep."""
+    import subprocess
+    import sys
+
+    cfg = valvelut.config.apply_overrides(valvelut.config.load(), {"geometry.seat_diameter": 0.019,
+                                                                    "geometry.poppet_diameter": 0.026,
+                                                                    "geometry.chamber_diameter": 0.038})
+    valve = tmp_path / "v.toml"
+    valvelut.config.write_valve(valve, cfg, ["test"])
+    work = tmp_path / "work"
+    work.mkdir()
+    r = subprocess.run([sys.executable, "-m", "valvelut.cli", "run", "--valve", str(valve), "--directory", str(work),
+                        "--cores", "1"], capture_output=True, text=True)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "uncertainty.mesh_study" in r.stderr and "geometry.seat_diameter" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not any(work.iterdir())
+    r = subprocess.run([sys.executable, "-m", "snakemake", "--snakefile", str(valvelut.config.REPO_ROOT / "Snakefile"), "-n",
+                        "--directory", str(work), "--cores", "1", "--config", f"valve={valve}"],
+                       capture_output=True, text=True, cwd=str(valvelut.config.REPO_ROOT))
+    assert r.returncode != 0 and "uncertainty.mesh_study" in r.stdout + r.stderr
+    assert not (work / "results").exists()

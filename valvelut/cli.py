@@ -128,37 +128,11 @@ def cmd_lut(args) -> int:
 
     cfg = config.load(args.valve, args.set)
     points = [read_json(p) for p in args.points]
-    ms = cfg["uncertainty"]["mesh_study"]
-    if ms:  # mesh uncertainty (GCI of this mesh) per point, with the iterative one: pipeline.study
+    if any(cfg["uncertainty"][k] for k in config.UNCERTAINTY_FILES):
+        # the mesh GCI, start path, finer mesh and model form the valve's studies give: pipeline.study
         from pipeline import study
 
-        data = read_json(ms)
-        study.check_family(data, cfg, f"uncertainty.mesh_study {ms}")
-        study.attach_uncertainty([p for p in points if p.get("cd") is not None], data, cfg["mesh"]["refinement"])
-    ps = cfg["uncertainty"]["path_study"]
-    if ps:  # start-path differences (two steady states) at the points studied: pipeline.study
-        from pipeline import study
-
-        data = read_json(ps)
-        study.check_path_study(data, cfg, f"uncertainty.path_study {ps}")
-        study.attach_path([p for p in points if p.get("cd") is not None], data)
-    fm = cfg["uncertainty"]["fine_mesh_study"]
-    if fm:  # the table mesh against a finer mesh: a floor of the mesh term (after the GCI above)
-        from pipeline import study
-
-        data = read_json(fm)
-        study.check_family(data, cfg, f"uncertainty.fine_mesh_study {fm}")
-        if not study.fine_mesh_deviation(data, cfg["mesh"]["refinement"]):
-            raise ValveLutError(f"uncertainty.fine_mesh_study {fm}: no point with both the table's mesh "
-                                f"(refinement {cfg['mesh']['refinement']:g}) and a finer one")
-        study.attach_fine_mesh([p for p in points if p.get("cd") is not None], data, cfg["mesh"]["refinement"])
-    mf = cfg["uncertainty"]["model_study"]
-    if mf:  # steady model against transient laminar time means: the model-form term
-        from pipeline import study
-
-        data = read_json(mf)
-        study.check_model_study(data, cfg, f"uncertainty.model_study {mf}")
-        study.attach_model([p for p in points if p.get("cd") is not None], data)
+        study.attach_studies(points, cfg)
     lut.write(args.out, points, cfg)
     failed = [f"x={p['stroke'] * 1e3:.3f}mm dp={p['pressure_drop'] / 1e5:.2f}bar" for p in points
               if not p.get("converged")]
@@ -201,7 +175,11 @@ def cmd_run(args) -> int:
     root = config.REPO_ROOT
     workdir = Path(args.directory).resolve() if args.directory else root
     valve = Path(args.valve).resolve() if args.valve else config.REFERENCE_VALVE
-    config.load(valve)  # validate before starting
+    cfg = config.load(valve)  # validate before starting, with the studies the LUT step will use
+    if any(cfg["uncertainty"][k] for k in config.UNCERTAINTY_FILES):
+        from pipeline import study
+
+        study.uncertainty_studies(cfg)
     base = [sys.executable, "-m", "snakemake", "--snakefile", str(root / "Snakefile"), "--directory", str(workdir)]
     if not args.dry_run and (workdir / ".snakemake" / "locks").is_dir() and any((workdir / ".snakemake" / "locks").iterdir()):
         if _other_snakemake_running(workdir):
