@@ -1392,18 +1392,25 @@ def uncertainty_studies(cfg: dict) -> dict[str, dict]:
         data = read_json(path, "study")
         if not isinstance(data, dict):
             raise ValveLutError(f"{src}: not a study (a JSON object expected)")
-        if key == "mesh_study":
-            check_family(data, cfg, src)
-        elif key == "path_study":
-            check_path_study(data, cfg, src)
-        elif key == "fine_mesh_study":
-            check_family(data, cfg, src)
-            if not fine_mesh_deviation(data, f):
-                raise ValveLutError(f"{src}: no point with both the table's mesh (refinement {f:g}) and a finer one")
-        elif key == "model_study":
-            check_model_study(data, cfg, src)
+        try:
+            if key == "mesh_study":
+                check_family(data, cfg, src)
+                default_gci(data, f)
+            elif key == "path_study":
+                check_path_study(data, cfg, src)
+            elif key == "fine_mesh_study":
+                check_family(data, cfg, src)
+                if not fine_mesh_deviation(data, f):
+                    raise ValveLutError(f"{src}: no point with both the table's mesh (refinement {f:g}) and a finer one")
+            elif key == "model_study":
+                check_model_study(data, cfg, src)
+        except _MALFORMED as exc:
+            raise ValveLutError(f"{src}: malformed study ({type(exc).__name__}: {exc})") from None
         out[key] = data
     return out
+
+
+_MALFORMED = (KeyError, TypeError, ValueError, IndexError, AttributeError)  # a study record not as the study wrote it
 
 
 def attach_studies(points: list[dict], cfg: dict, studies: dict[str, dict] | None = None) -> None:
@@ -1414,14 +1421,15 @@ def attach_studies(points: list[dict], cfg: dict, studies: dict[str, dict] | Non
     studies = uncertainty_studies(cfg) if studies is None else studies
     pts = [p for p in points if p.get("cd") is not None]
     f = float(cfg["mesh"]["refinement"])
-    if "mesh_study" in studies:
-        attach_uncertainty(pts, studies["mesh_study"], f)
-    if "path_study" in studies:
-        attach_path(pts, studies["path_study"])
-    if "fine_mesh_study" in studies:
-        attach_fine_mesh(pts, studies["fine_mesh_study"], f)
-    if "model_study" in studies:
-        attach_model(pts, studies["model_study"])
+    steps = (("mesh_study", lambda d: attach_uncertainty(pts, d, f)), ("path_study", lambda d: attach_path(pts, d)),
+             ("fine_mesh_study", lambda d: attach_fine_mesh(pts, d, f)), ("model_study", lambda d: attach_model(pts, d)))
+    for key, attach in steps:
+        if key in studies:
+            try:
+                attach(studies[key])
+            except _MALFORMED as exc:
+                raise ValveLutError(f"uncertainty.{key} {cfg['uncertainty'][key]}: malformed study "
+                                    f"({type(exc).__name__}: {exc})") from None
 
 RE_TURBULENT_RECOMMENDED = 700.0  # estimated gap Re above which laminar steady iterations stop settling (section 3)
 
