@@ -1332,17 +1332,29 @@ def check_model_study(data: dict, cfg: dict, source: str = "model study") -> Non
         raise ValveLutError(f"{source}: no point with both a steady and a transient result")
 
 
+MODEL_RE_GROUP = 1.1  # points whose gap Re lie within this ratio are one node of the model-form term
+
+
 def model_form_terms(data: dict) -> list[tuple[float, float, float]]:
-    """(gap Re, |d_cd|, |d_force|) of each usable transient-study point, sorted by Re: the steady
-    model's (the table's) relative difference from the laminar time mean."""
-    out = []
+    """(gap Re, |d_cd|, |d_force|) of the usable transient-study points, sorted by Re: the steady
+    model's (the table's) relative difference from the laminar time mean.  Points at nearly the same
+    Re (within ``MODEL_RE_GROUP`` of the group's lowest; e.g. two strokes at the same Re, the check of
+    the Re collapse) are one node at their geometric-mean Re with the larger difference of each."""
+    pts = []
     for r in data.get("points", []):
         dc, df = r.get("d_cd_steady"), r.get("d_force_steady")
         re_ = (r.get("steady") or {}).get("re_gap")
         if None in (dc, df, re_) or not all(math.isfinite(float(v)) for v in (dc, df, re_)) or float(re_) <= 0:
             continue
-        out.append((float(re_), abs(float(dc)), abs(float(df))))
-    return sorted(out)
+        pts.append((float(re_), abs(float(dc)), abs(float(df))))
+    groups: list[list[tuple[float, float, float]]] = []
+    for t in sorted(pts):
+        if groups and t[0] <= groups[-1][0][0] * MODEL_RE_GROUP:
+            groups[-1].append(t)
+        else:
+            groups.append([t])
+    return [(math.exp(sum(math.log(t[0]) for t in g) / len(g)), max(t[1] for t in g), max(t[2] for t in g))
+            for g in groups]
 
 
 def attach_model(points: list[dict], data: dict) -> int:

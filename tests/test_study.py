@@ -681,7 +681,7 @@ def test_attach_model_interpolates_the_model_form_term_in_log_reynolds():
     cfg = valvelut.config.load()
     data = _transient_study(cfg, [(0.55e-3, 4e5, 650.0, 0.023, -0.002), (0.25e-3, 4e5, 300.0, 0.007, -0.0006),
                                   (0.85e-3, 4e5, 1050.0, 0.0217, -0.008), (0.1e-3, 4e5, 110.0, None, None)])
-    assert [t[0] for t in study.model_form_terms(data)] == [300.0, 650.0, 1050.0]  # sorted, unusable dropped
+    assert [t[0] for t in study.model_form_terms(data)] == pytest.approx([300.0, 650.0, 1050.0])  # sorted, unusable dropped
     pts = [dict(_point(0.5e-3, 6e5), re_gap=re_) for re_ in (100.0, 300.0, math.sqrt(300 * 650), 650.0, 5000.0)]
     pts.append(dict(_point(0.5e-3, 9e5), re_gap=None))
     assert study.attach_model(pts, data) == 5
@@ -691,6 +691,11 @@ def test_attach_model_interpolates_the_model_form_term_in_log_reynolds():
     assert pts[3]["uncertainty_cd"] == pytest.approx(math.sqrt(1e-6 + 0.023 ** 2 / 3))
     assert pts[3]["uncertainty_force"] == pytest.approx(math.sqrt(4e-6 + 0.002 ** 2 / 3))
     assert "model_cd" not in pts[5] and pts[5]["uncertainty_cd"] == 1e-3  # no Reynolds number: nothing known
+    # two strokes at nearly the same Re (a check of the Re collapse): one node, the larger difference
+    data["points"].append(_transient_study(cfg, [(0.35e-3, 9.5e5, 640.0, 0.017, -0.004)])["points"][0])
+    terms = study.model_form_terms(data)
+    assert [round(t[0]) for t in terms] == [300, round(math.sqrt(640 * 650)), 1050]
+    assert terms[1][1:] == (0.023, 0.004)
 
 
 def test_model_study_checks_and_merge(tmp_path):
