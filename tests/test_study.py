@@ -814,22 +814,20 @@ def test_a_valve_naming_a_study_of_another_valve_is_refused_before_any_case_runs
 
 
 def test_a_malformed_study_is_a_one_line_error_naming_its_key(tmp_path):
+    import json
+
     cfg = valvelut.config.load()
     good = _transient_study(cfg, [(0.55e-3, 4e5, 650.0, 0.023, -0.002)])
-    for bad in ({**good, "points": [{**good["points"][0], "steady": "x"}]},  # a record not as the study wrote it
-                {**good, "refinement": "two"}):
-        f = tmp_path / "m.json"
-        f.write_text(__import__("json").dumps(bad))
-        c = valvelut.config.apply_overrides(cfg, {})
-        c["uncertainty"]["model_study"] = str(f)
-        with pytest.raises(ValveLutError, match=r"uncertainty\.model_study .*m\.json") as e:
-            study.uncertainty_studies(c)
-        assert "\n" not in str(e.value)
     ms = _study_data(cfg)
     del ms["points"][0]["refinements"]
-    f = tmp_path / "ms.json"
-    f.write_text(__import__("json").dumps(ms))
-    c = valvelut.config.apply_overrides(cfg, {})
-    c["uncertainty"]["mesh_study"] = str(f)
-    with pytest.raises(ValveLutError, match=r"uncertainty\.mesh_study .*malformed study \(KeyError") as e:
-        study.uncertainty_studies(c)
+    cases = (("model_study", {**good, "points": [{**good["points"][0], "steady": "x"}]}, "AttributeError"),  # a record
+             ("model_study", {**good, "refinement": "two"}, "ValueError"),  # not as the study wrote it
+             ("mesh_study", ms, "KeyError"))
+    for k, (key, bad, exc) in enumerate(cases):
+        f = tmp_path / f"s{k}.json"
+        f.write_text(json.dumps(bad))
+        c = valvelut.config.apply_overrides(cfg, {})
+        c["uncertainty"][key] = str(f)
+        with pytest.raises(ValveLutError, match=rf"uncertainty\.{key} .*s{k}\.json: malformed study \({exc}") as e:
+            study.uncertainty_studies(c)
+        assert "\n" not in str(e.value)
