@@ -638,6 +638,13 @@ def _range(a: np.ndarray) -> tuple[float | None, float | None]:
 
 
 UNCERTAINTY_TERMS = ("iterative", "mesh", "imbalance", "start path", "model form")
+# How each study's figure becomes a standard uncertainty (the one place: pipeline.study.attach_* and
+# uncertainty_budget both use these): the GCI is a ~95 % band (k = 2); the start path is the half-width
+# of the two states' band; the flow imbalance and the model form are rectangular half-widths (sqrt 3).
+GCI_DIVISOR = 2.0
+PATH_DIVISOR = 2.0
+IMBALANCE_DIVISOR = math.sqrt(3.0)
+MODEL_DIVISOR = math.sqrt(3.0)
 
 
 def uncertainty_budget(lut: Lut, quantity: str = "cd") -> dict[str, np.ndarray]:
@@ -663,10 +670,10 @@ def uncertainty_budget(lut: Lut, quantity: str = "cd") -> dict[str, np.ndarray]:
         return {"iterative": np.where(np.isfinite(total), total, 0.0), "mesh": zero, "imbalance": zero,
                 "start path": zero, "model form": zero}
     return {"iterative": get(f"sem_{quantity}"),
-            "mesh": np.maximum(get(f"gci_{quantity}") / 2.0, get(f"mesh_dev_{quantity}")),
-            "imbalance": get("flow_imbalance") / math.sqrt(3.0) if quantity == "cd" else zero,
-            "start path": get(f"path_{quantity}") / 2.0,
-            "model form": get(f"model_{quantity}") / math.sqrt(3.0)}
+            "mesh": np.maximum(get(f"gci_{quantity}") / GCI_DIVISOR, get(f"mesh_dev_{quantity}")),
+            "imbalance": get("flow_imbalance") / IMBALANCE_DIVISOR if quantity == "cd" else zero,
+            "start path": get(f"path_{quantity}") / PATH_DIVISOR,
+            "model form": get(f"model_{quantity}") / MODEL_DIVISOR}
 
 def summary_dict(lut: Lut) -> dict:
     """Everything :func:`summary` prints, as plain JSON-able data (``inspect --json``)."""

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.lut import GCI_DIVISOR as U_GCI, IMBALANCE_DIVISOR as U_IMBALANCE
+from pipeline.lut import MODEL_DIVISOR as U_MODEL, PATH_DIVISOR as U_PATH
 from valvelut.errors import ValveLutError
 
 FS_THREE_GRID = 1.25  # Roache's factor of safety for a three-grid study with observed order
@@ -1120,7 +1122,7 @@ def attach_uncertainty(points: list[dict], data: dict, refinement: float) -> Non
             # type-B uncertainty of it (rectangular over the imbalance: |imb| / sqrt(3))
             imb = abs(float(p.get("flow_imbalance") or 0.0)) if key == "cd" else 0.0
             imb = imb if math.isfinite(imb) else 0.0
-            p[name] = math.sqrt(sem ** 2 + (gi / 2.0) ** 2 + imb ** 2 / 3.0)
+            p[name] = math.sqrt(sem ** 2 + (gi / U_GCI) ** 2 + (imb / U_IMBALANCE) ** 2)
 
 
 # ------------------------------------------------------------------------------------ start path
@@ -1228,7 +1230,7 @@ def attach_path(points: list[dict], data: dict) -> int:
                 p[f"path_{q}"] = abs(float(d))
                 u = p.get(name)
                 u = float(u) if u is not None and math.isfinite(float(u)) else 0.0
-                p[name] = math.sqrt(u ** 2 + (abs(float(d)) / 2.0) ** 2)
+                p[name] = math.sqrt(u ** 2 + (abs(float(d)) / U_PATH) ** 2)
             n += 1
     return n
 
@@ -1281,7 +1283,7 @@ def attach_fine_mesh(points: list[dict], data: dict, refinement: float) -> int:
             d = float(np.interp(x, xs, dev))
             p[f"mesh_dev_{key}"] = d
             g = p.get(f"gci_{key}")
-            half = float(g) / 2.0 if g is not None and math.isfinite(float(g)) else 0.0
+            half = float(g) / U_GCI if g is not None and math.isfinite(float(g)) else 0.0
             u = p.get(name)
             u = float(u) if u is not None and math.isfinite(float(u)) else 0.0
             if d > half:
@@ -1378,7 +1380,7 @@ def attach_model(points: list[dict], data: dict) -> int:
             p[f"model_{q}"] = d
             u = p.get(name)
             u = float(u) if u is not None and math.isfinite(float(u)) else 0.0
-            p[name] = math.sqrt(u ** 2 + d ** 2 / 3.0)
+            p[name] = math.sqrt(u ** 2 + (d / U_MODEL) ** 2)
         n += 1
     return n
 
