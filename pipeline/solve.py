@@ -951,7 +951,42 @@ def monitor(proc, case_dir: str | Path, reader: "CaseReader", decide, timeout: f
                 break
     finally:
         foam.finish(proc)
+        if end.killed or proc.returncode != 0:
+            # a solver terminated (or crashed) while writing leaves a half-written time folder
+            drop_incomplete_times(case_dir)
     return end
+
+
+_END_DIVIDER = b"// " + b"*" * 73 + b" //"
+
+
+def drop_incomplete_times(case_dir: str | Path) -> list[Path]:
+    """Remove the solution time folders (> 0) of ``case_dir`` and of its ``processor*`` folders that
+    a solver stopped mid-write left incomplete: one without a field file of the case's initial
+    folder ``0`` (the fields the case solves for), or with a field file that lacks OpenFOAM's closing
+    divider (cut off).  Returns the removed folders (readers would otherwise fail on them, or worse,
+    start another case from a truncated field)."""
+    case_dir = Path(case_dir)
+    removed = []
+    for root in [case_dir, *sorted(case_dir.glob("processor*"))]:
+        zero = root / "0"
+        if not zero.is_dir():
+            continue
+        need = [f.name for f in zero.iterdir() if f.is_file() and not f.name.endswith(".orig")]
+        for t in _solution_times(root):
+            if not all(_field_complete(t, name) for name in need):
+                shutil.rmtree(t)
+                removed.append(t)
+    return removed
+
+
+def _field_complete(time_dir: Path, name: str) -> bool:
+    f = time_dir / name
+    if not f.is_file():
+        return (time_dir / (name + ".gz")).is_file()  # compressed: present is all that is checked
+    with open(f, "rb") as fh:
+        fh.seek(max(0, f.stat().st_size - 400))
+        return _END_DIVIDER in fh.read()
 
 
 def run(cfg: dict, case_dir: str | Path) -> dict:

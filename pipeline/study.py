@@ -1722,6 +1722,8 @@ def run_transient(cfg: dict, case_dir: str | Path, timeout: float | None = None)
     t0 = time.time()
     proc = foam.run("pimpleFoam", case_dir, check=False, timeout=timeout)
     wall = time.time() - t0
+    if proc.returncode != 0:  # crashed or killed at the timeout: maybe while writing a time folder
+        solve.drop_incomplete_times(case_dir)
     log = case_dir / "log.pimpleFoam"
     reader = solve.CaseReader(case_dir)
     reader.update()

@@ -404,6 +404,65 @@ def test_monitor_on_synthetic_dat_files(tmp_path, kind, action, status):
     assert v.status == status
 
 
+def _field(path: Path, complete: bool = True) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    body = "FoamFile { version 2.0; format ascii; class volScalarField; object " + path.name + "; }\n" \
+           "internalField uniform 1;\nboundaryField { }\n"
+    path.write_text(body + ("\n// " + "*" * 73 + " //\n" if complete else "internalField nonuniform List<scalar> 9 (1 2"))
+
+
+def _time_folders(root: Path, fields=("p", "U")) -> None:
+    """0 and 10 complete, 20 without U (stopped between two fields), 30 with U cut off mid-write."""
+    for f in fields:
+        _field(root / "0" / f)
+        _field(root / "10" / f)
+        _field(root / "30" / f, complete=f != "U")
+    _field(root / "20" / "p")
+    (root / "10" / "uniform").mkdir()
+    (root / "10" / "uniform" / "time").write_text("value 10;\n")
+
+
+def test_incomplete_time_folders_are_removed_complete_ones_kept(tmp_path):
+    _time_folders(tmp_path)
+    _time_folders(tmp_path / "processor0")
+    removed = solve.drop_incomplete_times(tmp_path)
+    assert sorted(str(p.relative_to(tmp_path)) for p in removed) == \
+        ["20", "30", "processor0/20", "processor0/30"]
+    for root in (tmp_path, tmp_path / "processor0"):
+        assert sorted(p.name for p in root.iterdir() if p.name != "processor0") == ["0", "10"]
+        assert (root / "10" / "uniform" / "time").is_file()
+    assert solve.drop_incomplete_times(tmp_path) == []  # nothing else to remove
+
+
+def test_monitor_removes_the_half_written_time_of_a_solver_it_terminates(tmp_path):
+    """A failing verdict terminates the solver; a folder it was writing when killed must not be left
+    for post-processing or a later start to read (the render fixture's race: 'time 10 has no field p')."""
+    import subprocess
+    import sys
+
+    s = _series(300, 1e-5 * np.exp(np.arange(1, 301) / 40), 3.0 * np.ones(300))
+    _write_dat_case(tmp_path, s)
+    _time_folders(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    reader = solve.CaseReader(tmp_path)
+    end = solve.monitor(proc, tmp_path, reader, lambda series: solve.Verdict("fail", "failed", "diverging"))
+    assert end.killed and end.failure.reason == "diverging" and proc.returncode != 0
+    assert not (tmp_path / "20").exists() and not (tmp_path / "30").exists()
+    assert (tmp_path / "10" / "p").is_file() and (tmp_path / "0" / "U").is_file()
+
+
+def test_monitor_keeps_every_time_of_a_solver_that_ends_normally(tmp_path):
+    import subprocess
+    import sys
+
+    _write_dat_case(tmp_path, _series(300, 1e-5 * np.ones(300), 3.0 * np.ones(300)))
+    _field(tmp_path / "0" / "p")
+    _field(tmp_path / "10" / "p", complete=False)  # not the monitor's business when the solver exits 0
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    end = solve.monitor(proc, tmp_path, solve.CaseReader(tmp_path), lambda series: None)
+    assert not end.killed and proc.returncode == 0 and (tmp_path / "10" / "p").is_file()
+
+
 @pytest.mark.cfd
 def test_wall_clock_limit_stops_and_judges(disc_mesh, tmp_path):
     cfg, mesh_dir = disc_mesh
