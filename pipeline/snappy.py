@@ -18,6 +18,13 @@ to level ``gap_level``; the seat edge and the cone corners are feature edges (su
 ``build(cfg, stroke, case_dir, background=..., gap_level=..., surface_level=...) -> dict`` writes and
 runs blockMesh, surfaceFeatureExtract, snappyHexMesh -overwrite and checkMesh, and returns (and
 writes) ``mesh.json`` like :func:`pipeline.mesh.build`.
+
+Geometries that are not axisymmetric: ``body`` "half" (y >= 0, one symmetry plane ``symy``,
+``scale_to_360`` 2) or "full" (no symmetry, 1) with ``eccentricity`` e [m], the poppet displaced by e
+along x in its guide clearance: the gap is h - e cos(alpha) on the +x side and h + e cos(alpha) on the
+-x side (h the concentric gap, alpha the cone half angle), and the fluid pushes the poppet sideways
+(``force_x`` of the forces function object, which the wedge and the quarter cannot have).  The
+outlet annulus follows the displaced poppet, so the surfaces still close the domain.
 """
 from __future__ import annotations
 
@@ -37,10 +44,37 @@ from .mesh import CONTROL_DICT, FV_SCHEMES, FV_SOLUTION, parse_check_mesh
 
 SECTIONS = 192  # revolution segments (quarter: 48) -- facets 0.3 mm long at the 19 mm seat
 PATCH_TYPES = {"inlet": "patch", "outlet": "patch", "poppet": "wall", "seat": "wall", "chamber": "wall"}
+# body -> (360-degree factor, symmetry planes kept): x >= 0 (symx) and y >= 0 (symy)
+BODIES = {"quarter": (4.0, ("symx", "symy")), "half": (2.0, ("symy",)), "full": (1.0, ())}
+MAX_ECCENTRICITY_GAP = 0.5  # the displaced cone keeps at least half of the concentric gap
+
+
+def check_body(cfg: dict, stroke: float, body: str, eccentricity: float) -> None:
+    """CaseFailedError (one line) for an unknown body, or an eccentricity the body or the gap cannot hold."""
+    if body not in BODIES:
+        raise CaseFailedError(f"snappy: unknown body {body!r} (one of {', '.join(BODIES)})")
+    e = float(eccentricity)
+    if not math.isfinite(e) or e < 0:
+        raise CaseFailedError(f"snappy: eccentricity {eccentricity!r} m must be finite and >= 0 (the poppet is moved along +x)")
+    if e == 0:
+        return
+    if body == "quarter":
+        raise CaseFailedError("snappy: an eccentric poppet breaks the quarter body's x = 0 symmetry: use body half or full")
+    p = profile(cfg, stroke)
+    cos_a = math.cos(math.radians(cfg["geometry"]["cone_half_angle_deg"]))
+    if e * cos_a > MAX_ECCENTRICITY_GAP * p.gap:
+        raise CaseFailedError(
+            f"snappy: eccentricity {e * 1e3:.3g} mm narrows the {p.gap * 1e3:.3g} mm gap at stroke {stroke * 1e3:.3g} mm "
+            f"to {(p.gap - e * cos_a) * 1e3:.3g} mm on one side: at most {MAX_ECCENTRICITY_GAP * p.gap / cos_a * 1e3:.3g} mm "
+            f"({MAX_ECCENTRICITY_GAP:g} of the gap)")
+    if e >= 0.5 * (p.chamber_radius - p.poppet_radius):
+        raise CaseFailedError(f"snappy: eccentricity {e * 1e3:.3g} mm brings the poppet within half the annulus of "
+                              f"the chamber wall ({(p.chamber_radius - p.poppet_radius) * 1e3:.3g} mm wide)")
 
 
 def patch_profiles(cfg: dict, stroke: float) -> dict[str, list[tuple[float, float]]]:
-    """(r, z) polylines of each patch, revolved about z into its surface."""
+    """(r, z) polylines of each patch, revolved about z into its surface (the points of the poppet,
+    and the outlet's inner edge on it, move with an eccentric poppet: :func:`patch_shifts`)."""
     p = profile(cfg, stroke)
     P = p.points
     if p.stem_radius > 0:
@@ -54,20 +88,30 @@ def patch_profiles(cfg: dict, stroke: float) -> dict[str, list[tuple[float, floa
     }
 
 
-def revolve_open(rz, sections: int = SECTIONS):
-    """Revolve an open (r, z) polyline about z into a trimesh surface (no caps)."""
+def patch_shifts(eccentricity: float) -> dict[str, list[float]]:
+    """Per patch, the x displacement of each point of :func:`patch_profiles`: the poppet moves as a
+    whole, the outlet annulus' inner edge (Bt) with it."""
+    e = float(eccentricity)
+    return {"inlet": [0.0, 0.0], "seat": [0.0, 0.0, 0.0], "chamber": [0.0, 0.0], "outlet": [0.0, e],
+            "poppet": [e, e, e]}
+
+
+def revolve_open(rz, sections: int = SECTIONS, shift=None):
+    """Revolve an open (r, z) polyline about z into a trimesh surface (no caps); ``shift[i]`` moves the
+    circle of point i along x (an eccentric part)."""
     import trimesh
 
     rz = np.asarray(rz, dtype=float)
+    dx = np.zeros(len(rz)) if shift is None else np.asarray(shift, dtype=float)
     th = np.linspace(0.0, 2 * math.pi, sections, endpoint=False)
     verts, index = [], {}
     for i, (r, z) in enumerate(rz):
         if r == 0.0:
             index[i] = [len(verts)] * sections
-            verts.append((0.0, 0.0, z))
+            verts.append((dx[i], 0.0, z))
         else:
             index[i] = list(range(len(verts), len(verts) + sections))
-            verts += [(r * math.cos(t), r * math.sin(t), z) for t in th]
+            verts += [(dx[i] + r * math.cos(t), r * math.sin(t), z) for t in th]
     faces = []
     for i in range(len(rz) - 1):
         a, b = index[i], index[i + 1]
@@ -91,13 +135,14 @@ def gap_ring(cfg: dict, stroke: float, margin: float | None = None) -> list[tupl
 
 
 def write_surfaces(cfg: dict, stroke: float, case_dir: Path, sections: int = SECTIONS,
-                   ring_margin: float | None = None) -> dict[str, float]:
+                   ring_margin: float | None = None, eccentricity: float = 0.0) -> dict[str, float]:
     """constant/triSurface/<patch>.stl and gapzone.stl; returns each surface's area [m2]."""
     tri = case_dir / "constant" / "triSurface"
     tri.mkdir(parents=True, exist_ok=True)
     areas = {}
+    shifts = patch_shifts(eccentricity)
     for name, rz in patch_profiles(cfg, stroke).items():
-        m = revolve_open(rz, sections)
+        m = revolve_open(rz, sections, shifts[name])
         m.export(tri / f"{name}.stl", file_type="stl_ascii")
         areas[name] = float(m.area)
     ring = revolve_open(gap_ring(cfg, stroke, ring_margin), sections)  # closed loop -> closed ring
@@ -108,44 +153,55 @@ def write_surfaces(cfg: dict, stroke: float, case_dir: Path, sections: int = SEC
     return areas
 
 
-def background_dict(cfg: dict, stroke: float, cell: float) -> tuple[str, int]:
-    """blockMeshDict of the quarter box (x, y in [0, R_c + cell], z beyond inlet and outlet)."""
+def background_dict(cfg: dict, stroke: float, cell: float, body: str = "quarter") -> tuple[str, int]:
+    """blockMeshDict of the box around the body (quarter: x, y in [0, R_c + cell]; half: x from -(R_c +
+    cell); full: y too), z beyond inlet and outlet; the cut planes of the body are symmetry planes."""
     g = cfg["geometry"]
     rc = g["chamber_diameter"] / 2
     lo_z, hi_z = -g["inlet_length"] - 0.5 * cell, g["chamber_length"] + 0.5 * cell
     # the box must not end exactly on the inlet/outlet planes: half a cell beyond
     xy = rc + 1.3 * cell
-    nx = int(math.ceil(xy / cell))
+    n1 = int(math.ceil(xy / cell))
     nz = int(math.ceil((hi_z - lo_z) / cell))
-    xy = nx * cell
-    v = [(0, 0, lo_z), (xy, 0, lo_z), (xy, xy, lo_z), (0, xy, lo_z),
-         (0, 0, hi_z), (xy, 0, hi_z), (xy, xy, hi_z), (0, xy, hi_z)]
+    xy = n1 * cell
+    sym = BODIES[body][1]
+    x0, nx = (0.0, n1) if "symx" in sym else (-xy, 2 * n1)
+    y0, ny = (0.0, n1) if "symy" in sym else (-xy, 2 * n1)
+    v = [(x0, y0, lo_z), (xy, y0, lo_z), (xy, xy, lo_z), (x0, xy, lo_z),
+         (x0, y0, hi_z), (xy, y0, hi_z), (xy, xy, hi_z), (x0, xy, hi_z)]
     text = foam.FOAM_HEADER.format(cls="dictionary", location="system", obj="blockMeshDict")
     text += "scale 1;\nvertices\n(\n" + "\n".join(f"    ({a:.9g} {b:.9g} {c:.9g})" for a, b, c in v) + "\n);\n"
-    text += f"blocks\n(\n    hex (0 1 2 3 4 5 6 7) ({nx} {nx} {nz}) simpleGrading (1 1 1)\n);\nedges\n(\n);\n"
-    text += """boundary
-(
-    symx { type symmetryPlane; faces ((0 4 7 3)); }
-    symy { type symmetryPlane; faces ((0 1 5 4)); }
-    box  { type patch; faces ((1 2 6 5) (3 7 6 2) (0 3 2 1) (4 5 6 7)); }
-);
-mergePatchPairs
-(
-);
-"""
-    return text, nx * nx * nz
+    text += f"blocks\n(\n    hex (0 1 2 3 4 5 6 7) ({nx} {ny} {nz}) simpleGrading (1 1 1)\n);\nedges\n(\n);\n"
+    box = ["(1 2 6 5)", "(3 7 6 2)", "(0 3 2 1)", "(4 5 6 7)"]
+    text += "boundary\n(\n"
+    for name, face in (("symx", "(0 4 7 3)"), ("symy", "(0 1 5 4)")):
+        if name in sym:
+            text += f"    {name} {{ type symmetryPlane; faces ({face}); }}\n"
+        else:
+            box.append(face)
+    text += f"    box  {{ type patch; faces ({' '.join(box)}); }}\n);\nmergePatchPairs\n(\n);\n"
+    return text, nx * ny * nz
+
+
+def location_in_mesh(cfg: dict, stroke: float, body: str = "quarter", eccentricity: float = 0.0):
+    """A point inside the fluid: in the chamber, halfway between poppet and chamber wall, at 45 deg
+    (quarter) or 60 deg (half, full: inside y >= 0 and clear of a poppet moved along +x)."""
+    p = profile(cfg, stroke)
+    r_in = 0.5 * (p.poppet_radius + p.chamber_radius)
+    z_in = 0.5 * (p.z_base + p.chamber_length)
+    a = math.pi / 4 if body == "quarter" else math.pi / 3
+    x, y = r_in * math.cos(a), r_in * math.sin(a)
+    if not math.hypot(x - eccentricity, y) > p.poppet_radius:
+        raise CaseFailedError(f"snappy: no point of the chamber found clear of the poppet moved by {eccentricity * 1e3:.3g} mm")
+    return x, y, z_in
 
 
 def snappy_dict(cfg: dict, stroke: float, gap_level: int, surface_level: int, feature_level: int,
-                layers: int = 0) -> dict:
+                layers: int = 0, body: str = "quarter", eccentricity: float = 0.0) -> dict:
     """snappyHexMeshDict.  ``layers`` > 0: that many prism layers on the seat and the poppet (the
     walls whose shear and pressure recovery set Cd and the force), relative sizes, expansion 1.2,
     the outermost layer 0.4 of the wall cell."""
-    p = profile(cfg, stroke)
-    # a point inside the fluid: in the chamber, halfway between poppet and chamber wall, 45 deg
-    r_in = 0.5 * (p.poppet_radius + p.chamber_radius)
-    z_in = 0.5 * (p.z_base + p.chamber_length)
-    loc = f"({r_in * math.cos(math.pi / 4):.9g} {r_in * math.sin(math.pi / 4):.9g} {z_in:.9g})"
+    loc = "({:.9g} {:.9g} {:.9g})".format(*location_in_mesh(cfg, stroke, body, eccentricity))
     geom = {f"{n}.stl": {"type": "triSurfaceMesh", "name": n} for n in PATCH_TYPES}
     geom["gapzone.stl"] = {"type": "triSurfaceMesh", "name": "gapzone"}
     lv = {"inlet": (1, 1), "outlet": (1, 1), "chamber": (1, 1), "seat": (surface_level, surface_level),
@@ -191,16 +247,19 @@ def feature_dict() -> dict:
 
 def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.0e-3, gap_level: int = 3,
           surface_level: int = 2, feature_level: int | None = None, sections: int = SECTIONS,
-          ring_margin: float | None = None, layers: int = 0) -> dict:
-    """Quarter-body 3-D mesh of the valve at ``stroke`` in ``case_dir`` (module docstring); ``layers``
-    prism layers on the seat and poppet (0: none)."""
+          ring_margin: float | None = None, layers: int = 0, body: str = "quarter",
+          eccentricity: float = 0.0) -> dict:
+    """3-D mesh of the valve at ``stroke`` in ``case_dir`` (module docstring): the quarter body, or the
+    half or full body with the poppet ``eccentricity`` m off the axis; ``layers`` prism layers on the
+    seat and poppet (0: none)."""
+    check_body(cfg, stroke, body, eccentricity)
     case = Path(case_dir)
     for sub in ("constant/polyMesh", "constant/extendedFeatureEdgeMesh"):
         if (case / sub).exists():
             shutil.rmtree(case / sub)
     (case / "system").mkdir(parents=True, exist_ok=True)
-    areas = write_surfaces(cfg, stroke, case, sections, ring_margin)
-    text, n_bg = background_dict(cfg, stroke, background)
+    areas = write_surfaces(cfg, stroke, case, sections, ring_margin, eccentricity)
+    text, n_bg = background_dict(cfg, stroke, background, body)
     (case / "system" / "blockMeshDict").write_text(text)
     foam.write_dict(case / "system" / "controlDict", CONTROL_DICT)
     foam.write_dict(case / "system" / "fvSchemes", FV_SCHEMES)
@@ -208,7 +267,8 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
     foam.write_dict(case / "system" / "surfaceFeatureExtractDict", feature_dict())
     foam.write_dict(case / "system" / "snappyHexMeshDict",
                     snappy_dict(cfg, stroke, gap_level, surface_level,
-                                feature_level if feature_level is not None else gap_level, layers=layers))
+                                feature_level if feature_level is not None else gap_level, layers=layers,
+                                body=body, eccentricity=eccentricity))
     import time
 
     t0 = time.time()
@@ -220,6 +280,7 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
     foam.run("checkMesh", case, check=False)
     res = parse_check_mesh((case / "log.checkMesh").read_text(errors="replace"))
     prof = profile(cfg, stroke)
+    scale = BODIES[body][0]
     out = {
         "cells": res["cells"], "background_cells": n_bg, "background": background, "gap_level": gap_level,
         "layers": layers, "layer_coverage": _layer_coverage(case / "log.snappyHexMesh") if layers else None,
@@ -227,9 +288,11 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
         "cells_across_gap": prof.gap / (background / 2 ** gap_level),
         "max_non_orthogonality": res["max_non_orthogonality"], "max_skewness": res["max_skewness"],
         "max_aspect_ratio": res["max_aspect_ratio"], "check_mesh_ok": res["check_mesh_ok"],
-        "failed_checks": res["failed_checks"], "wedge_angle_deg": 90.0, "scale_to_360": 4.0,
+        "failed_checks": res["failed_checks"], "wedge_angle_deg": 360.0 / scale, "scale_to_360": scale,
         "stroke": float(stroke), "gap": prof.gap, "volume": res["total_volume"],
-        "volume_expected": prof.fluid_volume / 4, "surface_areas": areas, "mesh_time": t_mesh, "kind": "snappy-quarter",
+        "volume_expected": prof.fluid_volume / scale, "surface_areas": areas, "mesh_time": t_mesh,
+        "kind": f"snappy-{body}", "body": body, "eccentricity": float(eccentricity),
+        "gap_min": prof.gap - float(eccentricity) * math.cos(math.radians(cfg["geometry"]["cone_half_angle_deg"])),
     }
     _check_domain(case, out)
     (case / "mesh.json").write_text(json.dumps(out, indent=2) + "\n")

@@ -82,6 +82,10 @@ SERIES = {
     "p_in": ("pInlet", "surfaceFieldValue.dat", "areaAverage(p)", 1.0),
     "p_out": ("pOutlet", "surfaceFieldValue.dat", "areaAverage(p)", 1.0),
     "force_z": (FO_FORCES, "force.dat", "total_z", 1.0),
+    # lateral force: zero on the wedge and the quarter body by symmetry, the side load of an
+    # eccentric poppet on a half or full 3-D body (pipeline.snappy)
+    "force_x": (FO_FORCES, "force.dat", "total_x", 1.0),
+    "force_y": (FO_FORCES, "force.dat", "total_y", 1.0),
     "force_pressure_z": (FO_FORCES, "force.dat", "pressure_z", 1.0),
     "force_viscous_z": (FO_FORCES, "force.dat", "viscous_z", 1.0),
     "p_min": ("pMinMax", "fieldMinMax.dat", "min(p)", 1.0),

@@ -959,10 +959,14 @@ MODEL_STUDY_POINTS = ((0.1e-3, 6e5), (0.25e-3, 9e5), (0.4e-3, 6e5), (0.55e-3, 9e
 def compare_3d(cfg: dict, stroke: float, dp: float, background: float = 1.0e-3, gap_level: int = 3,
                out: str | Path | None = None, root: str | Path | None = None, processes: int | None = None,
                ring_margin: float | None = None, feature_level: int | None = None, layers: int = 0,
-               log=print) -> dict:
-    """The 3-D snappyHexMesh quarter body (:mod:`pipeline.snappy`) against the 2-D wedge at one point,
-    same turbulence model, same set-up, stop rule and post-processing.  CPU time = wall x MPI ranks."""
+               body: str = "quarter", eccentricity: float = 0.0, log=print) -> dict:
+    """The 3-D snappyHexMesh body (:mod:`pipeline.snappy`: quarter, or half / full with an eccentric
+    poppet) against the 2-D wedge at one point, same turbulence model, same set-up, stop rule and
+    post-processing.  CPU time = wall x MPI ranks.  Half and full bodies also give the lateral force
+    on the poppet (``force_lateral``, N, +x = the side the poppet is moved to)."""
     from pipeline import post, snappy, solve
+
+    snappy.check_body(cfg, stroke, body, eccentricity)  # before any case runs
 
     root = Path(root) if root else RESULTS / "snappy"
     wedge = run_point(cfg, stroke, dp, root / "wedge" / _tag(stroke, dp))
@@ -971,17 +975,20 @@ def compare_3d(cfg: dict, stroke: float, dp: float, background: float = 1.0e-3, 
     nproc = processes or int(cfg["solver"]["processes"])
     c3 = _with(cfg, {"solver.turbulence": wedge["turbulence"], "solver.processes": nproc})
     mtag = (f"mesh_bg{background * 1e3:.2f}mm_l{gap_level}" + (f"_m{ring_margin * 1e3:.2f}mm" if ring_margin else "")
-            + (f"_layers{layers}" if layers else ""))
+            + (f"_layers{layers}" if layers else "") + (f"_{body}" if body != "quarter" else "")
+            + (f"_e{eccentricity * 1e6:.0f}um" if eccentricity else ""))
     mdir = root / mtag / _tag(stroke, dp)
     t0 = time.time()
     from valvelut import config as vconfig
 
     spec3 = json.loads(json.dumps(vconfig.cfd_spec(c3), default=str))
     mspec = {"stroke": stroke, "geometry": spec3.get("geometry"), "background": background, "gap_level": gap_level,
-             "ring_margin": ring_margin, "feature_level": feature_level, "layers": layers}
+             "ring_margin": ring_margin, "feature_level": feature_level, "layers": layers,
+             "body": body, "eccentricity": eccentricity}
     if not _mesh_is_current(mdir, mspec):
         minfo = snappy.build(c3, stroke, mdir, background=background, gap_level=gap_level,
-                             ring_margin=ring_margin, feature_level=feature_level, layers=layers)
+                             ring_margin=ring_margin, feature_level=feature_level, layers=layers,
+                             body=body, eccentricity=eccentricity)
         _write_json(mdir / MESH_SPEC, mspec)
     else:
         minfo = json.loads((mdir / "mesh.json").read_text())
@@ -1006,7 +1013,17 @@ def compare_3d(cfg: dict, stroke: float, dp: float, background: float = 1.0e-3, 
            "d_flow_force": (p3["flow_force"] - wedge["flow_force"]) / abs(wedge["flow_force"]),
            "cpu_wedge": cpu2, "cpu_3d": cpu3, "cpu_ratio": cpu3 / cpu2, "processes_3d": nproc,
            "iterations_wedge": wedge["iterations"], "iterations_3d": p3["iterations"],
-           "per_iteration_ratio": (cpu3 / max(p3["iterations"], 1)) / (cpu2 / max(wedge["iterations"], 1))}
+           "per_iteration_ratio": (cpu3 / max(p3["iterations"], 1)) / (cpu2 / max(wedge["iterations"], 1)),
+           "body": body, "eccentricity": eccentricity, "force_lateral": None}
+    if body != "quarter":  # the quarter's lateral integrals are zero by its symmetry, not measured
+        means = json.loads((case / "solve.json").read_text()).get("means") or {}
+        scale = float(minfo["scale_to_360"])
+        fx = float(means.get("force_x", float("nan"))) * scale
+        fy = float(means.get("force_y", float("nan"))) * scale if body == "full" else 0.0  # half: symy
+        rec["force_lateral"] = {"x": fx, "y": fy, "magnitude": math.hypot(fx, fy),
+                                "per_axial": math.hypot(fx, fy) / abs(p3["force_axial"])}
+        log(f"3d: lateral force {fx:+.3f} N along x, {fy:+.3f} N along y "
+            f"({100 * rec['force_lateral']['per_axial']:.2f} % of the axial force)")
     log(f"3d: snappy cd={p3['cd']:.4f} ({100 * rec['d_cd']:+.2f} %) F={p3['force_axial']:.2f} "
         f"({100 * rec['d_force']:+.2f} %) cpu {cpu3:.0f}s vs {cpu2:.0f}s = {rec['cpu_ratio']:.0f}x")
     if out:

@@ -91,8 +91,9 @@ def cmd_snappy(args) -> int:
     rec = study.compare_3d(cfg, args.stroke * 1e-3, args.dp * 1e5, background=args.background * 1e-3,
                            gap_level=args.gap_level, out=out, layers=args.layers,
                            ring_margin=args.ring_margin * 1e-3 if args.ring_margin else None,
-                           feature_level=args.feature_level, root=args.root, processes=args.processes)
-    print(json.dumps({k: rec[k] for k in ("d_cd", "d_force", "cpu_ratio")}, indent=1))
+                           feature_level=args.feature_level, root=args.root, processes=args.processes,
+                           body=args.body, eccentricity=args.eccentricity * 1e-3)
+    print(json.dumps({k: rec[k] for k in ("d_cd", "d_force", "cpu_ratio", "force_lateral")}, indent=1))
     return 0
 
 
@@ -289,6 +290,10 @@ def register(sub) -> None:
     p.add_argument("--feature-level", type=int, help="refinement level at the seat and poppet edges (default: the gap level)")
     p.add_argument("--ring-margin", type=float, help="margin of the refined ring around the gap, mm")
     p.add_argument("--layers", type=int, default=0, help="prism layers on the seat and poppet (0: none)")
+    p.add_argument("--body", choices=("quarter", "half", "full"), default="quarter",
+                   help="3-D domain: quarter (two symmetry planes), half (one) or full body")
+    p.add_argument("--eccentricity", type=float, default=0.0,
+                   help="poppet moved off the axis along +x, mm (body half or full): lateral force")
     p.add_argument("--processes", type=int, help="MPI ranks of the 3-D case (default: solver.processes)")
     p.add_argument("--root", help="folder for the wedge and 3-D cases (default results/study/snappy)")
     p.add_argument("--out")

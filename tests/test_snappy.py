@@ -1,6 +1,7 @@
-"""pipeline.snappy: the revolved patch surfaces close the fluid domain of the wedge's profile; the
-snappyHexMesh quarter body builds (a closed gap is a one-line error), and a small 3-D case runs through
-the wedge's set-up and post-processing (real OpenFOAM, marked cfd)."""
+"""pipeline.snappy: the revolved patch surfaces close the fluid domain of the wedge's profile (also with
+an eccentric poppet); the snappyHexMesh quarter body builds (a closed gap is a one-line error), and small
+3-D cases run through the wedge's set-up and post-processing: the quarter body, and the half body with
+the poppet off the axis, which gives the lateral force (real OpenFOAM, marked cfd)."""
 from __future__ import annotations
 
 import math
@@ -36,6 +37,27 @@ def test_patch_surfaces_close_the_fluid_domain(cfg, tmp_path, x):
     assert areas["inlet"] == pytest.approx(math.pi * rs ** 2 * factor, rel=1e-3)
     ring = trimesh.load(tri / "gapzone.stl")
     assert ring.is_watertight and ring.volume > 0
+
+
+def test_eccentric_poppet_surfaces_still_close_the_domain(cfg, tmp_path):
+    """The poppet moved 0.2 mm along x, the outlet annulus' inner edge with it: still watertight, the
+    same fluid volume (a rigid move inside the chamber), the poppet's surface centred on x = e."""
+    e = 0.2e-3
+    snappy.write_surfaces(cfg, 0.85e-3, tmp_path, sections=96, eccentricity=e)
+    tri = tmp_path / "constant" / "triSurface"
+    parts = {n: trimesh.load(tri / f"{n}.stl") for n in snappy.PATCH_TYPES}
+    u = trimesh.util.concatenate(list(parts.values()))
+    u.merge_vertices()
+    assert u.is_watertight
+    n = 96
+    factor = math.sin(2 * math.pi / n) / (2 * math.pi / n)
+    assert abs(u.volume) == pytest.approx(geometry.profile(cfg, 0.85e-3).fluid_volume * factor, rel=2e-3)
+    assert parts["poppet"].vertices[:, 0].mean() == pytest.approx(e, abs=1e-9)
+    assert abs(parts["seat"].vertices[:, 0].mean()) < 1e-9
+    text, n_half = snappy.background_dict(cfg, 0.85e-3, 1e-3, "half")
+    assert "symy" in text and "symx" not in text and n_half == 2 * snappy.background_dict(cfg, 0.85e-3, 1e-3)[1]
+    x, y, _ = snappy.location_in_mesh(cfg, 0.85e-3, "half", e)
+    assert y > 0 and math.hypot(x - e, y) > geometry.profile(cfg, 0.85e-3).poppet_radius
 
 
 def test_gap_ring_contains_gap_line(cfg):
@@ -131,3 +153,30 @@ def test_3d_quarter_and_wedge_through_the_same_set_up_and_post_processing(tmp_pa
     a_seat = math.pi * cfg["geometry"]["seat_diameter"] ** 2 / 4
     assert 0.7 < s["force_axial"] / (15e5 * a_seat) < 1.1
     assert (tmp_path / "snappy.json").is_file()
+
+
+@pytest.mark.cfd
+@pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")
+def test_eccentric_poppet_on_the_half_body_feels_a_centring_lateral_force(tmp_path):
+    """A geometry the wedge cannot represent: the poppet 0.2 mm off the axis at 0.85 mm stroke (gap
+    0.46 mm on the +x side, 0.74 mm opposite), half body with the y = 0 symmetry plane, 15 bar.  The
+    fluid pushes the poppet back toward the axis: the converging gap's classic centring force
+    (measured -3.5 N, 0.74 % of the axial force, on this 49,200-cell mesh; the concentric half body
+    gives +0.33 N, the mesh's own asymmetry, so the threshold is 1 N), Cd 1.7 % below the concentric
+    half body's, the axial force as the wedge's within 3 %."""
+    from pipeline import study
+
+    cfg = valvelut.config.apply_overrides(valvelut.config.load(), {
+        "mesh.refinement": 1.0, "solver.max_iterations": 300, "solver.coarse_start": 0.0,
+        "uncertainty.mesh_study": "", "uncertainty.path_study": "", "uncertainty.fine_mesh_study": "",
+        "uncertainty.model_study": ""})
+    rec = study.compare_3d(cfg, 0.85e-3, 15e5, background=2e-3, gap_level=3, feature_level=2, root=tmp_path,
+                           body="half", eccentricity=0.2e-3, log=lambda *a: None)
+    m3 = rec["mesh_3d"]
+    assert m3["check_mesh_ok"] and m3["scale_to_360"] == 2 and m3["body"] == "half"
+    assert m3["volume"] == pytest.approx(m3["volume_expected"], rel=0.01)
+    assert m3["gap_min"] == pytest.approx(m3["gap"] - 0.2e-3 * math.cos(math.radians(45.0)))
+    lat = rec["force_lateral"]
+    assert lat["y"] == 0.0 and lat["x"] < -1.0, lat  # toward -x: back to the axis
+    assert lat["per_axial"] < 0.05
+    assert abs(rec["d_force"]) < 0.03 and abs(rec["d_cd"]) < 0.10, (rec["d_force"], rec["d_cd"])

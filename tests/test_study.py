@@ -633,7 +633,7 @@ def test_cli_snappy_passes_the_3d_options_through(monkeypatch, tmp_path):
 
     def fake(cfg, stroke, dp, **kw):
         seen.update(kw, stroke=stroke, dp=dp)
-        return {"d_cd": 0.0, "d_force": 0.0, "cpu_ratio": 1.0}
+        return {"d_cd": 0.0, "d_force": 0.0, "cpu_ratio": 1.0, "force_lateral": None}
 
     monkeypatch.setattr(study, "compare_3d", fake)
     assert cli.main(["study", "snappy", "--stroke", "0.85", "--dp", "15", "--gap-level", "5", "--ring-margin", "0.4",
@@ -641,6 +641,23 @@ def test_cli_snappy_passes_the_3d_options_through(monkeypatch, tmp_path):
                      str(tmp_path / "o.json")]) == 0
     assert seen["processes"] == 2 and seen["gap_level"] == 5 and seen["feature_level"] == 3
     assert seen["ring_margin"] == pytest.approx(0.4e-3) and seen["stroke"] == pytest.approx(0.85e-3)
+    assert seen["body"] == "quarter" and seen["eccentricity"] == 0.0
+    assert cli.main(["study", "snappy", "--body", "half", "--eccentricity", "0.1", "--root", str(tmp_path),
+                     "--out", str(tmp_path / "o.json")]) == 0
+    assert seen["body"] == "half" and seen["eccentricity"] == pytest.approx(0.1e-3)
+
+
+def test_snappy_refuses_an_eccentric_poppet_the_body_or_the_gap_cannot_hold(capsys):
+    """One-line errors before anything is meshed: an eccentric poppet on the quarter body (its x = 0
+    symmetry plane would be wrong), an eccentricity that takes more than half of the gap, a negative one."""
+    from valvelut import cli
+
+    for argv, msg in ((["--eccentricity", "0.1"], "breaks the quarter body's x = 0 symmetry"),
+                      (["--body", "full", "--stroke", "0.1", "--eccentricity", "0.06"], "narrows the 0.0707 mm gap"),
+                      (["--body", "half", "--eccentricity", "-0.1"], "must be finite and >= 0")):
+        assert cli.main(["study", "snappy", *argv]) != 0
+        err = capsys.readouterr().err.strip()
+        assert msg in err and "\n" not in err, err
 
 
 def test_time_mean_of_an_adjustable_time_step_series_is_weighted_by_time():
