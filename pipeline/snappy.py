@@ -153,12 +153,109 @@ def write_surfaces(cfg: dict, stroke: float, case_dir: Path, sections: int = SEC
     return areas
 
 
-def background_dict(cfg: dict, stroke: float, cell: float, body: str = "quarter") -> tuple[str, int]:
+def import_surfaces(src_dir: str | Path, case_dir: Path, scale: float = 1.0) -> dict:
+    """Surfaces of a valve from CAD instead of the revolved profile: ``src_dir`` holds one STL per
+    patch (inlet, seat, chamber, outlet, poppet: the wedge's patch names, so set-up and
+    post-processing run unchanged) and optionally ``gapzone.stl`` (a closed body around the gap to
+    refine in), in units of ``scale`` m (1e-3: mm).  Written to constant/triSurface in metres.
+    Returns {"areas", "volume" (m3, None when the surfaces are not one closed body edge to edge, as
+    CAD exports per face often are: snappyHexMesh does not need that, the leak check after meshing
+    does the rest), "bounds" (2 x 3, m), "open_edges", "gapzone" (bool), "mesh" (the union)}."""
+    import trimesh
+
+    src = Path(src_dir)
+    if not src.is_dir():
+        raise CaseFailedError(f"{src}: surface folder not found")
+    if not (math.isfinite(scale) and scale > 0):
+        raise CaseFailedError(f"surface scale {scale!r} must be finite and > 0 (m per STL unit)")
+    missing = [f"{n}.stl" for n in PATCH_TYPES if not (src / f"{n}.stl").is_file()]
+    if missing:
+        raise CaseFailedError(f"{src}: {', '.join(missing)} missing (one STL per patch: {', '.join(PATCH_TYPES)})")
+    tri = case_dir / "constant" / "triSurface"
+    tri.mkdir(parents=True, exist_ok=True)
+    parts, areas = {}, {}
+    names = [*PATCH_TYPES, *(["gapzone"] if (src / "gapzone.stl").is_file() else [])]
+    for n in names:
+        f = src / f"{n}.stl"
+        try:
+            m = trimesh.load(f, file_type="stl", force="mesh")
+        except Exception as e:  # noqa: BLE001 - any parse failure is the file's fault
+            raise CaseFailedError(f"{f}: not a readable STL ({type(e).__name__}: {e})") from None
+        if not len(m.faces) or not np.isfinite(m.vertices).all():
+            raise CaseFailedError(f"{f}: no triangles, or a coordinate that is not a finite number")
+        m.apply_scale(scale)
+        m.export(tri / f"{n}.stl", file_type="stl_ascii")
+        parts[n] = m
+        areas[n] = float(m.area)
+    union = trimesh.util.concatenate([parts[n] for n in PATCH_TYPES])
+    union.merge_vertices()
+    open_edges = len(trimesh.grouping.group_rows(union.edges_sorted, require_count=1))
+    closed = union.is_watertight
+    return {"areas": {n: areas[n] for n in PATCH_TYPES}, "volume": abs(float(union.volume)) if closed else None,
+            "bounds": union.bounds, "open_edges": open_edges, "gapzone": "gapzone" in parts, "mesh": union}
+
+
+def interior_point(union, body: str = "full", samples: int = 4000, seed: int = 0) -> tuple[float, float, float]:
+    """A point well inside a closed surface (the deepest of ``samples`` random points of its box), in
+    the part of space ``body`` keeps (y >= 0 for half, x, y >= 0 for quarter): snappyHexMesh's
+    locationInMesh for imported surfaces."""
+    from scipy.spatial import cKDTree
+
+    lo, hi = union.bounds
+    rng = np.random.default_rng(seed)
+    pts = lo + (hi - lo) * rng.random((samples, 3))
+    sym = BODIES[body][1]
+    keep = np.ones(len(pts), bool)
+    if "symx" in sym:
+        keep &= pts[:, 0] > 0
+    if "symy" in sym:
+        keep &= pts[:, 1] > 0
+    pts = pts[keep]
+    inside = pts[np.abs(winding_number(union.vertices, union.faces, pts)) > 0.5]
+    if not len(inside):
+        raise CaseFailedError("imported surfaces: no point found inside them (give the location in the fluid)")
+    # depth: distance to a dense, even sampling of the surface
+    area = float(union.area)
+    n = 20000
+    tri = union.triangles
+    pick = rng.choice(len(tri), n, p=union.area_faces / area)
+    u, v = rng.random((2, n))
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    surf = tri[pick, 0] + u[:, None] * (tri[pick, 1] - tri[pick, 0]) + v[:, None] * (tri[pick, 2] - tri[pick, 0])
+    depth, _ = cKDTree(surf).query(inside)
+    return tuple(float(v) for v in inside[int(np.argmax(depth))])
+
+
+def winding_number(vertices, faces, points, chunk: int = 256) -> np.ndarray:
+    """Generalised winding number of a closed triangle surface at ``points`` (1 inside, 0 outside for
+    outward normals; the sign flips with the orientation): the solid angles of the triangles seen from
+    each point (Van Oosterom and Strackee 1983) over 4 pi."""
+    tri = np.asarray(vertices, dtype=float)[np.asarray(faces)]
+    out = np.empty(len(points))
+    for i in range(0, len(points), chunk):
+        p = np.asarray(points[i:i + chunk], dtype=float)[:, None, None, :]
+        a, b, c = (tri[None, :, k, :] - p[:, :, 0, :] for k in range(3))
+        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+        num = np.einsum("ijk,ijk->ij", a, np.cross(b, c))
+        den = (la * lb * lc + np.einsum("ijk,ijk->ij", a, b) * lc + np.einsum("ijk,ijk->ij", b, c) * la
+               + np.einsum("ijk,ijk->ij", c, a) * lb)
+        out[i:i + chunk] = 2.0 * np.arctan2(num, den).sum(axis=1) / (4 * math.pi)
+    return out
+
+
+def background_dict(cfg: dict, stroke: float, cell: float, body: str = "quarter", bounds=None) -> tuple[str, int]:
     """blockMeshDict of the box around the body (quarter: x, y in [0, R_c + cell]; half: x from -(R_c +
-    cell); full: y too), z beyond inlet and outlet; the cut planes of the body are symmetry planes."""
+    cell); full: y too), z beyond inlet and outlet; the cut planes of the body are symmetry planes.
+    ``bounds`` (2 x 3, m): the box around imported surfaces instead (centred on the z axis)."""
     g = cfg["geometry"]
-    rc = g["chamber_diameter"] / 2
-    lo_z, hi_z = -g["inlet_length"] - 0.5 * cell, g["chamber_length"] + 0.5 * cell
+    if bounds is None:
+        rc = g["chamber_diameter"] / 2
+        lo_z, hi_z = -g["inlet_length"] - 0.5 * cell, g["chamber_length"] + 0.5 * cell
+    else:
+        (x0, y0, z0), (x1, y1, z1) = np.asarray(bounds, dtype=float)
+        rc = max(abs(x0), abs(x1), abs(y0), abs(y1))
+        lo_z, hi_z = z0 - 0.5 * cell, z1 + 0.5 * cell
     # the box must not end exactly on the inlet/outlet planes: half a cell beyond
     xy = rc + 1.3 * cell
     n1 = int(math.ceil(xy / cell))
@@ -197,11 +294,13 @@ def location_in_mesh(cfg: dict, stroke: float, body: str = "quarter", eccentrici
 
 
 def snappy_dict(cfg: dict, stroke: float, gap_level: int, surface_level: int, feature_level: int,
-                layers: int = 0, body: str = "quarter", eccentricity: float = 0.0) -> dict:
+                layers: int = 0, body: str = "quarter", eccentricity: float = 0.0, location=None) -> dict:
     """snappyHexMeshDict.  ``layers`` > 0: that many prism layers on the seat and the poppet (the
     walls whose shear and pressure recovery set Cd and the force), relative sizes, expansion 1.2,
-    the outermost layer 0.4 of the wall cell."""
-    loc = "({:.9g} {:.9g} {:.9g})".format(*location_in_mesh(cfg, stroke, body, eccentricity))
+    the outermost layer 0.4 of the wall cell.  ``location``: the point in the fluid (default: in the
+    chamber of the valve's profile)."""
+    loc = "({:.9g} {:.9g} {:.9g})".format(*(location if location is not None
+                                            else location_in_mesh(cfg, stroke, body, eccentricity)))
     geom = {f"{n}.stl": {"type": "triSurfaceMesh", "name": n} for n in PATCH_TYPES}
     geom["gapzone.stl"] = {"type": "triSurfaceMesh", "name": "gapzone"}
     lv = {"inlet": (1, 1), "outlet": (1, 1), "chamber": (1, 1), "seat": (surface_level, surface_level),
@@ -248,18 +347,41 @@ def feature_dict() -> dict:
 def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.0e-3, gap_level: int = 3,
           surface_level: int = 2, feature_level: int | None = None, sections: int = SECTIONS,
           ring_margin: float | None = None, layers: int = 0, body: str = "quarter",
-          eccentricity: float = 0.0) -> dict:
+          eccentricity: float = 0.0, surfaces: str | Path | None = None, surface_scale: float = 1.0,
+          location=None) -> dict:
     """3-D mesh of the valve at ``stroke`` in ``case_dir`` (module docstring): the quarter body, or the
     half or full body with the poppet ``eccentricity`` m off the axis; ``layers`` prism layers on the
-    seat and poppet (0: none)."""
+    seat and poppet (0: none).  ``surfaces``: a folder of CAD surfaces instead of the revolved
+    profile (:func:`import_surfaces`; ``surface_scale`` m per STL unit), meshed around the point
+    ``location`` (m; default: found inside them); the valve file still gives the fluid, the stroke and
+    the seat diameter Cd is referred to, and its gap ring refines the gap unless a gapzone.stl comes with them."""
     check_body(cfg, stroke, body, eccentricity)
+    if surfaces is not None and eccentricity:
+        raise CaseFailedError("snappy: an eccentricity applies to the valve's revolved profile, not to imported surfaces")
     case = Path(case_dir)
     for sub in ("constant/polyMesh", "constant/extendedFeatureEdgeMesh"):
         if (case / sub).exists():
             shutil.rmtree(case / sub)
     (case / "system").mkdir(parents=True, exist_ok=True)
-    areas = write_surfaces(cfg, stroke, case, sections, ring_margin, eccentricity)
-    text, n_bg = background_dict(cfg, stroke, background, body)
+    imported = None
+    if surfaces is None:
+        areas = write_surfaces(cfg, stroke, case, sections, ring_margin, eccentricity)
+    else:
+        imported = import_surfaces(surfaces, case, surface_scale)
+        areas = imported["areas"]
+        if not imported["gapzone"]:
+            ring = revolve_open(gap_ring(cfg, stroke, ring_margin), sections)
+            ring.merge_vertices()
+            if ring.volume < 0:
+                ring.invert()
+            ring.export(case / "constant" / "triSurface" / "gapzone.stl", file_type="stl_ascii")
+        if location is None:
+            if imported["volume"] is None:
+                raise CaseFailedError(
+                    f"{surfaces}: the surfaces are not closed edge to edge ({imported['open_edges']} open edges), so no point "
+                    "inside them can be found: give the location of a point in the fluid")
+            location = interior_point(imported["mesh"], body)
+    text, n_bg = background_dict(cfg, stroke, background, body, None if imported is None else imported["bounds"])
     (case / "system" / "blockMeshDict").write_text(text)
     foam.write_dict(case / "system" / "controlDict", CONTROL_DICT)
     foam.write_dict(case / "system" / "fvSchemes", FV_SCHEMES)
@@ -268,7 +390,7 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
     foam.write_dict(case / "system" / "snappyHexMeshDict",
                     snappy_dict(cfg, stroke, gap_level, surface_level,
                                 feature_level if feature_level is not None else gap_level, layers=layers,
-                                body=body, eccentricity=eccentricity))
+                                body=body, eccentricity=eccentricity, location=location))
     import time
 
     t0 = time.time()
@@ -276,7 +398,7 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
     foam.run("surfaceFeatureExtract", case)
     foam.run("snappyHexMesh", case, ["-overwrite"])
     t_mesh = time.time() - t0
-    _drop_patch(case, "box")
+    leak = _drop_patch(case, "box")
     foam.run("checkMesh", case, check=False)
     res = parse_check_mesh((case / "log.checkMesh").read_text(errors="replace"))
     prof = profile(cfg, stroke)
@@ -290,10 +412,19 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
         "max_aspect_ratio": res["max_aspect_ratio"], "check_mesh_ok": res["check_mesh_ok"],
         "failed_checks": res["failed_checks"], "wedge_angle_deg": 360.0 / scale, "scale_to_360": scale,
         "stroke": float(stroke), "gap": prof.gap, "volume": res["total_volume"],
-        "volume_expected": prof.fluid_volume / scale, "surface_areas": areas, "mesh_time": t_mesh,
+        "volume_expected": (prof.fluid_volume if imported is None else imported["volume"] or 0.0) / scale,
+        "surface_areas": areas, "mesh_time": t_mesh,
         "kind": f"snappy-{body}", "body": body, "eccentricity": float(eccentricity),
         "gap_min": prof.gap - float(eccentricity) * math.cos(math.radians(cfg["geometry"]["cone_half_angle_deg"])),
+        "surfaces": None if imported is None else {
+            "source": str(Path(surfaces).resolve()), "scale": surface_scale, "open_edges": imported["open_edges"],
+            "gapzone": "imported" if imported["gapzone"] else "the valve's gap ring",
+            "location": [float(v) for v in location]},
     }
+    if leak:
+        raise CaseFailedError(
+            f"{case}: the 3-D mesh reaches the background box ({leak} faces): the surfaces leave a hole and "
+            "snappyHexMesh meshed the space outside the valve too; close the surfaces")
     _check_domain(case, out)
     (case / "mesh.json").write_text(json.dumps(out, indent=2) + "\n")
     return out
@@ -306,6 +437,8 @@ def _check_domain(case: Path, info: dict) -> None:
 
     patches = read_boundary(case)
     lost = [n for n in PATCH_TYPES if patches.get(n, {}).get("nFaces", 0) == 0]
+    if not info["volume_expected"] and not lost:  # imported surfaces that are not closed: no volume to hold it to
+        return
     share = info["volume"] / info["volume_expected"] if info["volume_expected"] else float("nan")
     if lost or not share > 0.9:
         raise CaseFailedError(
@@ -334,15 +467,19 @@ def _layer_coverage(log: Path) -> dict:
     return out
 
 
-def _drop_patch(case: Path, name: str) -> None:
-    """Remove an empty leftover patch (the background box's outer faces are all cut away)."""
+def _drop_patch(case: Path, name: str) -> int:
+    """Remove an empty leftover patch (the background box's outer faces are all cut away); returns the
+    number of faces it has when it is not empty (0 when removed or absent)."""
     path = case / "constant" / "polyMesh" / "boundary"
     text = path.read_text()
     m = re.search(rf"\n\s*{name}\s*\{{[^}}]*nFaces\s+(\d+);[^}}]*\}}", text)
-    if not m or int(m.group(1)) != 0:
-        return
+    if not m:
+        return 0
+    if int(m.group(1)) != 0:
+        return int(m.group(1))
     text = text.replace(m.group(0), "")
     n = re.search(r"\n(\d+)\n\(", text)
     if n:
         text = text[: n.start(1)] + str(int(n.group(1)) - 1) + text[n.end(1):]
     path.write_text(text)
+    return 0

@@ -956,14 +956,28 @@ MODEL_STUDY_POINTS = ((0.1e-3, 6e5), (0.25e-3, 9e5), (0.4e-3, 6e5), (0.55e-3, 9e
                       (0.85e-3, 6e5), (0.85e-3, 15e5))
 
 
+def _files_digest(folder) -> str:
+    """12 hex digits of the STL files of ``folder`` (names and contents): imported surfaces that change
+    make another mesh."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for f in sorted(Path(folder).glob("*.stl")):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:12]
+
+
 def compare_3d(cfg: dict, stroke: float, dp: float, background: float = 1.0e-3, gap_level: int = 3,
                out: str | Path | None = None, root: str | Path | None = None, processes: int | None = None,
                ring_margin: float | None = None, feature_level: int | None = None, layers: int = 0,
-               body: str = "quarter", eccentricity: float = 0.0, log=print) -> dict:
+               body: str = "quarter", eccentricity: float = 0.0, surfaces: str | Path | None = None,
+               surface_scale: float = 1.0, location=None, log=print) -> dict:
     """The 3-D snappyHexMesh body (:mod:`pipeline.snappy`: quarter, or half / full with an eccentric
     poppet) against the 2-D wedge at one point, same turbulence model, same set-up, stop rule and
     post-processing.  CPU time = wall x MPI ranks.  Half and full bodies also give the lateral force
-    on the poppet (``force_lateral``, N, +x = the side the poppet is moved to)."""
+    on the poppet (``force_lateral``, N, +x = the side the poppet is moved to).  ``surfaces``: the 3-D
+    body from CAD surfaces (:func:`pipeline.snappy.import_surfaces`) against the valve file's wedge."""
     from pipeline import post, snappy, solve
 
     snappy.check_body(cfg, stroke, body, eccentricity)  # before any case runs
@@ -976,7 +990,8 @@ def compare_3d(cfg: dict, stroke: float, dp: float, background: float = 1.0e-3, 
     c3 = _with(cfg, {"solver.turbulence": wedge["turbulence"], "solver.processes": nproc})
     mtag = (f"mesh_bg{background * 1e3:.2f}mm_l{gap_level}" + (f"_m{ring_margin * 1e3:.2f}mm" if ring_margin else "")
             + (f"_layers{layers}" if layers else "") + (f"_{body}" if body != "quarter" else "")
-            + (f"_e{eccentricity * 1e6:.0f}um" if eccentricity else ""))
+            + (f"_e{eccentricity * 1e6:.0f}um" if eccentricity else "")
+            + (f"_cad-{_files_digest(surfaces)}" if surfaces is not None else ""))
     mdir = root / mtag / _tag(stroke, dp)
     t0 = time.time()
     from valvelut import config as vconfig
@@ -984,11 +999,14 @@ def compare_3d(cfg: dict, stroke: float, dp: float, background: float = 1.0e-3, 
     spec3 = json.loads(json.dumps(vconfig.cfd_spec(c3), default=str))
     mspec = {"stroke": stroke, "geometry": spec3.get("geometry"), "background": background, "gap_level": gap_level,
              "ring_margin": ring_margin, "feature_level": feature_level, "layers": layers,
-             "body": body, "eccentricity": eccentricity}
+             "body": body, "eccentricity": eccentricity,
+             "surfaces": None if surfaces is None else {"digest": _files_digest(surfaces), "scale": surface_scale,
+                                                        "location": None if location is None else list(location)}}
     if not _mesh_is_current(mdir, mspec):
         minfo = snappy.build(c3, stroke, mdir, background=background, gap_level=gap_level,
                              ring_margin=ring_margin, feature_level=feature_level, layers=layers,
-                             body=body, eccentricity=eccentricity)
+                             body=body, eccentricity=eccentricity, surfaces=surfaces,
+                             surface_scale=surface_scale, location=location)
         _write_json(mdir / MESH_SPEC, mspec)
     else:
         minfo = json.loads((mdir / "mesh.json").read_text())

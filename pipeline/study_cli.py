@@ -83,6 +83,18 @@ def cmd_models(args) -> int:
     return 0
 
 
+def _location(args):
+    if not args.location:
+        return None
+    try:
+        v = [float(t) for t in args.location.split(",")]
+    except ValueError:
+        v = []
+    if len(v) != 3 or not all(math.isfinite(t) for t in v):
+        raise ValveLutError(f"--location {args.location!r}: three finite numbers x,y,z expected")
+    return tuple(t * args.surface_scale for t in v)
+
+
 def cmd_snappy(args) -> int:
     from pipeline import study
 
@@ -92,7 +104,8 @@ def cmd_snappy(args) -> int:
                            gap_level=args.gap_level, out=out, layers=args.layers,
                            ring_margin=args.ring_margin * 1e-3 if args.ring_margin else None,
                            feature_level=args.feature_level, root=args.root, processes=args.processes,
-                           body=args.body, eccentricity=args.eccentricity * 1e-3)
+                           body=args.body, eccentricity=args.eccentricity * 1e-3, surfaces=args.surfaces,
+                           surface_scale=args.surface_scale, location=_location(args))
     print(json.dumps({k: rec[k] for k in ("d_cd", "d_force", "cpu_ratio", "force_lateral")}, indent=1))
     return 0
 
@@ -294,6 +307,10 @@ def register(sub) -> None:
                    help="3-D domain: quarter (two symmetry planes), half (one) or full body")
     p.add_argument("--eccentricity", type=float, default=0.0,
                    help="poppet moved off the axis along +x, mm (body half or full): lateral force")
+    p.add_argument("--surfaces", help="folder of CAD surfaces, one STL per patch (inlet, seat, chamber, outlet, "
+                                      "poppet; optional gapzone.stl), instead of the revolved profile")
+    p.add_argument("--surface-scale", type=float, default=1e-3, help="m per STL unit of --surfaces (default 1e-3: mm)")
+    p.add_argument("--location", help="x,y,z of a point in the fluid, in STL units (default: found inside the surfaces)")
     p.add_argument("--processes", type=int, help="MPI ranks of the 3-D case (default: solver.processes)")
     p.add_argument("--root", help="folder for the wedge and 3-D cases (default results/study/snappy)")
     p.add_argument("--out")

@@ -180,3 +180,86 @@ def test_eccentric_poppet_on_the_half_body_feels_a_centring_lateral_force(tmp_pa
     assert lat["y"] == 0.0 and lat["x"] < -1.0, lat  # toward -x: back to the axis
     assert lat["per_axial"] < 0.05
     assert abs(rec["d_force"]) < 0.03 and abs(rec["d_cd"]) < 0.10, (rec["d_force"], rec["d_cd"])
+
+
+def _cad_folder(cfg, tmp_path, eccentricity=0.2e-3):
+    """The valve's surfaces as a CAD export would give them: one STL per patch, in millimetres."""
+    snappy.write_surfaces(cfg, 0.85e-3, tmp_path / "gen", sections=96, eccentricity=eccentricity)
+    cad = tmp_path / "cad"
+    cad.mkdir()
+    for n in snappy.PATCH_TYPES:
+        m = trimesh.load(tmp_path / "gen" / "constant" / "triSurface" / f"{n}.stl")
+        m.apply_scale(1e3)
+        m.export(cad / f"{n}.stl")
+    return cad
+
+
+def test_cad_surfaces_are_imported_in_metres_and_a_point_inside_them_is_found(cfg, tmp_path):
+    cad = _cad_folder(cfg, tmp_path)
+    imp = snappy.import_surfaces(cad, tmp_path / "case", scale=1e-3)
+    n = 96
+    factor = math.sin(2 * math.pi / n) / (2 * math.pi / n)
+    assert imp["open_edges"] == 0 and not imp["gapzone"]
+    assert imp["volume"] == pytest.approx(geometry.profile(cfg, 0.85e-3).fluid_volume * factor, rel=2e-3)
+    rs = geometry.profile(cfg, 0.85e-3).seat_radius
+    assert imp["areas"]["inlet"] == pytest.approx(math.pi * rs ** 2 * factor, rel=1e-3)
+    written = trimesh.load(tmp_path / "case" / "constant" / "triSurface" / "poppet.stl")
+    assert written.bounds[1][2] == pytest.approx(cfg["geometry"]["chamber_length"], rel=1e-6)  # metres
+    u = imp["mesh"]
+    w = snappy.winding_number(u.vertices, u.faces, np.array([[0, 0, -0.01], [0.01, 0, 0.01], [0, 0, 0.05]]))
+    np.testing.assert_allclose(np.abs(w), [1, 0, 0], atol=1e-6)  # inlet bore: fluid; inside the poppet; outside
+    x, y, z = snappy.interior_point(u, "half")
+    assert y > 0 and abs(snappy.winding_number(u.vertices, u.faces, np.array([[x, y, z]]))[0]) > 0.99
+
+
+def test_cad_surfaces_bad_input_is_a_one_line_error(cfg, tmp_path):
+    from valvelut.errors import CaseFailedError
+
+    cad = _cad_folder(cfg, tmp_path)
+    (cad / "seat.stl").rename(tmp_path / "seat.stl")
+    with pytest.raises(CaseFailedError, match=r"seat\.stl missing \(one STL per patch"):
+        snappy.import_surfaces(cad, tmp_path / "c1")
+    (cad / "seat.stl").write_text("solid broken\n facet normal 0 0 1\n  outer loop\n   vertex 0 0 nan\n")
+    with pytest.raises(CaseFailedError, match=r"seat\.stl: (not a readable STL|no triangles)"):
+        snappy.import_surfaces(cad, tmp_path / "c2")
+    with pytest.raises(CaseFailedError, match="surface scale"):
+        snappy.import_surfaces(cad, tmp_path / "c3", scale=float("nan"))
+    with pytest.raises(CaseFailedError, match="folder not found"):
+        snappy.import_surfaces(tmp_path / "nowhere", tmp_path / "c4")
+    # a surface with a hole: no inside to find without a location, said before anything is meshed
+    (tmp_path / "seat.stl").replace(cad / "seat.stl")
+    m = trimesh.load(cad / "outlet.stl")
+    m.update_faces(np.arange(len(m.faces)) % 2 == 0)
+    m.export(cad / "outlet.stl")
+    with pytest.raises(CaseFailedError, match=r"not closed edge to edge \(\d+ open edges\).*give the location") as e:
+        snappy.build(cfg, 0.85e-3, tmp_path / "m", background=2e-3, body="half", surfaces=cad, surface_scale=1e-3)
+    assert "\n" not in str(e.value) and not (tmp_path / "m" / "constant" / "polyMesh").exists()
+
+
+@pytest.mark.cfd
+@pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")
+def test_cad_surfaces_mesh_like_the_revolved_profile_and_a_leak_is_caught(cfg, tmp_path):
+    """The eccentric poppet's surfaces exported in mm and imported (no gapzone.stl: the valve file's gap
+    ring refines the gap) mesh to the fluid volume they enclose, with every patch; with a quarter of the
+    outlet's triangles gone, snappyHexMesh meshes the space outside the valve through the holes, and
+    build says so in one line."""
+    from valvelut.errors import CaseFailedError
+
+    cad = _cad_folder(cfg, tmp_path)
+    info = snappy.build(cfg, 0.85e-3, tmp_path / "m", background=2e-3, gap_level=3, surface_level=1, feature_level=2,
+                        body="half", surfaces=cad, surface_scale=1e-3)
+    assert info["check_mesh_ok"] and info["surfaces"]["open_edges"] == 0
+    assert info["surfaces"]["gapzone"] == "the valve's gap ring"
+    assert info["volume"] == pytest.approx(info["volume_expected"], rel=0.01)
+    from pipeline import solve
+
+    patches = solve.read_boundary(tmp_path / "m")
+    assert set(patches) == {*snappy.PATCH_TYPES, "symy"} and all(p["nFaces"] > 0 for p in patches.values())
+    m = trimesh.load(cad / "outlet.stl")
+    m.update_faces(np.arange(len(m.faces)) % 4 != 0)
+    m.export(cad / "outlet.stl")
+    loc = tuple(info["surfaces"]["location"])
+    with pytest.raises(CaseFailedError, match=r"reaches the background box \(\d+ faces\).*close the surfaces") as e:
+        snappy.build(cfg, 0.85e-3, tmp_path / "leak", background=2e-3, gap_level=3, surface_level=1, feature_level=2,
+                     body="half", surfaces=cad, surface_scale=1e-3, location=loc)
+    assert "\n" not in str(e.value) and not (tmp_path / "leak" / "mesh.json").exists()
