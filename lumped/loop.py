@@ -934,12 +934,47 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     ambiguous = []
     if selected:
         ambiguous = [r["effect"] for r in rows[1:] if rows[0]["score"] - r["score"] > -AMBIGUOUS]
+    # two effects at once: when no single candidate explains the residual, every pair is fitted
+    # jointly; a pair is selected only if it brings the residual to the noise and beats the best
+    # single candidate by the selection margin (each member must earn its parameters)
+    pair_round, pair = [], None
+    if selected is None and best_partial and max_effects >= 2 and len(cands) >= 2:
+        single = {r["effect"]: r for r in rows}
+        order = [fx.LIBRARY[r["effect"]] for r in rows]  # better single first within each pair
+        for i, a in enumerate(order):
+            for b in order[i + 1:]:
+                ua, ub = single[a.name]["_fit"].u, single[b.name]["_fit"].u
+                starts = [np.concatenate([ua, ub]), np.concatenate([ua, np.zeros_like(ub)]),
+                          np.concatenate([np.zeros_like(ua), ub])]
+                f2 = fit_effects_windowed(prob, [a, b], cfg0, starts=starts)
+                lo2 = leave_one_out(prob, [a, b], cfg0, f2.u) if use_loo else None
+                sc = lo2["chi2"] if use_loo else aicc(f2.chi2, f2.k, n_res)
+                pe, xe = prob.predict(f2.cfg)
+                s2 = summary(*prob.rel_errors(pe, xe))
+                vals = f2.values(prob, cfg0)
+                pair_round.append({
+                    "effects": [a.name, b.name], "effect": f"{a.name}+{b.name}", "score": sc,
+                    "delta_score": rows[0]["score"] - sc, "chi2": f2.chi2, "k": f2.k,
+                    "explained": 1.0 - (f2.chi2 - (n_res - f2.k)) / excess0 if excess0 > 0 else 0.0,
+                    "fits_noise": _within_noise(f2.chi2, n_res - f2.k, nv), "params": vals,
+                    "size": f"{_size_label(a, cfg0, vals)}; {_size_label(b, cfg0, vals)}", **s2,
+                    **({"loo": summary(lo2["ep"], lo2["ex"])} if lo2 else {}), "_fit": f2, "_loo": lo2})
+        pair_round.sort(key=lambda t: t["score"])
+        t = pair_round[0] if pair_round else None
+        if t is not None and t["fits_noise"] and t["delta_score"] >= SELECT_MARGIN:
+            pair = t
+            selected, best_partial = t["effects"][0], None
+            final_fit = t["_fit"]
+            ambiguous = [u["effect"] for u in pair_round[1:] if t["score"] - u["score"] > -AMBIGUOUS]
     # further effects (greedy forward selection): only after a main effect, only while a significant
     # residual remains, and each must pass the same test against the model with the effects so far
     chain = [fx.LIBRARY[selected]] if selected else []
     chain_loo = rows[0]["_loo"] if (selected and use_loo) else None
     second_round = []
     chain_score = rows[0]["score"] if selected else score0
+    if pair is not None:
+        chain = [fx.LIBRARY[e] for e in pair["effects"]]
+        chain_loo, chain_score = pair["_loo"], pair["score"]
     while (final_fit is not None and len(chain) < max_effects
            and not _within_noise(final_fit.chi2, n_res - final_fit.k, nv)):
         r_cur = final_fit.r
@@ -993,7 +1028,21 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     unexplained = not _within_noise(chi2_1, dof1, nv)
 
     # the argument
-    if selected:
+    if pair is not None:
+        a, b = (next(r for r in rows if r["effect"] == e) for e in pair["effects"])
+        reason = (f"no single candidate explains the residual (the best, {rows[0]['effect']}, removes "
+                  f"{100 * rows[0]['explained']:.0f} % of the residual above the noise and leaves a normalised RMS of "
+                  f"{_norm_rms(rows[0]['chi2'], n_res - rows[0]['k']):.2f}), but two together do: "
+                  f"{a['effect']} ({a['physics']}; fitted {_size_label(fx.LIBRARY[a['effect']], cfg0, pair['params'])}) "
+                  f"and {b['effect']} ({b['physics']}; fitted {_size_label(fx.LIBRARY[b['effect']], cfg0, pair['params'])}). "
+                  f"Signatures: {a['effect']}: {a['signature']}; {b['effect']}: {b['signature']}. The pair lowers the "
+                  f"{criterion} score by {pair['delta_score']:.1f} below the best single candidate (needed "
+                  f"{SELECT_MARGIN:g}) and leaves a residual within the noise.")
+        if ambiguous:
+            reason += f" Not distinguishable from {', '.join(ambiguous)} with these data (score within {AMBIGUOUS:g})."
+        if unexplained:
+            reason += " A residual well above the noise remains: something else is missing too."
+    elif selected:
         b = rows[0]
         reason = (f"{selected}: {b['physics']}. Signature: {b['signature']}. Fitted {b['size']}; it lowers the "
                   f"{criterion} score by {b['delta_score']:.1f} (needed {SELECT_MARGIN:g}) and removes "
@@ -1045,6 +1094,7 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
         "selected_reason": reason,
         "selected_effects": [c.name for c in chain],
         "further_rounds": second_round,
+        "pair_round": [{k: v for k, v in t.items() if not k.startswith("_")} for t in pair_round],
         "best_partial": best_partial,
         "ambiguous_with": ambiguous,
         "excluded": excluded,
@@ -1463,8 +1513,17 @@ def _print_summary(rep: dict) -> None:
               f"{c['signature_match']:9.2f}  {c['size']}")
     for e in rep["excluded"]:
         print(f"{e['effect']:16s} not a candidate: {e['reason']}")
+    pairs = rep.get("pair_round") or []
+    if pairs:
+        print("pairs fitted jointly (no single candidate explains the residual):")
+        for c in pairs[:6]:
+            print(f"  {c['effect']:30s} {c['score']:10.2f} {c['delta_score']:9.2f} "
+                  f"{'n/a' if c['p_rms_pct'] is None else format(c['p_rms_pct'], '.3f'):>8s} "
+                  f"{'n/a' if c['x_rms_pct'] is None else format(c['x_rms_pct'], '.3f'):>8s}  "
+                  f"{'within the noise' if c['fits_noise'] else 'above the noise'}; {c['size']}")
+    base = 2 if (pairs and rep["selected"]) else 1
     for i, rnd in enumerate(rep.get("further_rounds", [])):
-        print(f"round {i + 2} (added to {', '.join(rep['selected_effects'][:i + 1])}):")
+        print(f"round {i + base + 1} (added to {', '.join(rep['selected_effects'][:i + base])}):")
         for c in rnd:
             print(f"  + {c['effect']:14s} {c['score']:10.2f} {c['delta_score']:9.2f} "
                   f"{'n/a' if c['p_rms_pct'] is None else format(c['p_rms_pct'], '.3f'):>8s} "
@@ -1528,8 +1587,17 @@ def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
     for c in rep["candidates"]:
         L.append(f"| {c['effect']} | {f(c['score'], 1)} | {f(c['delta_score'], 1)} | {f(c['p_rms_pct'])} | "
                  f"{f(c['x_rms_pct'])} | {f(c['signature_match'])} | {c['size']} |")
+    pairs = rep.get("pair_round") or []
+    if pairs:
+        L += ["", "No single candidate explains the residual: pairs fitted jointly (gain over the best single "
+                  "candidate):", "", "| pair | score | gain | p rms % | x rms % | residual | fitted |",
+              "|---|---|---|---|---|---|---|"]
+        for c in pairs:
+            L.append(f"| {c['effect']} | {f(c['score'], 1)} | {f(c['delta_score'], 1)} | {f(c['p_rms_pct'])} | "
+                     f"{f(c['x_rms_pct'])} | {'within the noise' if c['fits_noise'] else 'above the noise'} | {c['size']} |")
+    base = 2 if (pairs and rep["selected"]) else 1
     for i, rnd in enumerate(rep.get("further_rounds", [])):
-        L += ["", f"Further effects tried together with {', '.join(rep['selected_effects'][:i + 1])}:", "",
+        L += ["", f"Further effects tried together with {', '.join(rep['selected_effects'][:i + base])}:", "",
               "| + effect | score | gain | p rms % | x rms % | fitted |", "|---|---|---|---|---|---|"]
         for c in rnd:
             L.append(f"| {c['effect']} | {f(c['score'], 1)} | {f(c['delta_score'], 1)} | {f(c['p_rms_pct'])} | "

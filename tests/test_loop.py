@@ -111,6 +111,43 @@ def test_spring_rate_error_is_unexplained(cfg, model, branches):
     assert rep["selected"] is None and rep["unexplained"] is True, rep["selected_reason"]
 
 
+PAIRS = [
+    # mode, branches, (effect, true value), (effect, true value), how the second is found: "greedy" (the
+    # first alone removes >= 97 % of the residual above the noise and is selected, the second added
+    # after it) or "pair" (neither alone explains: every pair is fitted jointly)
+    ("spring", False, ("stroke_offset", 0.05e-3), ("back_pressure", 2e10), "greedy"),
+    ("spring", True, ("dry_friction", 5.0), ("leakage", 3e-11), "pair"),
+    ("held-stroke", False, ("stroke_offset", 0.03e-3), ("back_pressure", 3e10), "greedy"),
+]
+
+
+@pytest.mark.parametrize("mode,branches,first,second,route", PAIRS)
+def test_two_undeclared_effects_at_once_are_both_found(cfg, model, mode, branches, first, second, route):
+    """Data with two effects: both are selected, both sizes recovered within 20 %, the error brought
+    down to the noise.  When no single candidate explains the residual, the loop fits every pair
+    jointly and selects the one that reaches the noise and beats the best single candidate by the
+    selection margin."""
+    (e1, v1), (e2, v2) = first, second
+    s2, k2 = fx.LIBRARY[e2].params[0].key.split(".")
+    data, _ = synth.generate(cfg, model, e1, v1, truth_set={f"{s2}.{k2}": v2}, mode=mode, branches=branches,
+                             n=40, noise=NOISE, seed=0)
+    rep = loop.run_loop(data, model, cfg, mode="auto")["report"]
+    assert rep["mode"] == mode
+    assert sorted(rep["selected_effects"]) == sorted([e1, e2]), rep["selected_reason"]
+    assert rep["unexplained"] is False and rep["best_partial"] is None
+    assert recovered(rep, cfg, e1, v1) == pytest.approx(1.0, abs=0.2)
+    assert recovered(rep, cfg, e2, v2) == pytest.approx(1.0, abs=0.2)
+    assert rep["final_norm_rms"] < 1.3 and rep["baseline_norm_rms"] > 3
+    if route == "pair":
+        best_single = rep["candidates"][0]
+        assert best_single["explained"] < loop.EXPLAINED_MIN  # none alone explains
+        assert "no single candidate explains" in rep["selected_reason"]
+        top = rep["pair_round"][0]
+        assert top["fits_noise"] and top["delta_score"] >= loop.SELECT_MARGIN and sorted(top["effects"]) == sorted([e1, e2])
+    else:
+        assert rep["pair_round"] == [] and rep["further_rounds"]
+
+
 def test_candidate_set_depends_on_mode(cfg, model):
     rep = run(cfg, model, "stroke_offset", 0.03e-3, mode="held-stroke", n=12)["report"]
     excl = {e["effect"] for e in rep["excluded"]}
