@@ -519,7 +519,13 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
                 ts.append(np.array([t_seg]))
                 ys.append(y[:, None].copy())
                 modes.append(np.array([mode]))
-            if mode == SLIDE and y[1] * s <= 0:  # crossed zero exactly at a breakpoint
+            if mode == SLIDE and sysm.frictionless:
+                # no v = 0 events without friction, so the sliding sign is not tracked and means
+                # nothing: the poppet simply moves on (zeroing v here whenever it pointed the other
+                # way threw away the velocity at input breakpoints, e.g. the end of a flow step)
+                if y[1] != 0.0:
+                    s = math.copysign(1.0, y[1])
+            elif mode == SLIDE and y[1] * s <= 0:  # crossed zero exactly at a breakpoint
                 y[1] = 0.0
                 mode, s, _ = _mode_at_rest(sysm, t, y)
     if t < t_end:

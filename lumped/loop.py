@@ -319,7 +319,10 @@ def simulate_time(cfg: dict, model, data: Measured, **opts):
         raise ValveLutError(f"{data.source}: a time series needs at least 3 samples")
     qin, _ = flow_input(data)
     dt = float(np.min(np.diff(t)))
-    kw = {"method": "LSODA", "rtol": 1e-5, "max_step": 10.0 * dt}
+    # output from the solver's dense solution at the sampling interval: the reference valve rings at
+    # ~7 kHz after a flow step, and straight lines between the solver's own steps were off by up to
+    # 0.24 % (2e-5 with the dense output, against DOP853 at rtol 1e-10)
+    kw = {"method": "LSODA", "rtol": 1e-5, "max_step": 10.0 * dt, "dt_out": dt}
     kw.update(opts)
     tr = dynamics.simulate(cfg, model, float(t[-1]), q_in=qin, t0=float(t[0]), **kw)
     p = np.interp(t, tr.t, tr.p)
@@ -379,10 +382,21 @@ def estimate_noise(prob: Problem, cfg: dict, p0: np.ndarray, x0: np.ndarray) -> 
         sig_p = a * np.sqrt(1 + s_pq ** 2)
         sig_x = a * np.sqrt(1 + s_xq ** 2)
         sens = {"dlnp_dlnq": s_pq, "dlnx_dlnq": s_xq}
-    else:  # time series: the input is the flow history; take the reading accuracy of the outputs
-        sig_p = np.full(data.n, a * math.sqrt(2.0))
-        sig_x = np.full(data.n, a * math.sqrt(2.0))
-        sens = {}
+    else:  # time series: the reading accuracy of the outputs, plus the flow history's own error
+        # propagated through the dynamics: the input is rebuilt from the flow readings (knot values
+        # averaged over the readings of each segment, relative error ~ a / sqrt(readings per knot));
+        # where the response is fast (a step's first pressure swings, an impact) a tiny input error
+        # moves p and x by much more than their reading accuracy
+        _, n_knots = flow_input(data)
+        h_in = a / math.sqrt(max(data.n / max(n_knots, 1), 1.0))
+        pq, xq = simulate_time(cfg, prob.model, _scaled_q(data, 1 + h))
+        s_pq = (pq / p0 - 1) / h
+        s_xq = (xq / np.where(x0 > 0, x0, np.nan) - 1) / h
+        s_xq = np.nan_to_num(s_xq, nan=0.0)
+        in_p, in_x = h_in * s_pq, h_in * s_xq
+        sig_p = np.sqrt(2.0 * a * a + in_p ** 2)
+        sig_x = np.sqrt(2.0 * a * a + in_x ** 2)
+        sens = {"dlnp_dlnq": s_pq, "dlnx_dlnq": s_xq, "input_rel_error": np.array([h_in])}
     ep, ex = prob.rel_errors(p0, x0)
     est = {}
     for name, e in (("p", ep), ("x", ex)):
@@ -415,6 +429,9 @@ def estimate_noise(prob: Problem, cfg: dict, p0: np.ndarray, x0: np.ndarray) -> 
         sig_p = np.full(data.n, max(est["p"], 0.1 * float(np.min(sig_p))))
         if est["x"] is not None:
             sig_x = np.full(data.n, max(est["x"], 0.1 * float(np.min(sig_x))))
+        if prob.mode == "time":  # the input's propagated error is the model's, not in the data's scatter
+            sig_p = np.sqrt(sig_p ** 2 + in_p ** 2)
+            sig_x = np.sqrt(sig_x ** 2 + in_x ** 2)
     n_pseudo = est["p_n"] + (est["x_n"] if "x" in prob.fit_outputs else 0)
     # difference-based estimator: efficiency about 18/35 of a known-mean variance estimate
     out["rel_var"] = (2.0 * 35.0 / 18.0 / n_pseudo) if (est["p"] is not None and n_pseudo) else INSTRUMENT_VAR
@@ -1771,10 +1788,32 @@ def cmd_synth(args) -> int:
     cfg = vconfig.load(args.valve, args.set)
     model = load_model(args, cfg)
     q = [float(v) * LPM for v in args.q_lpm.split(",")] if args.q_lpm else None
+    x_held = None
+    if args.mode == "held-stroke":
+        from . import steady
+
+        qq = np.asarray(q) if q is not None else np.linspace(10.0, 65.0, args.n) * LPM
+        if args.x_mm == "spring":  # where the declared spring would hold the poppet: p in the valve's range
+            x_held = np.atleast_1d(steady.characteristic(cfg, model, qq, direction="up").x)
+        else:
+            from .commands import parse_floats
+
+            x_held = np.asarray(parse_floats(args.x_mm, "--x-mm", positive=True)) * 1e-3
+            if x_held.size == 1:
+                x_held = np.full(qq.size, float(x_held[0]))
+            if x_held.size != qq.size:
+                raise ValveLutError(f"--x-mm: {x_held.size} strokes for {qq.size} flows")
+        q = qq
+    time_opts = {k: v for k, v in (("q0_lpm", args.q0_lpm), ("q1_lpm", args.q1_lpm),
+                                   ("t_step", None if args.t_step_ms is None else args.t_step_ms * 1e-3),
+                                   ("t_end", None if args.t_end_ms is None else args.t_end_ms * 1e-3)) if v is not None}
     data, truth = synth.generate(cfg, model, effect=args.effect, size=args.size, truth_set=args.truth_set,
                                  mode=args.mode, q=q, n=args.n, branches=args.branches, noise=args.noise,
-                                 seed=args.seed)
+                                 seed=args.seed, x_held=x_held, time_opts=time_opts)
     data.write_csv(args.out)
+    if getattr(model, "clamped", 0):
+        truth["clamped_queries"] = int(model.clamped)
+        print(f"valvelut: warning: {model.clamped} LUT queries clamped to the table edge (--clamp)", file=sys.stderr)
     print(json.dumps(_jsonable(truth)))
     return 0
 
@@ -1825,5 +1864,13 @@ def register(subparsers) -> None:
     p.add_argument("--branches", action="store_true", help="up and down branch (a loop)")
     p.add_argument("--noise", type=float, default=0.002, help="relative noise on Q, p, x (default 0.002)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--x-mm", default="spring",
+                   help="held-stroke mode: the true strokes, mm (one, or one per flow), or 'spring' (default): "
+                        "where the declared spring would hold the poppet at each flow")
+    p.add_argument("--q0-lpm", type=float, help="time mode: flow before the step, l/min (default 20)")
+    p.add_argument("--q1-lpm", type=float, help="time mode: flow after the step, l/min (default 40)")
+    p.add_argument("--t-step-ms", type=float, help="time mode: time of the step, ms (default 2)")
+    p.add_argument("--t-end-ms", type=float, help="time mode: end of the record, ms (default 10)")
+    p.add_argument("--clamp", action="store_true", help="clamp LUT queries outside the table (counted) instead of refusing")
     p.add_argument("--out", required=True)
-    p.set_defaults(func=cmd_synth, clamp=False)
+    p.set_defaults(func=cmd_synth)

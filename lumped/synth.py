@@ -44,8 +44,9 @@ def true_config(cfg: dict, effect: str | None = None, size: float | None = None,
 def generate(cfg: dict, model, effect: str | None = None, size: float | None = None, truth_set=(),
              mode: str = "spring", q=None, n: int = 50, branches: bool = False, noise: float = 0.002,
              seed: int = 0, q_range=(10.0, 65.0), x_lo: float = 0.2e-3, x_hi: float = 0.8e-3,
-             time_opts: dict | None = None):
-    """(Measured, truth): synthetic data set and what was put in."""
+             time_opts: dict | None = None, x_held=None):
+    """(Measured, truth): synthetic data set and what was put in.  Held-stroke data: the true strokes
+    ``x_held`` [m] (one per flow), default evenly from ``x_lo`` to ``x_hi``."""
     from . import steady
 
     truth_cfg = true_config(cfg, effect, size, truth_set)
@@ -74,7 +75,13 @@ def generate(cfg: dict, model, effect: str | None = None, size: float | None = N
             qt, p, x = q, ch.p, ch.x_sensor
     elif mode == "held-stroke":
         qt = q
-        xt = np.linspace(x_lo, x_hi, len(q))
+        if x_held is None:
+            xt = np.linspace(x_lo, x_hi, len(q))
+        else:
+            xt = np.asarray(x_held, float) * np.ones(len(q))
+            if xt.shape != q.shape or not np.all(np.isfinite(xt) & (xt > 0)):
+                raise ValveLutError(f"synthetic held-stroke data: {xt.size} strokes for {q.size} flows, or a stroke "
+                                    "that is not a finite number > 0")
         p = np.atleast_1d(steady.orifice_pressure(truth_cfg, model, q, xt))
         x = xt + truth_cfg["sensor"]["stroke_offset"]
     elif mode == "time":

@@ -121,6 +121,24 @@ def test_pseudo_dynamic_matches_direct():
             assert b.p == pytest.approx(a.p, rel=1e-9)  # in fact converged to round-off
 
 
+@pytest.mark.parametrize("v0", [0.0, -1e-9, 1e-9])
+def test_frictionless_poppet_keeps_its_velocity_across_input_breakpoints(v0):
+    """Without friction no v = 0 events are tracked, so the sliding direction from the start means
+    nothing later: at an input breakpoint (the end of a flow ramp, while the poppet opens fast) the
+    velocity must carry on.  It used to be zeroed whenever it pointed against the starting direction,
+    which a tiny negative start velocity (or the sign of round-off at equilibrium) decided: the
+    pressure peak after the step was then 7 % off.  Every start and integrator agrees now."""
+    cfg = config.load()
+    m = AnalyticForceModel(cfg)
+    q = inputs.Ramp(0.002, 0.002025, 15 * LPM, 30 * LPM)
+    ref = dynamics.simulate(cfg, m, 0.004, q_in=q, dt_out=5e-6, method="DOP853", rtol=1e-10, max_step=2e-6)
+    tr = dynamics.simulate(cfg, m, 0.004, q_in=q, v0=v0, dt_out=5e-6, rtol=1e-6, max_step=2.5e-4)
+    assert np.max(np.abs(tr.p / ref.p - 1)) < 1e-3
+    assert np.max(np.abs(tr.x - ref.x)) < 1e-3 * cfg["poppet"]["stroke_max"]
+    i = int(np.searchsorted(tr.t, 0.002025))
+    assert tr.v[i] > 0.01  # opening fast right at the breakpoint, not stopped there
+
+
 def test_transient_settles_on_steady_point():
     cfg = config.load()
     m = AnalyticForceModel(cfg)
