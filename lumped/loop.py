@@ -424,21 +424,41 @@ def estimate_noise(prob: Problem, cfg: dict, p0: np.ndarray, x0: np.ndarray) -> 
            "sensitivities": {k: ([float(v) for v in np.atleast_1d(s)] if data.n <= 100 else
                                  {"mean": float(np.mean(s)), "min": float(np.min(s)), "max": float(np.max(s))})
                              for k, s in sens.items()}}
+    n_pseudo = est["p_n"] + (est["x_n"] if "x" in prob.fit_outputs else 0)
     if est["p"] is not None:
-        # guard against a degenerate estimate (e.g. noise-free synthetic data): not below 1/10 of the instrument
-        sig_p = np.full(data.n, max(est["p"], 0.1 * float(np.min(sig_p))))
+        # the scatter of the data and the propagated instrument accuracy are two estimates of the
+        # same noise: pooled with weights 1 / their relative variances (difference-based estimator:
+        # 2 35/18 / n; the instrument figure: INSTRUMENT_VAR), so that a data set of a dozen or two
+        # points, whose scatter is itself uncertain by tens of percent, does not replace the
+        # instrument's figure outright; with many points the data dominate.  A degenerate estimate
+        # (noise-free synthetic data) is held at 1/10 of the instrument figure.  Time series: the
+        # rebuilt input's propagated error is the model's, not in the data's scatter: added after.
+        v_d = 2.0 * 35.0 / 18.0 / max(n_pseudo, 1)
+        w_d = (1.0 / v_d) / (1.0 / v_d + 1.0 / INSTRUMENT_VAR)
+        out["data_weight"] = w_d
+        if prob.mode == "time":
+            sig_p = np.full(data.n, a * math.sqrt(2.0))
+            sig_x = np.full(data.n, a * math.sqrt(2.0))
+
+        def pool(sig, e):
+            e2 = max(e, 0.1 * float(np.min(sig))) ** 2
+            return np.sqrt(w_d * e2 + (1.0 - w_d) * sig ** 2)
+
+        sig_p = pool(sig_p, est["p"])
         if est["x"] is not None:
-            sig_x = np.full(data.n, max(est["x"], 0.1 * float(np.min(sig_x))))
-        if prob.mode == "time":  # the input's propagated error is the model's, not in the data's scatter
+            sig_x = pool(sig_x, est["x"])
+        if prob.mode == "time":
             sig_p = np.sqrt(sig_p ** 2 + in_p ** 2)
             sig_x = np.sqrt(sig_x ** 2 + in_x ** 2)
-    n_pseudo = est["p_n"] + (est["x_n"] if "x" in prob.fit_outputs else 0)
-    # difference-based estimator: efficiency about 18/35 of a known-mean variance estimate
-    out["rel_var"] = (2.0 * 35.0 / 18.0 / n_pseudo) if (est["p"] is not None and n_pseudo) else INSTRUMENT_VAR
+    # difference-based estimator: efficiency about 18/35 of a known-mean variance estimate; pooled
+    # with the instrument figure, the relative variance of the pooled noise level
+    out["rel_var"] = (1.0 / (1.0 / (2.0 * 35.0 / 18.0 / n_pseudo) + 1.0 / INSTRUMENT_VAR)
+                      if (est["p"] is not None and n_pseudo) else INSTRUMENT_VAR)
     out["explanation"] = (
         f"instrument accuracy {100 * a:g} % of reading on Q, p and x, propagated through the model's sensitivities"
-        + ("; replaced by the scatter of the residuals about a smooth curve (difference-based, robust), "
-           f"estimated from {est['p_n']} points" if est["p"] is not None else
+        + ("; pooled with the scatter of the residuals about a smooth curve (difference-based, robust, "
+           f"estimated from {est['p_n']} points; weight {out.get('data_weight', 0):.2f} by the two estimates' "
+           "relative variances)" if est["p"] is not None else
            f"; too few points per branch (< {DATA_NOISE_MIN}) to estimate the scatter from the data"))
     u_cd = model_uncertainty(prob, cfg) if prob.model_uncertainty else None
     if u_cd is not None:
@@ -992,8 +1012,12 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     if pair is not None:
         chain = [fx.LIBRARY[e] for e in pair["effects"]]
         chain_loo, chain_score = pair["_loo"], pair["score"]
-    while (final_fit is not None and len(chain) < max_effects
-           and not _within_noise(final_fit.chi2, n_res - final_fit.k, nv)):
+    held_back = None
+    while final_fit is not None and len(chain) < max_effects:
+        # a further effect is tried in any case (reported), but added only while the residual left is
+        # significantly above the noise: below it, a gain in score is the fit of what the noise level
+        # already allows for (the instruments and, with a CFD table, its own uncertainty)
+        residual_left = not _within_noise(final_fit.chi2, n_res - final_fit.k, nv)
         r_cur = final_fit.r
         excess_cur = final_fit.chi2 - (n_res - final_fit.k)
         trials = []
@@ -1023,6 +1047,12 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
         t = trials[0]
         ok = t["delta_score"] >= SELECT_MARGIN and (_within_noise(t["chi2"], n_res - t["k"], nv)
                                                     or t["explained"] >= EXPLAINED_MIN)
+        if ok and not residual_left:
+            held_back = {"effect": t["effect"], "delta_score": t["delta_score"], "size": t["size"],
+                         "p_rms_pct": t["p_rms_pct"], "x_rms_pct": t["x_rms_pct"], "loo": t.get("loo"),
+                         "reason": "the residual left by the effects so far is within the noise level (instruments"
+                                   " and the model's own uncertainty): not added"}
+            ok = False
         if not ok:
             break
         chain.append(fx.LIBRARY[t["effect"]])
@@ -1084,6 +1114,10 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
                          and t["effects"] == [e.name for e in chain[:chain.index(c) + 1]])
                 reason += (f" A significant residual remained, and adding {c.name} ({c.physics}; fitted "
                            f"{t['size']}) lowered the score by a further {t['delta_score']:.1f}.")
+        if held_back:
+            reason += (f" Adding {held_back['effect']} ({held_back['size']}) would lower the score by a further "
+                       f"{held_back['delta_score']:.1f}, but the residual is already within the noise level, so it is "
+                       "not added (further_held_back).")
         if unexplained:
             reason += " A residual well above the noise remains: something else is missing too."
     elif best_partial:
@@ -1111,6 +1145,7 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
         "selected_reason": reason,
         "selected_effects": [c.name for c in chain],
         "further_rounds": second_round,
+        "further_held_back": held_back,
         "pair_round": [{k: v for k, v in t.items() if not k.startswith("_")} for t in pair_round],
         "best_partial": best_partial,
         "ambiguous_with": ambiguous,
@@ -1782,6 +1817,51 @@ def cmd_loop(args) -> int:
     return 0
 
 
+def held_strokes(cfg: dict, model, q) -> np.ndarray:
+    """Strokes [m] a held-stroke bench would set for the flows ``q``: the screw turned so that the
+    pressure rises evenly with the flow across the model's range (a CFD table's pressure drops, from 30 %
+    inside its ends; the analytic model: 0.5-1.5 x the cracking pressure), like the seed bench's
+    8.4-13.6 bar, each within what the flow can give between the smallest and largest stroke.  Not
+    the spring's equilibria (data on those could not be told from spring data)."""
+    from scipy.optimize import brentq
+
+    from . import forces, steady
+
+    q = np.atleast_1d(np.asarray(q, float))
+    rng = getattr(model, "dp_range", None)
+    p_out = cfg["outlet"]["pressure"]
+    if rng and all(math.isfinite(v) and v > 0 for v in rng):
+        lo, hi = rng[0] * 1.3 + p_out, rng[1] * 0.85 + p_out
+        x_lo, x_hi = model.x_range
+    else:
+        pc = cfg["spring"]["preload"] / forces.seat_area_of(cfg)
+        lo, hi = 0.5 * pc + p_out, 1.5 * pc + p_out
+        x_lo, x_hi = 0.05 * cfg["poppet"]["stroke_max"], cfg["poppet"]["stroke_max"]
+    saved = getattr(model, "clamp", None)
+
+    def p_at(qi, x):
+        return float(steady.orifice_pressure(cfg, model, qi, x))
+
+    out = []
+    try:
+        if saved is not None:
+            model.clamp = "quiet"  # the bounds may lie outside the table; the chosen points do not
+        for i, qi in enumerate(q):
+            frac = i / (q.size - 1) if q.size > 1 else 0.5
+            p_min, p_max = p_at(qi, x_hi), p_at(qi, x_lo)
+            pt = min(max(lo + frac * (hi - lo), p_min * 1.01, lo), p_max * 0.99, hi)
+            if not (p_min < pt < p_max):
+                raise ValveLutError(
+                    f"synthetic held-stroke data: {qi / LPM:.4g} l/min gives {p_min / 1e5:.4g}-{p_max / 1e5:.4g} bar "
+                    f"between strokes {x_lo * 1e3:g} and {x_hi * 1e3:g} mm, outside the model's {lo / 1e5:.4g}-"
+                    f"{hi / 1e5:.4g} bar; give the strokes with --x-mm")
+            out.append(brentq(lambda x: p_at(qi, x) - pt, x_lo, x_hi, xtol=1e-12))
+    finally:
+        if saved is not None:
+            model.clamp = saved
+    return np.array(out)
+
+
 def cmd_synth(args) -> int:
     from . import synth
 
@@ -1793,8 +1873,8 @@ def cmd_synth(args) -> int:
         from . import steady
 
         qq = np.asarray(q) if q is not None else np.linspace(10.0, 65.0, args.n) * LPM
-        if args.x_mm == "spring":  # where the declared spring would hold the poppet: p in the valve's range
-            x_held = np.atleast_1d(steady.characteristic(cfg, model, qq, direction="up").x)
+        if args.x_mm == "auto":
+            x_held = held_strokes(cfg, model, qq)
         else:
             from .commands import parse_floats
 
@@ -1864,9 +1944,9 @@ def register(subparsers) -> None:
     p.add_argument("--branches", action="store_true", help="up and down branch (a loop)")
     p.add_argument("--noise", type=float, default=0.002, help="relative noise on Q, p, x (default 0.002)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--x-mm", default="spring",
-                   help="held-stroke mode: the true strokes, mm (one, or one per flow), or 'spring' (default): "
-                        "where the declared spring would hold the poppet at each flow")
+    p.add_argument("--x-mm", default="auto",
+                   help="held-stroke mode: the true strokes, mm (one, or one per flow), or 'auto' (default): "
+                        "set so that the pressure rises evenly with the flow across the model's range")
     p.add_argument("--q0-lpm", type=float, help="time mode: flow before the step, l/min (default 20)")
     p.add_argument("--q1-lpm", type=float, help="time mode: flow after the step, l/min (default 40)")
     p.add_argument("--t-step-ms", type=float, help="time mode: time of the step, ms (default 2)")
