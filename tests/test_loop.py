@@ -148,6 +148,20 @@ def test_two_undeclared_effects_at_once_are_both_found(cfg, model, mode, branche
         assert rep["pair_round"] == [] and rep["further_rounds"]
 
 
+@pytest.mark.parametrize("mode", ["spring", "held-stroke"])
+@pytest.mark.parametrize("n", [14, 20])
+def test_a_dozen_or_two_points_find_the_effect_without_a_false_alarm(cfg, model, mode, n):
+    """Between 12 and ~25 points the scatter of the data is itself uncertain by tens of percent; it is
+    pooled with the instrument figure (weights by the two estimates' relative variances) instead of
+    replacing it, so an effect the model explains to the noise is not called unexplained because the
+    data's scatter came out low by chance (it did with 20 held-stroke points before)."""
+    for seed in range(3):
+        rep = run(cfg, model, "stroke_offset", 0.03e-3, mode=mode, n=n, seed=seed)["report"]
+        assert rep["selected"] == "stroke_offset" and rep["unexplained"] is False, (seed, rep["selected_reason"])
+        assert recovered(rep, cfg, "stroke_offset", 0.03e-3) == pytest.approx(1.0, abs=0.2)
+        assert 0.3 < rep["noise"]["data_weight"] < 0.8
+
+
 def test_candidate_set_depends_on_mode(cfg, model):
     rep = run(cfg, model, "stroke_offset", 0.03e-3, mode="held-stroke", n=12)["report"]
     excl = {e["effect"] for e in rep["excluded"]}
