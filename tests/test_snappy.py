@@ -55,7 +55,10 @@ def test_eccentric_poppet_surfaces_still_close_the_domain(cfg, tmp_path):
     assert parts["poppet"].vertices[:, 0].mean() == pytest.approx(e, abs=1e-9)
     assert abs(parts["seat"].vertices[:, 0].mean()) < 1e-9
     text, n_half = snappy.background_dict(cfg, 0.85e-3, 1e-3, "half")
-    assert "symy" in text and "symx" not in text and n_half == 2 * snappy.background_dict(cfg, 0.85e-3, 1e-3)[1]
+    n_quarter = snappy.background_dict(cfg, 0.85e-3, 1e-3)[1]
+    assert "symy" in text and "symx" not in text and n_half == 2 * n_quarter
+    text, n_full = snappy.background_dict(cfg, 0.85e-3, 1e-3, "full")
+    assert "symmetryPlane" not in text and n_full == 4 * n_quarter
     x, y, _ = snappy.location_in_mesh(cfg, 0.85e-3, "half", e)
     assert y > 0 and math.hypot(x - e, y) > geometry.profile(cfg, 0.85e-3).poppet_radius
 
