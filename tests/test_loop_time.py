@@ -49,6 +49,44 @@ def test_step_response_identifies_capacity_and_damping(cfg, model, effect, size,
     assert {"preload_error", "back_pressure"} <= {e["effect"] for e in rep["excluded"]}
 
 
+def test_step_response_with_air_and_other_damping_finds_both(cfg, model):
+    """Both dynamic effects at once (0.3 GPa effective bulk modulus and 30 N s/m): both selected,
+    both recovered within 20 %, the residual brought to the noise."""
+    data, _ = synth.generate(cfg, model, "entrained_air", 3e8, truth_set={"damping.viscous": 30.0}, mode="time")
+    rep = loop.run_loop(data, model, cfg)["report"]
+    assert sorted(rep["selected_effects"]) == ["damping", "entrained_air"], rep["selected_reason"]
+    assert rep["unexplained"] is False and rep["final_norm_rms"] < 1.3
+    assert rep["final_params"]["fluid.bulk_modulus"] == pytest.approx(3e8, rel=0.2)
+    assert rep["final_params"]["damping.viscous"] == pytest.approx(30.0, rel=0.2)
+
+
+def test_reference_valve_step_response_noise_only_and_damping():
+    """The reference valve with its CFD table (frictionless, 10 g poppet: it rings at ~7 kHz after a
+    15 -> 30 l/min step): noise-only data select nothing, and a damping of 20 N s/m instead of 50 is
+    found.  Both failed before the simulator kept a frictionless poppet's velocity across input
+    breakpoints (tests/test_lumped_dynamics.py)."""
+    from pathlib import Path
+
+    from lumped import commands
+
+    ref = config.load()
+    lut = Path(config.REFERENCE_LUT)
+    if not lut.is_file():
+        pytest.skip("reference LUT not built")
+
+    from types import SimpleNamespace
+
+    m = commands.load_model(SimpleNamespace(model="lut", lut=str(lut), clamp=False), ref)
+    opts = {"q0_lpm": 15.0, "q1_lpm": 30.0}
+    data, _ = synth.generate(ref, m, None, None, mode="time", time_opts=opts)
+    rep = loop.run_loop(data, m, ref)["report"]
+    assert rep["selected"] is None and rep["unexplained"] is False, rep["selected_reason"]
+    data, _ = synth.generate(ref, m, "damping", 20.0, mode="time", time_opts=opts)
+    rep = loop.run_loop(data, m, ref)["report"]
+    assert rep["selected"] == "damping" and rep["unexplained"] is False, rep["selected_reason"]
+    assert rep["final_params"]["damping.viscous"] == pytest.approx(20.0, rel=0.1)
+
+
 def test_flow_input_is_simplified_and_denoised():
     t = np.linspace(0, 0.01, 401)
     q = np.where(t < 0.002, 20.0, 40.0) / 6e4
