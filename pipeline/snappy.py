@@ -172,7 +172,6 @@ def import_surfaces(src_dir: str | Path, case_dir: Path, scale: float = 1.0) -> 
     if missing:
         raise CaseFailedError(f"{src}: {', '.join(missing)} missing (one STL per patch: {', '.join(PATCH_TYPES)})")
     tri = case_dir / "constant" / "triSurface"
-    tri.mkdir(parents=True, exist_ok=True)
     parts, areas = {}, {}
     names = [*PATCH_TYPES, *(["gapzone"] if (src / "gapzone.stl").is_file() else [])]
     for n in names:
@@ -184,9 +183,11 @@ def import_surfaces(src_dir: str | Path, case_dir: Path, scale: float = 1.0) -> 
         if not len(m.faces) or not np.isfinite(m.vertices).all():
             raise CaseFailedError(f"{f}: no triangles, or a coordinate that is not a finite number")
         m.apply_scale(scale)
-        m.export(tri / f"{n}.stl", file_type="stl_ascii")
         parts[n] = m
         areas[n] = float(m.area)
+    tri.mkdir(parents=True, exist_ok=True)
+    for n, m in parts.items():  # written only once every file has been read
+        m.export(tri / f"{n}.stl", file_type="stl_ascii")
     union = trimesh.util.concatenate([parts[n] for n in PATCH_TYPES])
     union.merge_vertices()
     open_edges = len(trimesh.grouping.group_rows(union.edges_sorted, require_count=1))

@@ -225,6 +225,7 @@ def test_cad_surfaces_bad_input_is_a_one_line_error(cfg, tmp_path):
     (cad / "seat.stl").write_text("solid broken\n facet normal 0 0 1\n  outer loop\n   vertex 0 0 nan\n")
     with pytest.raises(CaseFailedError, match=r"seat\.stl: (not a readable STL|no triangles)"):
         snappy.import_surfaces(cad, tmp_path / "c2")
+    assert not (tmp_path / "c2" / "constant" / "triSurface").exists()  # nothing written from a bad set
     with pytest.raises(CaseFailedError, match="surface scale"):
         snappy.import_surfaces(cad, tmp_path / "c3", scale=float("nan"))
     with pytest.raises(CaseFailedError, match="folder not found"):
