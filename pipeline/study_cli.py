@@ -104,7 +104,8 @@ def cmd_snappy(args) -> int:
                            gap_level=args.gap_level, out=out, layers=args.layers,
                            ring_margin=args.ring_margin * 1e-3 if args.ring_margin else None,
                            feature_level=args.feature_level, root=args.root, processes=args.processes,
-                           body=args.body, eccentricity=args.eccentricity * 1e-3, surfaces=args.surfaces,
+                           body=args.body or ("full" if args.surfaces else "quarter"),
+                           eccentricity=args.eccentricity * 1e-3, surfaces=args.surfaces,
                            surface_scale=args.surface_scale, location=_location(args))
     print(json.dumps({k: rec[k] for k in ("d_cd", "d_force", "cpu_ratio", "force_lateral")}, indent=1))
     return 0
@@ -303,8 +304,9 @@ def register(sub) -> None:
     p.add_argument("--feature-level", type=int, help="refinement level at the seat and poppet edges (default: the gap level)")
     p.add_argument("--ring-margin", type=float, help="margin of the refined ring around the gap, mm")
     p.add_argument("--layers", type=int, default=0, help="prism layers on the seat and poppet (0: none)")
-    p.add_argument("--body", choices=("quarter", "half", "full"), default="quarter",
-                   help="3-D domain: quarter (two symmetry planes), half (one) or full body")
+    p.add_argument("--body", choices=("quarter", "half", "full"),
+                   help="3-D domain: quarter (two symmetry planes), half (one) or full body (default: quarter, "
+                        "full with --surfaces: CAD surfaces are not assumed symmetric)")
     p.add_argument("--eccentricity", type=float, default=0.0,
                    help="poppet moved off the axis along +x, mm (body half or full): lateral force")
     p.add_argument("--surfaces", help="folder of CAD surfaces, one STL per patch (inlet, seat, chamber, outlet, "

@@ -645,9 +645,10 @@ def test_cli_snappy_passes_the_3d_options_through(monkeypatch, tmp_path):
     assert cli.main(["study", "snappy", "--body", "half", "--eccentricity", "0.1", "--root", str(tmp_path),
                      "--out", str(tmp_path / "o.json")]) == 0
     assert seen["body"] == "half" and seen["eccentricity"] == pytest.approx(0.1e-3)
-    assert cli.main(["study", "snappy", "--body", "full", "--surfaces", str(tmp_path), "--location", "1,2,-3",
+    assert cli.main(["study", "snappy", "--surfaces", str(tmp_path), "--location", "1,2,-3",
                      "--root", str(tmp_path), "--out", str(tmp_path / "o.json")]) == 0
     assert seen["surfaces"] == str(tmp_path) and seen["surface_scale"] == 1e-3
+    assert seen["body"] == "full"  # CAD surfaces are not assumed symmetric
     assert seen["location"] == pytest.approx((1e-3, 2e-3, -3e-3))
     assert cli.main(["study", "snappy", "--surfaces", str(tmp_path), "--location", "1,2"]) != 0
 
