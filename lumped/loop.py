@@ -1200,6 +1200,27 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
         tf0 = step_features(prob, p0, x0)
         report["step_features"] = {"measured": tf0["measured"], "declared_model": tf0["model"],
                                    "final_model": step_features(prob, p1, x1)["model"]}
+    if prob.model_uncertainty and "model_cd_pct" in noise and not selected:
+        # nothing selected with the CFD table's own uncertainty in the noise level: what the same data
+        # say against the instruments alone (the table taken as exact), so that an effect the table's
+        # uncertainty hides is named, not lost
+        sub = run_loop(data, model, cfg0, mode=mode, accuracy=accuracy, effect_names=effect_names, loo=loo,
+                       workers=workers, time_opts=time_opts, max_effects=max_effects, model_uncertainty=False)
+        sr = sub["report"]
+        report["against_instruments_only"] = {
+            "selected": sr["selected"], "selected_effects": sr["selected_effects"], "unexplained": sr["unexplained"],
+            "final": sr["final"], "final_params": sr.get("final_params"), "noise_p_pct": sr["noise"]["p_pct"],
+            "noise_x_pct": sr["noise"]["x_pct"]}
+        if sr["selected"]:
+            sizes = "; ".join(c["size"] for c in sr["candidates"] if c["effect"] in sr["selected_effects"][:1])
+            if not report["selected_reason"].rstrip().endswith("."):
+                report["selected_reason"] = report["selected_reason"].rstrip() + "."
+            report["selected_reason"] += (
+                f" Against the instruments alone (the CFD table taken as exact: noise p {sr['noise']['p_pct']:.2f} %, "
+                f"x {sr['noise']['x_pct']:.2f} % instead of {noise['p_pct']:.2f} %, {noise['x_pct']:.2f} %) the data "
+                f"would select {' + '.join(sr['selected_effects'])} ({sizes}; p rms {sr['final']['p_rms_pct']:.2f} %): "
+                "an effect of the size of the table's own uncertainty, which these data cannot tell from the table's "
+                "error (against_instruments_only; --model-uncertainty off to adopt it).")
     report["seconds"] = time.perf_counter() - t0
     return {"report": report, "prob": prob, "cfg_final": cfg_final, "cfg0": cfg0,
             "pred0": (p0, x0), "pred1": (p1, x1), "rows": rows}

@@ -251,3 +251,28 @@ def test_free_orifice_reference_recovers_a_constant_cd_orifice_with_offset_and_s
     assert three["params"]["s_mm"] == pytest.approx(0.15, rel=1e-5)
     assert three["params"]["R_bar_at_60_lpm"] == pytest.approx(r * 1e-6 / 1e5, rel=1e-4)
     assert out["k_s"]["p_rms_pct"] > 0.1 and out["k_s"]["loo_p_max_pct"] >= out["k_s"]["p_max_pct"]
+
+
+def test_an_effect_the_tables_uncertainty_hides_is_named_against_the_instruments():
+    """Held-stroke data on the reference valve's CFD table with a 0.31 bar (at 60 l/min) outlet line:
+    with the table's own Cd uncertainty (~1.7 %, ~3.4 % in p at a held stroke) in the noise level
+    nothing is selected, honestly; the report then says what the same data give against the
+    instruments alone: back_pressure, its size within 20 %."""
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from lumped import commands
+
+    ref = config.load()
+    if not Path(config.REFERENCE_LUT).is_file():
+        pytest.skip("reference LUT not built")
+    m = commands.load_model(SimpleNamespace(model="lut", lut=str(config.REFERENCE_LUT), clamp=False), ref)
+    q = np.linspace(10.0, 65.0, 40) * steady.LPM
+    data, _ = synth.generate(ref, m, "back_pressure", 3e10, mode="held-stroke", q=q, noise=NOISE,
+                             x_held=loop.held_strokes(ref, m, q))
+    rep = loop.run_loop(data, m, ref, mode="auto")["report"]
+    assert rep["mode"] == "held-stroke" and rep["selected"] is None and rep["unexplained"] is False
+    alt = rep["against_instruments_only"]
+    assert alt["selected"] == "back_pressure" and alt["unexplained"] is False
+    assert alt["final_params"]["outlet.line_resistance"] == pytest.approx(3e10, rel=0.2)
+    assert "Against the instruments alone" in rep["selected_reason"]
