@@ -1852,7 +1852,10 @@ def held_strokes(cfg: dict, model, q) -> np.ndarray:
     rng = getattr(model, "dp_range", None)
     p_out = cfg["outlet"]["pressure"]
     if rng and all(math.isfinite(v) and v > 0 for v in rng):
-        lo, hi = rng[0] * 1.3 + p_out, rng[1] * 0.85 + p_out
+        # the table is read at the pressure drop of equal Reynolds number for this valve's oil
+        adapted = forces.adapt(model, cfg)
+        f = adapted._dp_scale() if hasattr(adapted, "_dp_scale") else 1.0
+        lo, hi = rng[0] * 1.3 / f + p_out, rng[1] * 0.85 / f + p_out
         x_lo, x_hi = model.x_range
     else:
         pc = cfg["spring"]["preload"] / forces.seat_area_of(cfg)
@@ -1894,8 +1897,8 @@ def cmd_synth(args) -> int:
         from . import steady
 
         qq = np.asarray(q) if q is not None else np.linspace(10.0, 65.0, args.n) * LPM
-        if args.x_mm == "auto":
-            x_held = held_strokes(cfg, model, qq)
+        if args.x_mm == "auto":  # set on the true valve, so that its pressures stay inside the table
+            x_held = held_strokes(synth.true_config(cfg, args.effect, args.size, args.truth_set), model, qq)
         else:
             from .commands import parse_floats
 
