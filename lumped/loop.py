@@ -1948,7 +1948,8 @@ def register(subparsers) -> None:
     p.add_argument("--model-uncertainty", choices=("auto", "off"), default="auto",
                    help="add the LUT's own Cd uncertainty (table uncertainty_cd) to the noise level (auto)")
     p.add_argument("--max-effects", type=int, default=2,
-                   help="effects added at most (greedy; a further one only while a significant residual remains)")
+                   help="effects added at most (a further one only while a significant residual remains; when no "
+                        "single effect explains the data, pairs are fitted jointly)")
     p.add_argument("--workers", type=int, default=None, help="processes for the candidate fits (default: 1, up to 4 for large data sets)")
     p.add_argument("--verbose", "-v", action="store_true")
     p.set_defaults(func=cmd_loop, clamp=False)
