@@ -18,17 +18,21 @@ of its own: an effect is a change of declared config parameters (:mod:`lumped.ef
 2. **Baseline**: the declared model at the measured conditions; percent errors
    100 |model - measured| / measured per point, RMS and max.
 3. **Noise** (:func:`estimate_noise`): instrument accuracy (0.2 % of reading, seed b) propagated
-   through the model's sensitivities, or, with >= 12 points per branch, the scatter of the residual
-   about a smooth curve (difference-based estimator); plus the LUT's own Cd uncertainty.
+   through the model's sensitivities, pooled, with >= 12 points per branch, with the scatter of the
+   residual about a smooth curve (difference-based estimator; weights by the two estimates' relative
+   variances); plus the LUT's own Cd uncertainty.
 4. **Diagnosis**: every identifiable candidate is fitted with the full model (:func:`fit_effects`:
    trust-region Gauss-Newton with Broyden updates in scaled parameters, weak prior), scored by AICc,
    or by the leave-one-out chi^2 for <= 12 points; its first-order signature match says which
    residual pattern pointed to it.
 5. **Decision**: the best candidate is selected when it gains >= ``SELECT_MARGIN`` over the
    declared model and either fits to the noise or removes >= ``EXPLAINED_MIN`` of the residual above
-   it; further effects are added greedily by the same test (``--max-effects``). ``selected: null``
-   when nothing earns its parameter; ``unexplained: true`` when the residual left is significantly
-   above the noise (:func:`_within_noise`).
+   it; further effects are added greedily by the same test (``--max-effects``); when no single
+   candidate explains the residual, every pair is fitted jointly and one that reaches the noise and
+   beats the best single candidate by the margin is selected. ``selected: null`` when nothing earns
+   its parameter (then, with a CFD table, what the data select against the instruments alone is
+   reported, not adopted); ``unexplained: true`` when the residual left is significantly above the
+   noise (:func:`_within_noise`).
 6. **Refit and report**: final errors, leave-one-out errors (small data sets), per-point table,
    plots, Markdown summary, and the fitted valve file, which ``valvelut simulate`` reads.
 """
