@@ -164,9 +164,9 @@ def test_eccentric_poppet_on_the_half_body_feels_a_centring_lateral_force(tmp_pa
     """A geometry the wedge cannot represent: the poppet 0.2 mm off the axis at 0.85 mm stroke (gap
     0.46 mm on the +x side, 0.74 mm opposite), half body with the y = 0 symmetry plane, 15 bar.  The
     fluid pushes the poppet back toward the axis: the converging gap's classic centring force
-    (measured -3.5 N, 0.74 % of the axial force, on this 49,200-cell mesh; the concentric half body
-    gives +0.33 N, the mesh's own asymmetry, so the threshold is 1 N), Cd 1.7 % below the concentric
-    half body's, the axial force as the wedge's within 3 %."""
+    (measured -3.5 N, 0.74 % of the axial force, on this 49,200-cell mesh, -4.4 N at gap level 4; the
+    concentric half body gives +0.33 N, the mesh's own asymmetry, so the threshold is 1 N), the axial
+    force as the wedge's within 3 % (docs/cfd_fidelity.md 5b)."""
     from pipeline import study
 
     cfg = valvelut.config.apply_overrides(valvelut.config.load(), {
