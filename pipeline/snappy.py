@@ -369,6 +369,14 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
         areas = write_surfaces(cfg, stroke, case, sections, ring_margin, eccentricity)
     else:
         imported = import_surfaces(surfaces, case, surface_scale)
+        g = cfg["geometry"]
+        size = float(np.max(imported["bounds"][1] - imported["bounds"][0]))
+        ref = max(g["chamber_diameter"], g["inlet_length"] + g["chamber_length"])
+        if not 0.1 < size / ref < 10.0:
+            shutil.rmtree(case / "constant" / "triSurface", ignore_errors=True)
+            raise CaseFailedError(
+                f"{surfaces}: the surfaces span {size * 1e3:.4g} mm at --surface-scale {surface_scale:g} m per unit, "
+                f"the valve file's body {ref * 1e3:.4g} mm: wrong scale (STL in mm: 1e-3, in m: 1)?")
         areas = imported["areas"]
         if not imported["gapzone"]:
             ring = revolve_open(gap_ring(cfg, stroke, ring_margin), sections)

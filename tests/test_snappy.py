@@ -232,6 +232,10 @@ def test_cad_surfaces_bad_input_is_a_one_line_error(cfg, tmp_path):
         snappy.import_surfaces(tmp_path / "nowhere", tmp_path / "c4")
     # a surface with a hole: no inside to find without a location, said before anything is meshed
     (tmp_path / "seat.stl").replace(cad / "seat.stl")
+    # surfaces in mm read as metres: a thousand times the valve, said before anything is meshed
+    with pytest.raises(CaseFailedError, match=r"wrong scale \(STL in mm: 1e-3, in m: 1\)"):
+        snappy.build(cfg, 0.85e-3, tmp_path / "big", background=2e-3, body="half", surfaces=cad, surface_scale=1.0)
+    assert not (tmp_path / "big" / "constant" / "triSurface").exists()
     m = trimesh.load(cad / "outlet.stl")
     m.update_faces(np.arange(len(m.faces)) % 2 == 0)
     m.export(cad / "outlet.stl")
