@@ -145,12 +145,18 @@ def write_surfaces(cfg: dict, stroke: float, case_dir: Path, sections: int = SEC
         m = revolve_open(rz, sections, shifts[name])
         m.export(tri / f"{name}.stl", file_type="stl_ascii")
         areas[name] = float(m.area)
+    write_gap_ring(cfg, stroke, tri, sections, ring_margin)
+    return areas
+
+
+def write_gap_ring(cfg: dict, stroke: float, tri: Path, sections: int = SECTIONS,
+                   ring_margin: float | None = None) -> None:
+    """tri/gapzone.stl: the closed ring around the gap (:func:`gap_ring` revolved), outward normals."""
     ring = revolve_open(gap_ring(cfg, stroke, ring_margin), sections)  # closed loop -> closed ring
     ring.merge_vertices()
     if ring.volume < 0:
         ring.invert()
     ring.export(tri / "gapzone.stl", file_type="stl_ascii")
-    return areas
 
 
 def import_surfaces(src_dir: str | Path, case_dir: Path, scale: float = 1.0) -> dict:
@@ -379,11 +385,7 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
                 f"the valve file's body {ref * 1e3:.4g} mm: wrong scale (STL in mm: 1e-3, in m: 1)?")
         areas = imported["areas"]
         if not imported["gapzone"]:
-            ring = revolve_open(gap_ring(cfg, stroke, ring_margin), sections)
-            ring.merge_vertices()
-            if ring.volume < 0:
-                ring.invert()
-            ring.export(case / "constant" / "triSurface" / "gapzone.stl", file_type="stl_ascii")
+            write_gap_ring(cfg, stroke, case / "constant" / "triSurface", sections, ring_margin)
         if location is None:
             if imported["volume"] is None:
                 raise CaseFailedError(
