@@ -863,6 +863,21 @@ def _worker(args):
     return name, out
 
 
+def _joint_trial(prob: "Problem", effects: list, cfg0: dict, starts, use_loo: bool, n_res: int,
+                 ref_score: float, excess: float) -> dict:
+    """Several effects fitted together with the full model (greedy rounds, pairs): its score (LOO chi^2
+    or AICc), gain over ``ref_score``, share of the residual ``excess`` above the noise explained,
+    fitted values, errors; the fit and leave-one-out result under ``_fit``, ``_loo``."""
+    f2 = fit_effects_windowed(prob, effects, cfg0, starts=starts)
+    lo2 = leave_one_out(prob, effects, cfg0, f2.u) if use_loo else None
+    sc = lo2["chi2"] if use_loo else aicc(f2.chi2, f2.k, n_res)
+    pe, xe = prob.predict(f2.cfg)
+    return {"effects": [e.name for e in effects], "score": sc, "delta_score": ref_score - sc, "chi2": f2.chi2,
+            "k": f2.k, "explained": 1.0 - (f2.chi2 - (n_res - f2.k)) / excess if excess > 0 else 0.0,
+            "params": f2.values(prob, cfg0), **summary(*prob.rel_errors(pe, xe)),
+            **({"loo": summary(lo2["ep"], lo2["ex"])} if lo2 else {}), "_fit": f2, "_loo": lo2}
+
+
 def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: float = DEFAULT_ACCURACY,
              effect_names=None, loo: str = "auto", workers: int | None = None, time_opts: dict | None = None,
              max_effects: int = 2, model_uncertainty: bool = True, log=None) -> dict:
@@ -987,19 +1002,10 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
                 ua, ub = single[a.name]["_fit"].u, single[b.name]["_fit"].u
                 starts = [np.concatenate([ua, ub]), np.concatenate([ua, np.zeros_like(ub)]),
                           np.concatenate([np.zeros_like(ua), ub])]
-                f2 = fit_effects_windowed(prob, [a, b], cfg0, starts=starts)
-                lo2 = leave_one_out(prob, [a, b], cfg0, f2.u) if use_loo else None
-                sc = lo2["chi2"] if use_loo else aicc(f2.chi2, f2.k, n_res)
-                pe, xe = prob.predict(f2.cfg)
-                s2 = summary(*prob.rel_errors(pe, xe))
-                vals = f2.values(prob, cfg0)
-                pair_round.append({
-                    "effects": [a.name, b.name], "effect": f"{a.name}+{b.name}", "score": sc,
-                    "delta_score": rows[0]["score"] - sc, "chi2": f2.chi2, "k": f2.k,
-                    "explained": 1.0 - (f2.chi2 - (n_res - f2.k)) / excess0 if excess0 > 0 else 0.0,
-                    "fits_noise": _within_noise(f2.chi2, n_res - f2.k, nv), "params": vals,
-                    "size": f"{_size_label(a, cfg0, vals)}; {_size_label(b, cfg0, vals)}", **s2,
-                    **({"loo": summary(lo2["ep"], lo2["ex"])} if lo2 else {}), "_fit": f2, "_loo": lo2})
+                t = _joint_trial(prob, [a, b], cfg0, starts, use_loo, n_res, rows[0]["score"], excess0)
+                t.update(effect=f"{a.name}+{b.name}", fits_noise=_within_noise(t["chi2"], n_res - t["k"], nv),
+                         size=f"{_size_label(a, cfg0, t['params'])}; {_size_label(b, cfg0, t['params'])}")
+                pair_round.append(t)
         pair_round.sort(key=lambda t: t["score"])
         t = pair_round[0] if pair_round else None
         if t is not None and t["fits_noise"] and t["delta_score"] >= SELECT_MARGIN:
@@ -1033,17 +1039,9 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
                 continue
             starts = [np.concatenate([final_fit.u, z]) for z in (np.zeros(len(sig["u_linear"])), sig["u_linear"],
                                                                  0.5 * sig["u_linear"])]
-            f2 = fit_effects_windowed(prob, chain + [e], cfg0, starts=starts)
-            lo2 = leave_one_out(prob, chain + [e], cfg0, f2.u) if use_loo else None
-            sc = lo2["chi2"] if use_loo else aicc(f2.chi2, f2.k, n_res)
-            pe, xe = prob.predict(f2.cfg)
-            s2 = summary(*prob.rel_errors(pe, xe))
-            trials.append({"effects": [c.name for c in chain + [e]], "effect": e.name, "score": sc,
-                           "delta_score": chain_score - sc, "chi2": f2.chi2, "k": f2.k,
-                           "explained": 1.0 - (f2.chi2 - (n_res - f2.k)) / excess_cur if excess_cur > 0 else 0.0,
-                           "params": f2.values(prob, cfg0), "signature_match": sig["match"],
-                           "size": _size_label(e, cfg0, f2.values(prob, cfg0)), **s2,
-                           **({"loo": summary(lo2["ep"], lo2["ex"])} if lo2 else {}), "_fit": f2, "_loo": lo2})
+            t = _joint_trial(prob, chain + [e], cfg0, starts, use_loo, n_res, chain_score, excess_cur)
+            t.update(effect=e.name, signature_match=sig["match"], size=_size_label(e, cfg0, t["params"]))
+            trials.append(t)
         if not trials:
             break
         trials.sort(key=lambda t: t["score"])
