@@ -658,6 +658,58 @@ def fit_effects(prob: Problem, effects: list, cfg_base: dict, idx=None, starts=N
     return Fit(effects, u, cfg, float(r @ r), r, len(r), True, msg, nfev[0])
 
 
+def param_intervals(prob: Problem, fit: Fit, cfg_base: dict) -> dict:
+    """Standard uncertainty and 95 % interval of each fitted parameter (SI, its config key).
+
+    Linearised at the optimum: the Jacobian of the normalised residuals by finite differences of the
+    full model, the same weak prior as the fit, covariance (J'J + P)^-1 scaled by the reduced
+    chi-square where the residual is above the noise (so a poor fit widens the interval). The
+    interval is mapped through each parameter's transform (log for viscosity and bulk modulus, so
+    it is asymmetric there) and clipped to its bounds."""
+    k = fit.k
+    if k == 0:
+        return {}
+    lo, hi, sd = _bounds(fit.effects, cfg_base, prob.ctx)
+    u = np.asarray(fit.u, float)
+    r = fit.r
+    cols = []
+    for j in range(k):
+        h = max(0.002 * abs(u[j]), 0.05)
+        if u[j] + h > hi[j]:
+            h = -h
+        uj = u.copy()
+        uj[j] += h
+        try:
+            rj = prob.residuals(apply_effects(fit.effects, cfg_base, uj, prob.ctx))
+        except ValveLutError:
+            return {}
+        cols.append((rj - r) / h)
+    J = np.array(cols).T
+    A = J.T @ J + np.diag(1.0 / sd ** 2)
+    try:
+        cov = np.linalg.inv(A)
+    except np.linalg.LinAlgError:
+        return {}
+    dof = max(fit.n_res - k, 1)
+    scale = max(1.0, fit.chi2 / dof)
+    su = np.sqrt(np.maximum(np.diag(cov) * scale, 0.0))
+    out = {}
+    names = []
+    for e in fit.effects:
+        names += [p.key for p in e.params]
+    for j, key in enumerate(names):
+        v0 = _values(fit.effects, cfg_base, u, prob.ctx)[key]
+        ends = []
+        for z in (-1.0, 1.0, -1.96, 1.96):
+            uj = u.copy()
+            uj[j] = float(np.clip(u[j] + z * su[j], lo[j], hi[j]))
+            ends.append(_values(fit.effects, cfg_base, uj, prob.ctx)[key])
+        out[key] = {"value": float(v0), "sd": float(abs(ends[1] - ends[0]) / 2.0),
+                    "ci95": [float(min(ends[2], ends[3])), float(max(ends[2], ends[3]))],
+                    "scaled_by_reduced_chi2": float(scale)}
+    return out
+
+
 def fit_effects_windowed(prob: Problem, effects: list, cfg_base: dict, starts=None, **kw) -> Fit:
     """Time series: fit on growing windows (:meth:`Problem.time_windows`), each from the previous
     optimum; other modes: :func:`fit_effects`."""
@@ -1194,6 +1246,7 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
                                      chain_loo if (use_loo and final_fit) else None)
     if final_fit:
         report["final_params"] = _values(chain, cfg0, final_fit.u, prob.ctx)
+        report["final_params_uncertainty"] = param_intervals(prob, final_fit, cfg0)
     if mode == "time":
         u_sel = {e.name: u for e, u in zip(chain, np.split(final_fit.u, np.cumsum([len(c.params) for c in chain])[:-1]))} \
             if final_fit else {}
@@ -1608,6 +1661,9 @@ def _print_summary(rep: dict) -> None:
           + f"   unexplained: {str(rep['unexplained']).lower()}")
     print(f"why: {rep['selected_reason']}")
     print(f"final: {fmt(rep['final'])}")
+    for key, pu in (rep.get("final_params_uncertainty") or {}).items():
+        print(f"fitted {key} = {pu['value']:.5g} (standard uncertainty {pu['sd']:.2g}; 95 % interval "
+              f"{pu['ci95'][0]:.4g} to {pu['ci95'][1]:.4g})")
     if "dynamics_identified" in rep:
         dy = rep["dynamics_identified"]
         print(f"step response identifies: effective bulk modulus {dy['fluid.bulk_modulus'] / 1e9:.4g} GPa "
@@ -1657,6 +1713,13 @@ def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
     L += ["", f"**Selected: {rep['selected']}**" + (f" (+ {', '.join(rep['selected_effects'][1:])})"
                                                   if len(rep.get('selected_effects', [])) > 1 else "")
           + f"; unexplained: {str(rep['unexplained']).lower()}.", "", rep["selected_reason"], ""]
+    pus = rep.get("final_params_uncertainty") or {}
+    if pus:
+        L += ["Fitted parameters (linearised at the optimum, scaled by the reduced chi-square when above 1):", "",
+              "| parameter | value | standard uncertainty | 95 % interval |", "|---|---|---|---|"]
+        L += [f"| `{k}` | {v['value']:.5g} | {v['sd']:.2g} | {v['ci95'][0]:.4g} to {v['ci95'][1]:.4g} |"
+              for k, v in pus.items()]
+        L += [""]
     L += [f"Candidates ({rep['criterion']} score, lower is better; baseline {f(rep['baseline_score'], 1)}):", "",
           "| effect | score | gain | p rms % | x rms % | signature match | fitted |", "|---|---|---|---|---|---|---|"]
     for c in rep["candidates"]:

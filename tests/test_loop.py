@@ -276,3 +276,25 @@ def test_an_effect_the_tables_uncertainty_hides_is_named_against_the_instruments
     assert alt["selected"] == "back_pressure" and alt["unexplained"] is False
     assert alt["final_params"]["outlet.line_resistance"] == pytest.approx(3e10, rel=0.2)
     assert "Against the instruments alone" in rep["selected_reason"]
+
+
+def test_fitted_size_has_an_interval_that_covers_the_truth_and_shrinks_with_more_points(cfg, model):
+    """The reported 95 % interval of a fitted effect (final_params_uncertainty) holds the true size on
+    independent noise draws, and its width falls about as 1/sqrt(n) (4x the points: about half)."""
+    key, size = "sensor.stroke_offset", 0.03e-3
+    sds = {}
+    for n in (10, 40):
+        hits, widths = 0, []
+        for seed in range(4):
+            data, _ = synth.generate(cfg, model, "stroke_offset", size, mode="held-stroke", n=n, noise=NOISE,
+                                     seed=100 + seed)
+            rep = loop.run_loop(data, model, cfg, mode="auto")["report"]
+            assert rep["selected"] == "stroke_offset", rep["selected_reason"]
+            pu = rep["final_params_uncertainty"][key]
+            assert pu["ci95"][0] < pu["value"] < pu["ci95"][1]
+            assert pu["sd"] > 0
+            hits += pu["ci95"][0] <= size <= pu["ci95"][1]
+            widths.append(pu["sd"])
+        assert hits >= 3, (n, hits)
+        sds[n] = float(np.median(widths))
+    assert 0.3 < sds[40] / sds[10] < 0.8, sds
