@@ -560,6 +560,20 @@ def _bounds(effects, cfg_base, ctx):
     return np.array(lo), np.array(hi), np.array(sd)
 
 
+def _fd_jacobian(res, u: np.ndarray, r: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Forward-difference Jacobian of the residual function ``res`` at ``u`` (residual ``r``) in the
+    scaled parameters: step 0.2 % of the value, at least 0.05, taken backwards at an upper bound."""
+    cols = []
+    for j in range(len(u)):
+        h = max(0.002 * abs(u[j]), 0.05)
+        if u[j] + h > hi[j]:
+            h = -h
+        uj = u.copy()
+        uj[j] += h
+        cols.append((res(uj) - r) / h)
+    return np.array(cols).T
+
+
 def fit_effects(prob: Problem, effects: list, cfg_base: dict, idx=None, starts=None, max_nfev: int = 25,
                 J0=None, known: dict | None = None) -> Fit:
     """Least-squares fit of the effects' scaled parameters with the full model (weak Gaussian prior).
@@ -596,15 +610,7 @@ def fit_effects(prob: Problem, effects: list, cfg_base: dict, idx=None, starts=N
         return Fit(effects, u, cfg_base, float(r @ r), r, len(r))
 
     def fd_jac(u, r):
-        cols = []
-        for j in range(k):
-            h = max(0.002 * abs(u[j]), 0.05)
-            if u[j] + h > hi[j]:
-                h = -h
-            uj = u.copy()
-            uj[j] += h
-            cols.append((data_res(uj) - r) / h)
-        return np.array(cols).T
+        return _fd_jacobian(data_res, u, r, hi)
 
     J = np.asarray(J0, float) if J0 is not None and np.shape(J0) == (len(r), k) else fd_jac(u, r)
     F = obj(u, r)
@@ -672,19 +678,10 @@ def param_intervals(prob: Problem, fit: Fit, cfg_base: dict) -> dict:
     lo, hi, sd = _bounds(fit.effects, cfg_base, prob.ctx)
     u = np.asarray(fit.u, float)
     r = fit.r
-    cols = []
-    for j in range(k):
-        h = max(0.002 * abs(u[j]), 0.05)
-        if u[j] + h > hi[j]:
-            h = -h
-        uj = u.copy()
-        uj[j] += h
-        try:
-            rj = prob.residuals(apply_effects(fit.effects, cfg_base, uj, prob.ctx))
-        except ValveLutError:
-            return {}
-        cols.append((rj - r) / h)
-    J = np.array(cols).T
+    try:
+        J = _fd_jacobian(lambda v: prob.residuals(apply_effects(fit.effects, cfg_base, v, prob.ctx)), u, r, hi)
+    except ValveLutError:
+        return {}
     A = J.T @ J + np.diag(1.0 / sd ** 2)
     try:
         cov = np.linalg.inv(A)
