@@ -1036,9 +1036,14 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
             f = r["_fit"]
             r["explained"] = 1.0 - (f.chi2 - (n_res - f.k)) / excess0 if excess0 > 0 else 0.0
 
-    ambiguous = []
+    ambiguous, also = [], []
     if selected:
         ambiguous = [r["effect"] for r in rows[1:] if rows[0]["score"] - r["score"] > -AMBIGUOUS]
+        # runners-up that also bring the residual to the noise and are not decisively worse: the data
+        # prefer the winner, but do not rule these out (named, so that no small effect is a confident answer)
+        also = [{"effect": r["effect"], "score_gap": r["score"] - rows[0]["score"], "size": r["size"]}
+                for r in rows[1:] if r["effect"] not in ambiguous and r["score"] - rows[0]["score"] < SELECT_MARGIN
+                and _within_noise(r["chi2"], n_res - r["k"], nv)]
     # two effects at once: when no single candidate explains the residual, every pair is fitted
     # jointly; a pair is selected only if it brings the residual to the noise and beats the best
     # single candidate by the selection margin (each member must earn its parameters)
@@ -1159,6 +1164,10 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
             reason += f" Runner-up {r2['effect']} (score {r2['score']:.1f} vs {b['score']:.1f})."
         if ambiguous:
             reason += f" Not distinguishable from {', '.join(ambiguous)} with these data (score within {AMBIGUOUS:g})."
+        if also:
+            reason += (" Also consistent with the data within the noise, though less likely: "
+                       + ", ".join(f"{a['effect']} ({a['size']}, score {a['score_gap']:+.1f})" for a in also)
+                       + f" (also_consistent; a gap below {SELECT_MARGIN:g} is not decisive).")
         if len(chain) > 1:
             for c in chain[1:]:
                 t = next(t for rnd in second_round for t in rnd if t["effect"] == c.name
@@ -1200,6 +1209,7 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
         "pair_round": [{k: v for k, v in t.items() if not k.startswith("_")} for t in pair_round],
         "best_partial": best_partial,
         "ambiguous_with": ambiguous,
+        "also_consistent": also,
         "excluded": excluded,
         "noise": noise,
         "n_points": n,

@@ -298,3 +298,21 @@ def test_fitted_size_has_an_interval_that_covers_the_truth_and_shrinks_with_more
         assert hits >= 3, (n, hits)
         sds[n] = float(np.median(widths))
     assert 0.3 < sds[40] / sds[10] < 0.8, sds
+
+
+@pytest.mark.parametrize("size,seed", [(4e-12, 301), (4e-12, 305), (8e-12, 301), (8e-12, 300)])
+def test_a_small_effect_is_never_a_confident_wrong_answer(cfg, size, seed):
+    """Leakage near the noise level in held-stroke data looks much like a stroke offset (both lower the
+    pressure most at small flow, c dp/Q against s/x): the loop either selects it or names it beside the
+    winner (ambiguous_with / also_consistent), never another effect alone.  With the analytic force
+    model, the first three draws select stroke_offset by a score gap of 2-5, which is not decisive."""
+    from lumped import forces
+
+    model = forces.AnalyticForceModel(cfg)
+    data, _ = synth.generate(cfg, model, "leakage", size, mode="held-stroke", n=12, noise=NOISE, seed=seed)
+    rep = loop.run_loop(data, model, cfg, mode="auto")["report"]
+    named = rep["ambiguous_with"] + [a["effect"] for a in rep["also_consistent"]]
+    assert rep["selected"] in (None, "leakage") or "leakage" in named, rep["selected_reason"]
+    for a in rep["also_consistent"]:
+        assert 0 <= a["score_gap"] < loop.SELECT_MARGIN
+        assert a["effect"] in rep["selected_reason"]

@@ -9,8 +9,11 @@ recovered and the error left.
 
     .venv/bin/python reports/loop_robustness/sweep.py --trials 120 --seed 1 --out reports/loop_robustness/sweep.json
 
-A trial counts as *found* when the loop selects the effect put in (alone or in a pair), *missed*
-when it selects nothing, *wrong* when it selects another effect, and *unexplained* when it says so.
+A trial counts as *found* when the loop selects the effect put in (alone or in a pair), *not_visible*
+when it selects nothing and the declared model already fits the data within the noise (normalised
+RMS <= 1.2), *missed* when it selects nothing otherwise, *ambiguous_named* when it selects another
+effect but names the true one (ambiguous_with, also_consistent), *wrong* when it selects another
+effect without naming it, and *unexplained* when it says so.
 """
 from __future__ import annotations
 
@@ -109,6 +112,7 @@ def trial(rng, cfg, model, i: int, keep: Path | None = None, only=None) -> dict 
     rec["baseline_p_rms"] = rep["baseline"]["p_rms_pct"]
     rec["final_p_rms"] = rep["final"]["p_rms_pct"]
     rec["final_x_rms"] = rep["final"]["x_rms_pct"]
+    rec["baseline_norm_rms"] = rep["baseline_norm_rms"]
     if effect is None:
         rec["outcome"] = "correct_null" if not sel_list and not rec["unexplained"] else (
             "false_alarm" if sel_list else "unexplained")
@@ -123,15 +127,19 @@ def trial(rng, cfg, model, i: int, keep: Path | None = None, only=None) -> dict 
             rec["rel_sd"] = pu["sd"] / abs(size - declared)
             rec["in_ci95"] = bool(pu["ci95"][0] <= size <= pu["ci95"][1])
         rec["outcome"] = "found" if len(sel_list) == 1 else "found_in_pair"
-    elif effect in (rep.get("ambiguous_with") or []):
-        rec["outcome"] = "ambiguous_named"  # another effect selected, the true one named as indistinguishable
+    elif effect in (rep.get("ambiguous_with") or []) + [a["effect"] for a in rep.get("also_consistent") or []]:
+        # another effect selected, the true one named as indistinguishable or as also consistent
+        rec["outcome"] = "ambiguous_named"
     elif rec["unexplained"]:
         rec["outcome"] = "unexplained"
     elif not sel_list:
         alt = rep.get("against_instruments_only") or {}
         rec["against_instruments_only"] = alt.get("selected_effects")
         # hidden by the CFD table's own uncertainty, but named in the report
-        rec["outcome"] = "named_not_adopted" if effect in (alt.get("selected_effects") or []) else "missed"
+        if effect in (alt.get("selected_effects") or []):
+            rec["outcome"] = "named_not_adopted"
+        else:  # not visible: the declared model already fits within the noise (normalised RMS <= 1.2)
+            rec["outcome"] = "missed" if rec["baseline_norm_rms"] > 1.2 else "not_visible"
     else:
         rec["outcome"] = "wrong"
     # how visible the effect was: the baseline error against the noise level the loop used
@@ -141,7 +149,8 @@ def trial(rng, cfg, model, i: int, keep: Path | None = None, only=None) -> dict 
     return rec
 
 
-OUTCOMES = ("found", "found_in_pair", "correct_null", "ambiguous_named", "named_not_adopted", "missed", "wrong",
+OUTCOMES = ("found", "found_in_pair", "correct_null", "ambiguous_named", "named_not_adopted", "not_visible", "missed",
+            "wrong",
             "unexplained", "false_alarm", "error", "no_data")
 
 
@@ -150,6 +159,7 @@ def summary_md(recs: list, seed: int) -> str:
     kinds = ["spring", "loop", "held-stroke", "time"]
     used = [o for o in OUTCOMES if any(r["outcome"] == o for r in recs)]
     lines = [f"Randomised sweep, seed {seed}, {len(recs)} trials (`reports/loop_robustness/sweep.py`).", "",
+             "Outcomes as in the script's docstring and README.md.", "",
              "| data | trials | " + " | ".join(used) + " |", "|---|---|" + "---|" * len(used)]
     for k in kinds + ["all"]:
         rk = [r for r in recs if k == "all" or r["kind"] == k]
@@ -167,14 +177,16 @@ def summary_md(recs: list, seed: int) -> str:
         lines += ["", f"The true size lies inside the loop's reported 95 % interval (`final_params_uncertainty`) in "
                       f"{sum(cov)} of {len(cov)} found effects ({100 * sum(cov) / len(cov):.0f} %)."]
     bad = [r for r in recs if r["outcome"] in ("missed", "wrong", "unexplained", "false_alarm", "error",
-                                               "ambiguous_named", "named_not_adopted")]
+                                               "ambiguous_named", "named_not_adopted", "not_visible")]
     if bad:
         lines += ["", "| trial | data | effect put in | size (SI) | n | noise | baseline p rms % | loop noise p % | "
-                      "outcome | selected | against instruments only |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+                      "baseline normalised RMS | outcome | selected | against instruments only |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in bad:
             sz = "" if r["size"] is None else f"{r['size']:.3g}"
             lines.append(f"| {r['i']} | {r['kind']} | {r['effect']} | {sz} | {r.get('n', '')} | {r['noise']} | "
                          f"{r.get('baseline_p_rms', float('nan')):.2f} | {r.get('noise_p_pct') or float('nan'):.2f} | "
+                         f"{r.get('baseline_norm_rms', float('nan')):.2f} | "
                          f"{r['outcome']} | {r.get('selected')} | {r.get('against_instruments_only') or ''} |")
     return "\n".join(lines) + "\n"
 
@@ -185,6 +197,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--valve", default=None)
     ap.add_argument("--lut", default=None)
+    ap.add_argument("--model", choices=("lut", "analytic"), default="lut",
+                    help="force model of both the data and the loop (as valvelut synth/loop --model)")
     ap.add_argument("--out", default=str(Path(__file__).with_name("sweep.json")))
     ap.add_argument("--keep", help="write each trial's data CSV to this folder (valvelut loop --measured DIR/trialNNN.csv)")
     ap.add_argument("--only", help="comma-separated trial numbers to run the loop on (the others are drawn, not run)")
@@ -194,7 +208,7 @@ def main(argv=None) -> int:
 
     class Args:  # what the CLI passes
         lut = a.lut
-        model = "lut"
+        model = a.model
         valve = a.valve
 
     model = commands.load_model(Args, cfg)
