@@ -10,6 +10,9 @@ Rules (each violation raises :class:`ValveLutError` with one line naming the fil
 - a header line is required and must hold ``q_lpm``, ``p_bar`` and ``x_mm`` (any order, case and
   surrounding blanks ignored); a column may appear only once;
 - blank lines and lines starting with ``#`` are skipped; a UTF-8 byte-order mark is tolerated;
+- the separator is a comma; a header with semicolons (or tabs) and no comma selects that separator
+  instead, and then a decimal comma in the numbers is read as a point (``13,56`` = 13.56), as
+  spreadsheets in many locales write them;
 - every row must have as many fields as the header;
 - values must be numbers (``nan``, ``inf`` and empty cells are refused) and not negative;
   in *static* data (no ``t_s``) flow, pressure and stroke must be > 0 as well, because the
@@ -139,12 +142,12 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write(path, text)
 
 
-def _number(text: str, src: str, line: int, col: str) -> float:
+def _number(text: str, src: str, line: int, col: str, decimal_comma: bool = False) -> float:
     s = text.strip()
     if s == "":
         raise ValveLutError(f"{src}: line {line}: column {col} is empty")
     try:
-        v = float(s)
+        v = float(s.replace(",", ".") if decimal_comma else s)
     except ValueError:
         raise ValveLutError(f"{src}: line {line}: column {col}: {s!r} is not a number") from None
     if not math.isfinite(v):
@@ -167,9 +170,9 @@ def read_csv(path: str | Path) -> Measured:
     return parse_csv(text, src)
 
 
-def _fields(ln: str, src: str, line: int) -> list[str]:
+def _fields(ln: str, src: str, line: int, delimiter: str = ",") -> list[str]:
     try:
-        return next(csv.reader([ln]))
+        return next(csv.reader([ln], delimiter=delimiter))
     except csv.Error as exc:  # e.g. a field above the csv module's size limit
         raise ValveLutError(f"{src}: line {line}: not a CSV row ({exc})") from None
 
@@ -180,7 +183,10 @@ def parse_csv(text: str, src: str = "<text>") -> Measured:
     if not lines:
         raise ValveLutError(f"{src}: empty file (expected a header with {', '.join(REQUIRED)})")
     header_line, header_text = lines[0]
-    header = [h.strip().lower() for h in _fields(header_text, src, header_line)]
+    delim = ","
+    if "," not in header_text:
+        delim = ";" if ";" in header_text else ("\t" if "\t" in header_text else ",")
+    header = [h.strip().lower() for h in _fields(header_text, src, header_line, delim)]
     seen = set()
     for h in header:
         if h in seen:
@@ -197,15 +203,16 @@ def parse_csv(text: str, src: str = "<text>") -> Measured:
     is_ts = "t_s" in col
     has_dir = "direction" in col
     q, p, x, d, t, rows = [], [], [], [], [], []
+    dc = delim != ","  # decimal commas allowed in the numbers (a point stays a point)
     extra_cols = [h for h in header if h not in REQUIRED + OPTIONAL]
     extra = {h: [] for h in extra_cols}
     for line, ln in body:
-        fields = _fields(ln, src, line)
+        fields = _fields(ln, src, line, delim)
         if len(fields) != len(header):
             raise ValveLutError(f"{src}: line {line}: {len(fields)} fields, the header has {len(header)}")
         vals = {}
         for c in REQUIRED:
-            v = _number(fields[col[c]], src, line, c)
+            v = _number(fields[col[c]], src, line, c, dc)
             if not is_ts and v == 0:
                 raise ValveLutError(f"{src}: line {line}: column {c} is 0 (a static point needs flow, "
                                     f"pressure and stroke > 0; the percent error of a closed valve is undefined)")
@@ -220,7 +227,7 @@ def parse_csv(text: str, src: str = "<text>") -> Measured:
                                     f"is not up or down")
             d.append(s)
         if is_ts:
-            t.append(_number(fields[col["t_s"]], src, line, "t_s"))
+            t.append(_number(fields[col["t_s"]], src, line, "t_s", dc))
         for h in extra_cols:
             extra[h].append(fields[col[h]].strip())
         rows.append(line)

@@ -94,3 +94,19 @@ def test_any_valid_table_reads_sorted_and_round_trips(rows):
         assert m.x[j] * 1e3 == pytest.approx(x) and m.direction[j] == d
     again = parse_csv(m.to_csv_text(), "again.csv")
     assert np.allclose(again.q, m.q, rtol=1e-5) and list(again.direction) == list(m.direction)
+
+
+@pytest.mark.parametrize("sep", [";", "\t"])
+def test_semicolon_or_tab_separated_with_decimal_commas(sep):
+    """A spreadsheet export with another separator (and, then, decimal commas) reads the same as the
+    comma file; text columns are carried along unchanged."""
+    rows = [("64,97", "13,56", "0,748", "run 1, valve A"), ("9.96", "8,40", "0.2903", "run 2")]
+    text = "\ufeff" + sep.join(["q_lpm", "p_bar", "x_mm", "note"]) + "\r\n" + \
+        "".join(sep.join(r) + "\r\n" for r in rows)
+    d = parse_csv(text, "eu.csv")
+    assert list(d.q * 60000) == pytest.approx([9.96, 64.97])
+    assert list(d.p / 1e5) == pytest.approx([8.40, 13.56])
+    assert list(d.x * 1e3) == pytest.approx([0.2903, 0.748])
+    assert d.extra["note"] == ["run 2", "run 1, valve A"]
+    with pytest.raises(ValveLutError, match="line 2: column p_bar: '1,2,3' is not a number"):
+        parse_csv(sep.join(["q_lpm", "p_bar", "x_mm"]) + "\n1;1,2,3;0,3\n".replace(";", sep), "eu.csv")
