@@ -750,6 +750,64 @@ def signature(prob: Problem, effect, cfg_base: dict, r0: np.ndarray, idx=None) -
     return {"match": max(match, 0.0), "u_linear": ulin, "J": J, "known": known}
 
 
+def discriminating_points(prob: Problem, cfg_win: dict, alternatives: list, n_grid: int = 25) -> list:
+    """Where a further measurement would tell the selected explanation from each alternative that the
+    data cannot rule out: the two fitted models are evaluated along the data's own path (spring data:
+    flows from half the smallest to 1.5x the largest measured flow; held stroke: the same, with the
+    stroke following a straight line x(Q) through the data) and the point where they differ most,
+    relative to the instrument accuracy, is returned with the difference in p and x [%].  Points the
+    model would have to clamp (outside the table) or where the valve closes are skipped.
+    ``alternatives``: [(name, cfg)]."""
+    if prob.mode == "time" or not alternatives:
+        return []
+    d = prob.data
+    qmin, qmax = float(np.min(d.q)), float(np.max(d.q))
+    qg = np.linspace(0.5 * qmin, 1.5 * qmax, n_grid)
+    if prob.mode == "held-stroke":
+        if d.n < 2 or np.ptp(d.q) <= 0:
+            return []
+        c1, c0 = np.polyfit(d.q, d.x, 1)
+        xg = c1 * qg + c0
+    else:
+        xg = np.full(n_grid, float(np.median(d.x)))
+    model = prob.model
+    acc = prob.accuracy
+
+    def at(cfg, i):
+        g = Measured(q=qg[i:i + 1], p=np.ones(1), x=xg[i:i + 1], source="grid")
+        pr = Problem(data=g, model=model, mode=prob.mode, cfg0=prob.cfg0, accuracy=acc, model_uncertainty=False)
+        before = int(getattr(model, "clamped", 0))
+        try:
+            pp, xx = pr.predict(cfg)
+        except ValveLutError:
+            return None
+        if int(getattr(model, "clamped", 0)) != before or not np.isfinite(pp[0]) or \
+                (prob.mode != "held-stroke" and not np.isfinite(xx[0])):
+            return None
+        return float(pp[0]), float(xx[0])
+
+    ok = [i for i in range(n_grid) if xg[i] > 0]
+    win = {i: at(cfg_win, i) for i in ok}
+    out = []
+    for name, cfg_alt in alternatives:
+        best = None
+        for i in ok:
+            a = win[i]
+            b = at(cfg_alt, i) if a else None
+            if not a or not b or a[0] <= 0:
+                continue
+            dp = (b[0] - a[0]) / a[0]
+            dx = (b[1] - a[1]) / a[1] if prob.mode != "held-stroke" and a[1] > 0 else 0.0
+            z = math.hypot(dp, dx) / acc
+            if best is None or z > best["separation_sigma"]:
+                best = {"alternative": name, "q_lpm": float(qg[i] / LPM), "x_mm": float(xg[i] * 1e3),
+                        "p_diff_pct": 100 * dp, "x_diff_pct": 100 * dx if prob.mode != "held-stroke" else None,
+                        "separation_sigma": z, "inside_data_range": bool(qmin <= qg[i] <= qmax)}
+        if best:
+            out.append(best)
+    return out
+
+
 def aicc(chi2: float, k: int, n: int) -> float:
     d = n - k - 1
     return chi2 + 2 * k + (2 * k * (k + 1) / d if d > 0 else math.inf)
@@ -1262,6 +1320,21 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
         tf0 = step_features(prob, p0, x0)
         report["step_features"] = {"measured": tf0["measured"], "declared_model": tf0["model"],
                                    "final_model": step_features(prob, p1, x1)["model"]}
+    alts = [r for r in rows[1:] if r["effect"] in ambiguous + [a["effect"] for a in also]] if selected and not pair \
+        and len(chain) == 1 else []
+    if alts:
+        report["discriminating_points"] = discriminating_points(prob, cfg_final, [(r["effect"], r["_fit"].cfg)
+                                                                                 for r in alts])
+        parts = [f"{t['alternative']}: at {t['q_lpm']:.3g} l/min" + (f", x {t['x_mm']:.3g} mm" if mode == "held-stroke"
+                                                                      else "")
+                 + f" the two differ by {t['p_diff_pct']:+.2f} % in p"
+                 + (f" and {t['x_diff_pct']:+.2f} % in x" if t.get("x_diff_pct") is not None else "")
+                 + f" ({t['separation_sigma']:.1f} x the instrument accuracy"
+                 + ("" if t["inside_data_range"] else ", outside the measured flows") + ")"
+                 for t in report["discriminating_points"]]
+        if parts:
+            report["selected_reason"] += " A measurement that would decide (discriminating_points): " + \
+                "; ".join(parts) + "."
     if prob.model_uncertainty and "model_cd_pct" in noise and not selected:
         # nothing selected with the CFD table's own uncertainty in the noise level: what the same data
         # say against the instruments alone (the table taken as exact), so that an effect the table's

@@ -316,3 +316,30 @@ def test_a_small_effect_is_never_a_confident_wrong_answer(cfg, size, seed):
     for a in rep["also_consistent"]:
         assert 0 <= a["score_gap"] < loop.SELECT_MARGIN
         assert a["effect"] in rep["selected_reason"]
+
+
+@pytest.mark.parametrize("size,seed", [(4e-12, 305), (8e-12, 301)])
+def test_the_suggested_measurement_decides_between_the_explanations(cfg, size, seed):
+    """When the data cannot rule out an alternative, the report says where a further measurement would
+    tell them apart (discriminating_points); three readings taken there on the true valve make the
+    loop pick the true effect (leakage, which it had ranked behind a stroke offset)."""
+    from lumped import forces
+    from lumped.measured import LPM, Measured
+
+    model = forces.AnalyticForceModel(cfg)
+    data, _ = synth.generate(cfg, model, "leakage", size, mode="held-stroke", n=12, noise=NOISE, seed=seed)
+    rep = loop.run_loop(data, model, cfg, mode="auto")["report"]
+    assert rep["selected"] == "stroke_offset"
+    (pt,) = [t for t in rep["discriminating_points"] if t["alternative"] == "leakage"]
+    assert pt["separation_sigma"] > 3
+    assert pt["q_lpm"] < np.min(data.q) / LPM  # leakage is relatively largest at small flow
+    assert "discriminating_points" in rep["selected_reason"]
+    truth = synth.true_config(cfg, "leakage", size)
+    q = np.full(3, pt["q_lpm"] * LPM)
+    x = np.full(3, pt["x_mm"] * 1e-3)
+    p = np.atleast_1d(steady.orifice_pressure(truth, model, q, x))
+    e = np.random.default_rng(seed + 1).standard_normal((3, 3)) * NOISE
+    more = Measured(q=np.r_[data.q, q * (1 + e[0])], p=np.r_[data.p, p * (1 + e[1])], x=np.r_[data.x, x * (1 + e[2])])
+    rep2 = loop.run_loop(more, model, cfg, mode="auto")["report"]
+    assert rep2["selected"] == "leakage", rep2["selected_reason"]
+    assert rep2["final_params"]["hydraulics.leak_coefficient"] == pytest.approx(size, rel=0.5)
