@@ -199,7 +199,12 @@ def cmd_run(args) -> int:
     if args.dry_run:
         cmd.append("-n")
     cmd += extra
-    return subprocess.call(cmd, cwd=workdir)
+    # the rules' shell lines call `valvelut ...`: the environment this one runs from comes first on
+    # PATH, so `.venv/bin/valvelut run` works without activating the environment
+    env = dict(os.environ)
+    bindir = str(Path(sys.executable).parent)
+    env["PATH"] = bindir + os.pathsep + env.get("PATH", "")
+    return subprocess.call(cmd, cwd=workdir, env=env)
 
 
 def _add_valve(p):
