@@ -1,7 +1,7 @@
 """A copy of luts/reference_prv.h5 moved along the model-form direction: Cd and flow divided by
 (1 + lam * d_cd(Re)), the axial and pressure force by (1 + lam * d_force(Re)), with the signed
-differences of the steady table from the transient laminar time means (reports/cfd_fidelity/
-model_form.json) interpolated in log gap Re.  lam = 1: the table on the laminar time means.
+differences of the steady table from the transient laminar time means (the reference valve's
+`uncertainty.model_study`, reports/cfd_fidelity/gap14/model_form.json) interpolated in log gap Re.  lam = 1: the table on the laminar time means.
 
     .venv/bin/python reports/loop_dalla_vedova/scripts/model_form_table.py 1 /tmp/lam1.h5
     valvelut loop --measured ../shared/data/prv_static_dalla_vedova.csv --lut /tmp/lam1.h5 --model-uncertainty off
@@ -14,12 +14,13 @@ import h5py
 import numpy as np
 
 from pipeline import lut as plut
+from valvelut import config
 
 lam = float(sys.argv[1]) if len(sys.argv) > 1 else 1.0
 out = sys.argv[2] if len(sys.argv) > 2 else f"/tmp/lam{lam:g}.h5"
 src = "luts/reference_prv.h5"
 terms = sorted((r["steady"]["re_gap"], r["d_cd_steady"], r["d_force_steady"])
-               for r in json.load(open("reports/cfd_fidelity/model_form.json"))["points"])
+               for r in json.load(open(config.load()["uncertainty"]["model_study"]))["points"])
 lre = np.log([t[0] for t in terms])
 table = plut.read(src)
 lre_table = np.log(table.tables["re_gap"])
