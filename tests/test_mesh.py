@@ -156,7 +156,8 @@ def test_poppet_projected_area(cfg, built, x):
 
 
 def test_stem_variant_and_refinement(tmp_path):
-    cfg = vc.load(overrides={**TEST_GEOMETRY, "geometry.stem_diameter": 4e-3, "mesh.refinement": 1.5})
+    cfg = vc.load(overrides={**TEST_GEOMETRY, "geometry.stem_diameter": 4e-3, "mesh.refinement": 1.5,
+                              "mesh.cells_across_gap": 10})
     res = mesh.build(cfg, 0.25e-3, tmp_path)
     assert res["check_mesh_ok"]
     assert res["cells_across_gap"] == 15

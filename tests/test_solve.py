@@ -557,7 +557,8 @@ def test_case_of_another_stroke_starts_from_the_neighbouring_stroke_cell_by_cell
     dp; a mesh of another refinement is not a source (cold start with a note)."""
     from pipeline import mesh
 
-    cfg = valvelut.config.load(overrides={"mesh.refinement": 0.5, "solver.turbulence": "laminar",
+    cfg = valvelut.config.load(overrides={"mesh.refinement": 0.5, "mesh.cells_across_gap": 10,
+                                          "solver.turbulence": "laminar",
                                           "solver.max_iterations": 300, "solver.min_iterations": 100})
     mesh.build(cfg, 0.3e-3, tmp_path / "m03")
     mesh.build(cfg, 0.4e-3, tmp_path / "m04")
