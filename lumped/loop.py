@@ -694,14 +694,14 @@ def param_intervals(prob: Problem, fit: Fit, cfg_base: dict) -> dict:
     names = []
     for e in fit.effects:
         names += [p.key for p in e.params]
+    v0 = _values(fit.effects, cfg_base, u, prob.ctx)
     for j, key in enumerate(names):
-        v0 = _values(fit.effects, cfg_base, u, prob.ctx)[key]
         ends = []
         for z in (-1.0, 1.0, -1.96, 1.96):
             uj = u.copy()
             uj[j] = float(np.clip(u[j] + z * su[j], lo[j], hi[j]))
             ends.append(_values(fit.effects, cfg_base, uj, prob.ctx)[key])
-        out[key] = {"value": float(v0), "sd": float(abs(ends[1] - ends[0]) / 2.0),
+        out[key] = {"value": float(v0[key]), "sd": float(abs(ends[1] - ends[0]) / 2.0),
                     "ci95": [float(min(ends[2], ends[3])), float(max(ends[2], ends[3]))],
                     "scaled_by_reduced_chi2": float(scale)}
     return out

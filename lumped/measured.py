@@ -183,9 +183,7 @@ def parse_csv(text: str, src: str = "<text>") -> Measured:
     if not lines:
         raise ValveLutError(f"{src}: empty file (expected a header with {', '.join(REQUIRED)})")
     header_line, header_text = lines[0]
-    delim = ","
-    if "," not in header_text:
-        delim = ";" if ";" in header_text else ("\t" if "\t" in header_text else ",")
+    delim = next((c for c in ",;\t" if c in header_text), ",")  # the first of these the header uses
     header = [h.strip().lower() for h in _fields(header_text, src, header_line, delim)]
     seen = set()
     for h in header:
