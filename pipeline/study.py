@@ -90,9 +90,12 @@ def observed_order(e21: float, e32: float, r21: float, r32: float, iters: int = 
 def gci(phi, h, p_formal: float = 2.0, p_min: float = 0.5, fs: float = FS_THREE_GRID) -> GciResult:
     """Three-grid GCI.  ``phi`` and ``h`` are (fine, medium, coarse) values and cell sizes.
 
-    Monotone convergence (0 < R = eps21/eps32 < 1): observed p, bounded to [p_min, p_formal] (an
+    Monotone convergence (R = eps21/eps32 > 0 and a positive order exists: phi_k = phi_ext + C h_k^p
+    gives eps32/eps21 = r21^p (r32^p - 1) / (r21^p - 1), which rises from ln r32 / ln r21 at p -> 0,
+    so 1/R must exceed that; with a constant ratio this is the usual 0 < R < 1, with r21 = 2 and
+    r32 = sqrt(2) a first-order sequence has R = 1.21): observed p, bounded to [p_min, p_formal] (an
     order above the scheme's formal order is not credited: more conservative), Fs = 1.25.
-    Oscillatory (R < 0) or divergent (R > 1) or p outside the bounds: the formal order with Fs = 3
+    Oscillatory (R < 0) or divergent (no positive order) or p outside the bounds: the formal order with Fs = 3
     (Roache's two-grid safety) on the largest of |eps21|, |eps32| -- a band, not an extrapolation.
     GCI of mesh k = Fs |phi_k - phi_ext| / |phi_k| with phi_ext from the (bounded) order, i.e.
     GCI_fine = Fs e_a21 / (r21^p - 1) for the fine mesh (Celik's formula) and the same band measured
@@ -109,7 +112,7 @@ def gci(phi, h, p_formal: float = 2.0, p_min: float = 0.5, fs: float = FS_THREE_
                          0.0, 0.0, 0.0, (0.0, 0.0, 0.0), fs)
     R = e21 / e32 if e32 != 0 else float("inf")
     p_obs = observed_order(e21, e32, r21, r32)
-    if 0 < R < 1 and math.isfinite(p_obs):
+    if 0 < R and 1.0 / R > math.log(r32) / math.log(r21) and math.isfinite(p_obs):
         conv = "monotone"
         p = min(max(p_obs, p_min), p_formal)
         fs_used = fs if p_min <= p_obs <= p_formal else max(fs, FS_TWO_GRID) if p_obs < p_min else fs

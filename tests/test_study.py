@@ -41,6 +41,21 @@ def test_gci_unequal_ratios():
     assert res.phi_ext == pytest.approx(5.0, rel=1e-10)
 
 
+@pytest.mark.parametrize("p", [0.8, 1.0, 2.0])
+def test_gci_first_order_with_a_halved_then_sqrt2_mesh_is_monotone(p):
+    """r21 = 2, r32 = sqrt(2) (refinements 4 / 2 / 1.41): a first-order sequence has eps21 > eps32
+    (R = 1.21), yet it converges; it is monotone with its order, not 'divergent'."""
+    hs = [1.0, 2.0, 2.0 * math.sqrt(2.0)]
+    res = study.gci(_seq(p, hs, phi0=0.5, c=0.002), hs)
+    assert res.convergence == "monotone"
+    assert res.p_observed == pytest.approx(p, rel=1e-8)
+    assert res.phi_ext == pytest.approx(0.5, rel=1e-10)
+    # a sequence whose differences shrink too fast toward the coarse mesh for any positive order
+    # (eps32 / eps21 below ln r32 / ln r21 = 0.5) is divergent
+    res = study.gci([0.5, 0.502, 0.5029], hs)
+    assert res.convergence == "divergent" and res.fs == 3.0
+
+
 def test_gci_order_above_formal_is_bounded():
     hs = [1.0, 2.0, 4.0]
     res = study.gci(_seq(3.0, hs, c=0.01), hs, p_formal=2.0)
