@@ -883,7 +883,8 @@ def free_orifice_reference(q: np.ndarray, p: np.ndarray, x: np.ndarray, p_out: n
     flexible orifice the effect library can make of a table with a *constant* discharge coefficient,
     p = p_out + R Q^2 + rho/2 (Q / (k (x - s)))^2, with k = Cd pi d free, the stroke zero s free
     and a series restriction R >= 0 free (nested: k, s; then k, s, R).  Percent errors in p of the
-    fit and, for small data sets, leave-one-out.  If even this family cannot follow the data to the
+    fit and, for small data sets, leave-one-out (down to n - 1 = number of parameters: the others then
+    fix the law exactly and the left-out point is a true prediction).  If even this family cannot follow the data to the
     noise, the loop's residual is in the data's shape (scatter, or a flow area that is not straight
     in x), not only in the table; if it can and the table cannot, the table's Cd trend is what is
     wrong."""
@@ -923,7 +924,7 @@ def free_orifice_reference(q: np.ndarray, p: np.ndarray, x: np.ndarray, p_out: n
         rec = {"params": {"k_m": float(th[0]), "s_mm": float(th[1] * 1e3),
                           **({"R_bar_at_60_lpm": float(th[2] * (60 / 6e4) ** 2 / 1e5)} if nparam > 2 else {})},
                "p_rms_pct": float(np.sqrt(np.mean(e ** 2))), "p_max_pct": float(np.max(np.abs(e)))}
-        if loo and n - 1 > nparam:
+        if loo and n - 1 >= nparam:  # n - 1 = nparam: the left-out point is predicted by the exact fit
             el = []
             for j in range(n):
                 keep = np.delete(every, j)

@@ -251,6 +251,12 @@ def test_free_orifice_reference_recovers_a_constant_cd_orifice_with_offset_and_s
     assert three["params"]["s_mm"] == pytest.approx(0.15, rel=1e-5)
     assert three["params"]["R_bar_at_60_lpm"] == pytest.approx(r * 1e-6 / 1e5, rel=1e-4)
     assert out["k_s"]["p_rms_pct"] > 0.1 and out["k_s"]["loo_p_max_pct"] >= out["k_s"]["p_max_pct"]
+    # four points: each three fix the three-parameter law exactly, and the fourth is predicted by it
+    four = free_orifice_reference(q[::2], p[::2], x[::2], np.full(4, 1e5), rho)["k_s_R"]
+    assert four["loo_p_max_pct"] < 1e-3
+    bent = p[::2] * np.array([1.0, 1.03, 1.0, 1.0])  # one point 3 % off the law: no exact three-point fit hides it
+    four = free_orifice_reference(q[::2], bent, x[::2], np.full(4, 1e5), rho)["k_s_R"]
+    assert four["loo_p_max_pct"] > 2.0
 
 
 def test_an_effect_the_tables_uncertainty_hides_is_named_against_the_instruments():
