@@ -251,7 +251,10 @@ STATIC_EFFECTS = ("dry_friction", "back_pressure", "stroke_offset", "preload_err
 TIME_EFFECTS = ("entrained_air", "damping")
 
 
-def candidates(mode: str, has_branches: bool, names=None) -> tuple[list[Effect], list[dict]]:
+STROKE_ONLY = ("stroke_offset",)  # effects on the stroke reading alone: invisible without a stroke column
+
+
+def candidates(mode: str, has_branches: bool, names=None, has_x: bool = True) -> tuple[list[Effect], list[dict]]:
     """Effects the data of this mode can identify, and the excluded ones with the reason."""
     names = list(names) if names else list(LIBRARY)
     ok, excluded = [], []
@@ -261,6 +264,9 @@ def candidates(mode: str, has_branches: bool, names=None) -> tuple[list[Effect],
             raise ValveLutError(f"--effects: unknown effect {n!r} (known: {', '.join(LIBRARY)})")
         e = LIBRARY[n]
         good, why = e.identifiable(mode, has_branches)
+        if good and not has_x and n in STROKE_ONLY:
+            good, why = False, ("changes only the stroke reading, and the data have no stroke column (x_mm): "
+                                "a p-Q characteristic carries no information on it")
         if good:
             ok.append(e)
         else:

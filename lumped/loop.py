@@ -76,6 +76,9 @@ def detect_mode(data: Measured, cfg: dict, model) -> tuple[str, str]:
 
     if data.is_time_series:
         return "time", "the file has a t_s column (time series)"
+    if not data.has_x:
+        return "spring", ("the file has no stroke column (x_mm): a pressure-flow characteristic of the valve on its "
+                          "spring, fitted on p alone")
     m = adapt(model, cfg)
     xt = np.maximum(data.x - cfg["sensor"]["stroke_offset"], 0.0)
     dp = np.maximum(data.p - steady.outlet_pressure(cfg, data.q), 1.0)
@@ -122,7 +125,7 @@ class Problem:
     def __post_init__(self):
         self._memo = {}
         self.ctx = fx.scale_context(self.data.q, self.data.p, self.data.x)
-        if self.mode == "held-stroke":
+        if self.mode == "held-stroke" or not self.data.has_x:
             self.fit_outputs = ("p",)
         n = self.data.n
         if self.sigma_p is None:
@@ -405,6 +408,9 @@ def estimate_noise(prob: Problem, cfg: dict, p0: np.ndarray, x0: np.ndarray) -> 
     est = {}
     for name, e in (("p", ep), ("x", ex)):
         vals, ns = [], []
+        if name == "x" and not data.has_x:
+            est["x"], est["x_n"] = None, 0
+            continue
         if prob.mode == "time":
             groups = [np.arange(data.n)]
             coord = data.t
@@ -479,7 +485,8 @@ def estimate_noise(prob: Problem, cfg: dict, p0: np.ndarray, x0: np.ndarray) -> 
     out["sigma_p"] = sig_p
     out["sigma_x"] = sig_x
     out["p_pct"] = 100 * float(np.sqrt(np.mean(sig_p ** 2)))
-    out["x_pct"] = 100 * float(np.sqrt(np.mean(sig_x ** 2)))
+    # no stroke reading: no x noise (the x residuals are not fitted; sigma_x stays for the model's own use)
+    out["x_pct"] = 100 * float(np.sqrt(np.mean(sig_x ** 2))) if data.has_x else None
     return out
 
 
@@ -499,7 +506,8 @@ def model_uncertainty(prob: "Problem", cfg: dict):
     u = np.where(np.isfinite(u), u, np.nanmax(u))
     xs, ps = np.asarray(lut.axes["stroke"], float), np.asarray(lut.axes["pressure_drop"], float)
     d = prob.data
-    xt = np.clip(d.x - cfg["sensor"]["stroke_offset"], xs[0], xs[-1])
+    x_rep = d.x if d.has_x else prob.predict(cfg)[1]  # no stroke reading: where the model puts the poppet
+    xt = np.clip(np.nan_to_num(x_rep - cfg["sensor"]["stroke_offset"], nan=xs[0]), xs[0], xs[-1])
     dp = np.clip(d.p - np.asarray(steady.outlet_pressure(cfg, d.q), float), ps[0], ps[-1])
     return RegularGridInterpolator((xs, ps), u)(np.column_stack([xt, dp]))
 
@@ -768,8 +776,8 @@ def discriminating_points(prob: Problem, cfg_win: dict, alternatives: list, n_gr
             return []
         c1, c0 = np.polyfit(d.q, d.x, 1)
         xg = c1 * qg + c0
-    else:
-        xg = np.full(n_grid, float(np.median(d.x)))
+    else:  # spring mode: the stroke is an output, not an input of the grid points
+        xg = np.full(n_grid, float(np.median(d.x)) if d.has_x else 1e-4)
     model = prob.model
     acc = prob.accuracy
 
@@ -1003,6 +1011,9 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
         if mode != "time" and data.is_time_series:
             raise ValveLutError(f"{data.source}: the file has a t_s column (a time series); use --mode time or auto")
         mode_reason = "given by --mode"
+        if mode == "held-stroke" and not data.has_x:
+            raise ValveLutError(f"{data.source}: --mode held-stroke needs the stroke column x_mm (the stroke is the "
+                                f"input of an orifice point)")
     log(f"mode: {mode} ({mode_reason})")
     if hasattr(model, "clamp"):
         model.clamp = True  # fits may wander outside the table; the final evaluation reports clamps
@@ -1022,9 +1033,9 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     criterion = "LOO" if use_loo else "AICc"
     score0 = chi2_0 if use_loo else aicc(chi2_0, 0, n_res)
     log(f"baseline: p rms {100 * np.sqrt(np.mean(ep0 ** 2)):.3f} %, x rms {100 * np.sqrt(np.mean(ex0 ** 2)):.3f} %, "
-        f"noise p {noise['p_pct']:.3f} % x {noise['x_pct']:.3f} %")
+        f"noise p {noise['p_pct']:.3f} % x {_pct(noise['x_pct'])} %")
 
-    cands, excluded = fx.candidates(mode, data.has_branches, effect_names)
+    cands, excluded = fx.candidates(mode, data.has_branches, effect_names, has_x=data.has_x)
     results = {}
     jobs = [(prob, e.name, cfg0, r0, use_loo) for e in cands]
     # candidate fits are independent: spread them over processes for large data sets only
@@ -1212,9 +1223,12 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
         if mode == "time":
             tf = step_features(prob, p0, x0)
             reason += (f"; step response: measured initial pressure rise {tf['measured']['rise_bar_per_ms']:.3g} "
-                       f"bar/ms vs {tf['model']['rise_bar_per_ms']:.3g} in the declared model, stroke overshoot "
-                       f"{tf['measured']['x_overshoot']:.2f} vs {tf['model']['x_overshoot']:.2f}, oscillation period "
-                       f"{_fmt_ms(tf['measured']['period_ms'])} vs {_fmt_ms(tf['model']['period_ms'])}.")
+                       f"bar/ms vs {tf['model']['rise_bar_per_ms']:.3g} in the declared model")
+            if data.has_x:
+                reason += (f", stroke overshoot {tf['measured']['x_overshoot']:.2f} vs "
+                           f"{tf['model']['x_overshoot']:.2f}, oscillation period "
+                           f"{_fmt_ms(tf['measured']['period_ms'])} vs {_fmt_ms(tf['model']['period_ms'])}")
+            reason += "."
         else:
             reason += (f"; its first-order signature matches {100 * b['signature_match']:.0f} % of the baseline "
                        f"residual pattern.")
@@ -1353,13 +1367,18 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
                 report["selected_reason"] = report["selected_reason"].rstrip() + "."
             report["selected_reason"] += (
                 f" Against the instruments alone (the CFD table taken as exact: noise p {sr['noise']['p_pct']:.2f} %, "
-                f"x {sr['noise']['x_pct']:.2f} % instead of {noise['p_pct']:.2f} %, {noise['x_pct']:.2f} %) the data "
+                f"x {_pct(sr['noise']['x_pct'], 2)} % instead of {noise['p_pct']:.2f} %, {_pct(noise['x_pct'], 2)} %) the data "
                 f"would select {' + '.join(sr['selected_effects'])} ({sizes}; p rms {sr['final']['p_rms_pct']:.2f} %): "
                 "an effect of the size of the table's own uncertainty, which these data cannot tell from the table's "
                 "error (against_instruments_only; --model-uncertainty off to adopt it).")
     report["seconds"] = time.perf_counter() - t0
     return {"report": report, "prob": prob, "cfg_final": cfg_final, "cfg0": cfg0,
             "pred0": (p0, x0), "pred1": (p1, x1), "rows": rows}
+
+
+def _pct(v, digits: int = 3) -> str:
+    """A percentage for a message, or n/a (e.g. x figures of data without a stroke column)."""
+    return "n/a" if v is None or not math.isfinite(v) else f"{v:.{digits}f}"
 
 
 def _fmt_ms(v) -> str:
@@ -1400,7 +1419,10 @@ def step_features(prob: Problem, p_model: np.ndarray, x_model: np.ndarray) -> di
         return {"rise_bar_per_ms": rise, "x_overshoot": over, "period_ms": period}
 
     del wins
-    return {"measured": feats(d.p, d.x), "model": feats(p_model, x_model)}
+    measured = feats(d.p, d.x)
+    if not d.has_x:  # no stroke reading: no measured stroke features
+        measured.update(x_overshoot=None, period_ms=None)
+    return {"measured": measured, "model": feats(p_model, x_model)}
 
 
 def identify_dynamics(prob: Problem, cfg0: dict, noise_var: float, starts=None) -> dict:
@@ -1542,6 +1564,12 @@ def write_plots(result: dict, outdir, title: str = "") -> list[str]:
 
     fig, axes = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
     for ax, e0, e1, name, sig in ((axes[0], ep0, ep1, "p", prob.sigma_p), (axes[1], ex0, ex1, "x", prob.sigma_x)):
+        if name == "x" and not d.has_x:
+            ax.text(0.5, 0.5, "no stroke column (x_mm) in the data: p alone was fitted", transform=ax.transAxes,
+                    ha="center", va="center", fontsize=9, color="0.3")
+            ax.set_ylabel("x: (model - measured)/measured [%]")
+            ax.set_xlim(float(np.min(xcoord)), float(np.max(xcoord)))
+            continue
         for b in ("up", "down"):
             s = dirs == b
             if not np.any(s):
@@ -1591,7 +1619,8 @@ def write_plots(result: dict, outdir, title: str = "") -> list[str]:
                 continue
             lab = f" ({b})" if d.has_branches else ""
             axes[0].plot(d.q[s] / LPM, d.p[s] / BAR, marks[b][0], color="k", mfc="none", label=f"measured{lab}")
-            axes[1].plot(d.q[s] / LPM, d.x[s] / MM, marks[b][0], color="k", mfc="none")
+            if d.has_x:
+                axes[1].plot(d.q[s] / LPM, d.x[s] / MM, marks[b][0], color="k", mfc="none")
             for key, color, what in (("base", "tab:red", "declared model"), ("final", "tab:blue", f"+ {sel}")):
                 if (key, b) in curves:
                     qq, pp, xx = curves[(key, b)]
@@ -1606,6 +1635,8 @@ def write_plots(result: dict, outdir, title: str = "") -> list[str]:
                     axes[1].plot(d.q[s] / LPM, x1[s] / MM, "+", color="tab:blue", ms=10, mew=1.5, label=f"+ {sel}")
                 axes[1].legend(fontsize=7)
         name = "characteristic.png"
+        if not d.has_x:
+            axes[1].set_title("the model's stroke (the data have no stroke column)", fontsize=8)
         if prob.mode == "held-stroke":
             axes[0].set_title("held stroke: p of the model along the measured (Q, x) path", fontsize=8)
             axes[1].set_title("model stroke: the one that passes the measured Q at the measured p", fontsize=8)
@@ -1712,7 +1743,7 @@ def _print_summary(rep: dict) -> None:
                 f"x rms {f(s['x_rms_pct'])} % max {f(s['x_max_pct'])} %")
 
     print(f"mode: {rep['mode']} - {rep['mode_reason']}")
-    print(f"noise: p {rep['noise']['p_pct']:.3f} %, x {rep['noise']['x_pct']:.3f} % ({rep['noise']['source']})")
+    print(f"noise: p {rep['noise']['p_pct']:.3f} %, x {_pct(rep['noise']['x_pct'])} % ({rep['noise']['source']})")
     print(f"baseline: {fmt(rep['baseline'])}")
     print(f"{'effect':16s} {'score':>10s} {'d_score':>9s} {'p_rms%':>8s} {'x_rms%':>8s} {'sig.match':>9s}  size")
     for c in rep["candidates"]:
@@ -1757,7 +1788,7 @@ def _print_summary(rep: dict) -> None:
 def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
     """A short Markdown account of a loop report (for committed reference runs)."""
     def f(v, d=2):
-        return "n/a" if v is None else f"{v:.{d}f}"
+        return "n/a" if v is None or not math.isfinite(v) else f"{v:.{d}f}"
 
     L = [f"# {title}", ""]
     inp = rep.get("inputs", {})
@@ -1831,10 +1862,14 @@ def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
               "| line | Q l/min | p bar | x mm | p model0 | x model0 | p model | x model | err p % | err x % |"
               + (" LOO p % | LOO x % |" if loo else ""),
               "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if loo else "")]
+        def g(v, spec):  # a number of the per-point table, or "–" (no stroke reading, no model answer)
+            return "–" if v is None or not math.isfinite(v) else format(v, spec)
+
         for r in pp:
-            L.append(f"| {r['row']} | {r['q_lpm']:.2f} | {r['p_bar']:.3f} | {r['x_mm']:.4f} | {r['p_model0_bar']:.3f} | "
-                     f"{r['x_model0_mm']:.4f} | {r['p_model_bar']:.3f} | {r['x_model_mm']:.4f} | {r['p_err_pct']:+.2f} | "
-                     f"{r['x_err_pct']:+.2f} |" + (f" {r['p_err_loo_pct']:+.2f} | {r['x_err_loo_pct']:+.2f} |" if loo else ""))
+            L.append(f"| {r['row']} | {g(r['q_lpm'], '.2f')} | {g(r['p_bar'], '.3f')} | {g(r['x_mm'], '.4f')} | "
+                     f"{g(r['p_model0_bar'], '.3f')} | {g(r['x_model0_mm'], '.4f')} | {g(r['p_model_bar'], '.3f')} | "
+                     f"{g(r['x_model_mm'], '.4f')} | {g(r['p_err_pct'], '+.2f')} | {g(r['x_err_pct'], '+.2f')} |"
+                     + (f" {g(r['p_err_loo_pct'], '+.2f')} | {g(r['x_err_loo_pct'], '+.2f')} |" if loo else ""))
     if rep.get("plots"):
         L += ["", "Plots: " + ", ".join(f"[{Path(p).name}]({Path(p).name})" for p in rep["plots"])]
     return "\n".join(L) + "\n"

@@ -8,7 +8,9 @@ Rules (each violation raises :class:`ValveLutError` with one line naming the fil
 (1-based line number in the file), the column and the value):
 
 - a header line is required and must hold ``q_lpm``, ``p_bar`` and ``x_mm`` (any order, case and
-  surrounding blanks ignored); a column may appear only once;
+  surrounding blanks ignored); a column may appear only once.  A file without ``x_mm`` is read as
+  a pressure-flow characteristic of a bench with no stroke sensor (:attr:`Measured.has_x` false, x
+  NaN): the loop then fits p alone, and needs the stroke for held-stroke data;
 - blank lines and lines starting with ``#`` are skipped; a UTF-8 byte-order mark is tolerated;
 - the separator is a comma; a header with semicolons (or tabs) and no comma selects that separator
   instead, and then a decimal comma in the numbers is read as a point (``13,56`` = 13.56), as
@@ -46,6 +48,7 @@ BAR = 1.0e5  # Pa per bar
 MM = 1.0e-3  # m per mm
 
 REQUIRED = ("q_lpm", "p_bar", "x_mm")
+NEEDED = ("q_lpm", "p_bar")  # x_mm may be absent: a p-Q characteristic without a stroke sensor
 OPTIONAL = ("direction", "t_s")
 DIRECTIONS = ("up", "down")
 
@@ -56,7 +59,7 @@ class Measured:
 
     q: np.ndarray  # m3/s
     p: np.ndarray  # Pa gauge (inlet)
-    x: np.ndarray  # m
+    x: np.ndarray  # m (NaN everywhere when the bench had no stroke sensor)
     direction: np.ndarray | None = None  # array of "up"/"down", or None (single branch)
     t: np.ndarray | None = None  # s, time series
     rows: np.ndarray | None = None  # 1-based line numbers in the source file
@@ -79,6 +82,11 @@ class Measured:
     @property
     def n(self) -> int:
         return int(len(self.q))
+
+    @property
+    def has_x(self) -> bool:
+        """True when the data carry a stroke reading (False: a p-Q characteristic only)."""
+        return bool(self.n) and bool(np.all(np.isfinite(self.x)))
 
     @property
     def has_branches(self) -> bool:
@@ -107,7 +115,7 @@ class Measured:
 
     def to_csv_text(self) -> str:
         buf = io.StringIO()
-        cols = ["q_lpm", "p_bar", "x_mm"]
+        cols = ["q_lpm", "p_bar"] + (["x_mm"] if self.has_x else [])
         if self.direction is not None:
             cols.append("direction")
         if self.t is not None:
@@ -190,10 +198,11 @@ def parse_csv(text: str, src: str = "<text>") -> Measured:
         if h in seen:
             raise ValveLutError(f"{src}: line {header_line}: column {h!r} appears twice in the header")
         seen.add(h)
-    missing = [c for c in REQUIRED if c not in header]
+    missing = [c for c in NEEDED if c not in header]
     if missing:
         raise ValveLutError(f"{src}: missing column {missing[0]} (header: {header_text.strip()!r}; "
-                            f"required: {', '.join(REQUIRED)})")
+                            f"required: {', '.join(NEEDED)}, and x_mm where the stroke was measured)")
+    numeric = [c for c in REQUIRED if c in header]
     body = lines[1:]
     if not body:
         raise ValveLutError(f"{src}: no data rows after the header")
@@ -209,7 +218,7 @@ def parse_csv(text: str, src: str = "<text>") -> Measured:
         if len(fields) != len(header):
             raise ValveLutError(f"{src}: line {line}: {len(fields)} fields, the header has {len(header)}")
         vals = {}
-        for c in REQUIRED:
+        for c in numeric:
             v = _number(fields[col[c]], src, line, c, dc)
             if not is_ts and v == 0:
                 raise ValveLutError(f"{src}: line {line}: column {c} is 0 (a static point needs flow, "
@@ -217,7 +226,7 @@ def parse_csv(text: str, src: str = "<text>") -> Measured:
             vals[c] = v
         q.append(vals["q_lpm"] * LPM)
         p.append(vals["p_bar"] * BAR)
-        x.append(vals["x_mm"] * MM)
+        x.append(vals["x_mm"] * MM if "x_mm" in vals else math.nan)
         if has_dir:
             s = fields[col["direction"]].strip().lower()
             if s not in DIRECTIONS:

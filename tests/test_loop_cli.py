@@ -51,7 +51,7 @@ def test_seed_table_auto_detects_held_stroke(tmp_path, capsys):
 
 @pytest.mark.parametrize("body,needle", [
     ("q_lpm,p_bar,x_mm\n10,8,0.3\n20,abc,0.4\n", "line 3: column p_bar: 'abc'"),
-    ("q_lpm,p_bar\n10,8\n", "missing column x_mm"),
+    ("q_lpm,x_mm\n10,0.3\n", "missing column p_bar"),
     ("q_lpm,p_bar,x_mm\n10,-8,0.3\n", "column p_bar: -8 is negative"),
 ])
 def test_bad_measured_file_one_line_exit_2_no_report(tmp_path, body, needle):
@@ -67,6 +67,10 @@ def test_bad_measured_file_one_line_exit_2_no_report(tmp_path, body, needle):
 
 
 def test_mode_flag_and_errors(tmp_path):
+    pq = tmp_path / "pq.csv"
+    pq.write_text("q_lpm,p_bar\n10,8.4\n30,10.2\n50,12.1\n")
+    r = run("loop", "--measured", str(pq), "--model", "analytic", "--mode", "held-stroke")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "x_mm" in r.stderr
     r = run("loop", "--measured", SEED, "--model", "analytic", "--mode", "time")
     assert r.returncode == 2 and "t_s" in r.stderr
     r = run("loop", "--measured", SEED, "--model", "analytic", "--effects", "gremlins")

@@ -20,7 +20,7 @@ def test_seed_table_reads_in_si_units():
 
 
 @pytest.mark.parametrize("text,needle", [
-    ("q_lpm,p_bar\n1,2\n", "missing column x_mm"),
+    ("q_lpm,x_mm\n1,0.3\n", "missing column p_bar"),
     ("q_lpm,p_bar,x_mm\n1,abc,0.3\n", "line 2: column p_bar: 'abc' is not a number"),
     ("q_lpm,p_bar,x_mm\n1,nan,0.3\n", "line 2: column p_bar: 'nan' is not a finite number"),
     ("q_lpm,p_bar,x_mm\n1,2,0.3\n-1,2,0.3\n", "line 3: column q_lpm: -1 is negative"),
@@ -39,6 +39,14 @@ def test_bad_rows_are_refused_with_one_line(text, needle):
         parse_csv(text, "bench.csv")
     msg = str(ei.value)
     assert needle in msg and "bench.csv" in msg and "\n" not in msg
+
+
+def test_a_file_without_a_stroke_column_is_a_pq_characteristic():
+    d = parse_csv("q_lpm;p_bar;direction\n30;10,1;up\n10;8,4;up\n20;9,0;down\n", "pq.csv")
+    assert d.n == 3 and not d.has_x and np.all(np.isnan(d.x))
+    assert list(d.q * 60000) == pytest.approx([10, 30, 20]) and d.p[0] == pytest.approx(8.4e5)
+    assert d.to_csv_text().splitlines()[0] == "q_lpm,p_bar,direction"  # written back without x
+    assert parse_csv("q_lpm,p_bar,x_mm\n1,2,0.3\n", "a.csv").has_x
 
 
 def test_missing_file(tmp_path):
