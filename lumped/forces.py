@@ -98,15 +98,48 @@ class ForceModel(Protocol):
     def area_effective(self, x, dp): ...
 
 
+class _Counts:
+    """Query counters shared by a model and its copies for other oils (:meth:`_Base.with_fluid`)."""
+
+    __slots__ = ("clamped", "seat_band")
+
+    def __init__(self):
+        self.clamped = 0
+        self.seat_band = 0
+
+    def __getstate__(self):
+        return (self.clamped, self.seat_band)
+
+    def __setstate__(self, state):
+        self.clamped, self.seat_band = state
+
+
+def _counts(model) -> _Counts:
+    c = model.__dict__.get("_counts")
+    if c is None:
+        c = model.__dict__["_counts"] = _Counts()
+    return c
+
+
 class _Base:
-    """Shared helpers: flow/force from coefficients, numerical partials, fluid change."""
+    """Shared helpers: flow/force from coefficients, numerical partials, fluid change.
+
+    ``clamped`` / ``seat_band`` count queries outside the table / in the seat band below its first
+    stroke.  A model for another oil (:meth:`with_fluid`, what :func:`adapt` returns) is a shallow
+    copy that shares these counters with the model it was made from, so the caller's model counts
+    every clamp, whichever copy made it.
+    """
 
     seat_area: float
     seat_diameter: float
     density: float
     viscosity: float
     clamp: bool = False
-    clamped: int = 0
+
+    clamped = property(lambda self: _counts(self).clamped,
+                       lambda self, v: setattr(_counts(self), "clamped", int(v)))
+    seat_band = property(lambda self: _counts(self).seat_band,
+                         lambda self, v: setattr(_counts(self), "seat_band", int(v)))
 
     def coefficients(self, x, dp, clamp=None):  # pragma: no cover - abstract
         raise NotImplementedError

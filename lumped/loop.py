@@ -705,14 +705,35 @@ def param_intervals(prob: Problem, fit: Fit, cfg_base: dict) -> dict:
     v0 = _values(fit.effects, cfg_base, u, prob.ctx)
     for j, key in enumerate(names):
         ends = []
+        open_sides = []
         for z in (-1.0, 1.0, -1.96, 1.96):
             uj = u.copy()
             uj[j] = float(np.clip(u[j] + z * su[j], lo[j], hi[j]))
             ends.append(_values(fit.effects, cfg_base, uj, prob.ctx)[key])
+            if abs(z) > 1.5 and _leaves_table(prob, apply_effects(fit.effects, cfg_base, uj, prob.ctx)):
+                open_sides.append("upper" if ends[-1] > v0[key] else "lower")
         out[key] = {"value": float(v0[key]), "sd": float(abs(ends[1] - ends[0]) / 2.0),
                     "ci95": [float(min(ends[2], ends[3])), float(max(ends[2], ends[3]))],
                     "scaled_by_reduced_chi2": float(scale)}
+        if open_sides:
+            # at that end of the interval the model queries the CFD table outside its range (clamped to
+            # its edge): there the model stops responding to the parameter, the data cannot bound it
+            # on that side, and the linearised interval is not to be trusted beyond the fitted value
+            out[key]["open"] = sorted(set(open_sides))
     return out
+
+
+def _leaves_table(prob: Problem, cfg: dict) -> bool:
+    """True when the model, evaluated at the data for ``cfg``, clamps some LUT query to the table edge."""
+    model = prob.model
+    if not hasattr(model, "clamped"):
+        return False
+    before = int(model.clamped)
+    try:
+        prob._predict(cfg, np.arange(prob.data.n), "x" in prob.fit_outputs)
+    except ValveLutError:
+        return True
+    return int(model.clamped) > before
 
 
 def fit_effects_windowed(prob: Problem, effects: list, cfg_base: dict, starts=None, **kw) -> Fit:
@@ -997,7 +1018,22 @@ def _joint_trial(prob: "Problem", effects: list, cfg0: dict, starts, use_loo: bo
 def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: float = DEFAULT_ACCURACY,
              effect_names=None, loo: str = "auto", workers: int | None = None, time_opts: dict | None = None,
              max_effects: int = 2, model_uncertainty: bool = True, log=None) -> dict:
-    """The whole loop; returns a dict with the report and the objects needed for plots/valve file."""
+    """The whole loop; returns a dict with the report and the objects needed for plots/valve file.
+
+    The fits may wander outside the CFD table, so the model clamps (and counts) while the loop runs;
+    its ``clamp`` setting is restored afterwards (a caller that then makes data with it still gets
+    an error outside the table, not a silent clamp)."""
+    saved = getattr(model, "clamp", None)
+    try:
+        return _run_loop(data, model, cfg0, mode, accuracy, effect_names, loo, workers, time_opts, max_effects,
+                         model_uncertainty, log)
+    finally:
+        if saved is not None:
+            model.clamp = saved
+
+
+def _run_loop(data, model, cfg0, mode, accuracy, effect_names, loo, workers, time_opts, max_effects,
+              model_uncertainty, log) -> dict:
     log = log or (lambda msg: None)
     t0 = time.perf_counter()
     if data.n < 2:
@@ -1327,6 +1363,14 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     if final_fit:
         report["final_params"] = _values(chain, cfg0, final_fit.u, prob.ctx)
         report["final_params_uncertainty"] = param_intervals(prob, final_fit, cfg0)
+        for key, pu in report["final_params_uncertainty"].items():
+            if pu.get("open"):
+                bound = {("upper",): f"a lower bound ({pu['ci95'][0]:.4g})",
+                         ("lower",): f"an upper bound ({pu['ci95'][1]:.4g})"}.get(tuple(pu["open"]), "no bound")
+                report["selected_reason"] = (report["selected_reason"].rstrip().rstrip(".") + f". For {key} the data "
+                                             f"give only {bound}: the 95 % interval is open {' and '.join(pu['open'])}, "
+                                             f"where the model leaves the CFD table and stops responding (a table "
+                                             f"over a wider range would decide).")
     if mode == "time":
         u_sel = {e.name: u for e, u in zip(chain, np.split(final_fit.u, np.cumsum([len(c.params) for c in chain])[:-1]))} \
             if final_fit else {}
@@ -1374,6 +1418,15 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     report["seconds"] = time.perf_counter() - t0
     return {"report": report, "prob": prob, "cfg_final": cfg_final, "cfg0": cfg0,
             "pred0": (p0, x0), "pred1": (p1, x1), "rows": rows}
+
+
+def _open_note(pu: dict) -> str:
+    """Note on an interval whose end leaves the CFD table (see :func:`param_intervals`)."""
+    sides = pu.get("open") or []
+    if not sides:
+        return ""
+    return (f"; open {' and '.join(sides)}: there the model leaves the CFD table and stops responding, so the data "
+            f"do not bound the size on that side")
 
 
 def _pct(v, digits: int = 3) -> str:
@@ -1707,6 +1760,19 @@ def _plot_flow_area(result: dict, outdir: Path, plt) -> str:
 def _model_curves(prob: Problem, cfg0, cfg1) -> dict:
     from . import steady
 
+    saved = getattr(prob.model, "clamp", None)
+    if saved is not None:
+        prob.model.clamp = "quiet"  # as in the fits: a curve may reach just past the table's edge
+    try:
+        return _curves(prob, cfg0, cfg1)
+    finally:
+        if saved is not None:
+            prob.model.clamp = saved
+
+
+def _curves(prob: Problem, cfg0, cfg1) -> dict:
+    from . import steady
+
     d = prob.data
     out = {}
     dirs = d.directions()
@@ -1775,7 +1841,7 @@ def _print_summary(rep: dict) -> None:
     print(f"final: {fmt(rep['final'])}")
     for key, pu in (rep.get("final_params_uncertainty") or {}).items():
         print(f"fitted {key} = {pu['value']:.5g} (standard uncertainty {pu['sd']:.2g}; 95 % interval "
-              f"{pu['ci95'][0]:.4g} to {pu['ci95'][1]:.4g})")
+              f"{pu['ci95'][0]:.4g} to {pu['ci95'][1]:.4g}{_open_note(pu)})")
     if "dynamics_identified" in rep:
         dy = rep["dynamics_identified"]
         print(f"step response identifies: effective bulk modulus {dy['fluid.bulk_modulus'] / 1e9:.4g} GPa "
@@ -1829,8 +1895,8 @@ def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
     if pus:
         L += ["Fitted parameters (linearised at the optimum, scaled by the reduced chi-square when above 1):", "",
               "| parameter | value | standard uncertainty | 95 % interval |", "|---|---|---|---|"]
-        L += [f"| `{k}` | {v['value']:.5g} | {v['sd']:.2g} | {v['ci95'][0]:.4g} to {v['ci95'][1]:.4g} |"
-              for k, v in pus.items()]
+        L += [f"| `{k}` | {v['value']:.5g} | {v['sd']:.2g} | {v['ci95'][0]:.4g} to {v['ci95'][1]:.4g}"
+              f"{_open_note(v)} |" for k, v in pus.items()]
         L += [""]
     L += [f"Candidates ({rep['criterion']} score, lower is better; baseline {f(rep['baseline_score'], 1)}):", "",
           "| effect | score | gain | p rms % | x rms % | signature match | fitted |", "|---|---|---|---|---|---|---|"]

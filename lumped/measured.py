@@ -7,8 +7,9 @@ Contract (../shared/DESIGN.md): columns ``q_lpm`` [l/min], ``p_bar`` [bar gauge,
 Rules (each violation raises :class:`ValveLutError` with one line naming the file, the data row
 (1-based line number in the file), the column and the value):
 
-- a header line is required and must hold ``q_lpm``, ``p_bar`` and ``x_mm`` (any order, case and
-  surrounding blanks ignored); a column may appear only once.  A file without ``x_mm`` is read as
+- a header line is required and must hold ``q_lpm`` and ``p_bar``, and ``x_mm`` where the stroke was
+  measured (any order, case and surrounding blanks ignored); a column may appear only once.  A file
+  without ``x_mm`` is read as
   a pressure-flow characteristic of a bench with no stroke sensor (:attr:`Measured.has_x` false, x
   NaN): the loop then fits p alone, and needs the stroke for held-stroke data;
 - blank lines and lines starting with ``#`` are skipped; a UTF-8 byte-order mark is tolerated;

@@ -69,6 +69,23 @@ def test_lut_transient_counts_clamps(lut_path):
         dynamics.simulate(cfg, strict, 0.02, q_in=inputs.Step(0.005, 30 * LPM, 0.5 * LPM))
 
 
+def test_clamps_of_a_model_for_another_oil_are_counted_on_the_model(lut_path):
+    """A model adapted to another viscosity (a copy looked up at the equivalent pressure drop) counts
+    its clamped queries on the model the caller holds: the loop and `simulate --set
+    fluid.viscosity=...` report them (before, the copy's count was lost)."""
+    cfg = config.load()
+    lm = LutForceModel(lutmod.read(lut_path), clamp=True)
+    thick = config.apply_overrides(cfg, {"fluid.viscosity": 4 * cfg["fluid"]["viscosity"]}, "test")
+    m = forces.adapt(lm, thick)
+    assert m is not lm
+    m.force(0.5e-3, 5e5)  # equivalent dp 5/16 bar: below the table's 4 bar
+    assert lm.clamped == 1 and m.clamped == 1
+    lm.clamped = 0
+    assert m.clamped == 0
+    steady.characteristic(thick, lm, np.array([30.0]) * LPM)
+    assert lm.clamped > 0
+
+
 def main_(capsys, *args):
     from valvelut.cli import main
 
