@@ -710,7 +710,7 @@ def param_intervals(prob: Problem, fit: Fit, cfg_base: dict) -> dict:
             uj = u.copy()
             uj[j] = float(np.clip(u[j] + z * su[j], lo[j], hi[j]))
             ends.append(_values(fit.effects, cfg_base, uj, prob.ctx)[key])
-            if abs(z) > 1.5 and _leaves_table(prob, apply_effects(fit.effects, cfg_base, uj, prob.ctx)):
+            if abs(z) > 1.5 and _flat_outside_table(prob, fit, cfg_base, uj, j, z * su[j], J[:, j], lo, hi):
                 open_sides.append("upper" if ends[-1] > v0[key] else "lower")
         out[key] = {"value": float(v0[key]), "sd": float(abs(ends[1] - ends[0]) / 2.0),
                     "ci95": [float(min(ends[2], ends[3])), float(max(ends[2], ends[3]))],
@@ -723,17 +723,43 @@ def param_intervals(prob: Problem, fit: Fit, cfg_base: dict) -> dict:
     return out
 
 
-def _leaves_table(prob: Problem, cfg: dict) -> bool:
-    """True when the model, evaluated at the data for ``cfg``, clamps some LUT query to the table edge."""
+def _clamped_at(prob: Problem, cfg: dict) -> int:
+    """Number of LUT queries the model clamps to the table's edge when evaluated at the data for ``cfg``."""
     model = prob.model
     if not hasattr(model, "clamped"):
-        return False
+        return 0
     before = int(model.clamped)
     try:
         prob._predict(cfg, np.arange(prob.data.n), "x" in prob.fit_outputs)
     except ValveLutError:
+        return 1 << 30
+    return int(model.clamped) - before
+
+
+def _flat_outside_table(prob: Problem, fit: Fit, cfg_base: dict, u_end: np.ndarray, j: int, step: float,
+                        jac_j: np.ndarray, lo, hi) -> bool:
+    """True when, at the end ``u_end`` of parameter j's interval, the model has left the CFD table
+    (some query clamped to its edge) *and* stops responding there: one more half step outwards
+    (inwards at the parameter's bound) changes the residuals by at most a quarter of what the
+    Jacobian at the optimum predicts.  A transient that touches the table's edge for a few samples
+    at every parameter value still responds, and is not flagged."""
+    cfg_end = apply_effects(fit.effects, cfg_base, u_end, prob.ctx)
+    if _clamped_at(prob, cfg_end) == 0:
+        return False
+    u_far = u_end.copy()
+    u_far[j] = float(np.clip(u_end[j] + 0.5 * step, lo[j], hi[j]))
+    if abs(u_far[j] - u_end[j]) <= 0:  # the end is at the parameter's bound: look at the half step inwards
+        u_far[j] = u_end[j] - 0.5 * step
+    d = abs(u_far[j] - u_end[j])
+    if d <= 0:
+        return False
+    try:
+        r_end = prob.residuals(cfg_end)
+        r_far = prob.residuals(apply_effects(fit.effects, cfg_base, u_far, prob.ctx))
+    except ValveLutError:
         return True
-    return int(model.clamped) > before
+    expected = float(np.linalg.norm(jac_j)) * d
+    return float(np.linalg.norm(r_far - r_end)) <= 0.25 * expected + 1e-9 * (1.0 + float(np.linalg.norm(r_end)))
 
 
 def fit_effects_windowed(prob: Problem, effects: list, cfg_base: dict, starts=None, **kw) -> Fit:

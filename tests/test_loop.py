@@ -349,3 +349,27 @@ def test_the_suggested_measurement_decides_between_the_explanations(cfg, size, s
     rep2 = loop.run_loop(more, model, cfg, mode="auto")["report"]
     assert rep2["selected"] == "leakage", rep2["selected_reason"]
     assert rep2["final_params"]["hydraulics.leak_coefficient"] == pytest.approx(size, rel=0.5)
+
+
+def test_a_size_beyond_the_table_is_reported_as_a_bound_and_the_model_is_left_as_it_was(cfg, model):
+    """Data of an oil at 80 cSt (3.2x declared): its equivalent pressure drops lie below the table, so
+    the data were made with the table's edge values (clamped) and carry no information on how thick
+    the oil is beyond that.  The loop still selects viscosity, but reports the 95 % interval open
+    (the model leaves the table there) and says that the data give only a bound; and it hands the
+    model back with its clamp setting unchanged (so data made with it afterwards still refuse to
+    leave the table)."""
+    model.clamp, model.clamped = True, 0
+    try:
+        data, _ = synth.generate(cfg, model, "viscosity", 80e-6, n=40, noise=NOISE, seed=0)
+        assert model.clamped > 0  # the truth is outside the table
+    finally:
+        model.clamp = False
+    rep = loop.run_loop(data, model, cfg, mode="auto")["report"]
+    assert model.clamp is False
+    assert rep["selected"] == "viscosity"
+    pu = rep["final_params_uncertainty"]["fluid.viscosity"]
+    assert "upper" in pu["open"] and "only" in rep["selected_reason"] and "bound" in rep["selected_reason"]
+    # a size inside the table keeps a closed interval
+    data, _ = synth.generate(cfg, model, "viscosity", 40e-6, n=40, noise=NOISE, seed=0)
+    rep = loop.run_loop(data, model, cfg, mode="auto")["report"]
+    assert "open" not in rep["final_params_uncertainty"]["fluid.viscosity"]

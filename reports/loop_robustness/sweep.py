@@ -59,12 +59,16 @@ def draw_size(rng, effect: str, cfg: dict) -> float:
     raise ValueError(effect)
 
 
-def trial(rng, cfg, model, i: int, keep: Path | None = None, only=None) -> dict | None:
-    kind = str(rng.choice(["spring", "loop", "held-stroke", "time"], p=[0.28, 0.24, 0.28, 0.2]))
+def trial(rng, cfg, model, i: int, keep: Path | None = None, only=None, no_stroke: bool = False) -> dict | None:
+    if no_stroke:  # p-Q data (a bench without a stroke sensor): held-stroke data need the stroke
+        kind = str(rng.choice(["spring", "loop", "time"], p=[0.4, 0.35, 0.25]))
+    else:
+        kind = str(rng.choice(["spring", "loop", "held-stroke", "time"], p=[0.28, 0.24, 0.28, 0.2]))
     mode = {"held-stroke": "held-stroke", "time": "time"}.get(kind, "spring")
     branches = kind == "loop"
     pool = fx.TIME_EFFECTS if mode == "time" else fx.STATIC_EFFECTS
-    allowed = [e for e in pool if fx.LIBRARY[e].identifiable(mode, branches)[0]]
+    allowed = [e for e in pool if fx.LIBRARY[e].identifiable(mode, branches)[0]
+               and not (no_stroke and e in fx.STROKE_ONLY)]
     effect = None if rng.random() < 0.15 else str(rng.choice(allowed))
     size = draw_size(rng, effect, cfg) if effect else None
     n = int(rng.choice([8, 12, 20, 40]))
@@ -82,6 +86,10 @@ def trial(rng, cfg, model, i: int, keep: Path | None = None, only=None) -> dict 
         rec["step_lpm"] = [round(time_opts["q0_lpm"], 2), round(time_opts["q1_lpm"], 2)]
         rec.pop("n")
         rec.pop("q_range_lpm")
+    # static truths must lie in the CFD table (else there is no truth: "no_data"); a step response
+    # may pass briefly outside it (pressure swings), and is simulated as the loop does, clamped to
+    # the table's edge and counted (what `valvelut synth --clamp` does)
+    model.clamp, model.clamped = (mode == "time"), 0
     try:
         if mode == "held-stroke":
             x_held = loop.held_strokes(synth.true_config(cfg, effect, size), model, q)
@@ -91,6 +99,11 @@ def trial(rng, cfg, model, i: int, keep: Path | None = None, only=None) -> dict 
         rec["outcome"] = "no_data"
         rec["why"] = str(e)[:200]
         return rec
+    finally:
+        rec["truth_clamped"] = int(model.clamped)
+        model.clamp = False
+    if no_stroke:
+        data.x = np.full(data.n, np.nan)  # the stroke column dropped (written without x_mm by --keep)
     if keep is not None:
         keep.mkdir(parents=True, exist_ok=True)
         data.write_csv(keep / f"trial{i:03d}.csv")
@@ -125,7 +138,10 @@ def trial(rng, cfg, model, i: int, keep: Path | None = None, only=None) -> dict 
         pu = (rep.get("final_params_uncertainty") or {}).get(key)
         if pu:
             rec["rel_sd"] = pu["sd"] / abs(size - declared)
-            rec["in_ci95"] = bool(pu["ci95"][0] <= size <= pu["ci95"][1])
+            lo, hi = pu["ci95"]
+            opened = pu.get("open") or []  # a side where the model leaves the table: not bounded by the data
+            rec["ci95_open"] = opened
+            rec["in_ci95"] = bool((lo <= size or "lower" in opened) and (size <= hi or "upper" in opened))
         rec["outcome"] = "found" if len(sel_list) == 1 else "found_in_pair"
     elif effect in (rep.get("ambiguous_with") or []) + [a["effect"] for a in rep.get("also_consistent") or []]:
         # another effect selected, the true one named as indistinguishable or as also consistent
@@ -154,11 +170,12 @@ OUTCOMES = ("found", "found_in_pair", "correct_null", "ambiguous_named", "named_
             "unexplained", "false_alarm", "error", "no_data")
 
 
-def summary_md(recs: list, seed: int) -> str:
+def summary_md(recs: list, seed: int, no_stroke: bool = False) -> str:
     """Markdown: outcomes per data kind, size recovery of the found effects, the failures listed."""
     kinds = ["spring", "loop", "held-stroke", "time"]
     used = [o for o in OUTCOMES if any(r["outcome"] == o for r in recs)]
-    lines = [f"Randomised sweep, seed {seed}, {len(recs)} trials (`reports/loop_robustness/sweep.py`).", "",
+    lines = [f"Randomised sweep, seed {seed}, {len(recs)} trials (`reports/loop_robustness/sweep.py`"
+             + (", `--no-stroke`: no x column" if no_stroke else "") + ").", "",
              "Outcomes as in the script's docstring and README.md.", "",
              "| data | trials | " + " | ".join(used) + " |", "|---|---|" + "---|" * len(used)]
     for k in kinds + ["all"]:
@@ -174,8 +191,11 @@ def summary_md(recs: list, seed: int) -> str:
                       f"within 20 %: {int(np.sum(dev <= 20))} of {len(rec)}."]
     cov = [r["in_ci95"] for r in recs if "in_ci95" in r]
     if cov:
+        n_open = sum(bool(r.get("ci95_open")) for r in recs if "in_ci95" in r)
         lines += ["", f"The true size lies inside the loop's reported 95 % interval (`final_params_uncertainty`) in "
-                      f"{sum(cov)} of {len(cov)} found effects ({100 * sum(cov) / len(cov):.0f} %)."]
+                      f"{sum(cov)} of {len(cov)} found effects ({100 * sum(cov) / len(cov):.0f} %)"
+                      + (f"; {n_open} of these intervals are reported open on one side (the model leaves the CFD "
+                         f"table there)" if n_open else "") + "."]
     bad = [r for r in recs if r["outcome"] in ("missed", "wrong", "unexplained", "false_alarm", "error",
                                                "ambiguous_named", "named_not_adopted", "not_visible")]
     if bad:
@@ -201,6 +221,8 @@ def main(argv=None) -> int:
                     help="force model of both the data and the loop (as valvelut synth/loop --model)")
     ap.add_argument("--out", default=str(Path(__file__).with_name("sweep.json")))
     ap.add_argument("--keep", help="write each trial's data CSV to this folder (valvelut loop --measured DIR/trialNNN.csv)")
+    ap.add_argument("--no-stroke", action="store_true",
+                    help="drop the stroke column: p-Q data of a bench without a stroke sensor (spring, loop, time)")
     ap.add_argument("--only", help="comma-separated trial numbers to run the loop on (the others are drawn, not run)")
     a = ap.parse_args(argv)
     cfg = vconfig.load(a.valve, [])
@@ -217,7 +239,7 @@ def main(argv=None) -> int:
     only = {int(v) for v in a.only.split(",")} if a.only else None
     keep = Path(a.keep) if a.keep else None
     for i in range(a.trials):
-        r = trial(rng, cfg, model, i, keep, only)
+        r = trial(rng, cfg, model, i, keep, only, no_stroke=a.no_stroke)
         if r is None:
             continue
         recs.append(r)
@@ -227,7 +249,7 @@ def main(argv=None) -> int:
     tmp.write_text(json.dumps({"seed": a.seed, "trials": recs}, indent=1, default=float))
     tmp.replace(out)
     md = out.with_suffix(".md")
-    md.write_text(summary_md(recs, a.seed))
+    md.write_text(summary_md(recs, a.seed, a.no_stroke))
     outcomes = {}
     for r in recs:
         outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
