@@ -1835,6 +1835,8 @@ def _print_summary(rep: dict) -> None:
                 f"x rms {f(s['x_rms_pct'])} % max {f(s['x_max_pct'])} %")
 
     print(f"mode: {rep['mode']} - {rep['mode_reason']}")
+    for note in (rep.get("data") or {}).get("notes") or []:
+        print(f"data: {note}")
     print(f"noise: p {rep['noise']['p_pct']:.3f} %, x {_pct(rep['noise']['x_pct'])} % ({rep['noise']['source']})")
     print(f"baseline: {fmt(rep['baseline'])}")
     print(f"{'effect':16s} {'score':>10s} {'d_score':>9s} {'p_rms%':>8s} {'x_rms%':>8s} {'sig.match':>9s}  size")
@@ -1889,6 +1891,8 @@ def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
               f"`{inp.get('force_model')}`" + (f", overrides {inp.get('set')}" if inp.get("set") else "") + ".", ""]
     mr = rep["mode_reason"]
     L += [f"**Mode: {rep['mode']}.** {mr[:1].upper() + mr[1:]}.", ""]
+    for note in (rep.get("data") or {}).get("notes") or []:
+        L += [f"**Data:** {note}.", ""]
     if rep.get("mode_note"):
         L += [rep["mode_note"], ""]
     fa = rep.get("flow_area_check")

@@ -20,7 +20,9 @@ Rules (each violation raises :class:`ValveLutError` with one line naming the fil
 - values must be numbers (``nan``, ``inf`` and empty cells are refused) and not negative;
   in *static* data (no ``t_s``) flow, pressure and stroke must be > 0 as well, because the
   percent error of a closed-valve point (x = 0) is undefined;
-- ``direction`` must be ``up`` or ``down`` (case ignored);
+- ``direction`` must be ``up`` or ``down`` (case ignored); without it, static rows that rise and
+  then fall in flow (a hysteresis test logged in time order) take their branch from the row order
+  (:func:`infer_branches`, recorded in :attr:`Measured.notes`);
 - ``t_s``: times must be distinct (two samples at one time are refused).
 
 Order and duplicates (documented behaviour):
@@ -240,10 +242,51 @@ def parse_csv(text: str, src: str = "<text>") -> Measured:
             extra[h].append(fields[col[h]].strip())
         rows.append(line)
 
-    m = Measured(q=np.array(q), p=np.array(p), x=np.array(x),
-                 direction=np.array(d, dtype=object) if has_dir else None,
-                 t=np.array(t) if is_ts else None, rows=np.array(rows), extra=extra, source=src)
+    direction = np.array(d, dtype=object) if has_dir else None
+    notes = []
+    if not has_dir and not is_ts:
+        direction = infer_branches(np.array(q))
+        if direction is not None:
+            n_up = int(np.count_nonzero(direction == "up"))
+            notes.append(f"no direction column: the rows rise and fall in flow, so the branches were taken from "
+                         f"the row order (flow rising = up: {n_up} rows, falling = down: {len(q) - n_up} rows); "
+                         f"add a direction column to set them otherwise")
+    m = Measured(q=np.array(q), p=np.array(p), x=np.array(x), direction=direction,
+                 t=np.array(t) if is_ts else None, rows=np.array(rows), extra=extra, source=src, notes=notes)
     return _order(m)
+
+
+MAX_RUNS = 4  # a file order with more monotone runs than this is not read as a loop (e.g. randomised order)
+MIN_RUN = 2  # steps per run
+
+
+def infer_branches(q: np.ndarray) -> np.ndarray | None:
+    """Branches of static rows without a ``direction`` column, from the order they were recorded in.
+
+    A hysteresis test is logged as the flow rises and then falls (or the other way, or a few such
+    sweeps).  When the rows in file order form 2 to ``MAX_RUNS`` monotone runs of at least ``MIN_RUN``
+    steps each, every row takes the direction of the step that led to it (the first row that of the
+    step after it), so the highest flow belongs to the rising branch: "up", "down".  A monotone file
+    (one branch, in whatever order it was typed) or one in randomised order (many short runs) gives
+    None: a single branch, as before.
+    """
+    q = np.asarray(q, float)
+    if len(q) < 2 * MIN_RUN + 1:
+        return None
+    s = np.sign(np.diff(q))
+    nz = np.flatnonzero(s)
+    if not len(nz):
+        return None
+    # a repeated flow continues the current run
+    for i in range(len(s)):
+        if s[i] == 0:
+            s[i] = s[i - 1] if i > 0 and s[i - 1] != 0 else s[nz[0]]
+    edges = np.flatnonzero(np.diff(s) != 0)
+    runs = np.diff(np.concatenate([[0], edges + 1, [len(s)]]))
+    if len(runs) < 2 or len(runs) > MAX_RUNS or np.any(runs < MIN_RUN):
+        return None
+    d = np.concatenate([[s[0]], s])
+    return np.where(d > 0, "up", "down").astype(object)
 
 
 def _order(m: Measured) -> Measured:

@@ -118,3 +118,36 @@ def test_semicolon_or_tab_separated_with_decimal_commas(sep):
     assert d.extra["note"] == ["run 2", "run 1, valve A"]
     with pytest.raises(ValveLutError, match="line 2: column p_bar: '1,2,3' is not a number"):
         parse_csv(sep.join(["q_lpm", "p_bar", "x_mm"]) + "\n1;1,2,3;0,3\n".replace(";", sep), "eu.csv")
+
+
+@pytest.mark.parametrize("flows,expected", [
+    ([10, 20, 30, 40, 30, 20, 10], ["up"] * 4 + ["down"] * 3),         # a loop in time order
+    ([40, 30, 20, 10, 20, 30], ["down"] * 4 + ["up"] * 2),             # started from the top
+    ([10, 20, 30, 30, 20, 10], ["up"] * 4 + ["down"] * 2),             # the peak read twice: still rising
+    ([10, 20, 30, 20, 10, 20, 30, 20, 10], ["up"] * 3 + ["down"] * 2 + ["up"] * 2 + ["down"] * 2),  # two sweeps
+])
+def test_branches_inferred_from_the_row_order_of_a_loop(flows, expected):
+    from lumped.measured import infer_branches
+
+    assert list(infer_branches(np.array(flows, float))) == expected
+
+
+@pytest.mark.parametrize("flows", [
+    [64.97, 49.6, 29.96, 9.96],                 # the seed table, typed from the top: one branch
+    [10, 20, 30, 40, 50, 60],                   # monotone
+    [30, 10, 50, 20, 60, 40, 15, 55],           # randomised order: many short runs
+    [10, 20, 30, 40, 50, 20, 30],               # two repeats at the end: a run of one step
+])
+def test_no_branches_inferred_from_other_orders(flows):
+    from lumped.measured import infer_branches
+
+    assert infer_branches(np.array(flows, float)) is None
+
+
+def test_a_loop_without_direction_column_is_read_as_two_branches():
+    text = "q_lpm,p_bar,x_mm\n10,8.6,0.2\n20,8.8,0.3\n30,9.0,0.4\n20,8.5,0.31\n10,8.3,0.21\n"
+    d = parse_csv(text, "loop.csv")
+    assert d.has_branches and list(d.direction) == ["up", "up", "up", "down", "down"]
+    assert any("taken from the row order" in n for n in d.notes)
+    seed = read_csv(SEED)
+    assert seed.direction is None and not any("row order" in n for n in seed.notes)

@@ -3,6 +3,8 @@ seed (b)'s characteristics): p alone is fitted, the stroke-reading effect is not
 x figures are reported as absent (null), and the effects that act on p are still found."""
 import json
 
+import numpy as np
+
 import pytest
 
 from lumped import effects as fx
@@ -111,3 +113,20 @@ def test_pq_effects_that_show_mainly_in_the_stroke_are_named_not_confidently_wro
     if rep["selected"] != effect:
         assert effect in (rep.get("ambiguous_with") or []) + (rep.get("also_consistent") or []), rep["selected_reason"]
         assert "Not distinguishable" in rep["selected_reason"]
+
+
+def test_a_hysteresis_test_logged_in_time_order_without_direction_column_finds_the_friction(tmp_path, cfg, model):
+    """Rows in the order a bench logs them (flow up, then down), no direction column: the loop takes the
+    branches from the row order, says so in the report, and finds the friction from the loop."""
+    data, _ = synth.generate(cfg, model, "dry_friction", 4.0, branches=True, n=21, noise=NOISE, seed=2)
+    up = np.flatnonzero(data.direction == "up")
+    dn = np.flatnonzero(data.direction == "down")
+    order = np.concatenate([up[np.argsort(data.q[up])], dn[np.argsort(-data.q[dn])]])
+    lines = ["q_lpm,p_bar,x_mm"] + [f"{data.q[i] / 1.6666666666666667e-05:.6g},{data.p[i] / 1e5:.6g},"
+                                    f"{data.x[i] * 1e3:.6g}" for i in order]
+    d = parse_csv("\n".join(lines) + "\n", "bench.csv")
+    rep = loop.run_loop(d, model, cfg, mode="auto")["report"]
+    assert rep["data"]["has_branches"] and any("row order" in n for n in rep["data"]["notes"])
+    assert rep["selected"] == "dry_friction"
+    assert recovered(rep, cfg, "dry_friction", 4.0) == pytest.approx(1.0, abs=0.2)
+    assert "row order" in loop.markdown_summary(rep)
