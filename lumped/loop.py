@@ -2201,7 +2201,9 @@ def cmd_synth(args) -> int:
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("loop", help="closed loop: compare with measured data, find and add the missing effect")
-    p.add_argument("--measured", required=True, help="measured CSV (q_lpm,p_bar,x_mm[,direction][,t_s])")
+    p.add_argument("--measured", required=True,
+                   help="measured CSV (q_lpm,p_bar[,x_mm][,direction][,t_s]; without x_mm p is fitted alone; "
+                        "without direction a loop logged in time order takes its branches from the row order)")
     p.add_argument("--valve", help="valve definition TOML (default: cases/reference_prv.toml)")
     p.add_argument("--lut", help="LUT HDF5 (default: luts/reference_prv.h5)")
     p.add_argument("--model", choices=("lut", "analytic"), default="lut",
