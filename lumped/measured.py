@@ -18,8 +18,10 @@ Rules (each violation raises :class:`ValveLutError` with one line naming the fil
   spreadsheets in many locales write them;
 - every row must have as many fields as the header;
 - values must be numbers (``nan``, ``inf`` and empty cells are refused) and not negative;
-  in *static* data (no ``t_s``) flow, pressure and stroke must be > 0 as well, because the
-  percent error of a closed-valve point (x = 0) is undefined;
+  in *static* data (no ``t_s``) a row with zero flow or zero stroke is a closed-valve point
+  (below cracking): its percent error is undefined, so it is left out of the fit and listed in
+  :attr:`Measured.notes` (a file of closed rows only is refused); an open row (flow and stroke
+  > 0) needs a pressure > 0;
 - ``direction`` must be ``up`` or ``down`` (case ignored); without it, static rows that rise and
   then fall in flow (a hysteresis test logged in time order) take their branch from the row order
   (:func:`infer_branches`, recorded in :attr:`Measured.notes`);
@@ -216,25 +218,30 @@ def parse_csv(text: str, src: str = "<text>") -> Measured:
     dc = delim != ","  # decimal commas allowed in the numbers (a point stays a point)
     extra_cols = [h for h in header if h not in REQUIRED + OPTIONAL]
     extra = {h: [] for h in extra_cols}
+    closed_rows = []
     for line, ln in body:
         fields = _fields(ln, src, line, delim)
         if len(fields) != len(header):
             raise ValveLutError(f"{src}: line {line}: {len(fields)} fields, the header has {len(header)}")
         vals = {}
         for c in numeric:
-            v = _number(fields[col[c]], src, line, c, dc)
-            if not is_ts and v == 0:
-                raise ValveLutError(f"{src}: line {line}: column {c} is 0 (a static point needs flow, "
-                                    f"pressure and stroke > 0; the percent error of a closed valve is undefined)")
-            vals[c] = v
-        q.append(vals["q_lpm"] * LPM)
-        p.append(vals["p_bar"] * BAR)
-        x.append(vals["x_mm"] * MM if "x_mm" in vals else math.nan)
+            vals[c] = _number(fields[col[c]], src, line, c, dc)
         if has_dir:
             s = fields[col["direction"]].strip().lower()
             if s not in DIRECTIONS:
                 raise ValveLutError(f"{src}: line {line}: column direction: {fields[col['direction']].strip()!r} "
                                     f"is not up or down")
+        if not is_ts:
+            if vals["q_lpm"] == 0 or vals.get("x_mm") == 0:
+                closed_rows.append(line)  # the valve closed: left out, see below
+                continue
+            if vals["p_bar"] == 0:
+                raise ValveLutError(f"{src}: line {line}: column p_bar is 0 with {vals['q_lpm']:g} l/min through "
+                                    f"the valve (an open valve passing flow needs a pressure > 0)")
+        q.append(vals["q_lpm"] * LPM)
+        p.append(vals["p_bar"] * BAR)
+        x.append(vals["x_mm"] * MM if "x_mm" in vals else math.nan)
+        if has_dir:
             d.append(s)
         if is_ts:
             t.append(_number(fields[col["t_s"]], src, line, "t_s", dc))
@@ -242,8 +249,15 @@ def parse_csv(text: str, src: str = "<text>") -> Measured:
             extra[h].append(fields[col[h]].strip())
         rows.append(line)
 
+    if not q:
+        raise ValveLutError(f"{src}: no row with the valve open: every one of the {len(closed_rows)} rows has zero "
+                            f"flow or stroke (the percent error of a closed valve is undefined)")
     direction = np.array(d, dtype=object) if has_dir else None
     notes = []
+    if closed_rows:
+        shown = ", ".join(str(r) for r in closed_rows[:8]) + (", ..." if len(closed_rows) > 8 else "")
+        notes.append(f"{len(closed_rows)} closed-valve row(s) (zero flow or stroke) left out of the fit, the percent "
+                     f"error of a closed valve being undefined: line(s) {shown}")
     if not has_dir and not is_ts:
         direction = infer_branches(np.array(q))
         if direction is not None:

@@ -26,7 +26,8 @@ def test_seed_table_reads_in_si_units():
     ("q_lpm,p_bar,x_mm\n1,2,0.3\n-1,2,0.3\n", "line 3: column q_lpm: -1 is negative"),
     ("q_lpm,p_bar,x_mm\n1,2,\n", "line 2: column x_mm is empty"),
     ("q_lpm,p_bar,x_mm\n1,2\n", "line 2: 2 fields, the header has 3"),
-    ("q_lpm,p_bar,x_mm\n1,2,0\n", "line 2: column x_mm is 0"),
+    ("q_lpm,p_bar,x_mm\n1,2,0\n", "no row with the valve open"),
+    ("q_lpm,p_bar,x_mm\n10,8.4,0.3\n20,0,0.4\n", "line 3: column p_bar is 0 with 20 l/min"),
     ("q_lpm,p_bar,x_mm,direction\n1,2,0.3,sideways\n", "column direction: 'sideways' is not up or down"),
     ("q_lpm,p_bar,x_mm,t_s\n1,2,0.3,0\n1,2,0.3,0\n", "column t_s: time 0 s repeats line 2"),
     ("q_lpm,p_bar,x_mm,q_lpm\n1,2,0.3,1\n", "appears twice"),
@@ -151,3 +152,17 @@ def test_a_loop_without_direction_column_is_read_as_two_branches():
     assert any("taken from the row order" in n for n in d.notes)
     seed = read_csv(SEED)
     assert seed.direction is None and not any("row order" in n for n in seed.notes)
+
+
+def test_closed_valve_rows_are_left_out_with_a_note():
+    """A characteristic logged from below cracking: rows with no flow or no stroke (the valve shut)
+    have no percent error; they are left out of the fit and listed, the open rows are read."""
+    text = ("q_lpm,p_bar,x_mm\n0,5.0,0\n0,7.9,0\n0.5,8.1,0\n10,8.4,0.29\n30,10.2,0.46\n"
+            "50,12.1,0.63\n")
+    d = parse_csv(text, "crack.csv")
+    assert d.n == 3 and list(d.rows) == [5, 6, 7]
+    note = next(n for n in d.notes if "closed-valve" in n)
+    assert "3 closed-valve row(s)" in note and "line(s) 2, 3, 4" in note
+    # time series keep their zeros (a valve that starts closed)
+    ts = parse_csv("t_s,q_lpm,p_bar,x_mm\n0,0,0,0\n0.001,10,8.4,0.29\n", "step.csv")
+    assert ts.n == 2 and not ts.notes
