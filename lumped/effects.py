@@ -13,6 +13,7 @@ written by ``valvelut loop --write-valve`` carries it, and ``valvelut simulate``
 | back_pressure | outlet.line_resistance R | the outlet line/tank return is not at 0 bar: p_out = R Q^2 (turbulent line), so the inlet pressure rises with Q^2 |
 | stroke_offset | sensor.stroke_offset s | the stroke sensor (seed a: screw turns x pitch) is not zeroed where flow starts: reported x = true x + s |
 | preload_error | spring.preload F0 | the spring preload (set by a screw) is not the declared one: cracking pressure and the whole characteristic shift |
+| spring_rate | spring.stiffness k | the spring's rate is not the declared one (tolerance of a wound spring, another spring fitted): the spring force k x grows faster or slower with the stroke (seed a's model: k = 9150 N/m) |
 | leakage | hydraulics.leak_coefficient c | laminar bypass past the seat/guide: Q_leak = c (p_in - p_out), the seat passes Q - Q_leak |
 | viscosity | fluid.viscosity nu | oil at another temperature: Cd changes through the gap Reynolds number 2Q/(pi d nu) of the LUT |
 | entrained_air | fluid.bulk_modulus B | air in the oil lowers the effective bulk modulus: the upstream capacity V/B grows, the pressure builds up slower after a flow step (seed a, Fig. 13) |
@@ -216,6 +217,14 @@ _add(Effect(
               "the other way by a small amount",
     physics="the spring preload (screw setting) differs from the declared one, which moves the cracking pressure"))
 _add(Effect(
+    name="spring_rate",
+    params=(EffectParam("spring.stiffness", "N/m", transform="log", lo=1.0, hi=1e8, prior_sd=20.0),),
+    modes=("spring",), unit_label="N/m",
+    signature="pressure error growing with the stroke (dk x / A_seat, zero at cracking) and a stroke that grows "
+              "slower (stiffer) or faster with the flow than the model's; a preload error shifts both at every flow",
+    physics="the spring rate differs from the declared one (tolerance of a wound spring, another spring fitted, "
+            "coils in contact): the spring force k x grows faster or slower with the stroke, the preload unchanged"))
+_add(Effect(
     name="leakage",
     params=(EffectParam("hydraulics.leak_coefficient", "m3/(s Pa)", lo=0.0, prior_sd=1000.0),),
     modes=("spring", "held-stroke"), unit_label="(l/min)/bar", label_factor=6e4 * 1e5,
@@ -247,7 +256,8 @@ _add(Effect(
               "points unchanged",
     physics="viscous damping of the poppet (oil film in the guide, squeeze film, dashpot) differs from declared"))
 
-STATIC_EFFECTS = ("dry_friction", "back_pressure", "stroke_offset", "preload_error", "leakage", "viscosity")
+STATIC_EFFECTS = ("dry_friction", "back_pressure", "stroke_offset", "preload_error", "spring_rate", "leakage",
+                  "viscosity")
 TIME_EFFECTS = ("entrained_air", "damping")
 
 

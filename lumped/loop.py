@@ -1377,7 +1377,7 @@ def _run_loop(data, model, cfg0, mode, accuracy, effect_names, loo, workers, tim
     if mode == "held-stroke":
         report["mode_note"] = ("held-stroke (orifice) mode: the stroke is imposed, p is predicted from the measured Q and x "
                                "through the model's orifice relation, and the model stroke is the one that passes the "
-                               "measured Q at the measured p. Effects acting on the spring force balance (preload_error, "
+                               "measured Q at the measured p. Effects acting on the spring force balance (preload_error, spring_rate, "
                                "dry_friction) cannot be identified in this mode and are not candidates.")
     if use_loo:
         if final_fit:
@@ -1556,6 +1556,8 @@ def _size_label(e, cfg0, vals) -> str:
             parts.append(f"leak coefficient {v:.4g} m3/(s Pa) ({v * 1e6 * 6e4:.4g} l/min at 10 bar)")
         elif e.name == "preload_error":
             parts.append(f"preload {v:.4g} N (declared {d:.4g} N, {v - d:+.3g} N)")
+        elif e.name == "spring_rate":
+            parts.append(f"spring rate {v:.5g} N/m (declared {d:.5g} N/m, x {v / d:.3g})")
         elif e.name == "dry_friction":
             parts.append(f"friction {v:.4g} N")
         elif e.name == "damping":

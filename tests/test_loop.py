@@ -2,7 +2,7 @@
 
 For each effect of the library: the loop selects it, recovers its size within 20 % and brings
 the error down to the noise; noise-only data select nothing; effects outside the library (a Cd
-scale error, a spring-rate error) are reported as unexplained. Static data with and without
+scale error, a flow-meter gain error) are reported as unexplained. Static data with and without
 branches, and held-stroke (orifice) data. Time series: tests/test_loop_time.py.
 """
 import json
@@ -55,6 +55,8 @@ CASES = [
     ("spring", False, "back_pressure", 3e10),
     ("spring", False, "stroke_offset", 0.03e-3),
     ("spring", False, "preload_error", 160.0),
+    ("spring", False, "spring_rate", 15000.0),
+    ("spring", True, "spring_rate", 6000.0),
     ("spring", False, "leakage", 3.3e-11),
     ("spring", False, "viscosity", 40e-6),
     ("spring", True, "dry_friction", 3.0),
@@ -97,18 +99,26 @@ def test_noise_only_selects_nothing(cfg, model, mode, branches, seed):
     assert 0.6 * 100 * NOISE < rep["noise"]["x_pct"] < 1.6 * 100 * NOISE
 
 
-def test_cd_scale_error_is_unexplained(cfg, model):
+@pytest.mark.parametrize("mode,branches", [("spring", False), ("spring", True), ("held-stroke", False)])
+def test_cd_scale_error_is_unexplained(cfg, model, mode, branches):
+    """A discharge coefficient 5 % above the table's at every point (a seat edge the CFD geometry
+    does not have): no effect of the library makes it, so the loop says unexplained."""
     truth = synth.reynolds_table_model(cfg, cd_scale=1.05)
-    for mode in ("spring", "held-stroke"):
-        rep = run(cfg, model, mode=mode, truth_model=truth)["report"]
-        assert rep["selected"] is None and rep["unexplained"] is True, (mode, rep["selected_reason"])
-        assert rep["best_partial"] is not None  # something helps, but nothing explains it
+    rep = run(cfg, model, mode=mode, branches=branches, truth_model=truth)["report"]
+    assert rep["selected"] is None and rep["unexplained"] is True, (mode, rep["selected_reason"])
+    assert rep["best_partial"] is not None  # something helps, but nothing explains it
 
 
-@pytest.mark.parametrize("branches", [False, True])
-def test_spring_rate_error_is_unexplained(cfg, model, branches):
-    rep = run(cfg, model, truth_set={"spring.stiffness": 15000.0}, branches=branches)["report"]
+@pytest.mark.parametrize("gain", [1.02, 1.08])
+def test_a_flow_meter_gain_error_is_unexplained(cfg, model, gain):
+    """The flow meter reads 2 % / 8 % high (a gain error, outside the library): on the spring no
+    effect of the library moves p and x the way it does, so nothing is selected and the loop says
+    unexplained."""
+    data, _ = synth.generate(cfg, model, n=40, noise=NOISE, seed=0)
+    data.q = data.q * gain
+    rep = loop.run_loop(data, model, cfg, mode="spring")["report"]
     assert rep["selected"] is None and rep["unexplained"] is True, rep["selected_reason"]
+    assert rep["baseline_norm_rms"] > 3
 
 
 PAIRS = [

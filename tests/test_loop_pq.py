@@ -51,6 +51,7 @@ def run_pq(cfg, model, effect=None, size=None, branches=False, mode="spring", se
     (True, "dry_friction", 3.0),
     (False, "back_pressure", 3e10),
     (False, "preload_error", 160.0),
+    (False, "spring_rate", 15000.0),  # before spring_rate was in the library: back_pressure, no warning
 ])
 def test_pq_data_find_the_effect_on_p_alone(cfg, model, branches, effect, size):
     res = run_pq(cfg, model, effect, size, branches=branches)

@@ -46,6 +46,8 @@ def draw_size(rng, effect: str, cfg: dict) -> float:
         return lu(3e9, 1e11)                       # Pa s2/m6; 0.035-1.2 bar at 65 l/min
     if effect == "stroke_offset":
         return sign * lu(0.01e-3, 0.15e-3)         # m
+    if effect == "spring_rate":
+        return cfg["spring"]["stiffness"] * lu(1.1, 2.5) ** sign   # N/m; 9150 N/m x or / 1.1-2.5
     if effect == "preload_error":
         return cfg["spring"]["preload"] * (1 + sign * lu(0.01, 0.15))
     if effect == "leakage":
