@@ -9,9 +9,9 @@ Rules (each violation raises :class:`ValveLutError` with one line naming the fil
 
 - a header line is required and must hold ``q_lpm`` and ``p_bar``, and ``x_mm`` where the stroke was
   measured (any order, case and surrounding blanks ignored); a column may appear only once.  A file
-  without ``x_mm`` is read as
-  a pressure-flow characteristic of a bench with no stroke sensor (:attr:`Measured.has_x` false, x
-  NaN): the loop then fits p alone, and needs the stroke for held-stroke data;
+  without ``x_mm`` is read as a pressure-flow characteristic of a bench with no stroke sensor
+  (:attr:`Measured.has_x` false, x NaN): the loop then fits p alone, and needs the stroke for
+  held-stroke data;
 - blank lines and lines starting with ``#`` are skipped; a UTF-8 byte-order mark is tolerated;
 - the separator is a comma; a header with semicolons (or tabs) and no comma selects that separator
   instead, and then a decimal comma in the numbers is read as a point (``13,56`` = 13.56), as
