@@ -1405,6 +1405,18 @@ def _run_loop(data, model, cfg0, mode, accuracy, effect_names, loo, workers, tim
         tf0 = step_features(prob, p0, x0)
         report["step_features"] = {"measured": tf0["measured"], "declared_model": tf0["model"],
                                    "final_model": step_features(prob, p1, x1)["model"]}
+        lv = static_levels(prob, ep1, ex1)
+        report["static_levels"] = lv
+        if lv["significant"] and unexplained:
+            parts = [f"{v} {lv[f'{v}_before_pct']:+.2f} % before, {lv[f'{v}_after_pct']:+.2f} % after"
+                     for v in ("p", "x") if lv.get(f"{v}_before_pct") is not None
+                     and lv.get(f"{v}_after_pct") is not None]
+            report["selected_reason"] = (report["selected_reason"].rstrip().rstrip(".") +
+                                         f". The steady levels before and after the step differ from the model "
+                                         f"({'; '.join(parts)}): an effect on the static characteristic (preload, "
+                                         f"spring rate, back pressure, leakage, viscosity, stroke zero), which a step "
+                                         f"response's candidates (capacity, damping) cannot make; run the loop on "
+                                         f"static data of the same valve to identify it (static_levels).")
     alts = [r for r in rows[1:] if r["effect"] in ambiguous + [a["effect"] for a in also]] if selected and not pair \
         and len(chain) == 1 else []
     if alts:
@@ -1502,6 +1514,36 @@ def step_features(prob: Problem, p_model: np.ndarray, x_model: np.ndarray) -> di
     if not d.has_x:  # no stroke reading: no measured stroke features
         measured.update(x_overshoot=None, period_ms=None)
     return {"measured": measured, "model": feats(p_model, x_model)}
+
+
+def static_levels(prob: Problem, ep: np.ndarray, ex: np.ndarray) -> dict:
+    """Time series: mean relative error of p and x in the steady parts of the record, before the input
+    changes and in its last 20 %, with its standard error from the noise level.  ``significant`` when
+    one of them is off by more than 4 standard errors and by more than the noise level itself: the
+    model's static characteristic, not its dynamics, is what differs."""
+    d = prob.data
+    qin, _ = flow_input(d)
+    vk = qin.values
+    moved = np.flatnonzero(np.abs(vk - vk[0]) > 1e-3 * max(float(np.max(np.abs(vk))), 1e-12))
+    t_change = float(qin.times[max(int(moved[0]) - 1, 0)]) if len(moved) else float(d.t[-1])
+    windows = {"before": d.t < t_change, "after": d.t >= t_change + 0.8 * (float(d.t[-1]) - t_change)}
+    out = {"significant": False,
+           "explanation": "mean (model - measured)/measured in the steady parts of the record: before the input "
+                          "changes and in its last 20 %"}
+    for name, e, sig in (("p", ep, prob.sigma_p), ("x", ex, prob.sigma_x)):
+        for w, sel in windows.items():
+            key = f"{name}_{w}_pct"
+            ok = sel & np.isfinite(e)
+            if np.count_nonzero(ok) < 3:
+                out[key] = None
+                continue
+            m = float(np.mean(e[ok]))
+            se = float(np.sqrt(np.mean(sig[ok] ** 2)) / math.sqrt(np.count_nonzero(ok)))
+            out[key] = 100 * m
+            out[key.replace("_pct", "_se_pct")] = 100 * se
+            if abs(m) > 4 * se and abs(m) > float(np.sqrt(np.mean(sig[ok] ** 2))):
+                out["significant"] = True
+    return out
 
 
 def identify_dynamics(prob: Problem, cfg0: dict, noise_var: float, starts=None) -> dict:

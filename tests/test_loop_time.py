@@ -96,3 +96,19 @@ def test_flow_input_is_simplified_and_denoised():
     sig, n = loop.flow_input(d)
     assert n <= 6  # a step: a handful of knots, not 401 breakpoints
     assert sig(0.001) == pytest.approx(20 / 6e4, rel=5e-4) and sig(0.008) == pytest.approx(40 / 6e4, rel=5e-4)
+
+
+def test_a_static_effect_in_a_step_response_is_unexplained_and_traced_to_the_static_levels(cfg, model):
+    """A step response of a valve whose preload is 10 % high: capacity and damping cannot make it, so
+    the loop says unexplained, and its reason traces the residual to the steady levels before and
+    after the step (p higher than the model in both), i.e. to the static characteristic."""
+    data, _ = synth.generate(cfg, model, "preload_error", 165.0, mode="time")
+    rep = loop.run_loop(data, model, cfg)["report"]
+    assert rep["selected"] is None and rep["unexplained"] is True
+    lv = rep["static_levels"]
+    assert lv["significant"] and lv["p_before_pct"] < -3 and lv["p_after_pct"] < -3  # model below measured
+    assert "static characteristic" in rep["selected_reason"]
+    # a dynamic effect leaves the steady levels alone
+    data, _ = synth.generate(cfg, model, "entrained_air", 3e8, mode="time")
+    rep = loop.run_loop(data, model, cfg)["report"]
+    assert rep["selected"] == "entrained_air" and not rep["static_levels"]["significant"]
