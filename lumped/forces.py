@@ -54,6 +54,7 @@ model maps viscosity, see above); the density acts through eq. (1).
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 from bisect import bisect_right
@@ -194,6 +195,20 @@ class _Base:
         if viscosity is not None:
             m.viscosity = float(viscosity)
         return m
+
+
+@contextlib.contextmanager
+def clamping(model, setting=True):
+    """Run a block with ``model.clamp`` set to ``setting`` (True: clamp and count, "quiet": clamp
+    without counting) and give the model back with the setting it had (models without one: no-op)."""
+    saved = getattr(model, "clamp", None)
+    if saved is not None:
+        model.clamp = setting
+    try:
+        yield model
+    finally:
+        if saved is not None:
+            model.clamp = saved
 
 
 def adapt(model, cfg: dict):

@@ -208,16 +208,21 @@ class Problem:
         p, x = simulate_time(cfg, self.model, data, **self.time_opts)
         return p[idx], x[idx]
 
+    def input_change_time(self) -> float | None:
+        """Time [s] at which the inlet flow history first leaves its initial value (the knot before the
+        first change), or None when it never changes."""
+        qin, _ = flow_input(self.data)
+        vk = qin.values
+        moved = np.flatnonzero(np.abs(vk - vk[0]) > 1e-3 * max(float(np.max(np.abs(vk))), 1e-12))
+        return float(qin.times[max(int(moved[0]) - 1, 0)]) if len(moved) else None
+
     def time_windows(self) -> list:
         """Growing windows of a time series (10 %, 30 %, 100 % of the record after the input first
         changes): transients are fitted on the early response first, where the model depends
         smoothly on the capacity and damping, before the phase of later oscillations counts."""
         t = self.data.t
-        qin, _ = flow_input(self.data)
-        tk = qin.times
-        vk = qin.values
-        moved = np.flatnonzero(np.abs(vk - vk[0]) > 1e-3 * max(float(np.max(np.abs(vk))), 1e-12))
-        t_change = float(tk[max(int(moved[0]) - 1, 0)]) if len(moved) else float(t[0])
+        tc = self.input_change_time()
+        t_change = float(t[0]) if tc is None else tc
         out = []
         for f in (0.1, 0.3):
             t_w = t_change + f * (float(t[-1]) - t_change)
@@ -242,7 +247,10 @@ class Problem:
     def residuals(self, cfg, idx=None) -> np.ndarray:
         """Normalised residual vector (relative error / noise) of the fitted outputs."""
         idx = np.arange(self.data.n) if idx is None else np.asarray(idx)
-        p, x = self.predict(cfg, idx, want_x="x" in self.fit_outputs)
+        return self.normalised(*self.predict(cfg, idx, want_x="x" in self.fit_outputs), idx)
+
+    def normalised(self, p, x, idx) -> np.ndarray:
+        """The residual vector of :meth:`residuals` for predictions ``p``, ``x`` at the points ``idx``."""
         ep, ex = self.rel_errors(p, x, idx)
         parts = [ep / self.sigma_p[idx]]
         if "x" in self.fit_outputs:
@@ -723,17 +731,17 @@ def param_intervals(prob: Problem, fit: Fit, cfg_base: dict) -> dict:
     return out
 
 
-def _clamped_at(prob: Problem, cfg: dict) -> int:
-    """Number of LUT queries the model clamps to the table's edge when evaluated at the data for ``cfg``."""
-    model = prob.model
-    if not hasattr(model, "clamped"):
-        return 0
-    before = int(model.clamped)
+def _clamped_at(prob: Problem, cfg: dict) -> tuple[int, np.ndarray | None]:
+    """(number of LUT queries clamped to the table's edge, residual vector) of one evaluation of the
+    model at the data for ``cfg`` (fresh, not from the prediction cache, so that its clamps count);
+    (a large count, None) when the model refuses."""
+    idx = np.arange(prob.data.n)
+    before = int(getattr(prob.model, "clamped", 0))
     try:
-        prob._predict(cfg, np.arange(prob.data.n), "x" in prob.fit_outputs)
+        p, x = prob._predict(cfg, idx, "x" in prob.fit_outputs)
     except ValveLutError:
-        return 1 << 30
-    return int(model.clamped) - before
+        return 1 << 30, None
+    return int(getattr(prob.model, "clamped", 0)) - before, prob.normalised(p, x, idx)
 
 
 def _flat_outside_table(prob: Problem, fit: Fit, cfg_base: dict, u_end: np.ndarray, j: int, step: float,
@@ -743,9 +751,11 @@ def _flat_outside_table(prob: Problem, fit: Fit, cfg_base: dict, u_end: np.ndarr
     (inwards at the parameter's bound) changes the residuals by at most a quarter of what the
     Jacobian at the optimum predicts.  A transient that touches the table's edge for a few samples
     at every parameter value still responds, and is not flagged."""
-    cfg_end = apply_effects(fit.effects, cfg_base, u_end, prob.ctx)
-    if _clamped_at(prob, cfg_end) == 0:
+    n_clamped, r_end = _clamped_at(prob, apply_effects(fit.effects, cfg_base, u_end, prob.ctx))
+    if n_clamped == 0:
         return False
+    if r_end is None:
+        return True
     u_far = u_end.copy()
     u_far[j] = float(np.clip(u_end[j] + 0.5 * step, lo[j], hi[j]))
     if abs(u_far[j] - u_end[j]) <= 0:  # the end is at the parameter's bound: look at the half step inwards
@@ -754,7 +764,6 @@ def _flat_outside_table(prob: Problem, fit: Fit, cfg_base: dict, u_end: np.ndarr
     if d <= 0:
         return False
     try:
-        r_end = prob.residuals(cfg_end)
         r_far = prob.residuals(apply_effects(fit.effects, cfg_base, u_far, prob.ctx))
     except ValveLutError:
         return True
@@ -1049,13 +1058,11 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     The fits may wander outside the CFD table, so the model clamps (and counts) while the loop runs;
     its ``clamp`` setting is restored afterwards (a caller that then makes data with it still gets
     an error outside the table, not a silent clamp)."""
-    saved = getattr(model, "clamp", None)
-    try:
+    from .forces import clamping
+
+    with clamping(model, True):  # the final evaluation reports the clamps
         return _run_loop(data, model, cfg0, mode, accuracy, effect_names, loo, workers, time_opts, max_effects,
                          model_uncertainty, log)
-    finally:
-        if saved is not None:
-            model.clamp = saved
 
 
 def _run_loop(data, model, cfg0, mode, accuracy, effect_names, loo, workers, time_opts, max_effects,
@@ -1077,8 +1084,6 @@ def _run_loop(data, model, cfg0, mode, accuracy, effect_names, loo, workers, tim
             raise ValveLutError(f"{data.source}: --mode held-stroke needs the stroke column x_mm (the stroke is the "
                                 f"input of an orifice point)")
     log(f"mode: {mode} ({mode_reason})")
-    if hasattr(model, "clamp"):
-        model.clamp = True  # fits may wander outside the table; the final evaluation reports clamps
     prob = Problem(data=data, model=model, mode=mode, cfg0=cfg0, accuracy=accuracy, time_opts=time_opts or {},
                    model_uncertainty=model_uncertainty)
     n = data.n
@@ -1487,9 +1492,8 @@ def step_features(prob: Problem, p_model: np.ndarray, x_model: np.ndarray) -> di
     d = prob.data
     t = d.t
     wins = prob.time_windows()
-    qin, _ = flow_input(d)
-    moved = np.flatnonzero(np.abs(qin.values - qin.values[0]) > 1e-3 * max(float(np.max(np.abs(qin.values))), 1e-12))
-    t0 = float(qin.times[max(int(moved[0]) - 1, 0)]) if len(moved) else float(t[0])
+    tc = prob.input_change_time()
+    t0 = float(t[0]) if tc is None else tc
 
     def feats(p, x):
         k = 5
@@ -1522,10 +1526,8 @@ def static_levels(prob: Problem, ep: np.ndarray, ex: np.ndarray) -> dict:
     one of them is off by more than 4 standard errors and by more than the noise level itself: the
     model's static characteristic, not its dynamics, is what differs."""
     d = prob.data
-    qin, _ = flow_input(d)
-    vk = qin.values
-    moved = np.flatnonzero(np.abs(vk - vk[0]) > 1e-3 * max(float(np.max(np.abs(vk))), 1e-12))
-    t_change = float(qin.times[max(int(moved[0]) - 1, 0)]) if len(moved) else float(d.t[-1])
+    tc = prob.input_change_time()
+    t_change = float(d.t[-1]) if tc is None else tc  # no change: the whole record is "before"
     windows = {"before": d.t < t_change, "after": d.t >= t_change + 0.8 * (float(d.t[-1]) - t_change)}
     out = {"significant": False,
            "explanation": "mean (model - measured)/measured in the steady parts of the record: before the input "
@@ -1830,14 +1832,10 @@ def _plot_flow_area(result: dict, outdir: Path, plt) -> str:
 def _model_curves(prob: Problem, cfg0, cfg1) -> dict:
     from . import steady
 
-    saved = getattr(prob.model, "clamp", None)
-    if saved is not None:
-        prob.model.clamp = "quiet"  # as in the fits: a curve may reach just past the table's edge
-    try:
+    from .forces import clamping
+
+    with clamping(prob.model, "quiet"):  # as in the fits: a curve may reach just past the table's edge
         return _curves(prob, cfg0, cfg1)
-    finally:
-        if saved is not None:
-            prob.model.clamp = saved
 
 
 def _curves(prob: Problem, cfg0, cfg1) -> dict:
@@ -1926,7 +1924,7 @@ def _print_summary(rep: dict) -> None:
 def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
     """A short Markdown account of a loop report (for committed reference runs)."""
     def f(v, d=2):
-        return "n/a" if v is None or not math.isfinite(v) else f"{v:.{d}f}"
+        return _pct(v, d)
 
     L = [f"# {title}", ""]
     inp = rep.get("inputs", {})
@@ -2182,15 +2180,11 @@ def held_strokes(cfg: dict, model, q) -> np.ndarray:
         pc = cfg["spring"]["preload"] / forces.seat_area_of(cfg)
         lo, hi = 0.5 * pc + p_out, 1.5 * pc + p_out
         x_lo, x_hi = 0.05 * cfg["poppet"]["stroke_max"], cfg["poppet"]["stroke_max"]
-    saved = getattr(model, "clamp", None)
-
     def p_at(qi, x):
         return float(steady.orifice_pressure(cfg, model, qi, x))
 
     out = []
-    try:
-        if saved is not None:
-            model.clamp = "quiet"  # the bounds may lie outside the table; the chosen points do not
+    with forces.clamping(model, "quiet"):  # the bounds may lie outside the table; the chosen points do not
         for i, qi in enumerate(q):
             frac = i / (q.size - 1) if q.size > 1 else 0.5
             p_min, p_max = p_at(qi, x_hi), p_at(qi, x_lo)
@@ -2201,9 +2195,6 @@ def held_strokes(cfg: dict, model, q) -> np.ndarray:
                     f"between strokes {x_lo * 1e3:g} and {x_hi * 1e3:g} mm, outside the model's {lo / 1e5:.4g}-"
                     f"{hi / 1e5:.4g} bar; give the strokes with --x-mm")
             out.append(brentq(lambda x: p_at(qi, x) - pt, x_lo, x_hi, xtol=1e-12))
-    finally:
-        if saved is not None:
-            model.clamp = saved
     return np.array(out)
 
 

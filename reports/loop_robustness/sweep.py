@@ -31,6 +31,7 @@ sys.path.insert(0, str(ROOT))
 
 from lumped import effects as fx  # noqa: E402
 from lumped import loop, synth  # noqa: E402
+from lumped.forces import clamping  # noqa: E402
 from lumped.measured import LPM  # noqa: E402
 from valvelut import config as vconfig  # noqa: E402
 from valvelut.errors import ValveLutError  # noqa: E402
@@ -91,19 +92,19 @@ def trial(rng, cfg, model, i: int, keep: Path | None = None, only=None, no_strok
     # static truths must lie in the CFD table (else there is no truth: "no_data"); a step response
     # may pass briefly outside it (pressure swings), and is simulated as the loop does, clamped to
     # the table's edge and counted (what `valvelut synth --clamp` does)
-    model.clamp, model.clamped = (mode == "time"), 0
+    model.clamped = 0
     try:
-        if mode == "held-stroke":
-            x_held = loop.held_strokes(synth.true_config(cfg, effect, size), model, q)
-        data, _ = synth.generate(cfg, model, effect, size, mode=mode, q=q, branches=branches, noise=noise,
-                                 seed=int(rng.integers(1 << 30)), x_held=x_held, time_opts=time_opts)
+        with clamping(model, mode == "time"):
+            if mode == "held-stroke":
+                x_held = loop.held_strokes(synth.true_config(cfg, effect, size), model, q)
+            data, _ = synth.generate(cfg, model, effect, size, mode=mode, q=q, branches=branches, noise=noise,
+                                     seed=int(rng.integers(1 << 30)), x_held=x_held, time_opts=time_opts)
     except ValveLutError as e:
         rec["outcome"] = "no_data"
         rec["why"] = str(e)[:200]
         return rec
     finally:
         rec["truth_clamped"] = int(model.clamped)
-        model.clamp = False
     if no_stroke:
         data.x = np.full(data.n, np.nan)  # the stroke column dropped (written without x_mm by --keep)
     if keep is not None:
