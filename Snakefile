@@ -16,7 +16,7 @@ import os
 from pathlib import Path
 from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
-from pipeline.plots import FIGURES
+from valvelut.pipeline.plots import FIGURES
 from valvelut import config as vconfig
 from valvelut.errors import config_error_line
 
@@ -194,7 +194,7 @@ PATH_STUDY = CFG["uncertainty"]["path_study"]  # start-path differences -> the L
 FINE_MESH_STUDY = CFG["uncertainty"]["fine_mesh_study"]  # table mesh vs a finer mesh -> floor of the mesh term
 MODEL_STUDY = CFG["uncertainty"]["model_study"]  # steady model vs transient laminar time means -> model-form term
 if MESH_STUDY or PATH_STUDY or FINE_MESH_STUDY or MODEL_STUDY:  # refuse a study of another valve now, not at the LUT
-    from pipeline import study as _study
+    from valvelut.pipeline import study as _study
     from valvelut.errors import ValveLutError
 
     try:

@@ -6,7 +6,7 @@ Each case: synthetic data (model + one effect + 0.2 % noise), then everything `v
 (mode detection, baseline, noise estimate, every candidate fitted with the full lumped model,
 selection, final errors, report JSON, plots, fitted valve file). Prints the median wall time of
 each case. The force model is the reference LUT when luts/reference_prv.h5 exists, else a small
-LUT-type table built from analytic arrays (lumped.synth.reynolds_table_model).
+LUT-type table built from analytic arrays (valvelut.lumped.synth.reynolds_table_model).
 """
 from __future__ import annotations
 
@@ -19,15 +19,15 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from lumped import loop, synth  # noqa: E402
-from lumped.measured import read_csv  # noqa: E402
+from valvelut.lumped import loop, synth  # noqa: E402
+from valvelut.lumped.measured import read_csv  # noqa: E402
 from valvelut import config  # noqa: E402
 
 
 def model_for(cfg):
     if config.REFERENCE_LUT.is_file():
-        from lumped.forces import LutForceModel
-        from pipeline import lut
+        from valvelut.lumped.forces import LutForceModel
+        from valvelut.pipeline import lut
 
         table = lut.read(config.REFERENCE_LUT, fill="linear")
         if table.valve["geometry"] == cfg["geometry"]:

@@ -23,7 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from lumped import dynamics, forces, inputs, steady  # noqa: E402
+from valvelut.lumped import dynamics, forces, inputs, steady  # noqa: E402
 from valvelut import config  # noqa: E402
 
 LPM = steady.LPM

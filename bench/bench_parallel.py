@@ -30,7 +30,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from pipeline import study  # noqa: E402
+from valvelut.pipeline import study  # noqa: E402
 from valvelut import config  # noqa: E402
 from valvelut.io import write_json  # noqa: E402
 

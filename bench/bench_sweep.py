@@ -31,7 +31,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from pipeline import study  # noqa: E402
+from valvelut.pipeline import study  # noqa: E402
 from valvelut import config  # noqa: E402
 from valvelut.io import write_json  # noqa: E402
 
@@ -126,7 +126,7 @@ def main(argv=None) -> int:
           f"--cores {args.cores}; load average at the start {os.getloadavg()[0]:.1f}", flush=True)
     cmd = [sys.executable, "-m", "valvelut.cli", "run", "--valve", str(valve), "--lut", str(lut),
            "--directory", str(work), "--cores", str(args.cores), "--", "--quiet", "rules"]
-    from pipeline import foam
+    from valvelut.pipeline import foam
 
     env = foam.foam_env()
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"  # the rules call `valvelut`

@@ -14,7 +14,7 @@ uses the seed paper's formulas (``forces.*`` keys) instead of a LUT.
 ``valvelut transient [--valve/--lut/--model/--set] --input constant|step|ramp|sweep
 (--q-lpm A[,B[,C]] | --p-bar A[,B[,C]]) [--t-start S] [--t-ramp S] [--t-end S] [--dt-out S]
 [--out FILE.csv|FILE.h5] [--plot FILE.png] [--loop-plot FILE.png]``: hybrid transient
-(``lumped.dynamics.simulate``); sweep = up-down hysteresis test nominal -> high -> low -> nominal.
+(``valvelut.lumped.dynamics.simulate``); sweep = up-down hysteresis test nominal -> high -> low -> nominal.
 Columns t_s, x_mm (sensor), x_true_mm, v_m_s, p_bar, p_out_bar, q_in_lpm, q_out_lpm, q_seat_lpm,
 q_leak_lpm, mode (0 stick, 1 slide, 2 rest on seat, 3 rest at max stroke).  A one-line summary
 (events, final state, clamped LUT queries, wall time) goes to stderr.  ``--clamp`` lets a LUT
@@ -68,9 +68,9 @@ def load_model(args, cfg: dict):
     if not path.is_file():
         raise ValveLutError(f"{path}: LUT file not found (use --lut FILE or --model analytic)")
     try:
-        from pipeline import lut as lutmod
+        from valvelut.pipeline import lut as lutmod
     except ModuleNotFoundError:
-        raise ValveLutError("pipeline.lut is not available in this checkout (use --model analytic)") from None
+        raise ValveLutError("valvelut.pipeline.lut is not available in this checkout (use --model analytic)") from None
     lut = lutmod.read(path)
     model = LutForceModel(lut, clamp=bool(getattr(args, "clamp", False)))
     _check_geometry(cfg, lut.valve, path)
@@ -140,7 +140,7 @@ def _with_band(args, cfg: dict, rows: list[dict], q) -> list[dict]:
 
     if getattr(args, "model", "lut") == "analytic":
         raise ValveLutError("--band needs a LUT (its per-point uncertainty); the analytic model has none")
-    from pipeline import lut as lutmod
+    from valvelut.pipeline import lut as lutmod
 
     t = lutmod.read(Path(args.lut) if args.lut else config.REFERENCE_LUT)
     for name in ("uncertainty_cd", "uncertainty_force"):

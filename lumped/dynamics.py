@@ -6,7 +6,7 @@ Public API (stable)::
              atol=None, method="LSODA", max_step=inf, dt_out=None, v_rest=1e-5,
              max_events=200000, p_out=None) -> Transient
     pseudo_dynamic(cfg, model, q, direction="up", dt=1e-6, t_end=0.1, damping=None, tol=1e-9)
-        -> lumped.steady.SteadyPoint   (also via steady.solve(..., method="pseudo-dynamic"))
+        -> valvelut.lumped.steady.SteadyPoint   (also via steady.solve(..., method="pseudo-dynamic"))
     bulk_modulus(cfg, p) -> B_eff [Pa]
     Transient: arrays t, x, x_sensor, v, p, p_out, q_in, q_out, q_seat, q_leak, mode; events;
         clamped; nfev; segments; wall; .columns() (CLI units), .count(kind)
@@ -17,12 +17,12 @@ Model (SI; x [m] true stroke, v [m/s], p [Pa gauge] inlet pressure)::
     C(p) p' = Q_in - Q_out(x, p - p_out) - A_seat v                (1st-order hydraulic capacity)
     C(p)   = V / B_eff(p)
 
-with F from the force model, Q_out = seat flow + seat leak + bypass (``lumped.steady.outflow``),
+with F from the force model, Q_out = seat flow + seat leak + bypass (``valvelut.lumped.steady.outflow``),
 p_out = outlet.pressure (or ``p_out(t)``) + outlet.line_resistance Q_out^2 (solved implicitly),
 and B_eff lowered by entrained air (:func:`bulk_modulus`, ``fluid.air_fraction``).  Inputs are
-functions of time (``lumped.inputs``): Q_in(t) into the capacity, or an imposed p_in(t).
+functions of time (``valvelut.lumped.inputs``): Q_in(t) into the capacity, or an imposed p_in(t).
 
-Dry friction is Borello's model (seed eq. 6, ``lumped.friction``) with true stick: the
+Dry friction is Borello's model (seed eq. 6, ``valvelut.lumped.friction``) with true stick: the
 simulator is hybrid, with modes slide (friction -FD sgn v), stick (x fixed, friction balances
 the active force h while |h| <= FS) and rest on the seat / at the upper stop (the stop carries
 the rest).  Segments between events are integrated by ``scipy.integrate.solve_ivp`` with
@@ -35,8 +35,8 @@ velocity is left at a stop), |h| = FS (breakaway / release from a stop).  Withou
 equations integrated with a fixed step (symplectic Euler) from the closed valve until the state
 stops changing; the damping (and mass) only serve the convergence, the transient has no
 physical meaning.  The branch friction is a constant force +-friction.dynamic (see
-``lumped.steady``); the stops clamp x and zero v.  It returns a
-:class:`lumped.steady.SteadyPoint` (``method="pseudo-dynamic"``; ``residual`` = last velocity
+``valvelut.lumped.steady``); the stops clamp x and zero v.  It returns a
+:class:`valvelut.lumped.steady.SteadyPoint` (``method="pseudo-dynamic"``; ``residual`` = last velocity
 [m/s]; status ``failed`` if the integration diverged).
 """
 from __future__ import annotations

@@ -3,7 +3,7 @@
 An effect is *not* a correction term: it is a named set of **declared model parameters**
 (``valvelut.config.SCHEMA`` keys) with bounds, a prior, the modes in which the data can identify
 it, and the residual signature it produces. Applying an effect means writing those parameters
-into the valve config; the model itself (``lumped.steady`` / ``lumped.dynamics``, owned by the
+into the valve config; the model itself (``valvelut.lumped.steady`` / ``valvelut.lumped.dynamics``, owned by the
 lumped-model code) honours them. So a fitted effect is a real part of the model: the valve file
 written by ``valvelut loop --write-valve`` carries it, and ``valvelut simulate`` uses it.
 

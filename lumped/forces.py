@@ -1,6 +1,6 @@
 """Force models of the poppet: the CFD look-up table or the seed paper's formulas.
 
-Public API (stable; used by ``lumped.steady``, ``lumped.dynamics``, ``lumped.loop``)::
+Public API (stable; used by ``valvelut.lumped.steady``, ``valvelut.lumped.dynamics``, ``valvelut.lumped.loop``)::
 
     model.flow(x, dp)            -> Q  [m3/s]  flow through the seat (no leak, no bypass)
     model.force(x, dp)           -> F  [N]     net axial fluid force on the poppet, + opens,
@@ -25,7 +25,7 @@ Implementations
 :class:`LutForceModel` interpolates **Cd and cf** (smooth, bicubic spline through the grid
 points - exact on data linear in x and dp, linear when an axis has two points), never Q and F
 directly.  ``LutForceModel.from_arrays(stroke, dp, cd, force, cfg_of_lut)`` is the core
-constructor; ``LutForceModel(lut)`` wraps a ``pipeline.lut.Lut``.
+constructor; ``LutForceModel(lut)`` wraps a ``valvelut.pipeline.lut.Lut``.
 
 * A query outside the table raises :class:`~valvelut.errors.OutOfTableError` naming the value
   and the range, unless ``clamp=True``: then the coefficients are taken at the nearest table
@@ -287,7 +287,7 @@ class TensorSpline:
 class LutForceModel(_Base):
     """Force model interpolating a CFD table (see module doc).
 
-    ``LutForceModel(lut, clamp=False, method="cubic")`` with ``lut`` from ``pipeline.lut.read``.
+    ``LutForceModel(lut, clamp=False, method="cubic")`` with ``lut`` from ``valvelut.pipeline.lut.read``.
     """
 
     def __init__(self, lut, clamp: bool = False, method: str = "cubic", seat_extension: bool = True):

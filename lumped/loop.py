@@ -5,9 +5,9 @@
 [--effects a,b] [--max-effects 2] [--accuracy 0.002] [--model-uncertainty auto|off] [--set KEY=VALUE ...]``
 and ``valvelut synth`` (synthetic data); see docs/closed_loop.md.
 
-Every prediction is made by the lumped model (``lumped.steady.characteristic`` /
-``orifice_pressure``, ``lumped.dynamics.simulate``); the loop has no force balance or orifice law
-of its own: an effect is a change of declared config parameters (:mod:`lumped.effects`).
+Every prediction is made by the lumped model (``valvelut.lumped.steady.characteristic`` /
+``orifice_pressure``, ``valvelut.lumped.dynamics.simulate``); the loop has no force balance or orifice law
+of its own: an effect is a change of declared config parameters (:mod:`valvelut.lumped.effects`).
 
 1. **Mode**: ``spring`` (the poppet floats on its spring: p and x from the measured Q),
    ``held-stroke`` (the stroke is imposed, seed (a)'s spacer bench: p from the measured Q and x
@@ -50,6 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from valvelut import config as vconfig
+from valvelut import paths
 from valvelut.errors import ValveLutError
 
 from . import effects as fx
@@ -321,14 +322,14 @@ def flow_input(data: Measured):
 def simulate_time(cfg: dict, model, data: Measured, **opts):
     """Model p(t) [Pa] and reported x(t) [m] at the measured times for the measured inlet flow history.
 
-    Runs the hybrid transient simulator (``lumped.dynamics.simulate``) from the steady state at the
+    Runs the hybrid transient simulator (``valvelut.lumped.dynamics.simulate``) from the steady state at the
     first flow reading, with uniform output at the smallest sampling interval, interpolated onto the
     measured times.
     """
     from . import dynamics
 
     if not hasattr(dynamics, "simulate"):
-        raise ValveLutError("time series: the transient simulator (lumped.dynamics.simulate) is not available")
+        raise ValveLutError("time series: the transient simulator (valvelut.lumped.dynamics.simulate) is not available")
     t = data.t
     if len(t) < 3:
         raise ValveLutError(f"{data.source}: a time series needs at least 3 samples")
@@ -2014,12 +2015,12 @@ def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
 
 
 def load_model(args, cfg: dict):
-    """The force model of ``lumped.commands.load_model``; with ``--fill`` a LUT with failed CFD
+    """The force model of ``valvelut.lumped.commands.load_model``; with ``--fill`` a LUT with failed CFD
     points is read with those points filled along the stroke (listed in the report)."""
     from . import commands
 
     if getattr(args, "fill", None) and getattr(args, "model", "lut") == "lut":
-        from pipeline import lut as lutmod
+        from valvelut.pipeline import lut as lutmod
 
         from .forces import LutForceModel
 
@@ -2105,11 +2106,7 @@ def smoothed_lut_model(model, degree: int | None = None):
 
 def _rel(path) -> str:
     """A path relative to the repository when it lies inside it (reports stay portable)."""
-    p = Path(path).resolve()
-    try:
-        return str(p.relative_to(vconfig.REPO_ROOT))
-    except ValueError:
-        return str(p)
+    return paths.relative_to_checkout(path)
 
 
 def cmd_loop(args) -> int:

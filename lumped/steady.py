@@ -23,16 +23,16 @@ Equations (steady, all the inlet flow leaves through the valve, Q_out = q):
   pushes down), s = -1 for ``"down"``.  So the up branch with friction F is the frictionless
   branch with the preload raised by F.  The sliding friction friction.dynamic is used: it is
   the force on a poppet that creeps along the branch (friction.static only matters for stick-slip
-  in transients, see ``lumped.dynamics``).
+  in transients, see ``valvelut.lumped.dynamics``).
 * stops: if the balance cannot be met in [poppet.stroke_min, poppet.stroke_max] the point is
   ``closed`` (at stroke_min, the seat carries the rest) or ``saturated`` (at stroke_max).
 
-The fluid of ``cfg`` is applied to the model by ``lumped.forces.adapt`` (viscosity through the
+The fluid of ``cfg`` is applied to the model by ``valvelut.lumped.forces.adapt`` (viscosity through the
 gap Reynolds number), so ``--set fluid.viscosity=...`` acts here.
 
 ``method="direct"``: nested root finding (flow equation for dp at a given x, then the force
 balance for x with Brent's method, tolerance ~1e-12 relative).  ``method="pseudo-dynamic"``:
-the seed paper's scheme (``lumped.dynamics.pseudo_dynamic``: fixed-step integration of the
+the seed paper's scheme (``valvelut.lumped.dynamics.pseudo_dynamic``: fixed-step integration of the
 dynamic equations with the branch friction as a constant force, damping only used to converge).
 
 :class:`SteadyPoint` fields: ``q, x (true stroke), x_sensor (= x + sensor.stroke_offset), p, dp,

@@ -2,7 +2,7 @@
 
 The "true" valve is the declared config with the effect's parameter(s) set to ``size`` (and any
 ``truth_set`` changes, e.g. a parameter change outside the effect library); the lumped model
-(``lumped.steady`` / ``lumped.transient``) computes what the bench would see, and every reading
+(``valvelut.lumped.steady`` / ``valvelut.lumped.transient``) computes what the bench would see, and every reading
 (Q, p, x) gets independent Gaussian noise of relative standard deviation ``noise`` (default 0.2 %,
 the instrument accuracy of seed b).
 

@@ -1,5 +1,5 @@
 """CFD side of valvelut: geometry, meshing, OpenFOAM cases, running, post-processing, LUT writing.
 
 Heavy imports (pyvista, PyFoam, trimesh) live in the submodules that need them,
-so ``pipeline.lut`` can be used by the lumped model without VTK.
+so ``valvelut.pipeline.lut`` can be used by the lumped model without VTK.
 """

@@ -35,6 +35,7 @@ from typing import Any, Callable, Iterable
 import h5py
 import numpy as np
 
+from valvelut import paths
 from valvelut.errors import ValveLutError
 from valvelut.io import json_default as _json_default
 
@@ -89,20 +90,20 @@ TABLES: dict[str, TableSpec] = {
     "spread_cd": TableSpec("1", "relative max-min spread of cd over the final window", "diag"),
     "uncertainty_cd": TableSpec("1", "relative standard uncertainty of cd (iterative spread; + mesh GCI)", "diag"),
     "uncertainty_force": TableSpec("1", "relative standard uncertainty of the axial force", "diag"),
-    # mesh study (pipeline.study, docs/cfd_fidelity.md): GCI of the table's mesh, iterative standard error
+    # mesh study (valvelut.pipeline.study, docs/cfd_fidelity.md): GCI of the table's mesh, iterative standard error
     "gci_cd": TableSpec("1", "grid convergence index (Roache, Fs 1.25) of cd on the table's mesh, relative", "diag"),
     "gci_force": TableSpec("1", "grid convergence index of the axial force on the table's mesh, relative", "diag"),
     "sem_cd": TableSpec("1", "relative standard error of the iteration mean of cd (autocorrelation-corrected)", "diag"),
     "sem_force": TableSpec("1", "relative standard error of the iteration mean of the axial force", "diag"),
-    # start path (pipeline.study.path_study): the table's value against the same point solved from rest
+    # start path (valvelut.pipeline.study.path_study): the table's value against the same point solved from rest
     "path_cd": TableSpec("1", "start-path difference of cd, |table / from rest - 1| (NaN: not studied)", "diag"),
     "path_force": TableSpec("1", "start-path difference of the axial force, |table / from rest - 1| (NaN: not studied)", "diag"),
-    # finer mesh (pipeline.study.attach_fine_mesh): the table mesh against a study's finest mesh
+    # finer mesh (valvelut.pipeline.study.attach_fine_mesh): the table mesh against a study's finest mesh
     "mesh_dev_cd": TableSpec("1", "|cd on the table's mesh / cd on the finest studied mesh - 1|, a floor of the mesh "
                                   "uncertainty (NaN: outside the studied strokes)", "diag"),
     "mesh_dev_force": TableSpec("1", "|axial force on the table's mesh / on the finest studied mesh - 1| (NaN: outside "
                                      "the studied strokes)", "diag"),
-    # model form (pipeline.study.attach_model): the steady model against transient laminar time means
+    # model form (valvelut.pipeline.study.attach_model): the steady model against transient laminar time means
     "model_cd": TableSpec("1", "model-form difference of cd, |steady model / transient laminar time mean - 1|, "
                                "interpolated in log Re (NaN: not studied)", "diag"),
     "model_force": TableSpec("1", "model-form difference of the axial force (NaN: not studied)", "diag"),
@@ -284,7 +285,9 @@ def stroke_tables(cfg: dict) -> dict[str, np.ndarray]:
 
 def git_commit(repo: str | Path | None = None) -> tuple[str, str]:
     """(commit, dirty) of the valvelut repository, ("unknown", "unknown") without git."""
-    repo = Path(repo) if repo else Path(__file__).resolve().parent.parent
+    repo = Path(repo) if repo else paths.checkout_root()
+    if repo is None:  # an installed wheel: no repository to ask
+        return "unknown", "unknown"
     try:
         out = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True,
                              timeout=10)
@@ -300,7 +303,7 @@ def git_commit(repo: str | Path | None = None) -> tuple[str, str]:
 
 def _openfoam_version() -> str:
     try:
-        from pipeline import foam  # lazy: only for provenance
+        from valvelut.pipeline import foam  # lazy: only for provenance
         return foam.version()
     except Exception:  # noqa: BLE001 - provenance must never break writing
         return "OpenFOAM (version unknown)"
@@ -638,7 +641,7 @@ def _range(a: np.ndarray) -> tuple[float | None, float | None]:
 
 
 UNCERTAINTY_TERMS = ("iterative", "mesh", "imbalance", "start path", "model form")
-# How each study's figure becomes a standard uncertainty (the one place: pipeline.study.attach_* and
+# How each study's figure becomes a standard uncertainty (the one place: valvelut.pipeline.study.attach_* and
 # uncertainty_budget both use these): the GCI is a ~95 % band (k = 2); the start path is the half-width
 # of the two states' band; the flow imbalance and the model form are rectangular half-widths (sqrt 3).
 GCI_DIVISOR = 2.0
@@ -649,7 +652,7 @@ MODEL_DIVISOR = math.sqrt(3.0)
 
 def uncertainty_budget(lut: Lut, quantity: str = "cd") -> dict[str, np.ndarray]:
     """The relative standard uncertainty ``uncertainty_<quantity>`` ("cd" or "force") split into the
-    terms `valvelut cfd lut` combined in quadrature (pipeline.study.attach_*): iterative (sem of the
+    terms `valvelut cfd lut` combined in quadrature (valvelut.pipeline.study.attach_*): iterative (sem of the
     mean), mesh (max(GCI/2, finer-mesh difference)), imbalance (Cd only: |in - out|/in / sqrt 3),
     start path (path/2) and model form (model/sqrt 3); a term the table does not hold is 0.  A table
     without ``sem_<quantity>`` (no mesh study named) holds the iterative uncertainty only."""

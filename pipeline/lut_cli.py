@@ -1,5 +1,5 @@
 """``valvelut inspect LUT [--json] [--plot DIR]``, ``valvelut export LUT --format mat|csv -o FILE`` and
-``valvelut fields CASE_DIR --out PNG [--field p|U|wall]`` (pictures of one CFD case, :mod:`pipeline.render`).
+``valvelut fields CASE_DIR --out PNG [--field p|U|wall]`` (pictures of one CFD case, :mod:`valvelut.pipeline.render`).
 
 ``valvelut/cli.py`` calls :func:`register` with its argparse sub-parsers object; each
 sub-command sets ``func`` to a handler taking the parsed arguments and returning the exit
@@ -42,7 +42,7 @@ def register(subparsers) -> None:
                               description="Render the mid-plane section of a finished (or only set-up) case, "
                                           "mirrored about the axis: gauge pressure [bar] and velocity magnitude "
                                           "[m/s], whole domain and a zoom on the gap, with colour bars.")
-    p.add_argument("case", metavar="CASE_DIR", help="case folder (made by valvelut cfd solve / pipeline.solve.setup)")
+    p.add_argument("case", metavar="CASE_DIR", help="case folder (made by valvelut cfd solve / valvelut.pipeline.solve.setup)")
     p.add_argument("--out", "-o", required=True, metavar="PNG", help="output PNG file")
     p.add_argument("--field", choices=("p", "U", "wall"), default=None,
                    help="only this field (default: p and U); wall: pressure along the poppet wall (line plot)")
@@ -53,7 +53,7 @@ def register(subparsers) -> None:
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
-    from pipeline import lut as L
+    from valvelut.pipeline import lut as L
 
     table = L.read(args.lut, allow_holes=True)
     if getattr(args, "json", False):
@@ -61,7 +61,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     else:
         print(L.summary(table))
     if getattr(args, "plot", None):
-        from pipeline import plots
+        from valvelut.pipeline import plots
 
         written = plots.plot_lut(table, args.plot)
         print(f"wrote {len(written)} plots to {args.plot}: {', '.join(p.name for p in written)}", file=sys.stderr)
@@ -69,7 +69,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def cmd_fields(args: argparse.Namespace) -> int:
-    from pipeline import render
+    from valvelut.pipeline import render
 
     out = render.render(args.case, args.out, field=args.field, time=args.time, zoom_mm=args.zoom)
     print(f"wrote {out}", file=sys.stderr)
@@ -77,7 +77,7 @@ def cmd_fields(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from pipeline import lut as L
+    from valvelut.pipeline import lut as L
 
     fill = getattr(args, "fill", None)
     if args.format not in ("mat", "csv"):

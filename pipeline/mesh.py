@@ -1,6 +1,6 @@
 """2-D axisymmetric wedge mesh of the valve with blockMesh, checked with checkMesh.
 
-Block topology in the (r, z) plane (point names from :mod:`pipeline.geometry`)::
+Block topology in the (r, z) plane (point names from :mod:`valvelut.pipeline.geometry`)::
 
     block 1  A0 A1 W  T    inlet bore below the cone tip (axis edge A0-T collapses; a stem wall with a stem)
     block 2  T  W  S  G    between cone and bore wall, converging to the gap line S-G

@@ -9,7 +9,7 @@
   force dp A_seat; right, the flow force dp A_seat - F against stroke with the seed formulas:
   eq. (4) 2 Cd dp cos(theta) A(x) at the seed's constant Cd and jet angle, and the momentum form
   rho Q^2 cos(theta) / (Cd A(x)) with the CFD flow Q (same Cd and theta).  Both formulas come from
-  :class:`lumped.forces.AnalyticForceModel` (no formula is repeated here): eq. (4) is its
+  :class:`valvelut.lumped.forces.AnalyticForceModel` (no formula is repeated here): eq. (4) is its
   small-stroke branch (``switch_stroke`` = inf), the momentum form its large-stroke branch
   (``switch_stroke`` = 0) evaluated at the pressure drop whose eq. (1) flow is the CFD flow.
 - ``jet_angle.png``: the flux-weighted jet angle against stroke per pressure drop, with the 69 deg
@@ -17,10 +17,10 @@
 - ``uncertainty.png``: maps over (stroke, pressure drop) of the point status (converged /
   averaged / failed / missing, iterations written in), the relative uncertainty of Cd and of the
   force [%]; failed and missing points are crossed out; below, the uncertainty budget against
-  stroke (each term of :func:`pipeline.lut.uncertainty_budget`, median over the pressure drops).
+  stroke (each term of :func:`valvelut.pipeline.lut.uncertainty_budget`, median over the pressure drops).
 
 Failed/missing points are gaps in the line plots, marked with a cross at the bottom edge.
-matplotlib is imported inside the functions (``pipeline.lut`` and ``lumped`` stay light).
+matplotlib is imported inside the functions (``valvelut.pipeline.lut`` and ``lumped`` stay light).
 """
 from __future__ import annotations
 
@@ -70,7 +70,7 @@ def _failed_legend(ax, lut) -> None:
 
 
 def _title(lut) -> str:
-    from pipeline.lut import STATUS_NAMES
+    from valvelut.pipeline.lut import STATUS_NAMES
 
     name = lut.attrs.get("valve_name") or lut.valve.get("valve", {}).get("name", "valve")
     text = f"{name}: {int(lut.converged.sum())}/{lut.converged.size} points usable"
@@ -95,7 +95,7 @@ def save_figure(fig, path: str | Path) -> Path:
 
 
 def _analytic(cfg: dict, **kw):
-    from lumped.forces import AnalyticForceModel
+    from valvelut.lumped.forces import AnalyticForceModel
 
     return AnalyticForceModel(cfg, **kw)
 
@@ -253,7 +253,7 @@ def plot_uncertainty(lut, path: Path) -> Path:
     from matplotlib.colors import BoundaryNorm, ListedColormap
     from matplotlib.patches import Patch
 
-    from pipeline.lut import STATUS_CODES
+    from valvelut.pipeline.lut import STATUS_CODES
 
     ns, nd = lut.shape
     x_mm = lut.stroke * 1e3
@@ -313,9 +313,9 @@ def plot_uncertainty(lut, path: Path) -> Path:
 
 
 def _plot_budget(lut, ax_cd, ax_force, ax_note) -> None:
-    """The uncertainty budget (pipeline.lut.uncertainty_budget) against stroke: each term's median over
+    """The uncertainty budget (valvelut.pipeline.lut.uncertainty_budget) against stroke: each term's median over
     the pressure drops of the converged points, and the total's."""
-    from pipeline.lut import UNCERTAINTY_TERMS, uncertainty_budget
+    from valvelut.pipeline.lut import UNCERTAINTY_TERMS, uncertainty_budget
 
     x_mm = lut.stroke * 1e3
     handles: dict[str, object] = {}
@@ -350,7 +350,7 @@ def _plot_budget(lut, ax_cd, ax_force, ax_note) -> None:
 
 
 def plot_lut(lut, out_dir: str | Path) -> list[Path]:
-    """Write the figures of :data:`FIGURES` for ``lut`` (from ``pipeline.lut.read``) into ``out_dir``."""
+    """Write the figures of :data:`FIGURES` for ``lut`` (from ``valvelut.pipeline.lut.read``) into ``out_dir``."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise ValveLutError(f"--plot {out_dir}: exists and is not a folder")

@@ -1,4 +1,4 @@
-"""Post-processing of one finished CFD case (made by :mod:`pipeline.solve`) into the point dict.
+"""Post-processing of one finished CFD case (made by :mod:`valvelut.pipeline.solve`) into the point dict.
 
 ``point(cfg, case_dir)`` reads ``case.json`` (set-up), ``solve.json`` (monitor: status and the
 window means of the function-object integrals) and ``mesh.json``, and the last written fields
@@ -6,7 +6,7 @@ window means of the function-object integrals) and ``mesh.json``, and the last w
 keys of the point-dict table of docs/architecture.md (``POINT_KEYS``).
 
 Definitions (all 360 deg: wedge integrals times the exact wedge factor 2 pi/sin(wedge_angle), see
-:func:`pipeline.solve.wedge_scale`, ~360/wedge_angle; forces are already in N through
+:func:`valvelut.pipeline.solve.wedge_scale`, ~360/wedge_angle; forces are already in N through
 ``rhoInf`` and gauge w.r.t. the outlet through ``pRef``):
 
 - ``flow_rate`` Q: window-mean flux through the inlet; ``flow_imbalance`` = (Q_in - Q_out)/Q_in.
@@ -57,8 +57,8 @@ def _f(v) -> float:
 def point(cfg: dict, case_dir: str | Path) -> dict:
     """The point dict of a finished case (see the module docstring); also written to point.json."""
     case_dir = Path(case_dir)
-    case = read_json(case_dir / "case.json", "case.json (run pipeline.solve.setup first)")
-    solve = read_json(case_dir / "solve.json", "solve.json (run pipeline.solve.run first)")
+    case = read_json(case_dir / "case.json", "case.json (run valvelut.pipeline.solve.setup first)")
+    solve = read_json(case_dir / "solve.json", "solve.json (run valvelut.pipeline.solve.run first)")
     mesh = read_json(case_dir / "mesh.json", "mesh.json") if (case_dir / "mesh.json").is_file() else {}
     _check_same(cfg, case, case_dir)
     rho, nu = cfg["fluid"]["density"], cfg["fluid"]["viscosity"]
@@ -137,7 +137,7 @@ def _check_same(cfg: dict, case: dict, case_dir: Path) -> None:
 def _seat_area(cfg: dict, stroke: float):
     g = cfg["geometry"]
     try:
-        from pipeline.geometry import profile
+        from valvelut.pipeline.geometry import profile
 
         prof = profile(cfg, stroke)
         return prof.seat_area, prof

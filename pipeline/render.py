@@ -15,7 +15,7 @@ solid parts grey; the whole-domain panels show the zoom window as a green frame.
 
 The case is read from ``system/controlDict`` (nothing is written into the case); a decomposed
 case (only ``processor*/`` results) is read as decomposed.  Reads ``case.json`` (from
-:func:`pipeline.solve.setup`) for stroke, pressure drop, density and geometry, and shows
+:func:`valvelut.pipeline.solve.setup`) for stroke, pressure drop, density and geometry, and shows
 ``point.json`` values (flow, Cd, force) in the title when the case has been post-processed.
 
 pyvista renders each panel off screen (parallel projection onto the (r, z) plane, exact extent);
@@ -60,7 +60,7 @@ def case_info(case_dir: str | Path) -> dict:
         raise ValveLutError(f"{case_dir}: case folder not found")
     cj = case_dir / "case.json"
     if not cj.is_file():
-        raise ValveLutError(f"{cj}: not found (not a case set up by valvelut: run pipeline.solve.setup)")
+        raise ValveLutError(f"{cj}: not found (not a case set up by valvelut: run valvelut.pipeline.solve.setup)")
     info = _load_json(cj)
     for key in ("stroke", "geometry", "density"):
         if key not in info:
@@ -243,8 +243,8 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
     """
     import pyvista
 
-    from pipeline.lut import _atomic
-    from pipeline.plots import _mpl
+    from valvelut.pipeline.lut import _atomic
+    from valvelut.pipeline.plots import _mpl
 
     if field == "wall":
         return render_wall(case_dir, out, time)
@@ -388,8 +388,8 @@ def wall_profile(case_dir: str | Path, time: float | None = None) -> dict:
 
 def render_wall(case_dir: str | Path, out: str | Path, time: float | None = None) -> Path:
     """Line plot of the pressure along the poppet wall (``valvelut fields --field wall``)."""
-    from pipeline.lut import _atomic
-    from pipeline.plots import _mpl
+    from valvelut.pipeline.lut import _atomic
+    from valvelut.pipeline.plots import _mpl
 
     out = Path(out)
     if out.suffix.lower() != ".png":

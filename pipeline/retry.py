@@ -1,7 +1,7 @@
 """A failed CFD point gets one more try with safer numerics, then stays failed (the LUT masks it).
 
-``run_with_retry(cfg, case_dir)`` runs :func:`pipeline.solve.run` on a case made by
-:func:`pipeline.solve.setup`.  When the status is ``failed`` (diverged, crashed, never settled) it
+``run_with_retry(cfg, case_dir)`` runs :func:`valvelut.pipeline.solve.run` on a case made by
+:func:`valvelut.pipeline.solve.setup`.  When the status is ``failed`` (diverged, crashed, never settled) it
 re-creates the case from its own mesh (``case.json`` gives the pressure drop; ``setup`` copies
 ``constant/polyMesh`` and ``mesh.json`` into the case, so the case is its own mesh folder unless
 ``case.json`` names a ``mesh_dir`` that still exists) with :func:`safer_overrides` applied to
@@ -11,7 +11,7 @@ Safer settings (:func:`safer_overrides`): U under-relaxation ``solver.relax_U`` 
 ``solver.relax_p`` <= 1, k/omega ``solver.relax_turbulence`` <= 0.5, an inlet-pressure ramp four
 times as long (``solver.ramp_iterations`` x 4, at least 200), and 1.5 x ``solver.max_iterations``
 (the slower relaxation needs more).  A first-order upwind start is not offered:
-:mod:`pipeline.solve` writes ``linearUpwind`` only, and a first-order table point would not be
+:mod:`valvelut.pipeline.solve` writes ``linearUpwind`` only, and a first-order table point would not be
 comparable with its neighbours.
 
 ``solve.json`` of the final attempt gets ``attempts``: one ``{"settings", "status", "reason",
@@ -69,12 +69,12 @@ def run_with_retry(cfg: dict, case_dir: str | Path, first: dict | None = None,
     ``first``: overrides for the first attempt only (tests use it to force a failure).  Returns the
     final solve dict (also written to ``case_dir/solve.json``) with ``attempts`` and ``retried``.
     """
-    from pipeline import solve
+    from valvelut.pipeline import solve
 
     case_dir = Path(case_dir)
     case_file = case_dir / "case.json"
     if not case_file.is_file():
-        raise ValveLutError(f"{case_file}: case not set up (run pipeline.solve.setup first)")
+        raise ValveLutError(f"{case_file}: case not set up (run valvelut.pipeline.solve.setup first)")
     case = json.loads(case_file.read_text())
     base = cfg
     attempts = []

@@ -2,7 +2,7 @@
 
 The 3-D domain is a quarter of the body (x >= 0, y >= 0; the flow is axisymmetric without swirl, so
 the two cut planes are exact ``symmetryPlane`` patches): a blockMesh box around it is castellated and
-snapped to one STL per patch, revolved from the same :func:`pipeline.geometry.profile` as the wedge:
+snapped to one STL per patch, revolved from the same :func:`valvelut.pipeline.geometry.profile` as the wedge:
 
     inlet    disc z = -inlet_length, r < R_s
     seat     bore wall r = R_s and seat face z = 0 out to R_c
@@ -10,14 +10,14 @@ snapped to one STL per patch, revolved from the same :func:`pipeline.geometry.pr
     outlet   annulus z = chamber_length, R_p < r < R_c
     poppet   cone (T -> B) and cylinder r = R_p up to the outlet
 
-so the patch names are the wedge's and :mod:`pipeline.solve` / :mod:`pipeline.post` run unchanged
+so the patch names are the wedge's and :mod:`valvelut.pipeline.solve` / :mod:`valvelut.pipeline.post` run unchanged
 (``mesh.json`` carries ``scale_to_360`` = 4 and ``wedge_angle_deg`` = 90).  The gap is refined by a
 closed ring (``gapzone.stl``, a revolved rectangle around the seat edge S and the cone opposite it)
 to level ``gap_level``; the seat edge and the cone corners are feature edges (surfaceFeatureExtract).
 
 ``build(cfg, stroke, case_dir, background=..., gap_level=..., surface_level=...) -> dict`` writes and
 runs blockMesh, surfaceFeatureExtract, snappyHexMesh -overwrite and checkMesh, and returns (and
-writes) ``mesh.json`` like :func:`pipeline.mesh.build`.
+writes) ``mesh.json`` like :func:`valvelut.pipeline.mesh.build`.
 
 Geometries that are not axisymmetric: ``body`` "half" (y >= 0, one symmetry plane ``symy``,
 ``scale_to_360`` 2) or "full" (no symmetry, 1) with ``eccentricity`` e [m], the poppet displaced by e

@@ -2,7 +2,7 @@
 a convergence monitor.
 
 ``setup(cfg, mesh_dir, dp, case_dir)`` copies ``constant/polyMesh`` (and ``mesh.json``) from
-``mesh_dir`` and writes ``0/``, ``constant/`` and ``system/`` through :func:`pipeline.foam.write_dict`.
+``mesh_dir`` and writes ``0/``, ``constant/`` and ``system/`` through :func:`valvelut.pipeline.foam.write_dict`.
 ``run(cfg, case_dir)`` starts simpleFoam, follows the function-object ``.dat`` files while they grow,
 stops the run cleanly once the integrals have settled, and writes ``case_dir/solve.json``.
 
@@ -63,7 +63,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import foam
+from valvelut.pipeline import foam
+from valvelut import paths
 from valvelut.errors import ValveLutError
 
 CD_ESTIMATE = 0.7  # orifice-law Cd used to estimate the gap Reynolds number for solver.turbulence = auto
@@ -83,7 +84,7 @@ SERIES = {
     "p_out": ("pOutlet", "surfaceFieldValue.dat", "areaAverage(p)", 1.0),
     "force_z": (FO_FORCES, "force.dat", "total_z", 1.0),
     # lateral force: zero on the wedge and the quarter body by symmetry, the side load of an
-    # eccentric poppet on a half or full 3-D body (pipeline.snappy)
+    # eccentric poppet on a half or full 3-D body (valvelut.pipeline.snappy)
     "force_x": (FO_FORCES, "force.dat", "total_x", 1.0),
     "force_y": (FO_FORCES, "force.dat", "total_y", 1.0),
     "force_pressure_z": (FO_FORCES, "force.dat", "pressure_z", 1.0),
@@ -145,7 +146,7 @@ def read_boundary(case_dir: str | Path) -> dict[str, dict]:
 def _mesh_info(mesh_dir: Path) -> dict:
     from valvelut.io import read_json
 
-    return read_json(Path(mesh_dir) / "mesh.json", "mesh description (pipeline.mesh.build writes it)")
+    return read_json(Path(mesh_dir) / "mesh.json", "mesh description (valvelut.pipeline.mesh.build writes it)")
 
 
 def _clean_results(case_dir: Path) -> None:
@@ -257,7 +258,7 @@ def _usable_source(init_from: str | Path, mesh_dir: Path, dp: float) -> tuple[Pa
         return None, None
     same_stroke = math.isclose(float(case.get("stroke", -1.0)), float(here.get("stroke", -2.0)), rel_tol=1e-9)
     if case.get("cells") != here.get("cells"):
-        # the same stroke on another mesh (the coarse-mesh start, pipeline.start): interpolated
+        # the same stroke on another mesh (the coarse-mesh start, valvelut.pipeline.start): interpolated
         return (src, "mapped") if same_stroke else (None, None)
     if same_stroke:
         return src, "scaled"
@@ -336,7 +337,7 @@ def _scale_values(text: str, kind: str, factor: float, offset: float = 0.0) -> s
 
 def cell_centres_rz(case_dir: str | Path) -> np.ndarray:
     """(n, 2) axial z and radius r of the cell centres of a wedge case (the wedge is about the z axis,
-    symmetric about the x-z plane: pipeline.mesh), in OpenFOAM's cell order."""
+    symmetric about the x-z plane: valvelut.pipeline.mesh), in OpenFOAM's cell order."""
     import pyvista
 
     case_dir = Path(case_dir)
@@ -546,7 +547,7 @@ def write_control_dict(cfg: dict, case_dir: str | Path, stop_at: str = "endTime"
     return foam.write_dict(Path(case_dir) / "system" / "controlDict", cd)
 
 
-TEMPLATE = Path(__file__).resolve().parent.parent / "cases" / "template"
+TEMPLATE = paths.case_template()
 
 
 def _template(name: str) -> dict:
@@ -918,12 +919,12 @@ class MonitorEnd:
 
 
 def monitor(proc, case_dir: str | Path, reader: "CaseReader", decide, timeout: float = 0.0) -> MonitorEnd:
-    """Poll a running solver (``proc`` from :func:`pipeline.foam.popen`) until it exits: every
+    """Poll a running solver (``proc`` from :func:`valvelut.pipeline.foam.popen`) until it exits: every
     ``POLL`` s read its .dat files and call ``decide(series)``, which returns None (go on), "stop"
     (ask it to write its fields and stop: ``stopAt writeNow``) or a failing :class:`Verdict`
     (terminate it).  A stop not honoured within ``STOP_GRACE`` s is enforced by terminating;
     ``timeout`` > 0 s of wall clock asks for the stop as well.  The one polling loop of both stop
-    rules (:func:`run_window`, :func:`pipeline.study.run_case`)."""
+    rules (:func:`run_window`, :func:`valvelut.pipeline.study.run_case`)."""
     end = MonitorEnd()
     t0 = time.time()
     asked = None
@@ -995,13 +996,13 @@ def _field_complete(time_dir: Path, name: str) -> bool:
 
 def run(cfg: dict, case_dir: str | Path) -> dict:
     """Run a case made by :func:`setup`: ``solver.stop_rule`` "mean" hands it to
-    :func:`pipeline.study.run_case` (running-mean rule for oscillating cases), "window" to
+    :func:`valvelut.pipeline.study.run_case` (running-mean rule for oscillating cases), "window" to
     :func:`run_window` below."""
     case_dir = Path(case_dir)
     if not (case_dir / "case.json").is_file() or not (case_dir / "system" / "controlDict").is_file():
-        raise ValveLutError(f"{case_dir}: not a case made by pipeline.solve.setup (case.json/controlDict missing)")
+        raise ValveLutError(f"{case_dir}: not a case made by valvelut.pipeline.solve.setup (case.json/controlDict missing)")
     if cfg["solver"].get("stop_rule", "window") == "mean":
-        from pipeline import study
+        from valvelut.pipeline import study
 
         return study.run_case(cfg, case_dir)
     return run_window(cfg, case_dir)
@@ -1016,7 +1017,7 @@ def run_window(cfg: dict, case_dir: str | Path) -> dict:
     case_dir = Path(case_dir)
     cpath = case_dir / "case.json"
     if not cpath.is_file() or not (case_dir / "system" / "controlDict").is_file():
-        raise ValveLutError(f"{case_dir}: not a case made by pipeline.solve.setup (case.json/controlDict missing)")
+        raise ValveLutError(f"{case_dir}: not a case made by valvelut.pipeline.solve.setup (case.json/controlDict missing)")
     if not (case_dir / "constant" / "polyMesh" / "boundary").is_file():
         raise ValveLutError(f"{case_dir}: mesh missing (constant/polyMesh/boundary)")
     case = json.loads(cpath.read_text())

@@ -1,7 +1,7 @@
 """How a case starts: from the solution it is chained to, or, cold, from a coarse-mesh solution.
 
 A case of the sweep starts from the previous pressure drop's solution (``--init-from``, scaled:
-:func:`pipeline.solve.initialise_from`) where the workflow chains it.  A case with nothing to start
+:func:`valvelut.pipeline.solve.initialise_from`) where the workflow chains it.  A case with nothing to start
 from (the first pressure drop of a stroke) starts from rest and pays for the whole transient: on the
 reference valve 650-2,150 iterations against about 200 for a chained one.  With
 ``solver.coarse_start`` = f > 0 that transient is run on the same stroke's mesh at ``mesh.refinement
@@ -33,13 +33,13 @@ def coarse_config(cfg: dict) -> dict:
 
 def solve_case(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path,
                init_from: str | Path | None = None, log: Callable[[str], None] | None = None) -> dict:
-    """Set up and run one case of the sweep (failed runs retried once, :mod:`pipeline.retry`).
+    """Set up and run one case of the sweep (failed runs retried once, :mod:`valvelut.pipeline.retry`).
 
     ``init_from``: the chained source (another pressure drop or stroke).  When there is none, or it
     is not usable, and ``solver.coarse_start`` > 0, the coarse-mesh start runs first.  Returns the
     solve dict (``solve.json``) with ``start``: the case's ``initial_fields`` and, for a coarse start,
     the coarse case's cells, status, iterations and wall time."""
-    from pipeline import mesh, retry, solve
+    from valvelut.pipeline import mesh, retry, solve
 
     mesh_dir, case_dir = Path(mesh_dir), Path(case_dir)
     case = solve.setup(cfg, mesh_dir, dp, case_dir, init_from=init_from)

@@ -16,7 +16,7 @@ Pure-numpy parts (unit-tested on analytic sequences, no OpenFOAM):
 - :func:`interpolation_error` -- leave-one-out error of the stroke interpolation of a table.
 
 OpenFOAM parts (:func:`run_point`, :func:`mesh_study`, :func:`model_study`, ...) drive
-:mod:`pipeline.mesh`, :mod:`pipeline.solve` and :mod:`pipeline.post` and write small JSON results.
+:mod:`valvelut.pipeline.mesh`, :mod:`valvelut.pipeline.solve` and :mod:`valvelut.pipeline.post` and write small JSON results.
 """
 from __future__ import annotations
 
@@ -31,8 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.lut import GCI_DIVISOR as U_GCI, IMBALANCE_DIVISOR as U_IMBALANCE
-from pipeline.lut import MODEL_DIVISOR as U_MODEL, PATH_DIVISOR as U_PATH
+from valvelut.pipeline.lut import GCI_DIVISOR as U_GCI, IMBALANCE_DIVISOR as U_IMBALANCE
+from valvelut.pipeline.lut import MODEL_DIVISOR as U_MODEL, PATH_DIVISOR as U_PATH
+from valvelut import paths
 from valvelut.errors import ValveLutError
 
 FS_THREE_GRID = 1.25  # Roache's factor of safety for a three-grid study with observed order
@@ -534,7 +535,7 @@ KEEP_SOLUTIONS = 30  # solutions kept while a case runs (purgeWrite): the monito
 def _window_record(w: dict, st: dict, tau_unit: float = 1.0) -> dict:
     """solve.json entries of an averaged window ``w`` with its :func:`series_stats` ``st``: max-min
     spreads, relative standard errors and autocorrelation times (in ``tau_unit`` per sample)."""
-    from pipeline import solve
+    from valvelut.pipeline import solve
 
     sp = solve.window_spreads(w, len(w["iteration"]))
     out = {f"spread_{k}": sp[k] for k in ("flow", "dp", "force", "cd")}
@@ -545,14 +546,14 @@ def _window_record(w: dict, st: dict, tau_unit: float = 1.0) -> dict:
 
 
 def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> dict:
-    """Run simpleFoam on a case made by :func:`pipeline.solve.setup` and stop it on the running-mean
-    rule (:func:`judge_mean_drift`); divergence checks are pipeline.solve's.  Writes ``solve.json`` in
-    pipeline.solve's format (so :func:`pipeline.post.point` reads it): ``means`` over the stationary
+    """Run simpleFoam on a case made by :func:`valvelut.pipeline.solve.setup` and stop it on the running-mean
+    rule (:func:`judge_mean_drift`); divergence checks are valvelut.pipeline.solve's.  Writes ``solve.json`` in
+    valvelut.pipeline.solve's format (so :func:`valvelut.pipeline.post.point` reads it): ``means`` over the stationary
     part, ``spread_*`` its max-min, plus ``sem_*`` (relative standard errors), ``tau_*`` and
     ``start`` (first iteration averaged).  Status: ``converged`` when the mean rule stopped it (or the
     spread fell below solver.tolerance), ``averaged`` at the iteration limit with the mean's relative
     standard error below solver.max_spread / 10, else ``failed``."""
-    from pipeline import foam, solve
+    from valvelut.pipeline import foam, solve
 
     case_dir = Path(case_dir)
     case = json.loads((case_dir / "case.json").read_text())
@@ -664,7 +665,7 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
 def map_fields(source_case: str | Path, case_dir: str | Path) -> None:
     """Initial fields from a finished neighbouring case (another stroke: same block topology and
     patches) with ``mapFields -consistent`` from its latest time into ``case_dir``'s 0/."""
-    from pipeline import foam
+    from valvelut.pipeline import foam
 
     src = Path(source_case)
     times = [p for p in src.iterdir() if p.is_dir() and _is_num(p.name) and float(p.name) > 0]
@@ -699,7 +700,7 @@ def run_point(cfg: dict, stroke: float, dp: float, root: str | Path, mesh_dir: s
     ``init_from``: a finished case to start from (no pressure ramp then): with ``init_dp`` (its
     pressure drop) on the same mesh, its fields scaled to ``dp`` (:func:`init_from_solution`);
     without, ``mapFields -consistent`` (a neighbouring stroke)."""
-    from pipeline import mesh, post, solve
+    from valvelut.pipeline import mesh, post, solve
     from valvelut import config as vconfig
 
     root = Path(root)
@@ -778,8 +779,8 @@ def _with(cfg: dict, overrides: dict) -> dict:
 
 # ------------------------------------------------------------------------------------ studies
 
-RESULTS = Path(os.environ.get("VALVELUT_STUDY_DIR", str(Path(__file__).resolve().parent.parent / "results" / "study")))
-REPORT_DIR = Path(__file__).resolve().parent.parent / "reports" / "cfd_fidelity"
+RESULTS = paths.study_results_dir()
+REPORT_DIR = paths.study_report_dir()
 KEEP = ("stroke", "pressure_drop", "cd", "force_axial", "flow_force", "flow_rate", "jet_angle", "p_min", "p_min_abs",
         "cavitation", "status", "iterations", "wall_time", "total_time", "cpu_time", "cells", "sem_cd", "sem_force", "spread_cd",
         "spread_force", "turbulence", "re_gap", "start")
@@ -856,8 +857,8 @@ def _json_default(o):
 
 def init_from_solution(source_case: str | Path, case_dir: str | Path, dp_source: float, dp_new: float,
                        p_out_kinematic: float = 0.0) -> list[str]:
-    """:func:`pipeline.solve.initialise_from` (kept under this name for the study scripts)."""
-    from pipeline import solve
+    """:func:`valvelut.pipeline.solve.initialise_from` (kept under this name for the study scripts)."""
+    from valvelut.pipeline import solve
 
     return solve.initialise_from(source_case, case_dir, dp_source, dp_new, p_out_kinematic)
 
@@ -976,12 +977,12 @@ def compare_3d(cfg: dict, stroke: float, dp: float, background: float = 1.0e-3, 
                ring_margin: float | None = None, feature_level: int | None = None, layers: int = 0,
                body: str = "quarter", eccentricity: float = 0.0, surfaces: str | Path | None = None,
                surface_scale: float = 1.0, location=None, log=print) -> dict:
-    """The 3-D snappyHexMesh body (:mod:`pipeline.snappy`: quarter, or half / full with an eccentric
+    """The 3-D snappyHexMesh body (:mod:`valvelut.pipeline.snappy`: quarter, or half / full with an eccentric
     poppet) against the 2-D wedge at one point, same turbulence model, same set-up, stop rule and
     post-processing.  CPU time = wall x MPI ranks.  Half and full bodies also give the lateral force
     on the poppet (``force_lateral``, N, +x = the side the poppet is moved to).  ``surfaces``: the 3-D
-    body from CAD surfaces (:func:`pipeline.snappy.import_surfaces`) against the valve file's wedge."""
-    from pipeline import post, snappy, solve
+    body from CAD surfaces (:func:`valvelut.pipeline.snappy.import_surfaces`) against the valve file's wedge."""
+    from valvelut.pipeline import post, snappy, solve
 
     snappy.check_body(cfg, stroke, body, eccentricity)  # before any case runs
 
@@ -1058,7 +1059,7 @@ def re_collapse(cfg: dict, stroke: float = 0.4e-3, dp: float = 6e5, factors=(0.5
     the same gap Reynolds number, so Cd and the force coefficient F / (dp A_seat) must agree (the
     incompressible solution depends on Re and the geometry only; the turbulence model's inlet values
     scale the same way).  Runs the points and reports the spread of Cd and of the force coefficient."""
-    from pipeline.geometry import profile
+    from valvelut.pipeline.geometry import profile
 
     root = Path(root) if root else RESULTS / "re_collapse"
     nu0 = cfg["fluid"]["viscosity"]
@@ -1097,9 +1098,9 @@ def cpu_time(case_dir: str | Path, app: str = "simpleFoam") -> float:
 
 def prediction_band(cfg: dict, stroke, dp, cd, force, u_cd, u_force, q_array, cfg_of_lut: dict | None = None,
                     direction: str = "up") -> dict:
-    """:func:`lumped.steady.characteristic_band` (how the table's uncertainty carries into the lumped
+    """:func:`valvelut.lumped.steady.characteristic_band` (how the table's uncertainty carries into the lumped
     steady characteristic)."""
-    from lumped import steady
+    from valvelut.lumped import steady
 
     return steady.characteristic_band(cfg, stroke, dp, cd, force, u_cd, u_force, q_array, cfg_of_lut, direction)
 
@@ -1188,7 +1189,7 @@ def plot_cd_re(points: list[dict], path: str | Path, models: dict | None = None,
     for a in ax:
         a.grid(alpha=0.3)
     fig.tight_layout()
-    from pipeline.plots import save_figure
+    from valvelut.pipeline.plots import save_figure
 
     return save_figure(fig, path)
 
@@ -1338,7 +1339,7 @@ def attach_uncertainty(points: list[dict], data: dict, refinement: float) -> Non
             p[f"gci_{key}"] = float(gi)
             name = "uncertainty_cd" if key == "cd" else "uncertainty_force"
             sem = p.get(f"sem_{key}")
-            if sem is None:  # a workflow point (pipeline.post): its uncertainty so far is the iterative one
+            if sem is None:  # a workflow point (valvelut.pipeline.post): its uncertainty so far is the iterative one
                 sem = p.get(name)
             sem = float(sem) if sem is not None and math.isfinite(float(sem)) else 0.0
             p[f"sem_{key}"] = sem
@@ -1380,7 +1381,7 @@ def path_study(cfg: dict, lut_path: str | Path, points=None, root: str | Path | 
     reference valve) the value a table holds depends on the path to it; that difference is not in the
     iterative or mesh uncertainty.  ``path_cd`` / ``path_force`` = table / from rest - 1.  The LUT of
     ``lut_path`` must be of ``cfg``'s CFD spec (same cfd hash).  Default points: :func:`path_points`."""
-    from pipeline import lut as plut
+    from valvelut.pipeline import lut as plut
     from valvelut import config as vconfig
 
     table = plut.read(lut_path, allow_holes=True)
@@ -1680,7 +1681,7 @@ def model_rule_check(data: dict, re_turbulent: float = RE_TURBULENT_RECOMMENDED)
     """For each laminar/SST comparison point: did laminar settle (stopped by the mean rule), and
     which model does the rule pick with ``re_turbulent``?  The rule is right where it picks laminar
     exactly at the points where laminar settled."""
-    from pipeline import solve
+    from valvelut.pipeline import solve
     from valvelut import config as vconfig
 
     cfg = vconfig.apply_overrides(vconfig.load(), {"solver.turbulence": "auto", "solver.re_turbulent": re_turbulent})
@@ -1721,7 +1722,7 @@ def time_mean_stats(s: dict, start_fraction: float = 0.2) -> dict:
     first ``start_fraction`` of the duration (the start from the steady solution) always discarded,
     then the stationary part by MSER-5 and the autocorrelation-corrected standard error of flow, dp,
     force and Cd; plus the drift between the halves of the part averaged, in units of its sem."""
-    from pipeline import solve
+    from valvelut.pipeline import solve
 
     u = uniform_series(s)
     t = u["time"]
@@ -1745,17 +1746,17 @@ def time_mean_stats(s: dict, start_fraction: float = 0.2) -> dict:
 
 
 def run_transient(cfg: dict, case_dir: str | Path, timeout: float | None = None) -> dict:
-    """Run pimpleFoam on a case made by :func:`pipeline.solve.make_transient` to its end time and write
-    ``solve.json`` in pipeline.solve's format from the time means (:func:`time_mean_stats`), so
-    :func:`pipeline.post.point` reads it as it reads a steady case.  Status ``averaged`` when the
+    """Run pimpleFoam on a case made by :func:`valvelut.pipeline.solve.make_transient` to its end time and write
+    ``solve.json`` in valvelut.pipeline.solve's format from the time means (:func:`time_mean_stats`), so
+    :func:`valvelut.pipeline.post.point` reads it as it reads a steady case.  Status ``averaged`` when the
     relative standard errors of flow, dp and force are below solver.max_spread / 10, else ``failed``
     (as is a crash, a non-finite value or a flow imbalance of the means >= 5 %)."""
-    from pipeline import foam, solve
+    from valvelut.pipeline import foam, solve
 
     case_dir = Path(case_dir)
     case = json.loads((case_dir / "case.json").read_text())
     if "transient" not in case:
-        raise ValveLutError(f"{case_dir}: not a transient case (run pipeline.solve.make_transient first)")
+        raise ValveLutError(f"{case_dir}: not a transient case (run valvelut.pipeline.solve.make_transient first)")
     solve._clean_results(case_dir)
     t0 = time.time()
     proc = foam.run("pimpleFoam", case_dir, check=False, timeout=timeout)
@@ -1814,7 +1815,7 @@ def transient_point(cfg: dict, stroke: float, dp: float, root: str | Path, durat
     table's, from rest), the steady laminar iteration (its pseudo-time mean) and the time mean of a
     laminar pimpleFoam run of ``duration`` seconds started from the steady solution.  Returns the
     three slim point records and the differences of the steady ones from the time mean."""
-    from pipeline import post, solve
+    from valvelut.pipeline import post, solve
     from valvelut import config as vconfig
 
     root = Path(root)
@@ -1870,7 +1871,7 @@ def transient_study(cfg: dict, points, duration: float, max_co: float = 1.0, ddt
     (:func:`transient_point`); ``jobs`` points at once."""
     from valvelut import config as vconfig
 
-    from pipeline import solve
+    from valvelut.pipeline import solve
 
     solve.check_transient(duration, max_co, ddt)  # before any case runs
     pts = [(float(x), float(dp)) for x, dp in points]
@@ -1897,7 +1898,7 @@ def plot_transient(data: dict, root: str | Path, path: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from pipeline import solve
+    from valvelut.pipeline import solve
 
     recs = data["points"]
     fig, ax = plt.subplots(2, len(recs), figsize=(5.5 * len(recs), 6), squeeze=False)
@@ -1932,6 +1933,6 @@ def plot_transient(data: dict, root: str | Path, path: str | Path) -> Path:
                            f"Re = {r['transient']['re_gap']:.0f}")
         ax[1][j].set_xlabel("time [ms]")
     fig.tight_layout()
-    from pipeline.plots import save_figure
+    from valvelut.pipeline.plots import save_figure
 
     return save_figure(fig, path)

@@ -1,4 +1,4 @@
-"""``valvelut study ...``: the CFD fidelity studies of pipeline.study / pipeline.snappy.
+"""``valvelut study ...``: the CFD fidelity studies of valvelut.pipeline.study / valvelut.pipeline.snappy.
 
     valvelut study gci --values 0.5312,0.5298,0.5261 --cells 17840,8920,4460
     valvelut study mesh   [--points 0.1:6,0.85:15] [--refinements 2,1.414,1] [--out FILE]
@@ -46,7 +46,7 @@ def _floats(text, what):
 
 
 def cmd_gci(args) -> int:
-    from pipeline import study
+    from valvelut.pipeline import study
 
     vals, cells = _floats(args.values, "--values"), _floats(args.cells, "--cells")
     if len(vals) != 3 or len(cells) != 3:
@@ -61,7 +61,7 @@ def cmd_gci(args) -> int:
 
 
 def cmd_mesh(args) -> int:
-    from pipeline import study
+    from valvelut.pipeline import study
 
     cfg = config.load(args.valve, args.set)
     pts = _points(args.points) or study.MESH_STUDY_POINTS
@@ -73,7 +73,7 @@ def cmd_mesh(args) -> int:
 
 
 def cmd_models(args) -> int:
-    from pipeline import study
+    from valvelut.pipeline import study
 
     cfg = config.load(args.valve, args.set)
     pts = _points(args.points) or study.MODEL_STUDY_POINTS
@@ -96,7 +96,7 @@ def _location(args):
 
 
 def cmd_snappy(args) -> int:
-    from pipeline import study
+    from valvelut.pipeline import study
 
     cfg = config.load(args.valve, args.set)
     out = args.out or study.REPORT_DIR / "snappy_3d.json"
@@ -112,7 +112,7 @@ def cmd_snappy(args) -> int:
 
 
 def cmd_path(args) -> int:
-    from pipeline import study
+    from valvelut.pipeline import study
 
     cfg = config.load(args.valve, args.set)
     out = args.out or study.REPORT_DIR / "path_study.json"
@@ -131,7 +131,7 @@ def cmd_path(args) -> int:
 
 
 def cmd_transient(args) -> int:
-    from pipeline import study
+    from valvelut.pipeline import study
 
     cfg = config.load(args.valve, args.set)
     pts = _points(args.points)
@@ -163,7 +163,7 @@ def cmd_transient(args) -> int:
 
 
 def cmd_merge(args) -> int:
-    from pipeline import study
+    from valvelut.pipeline import study
     from valvelut.io import read_json, write_json
 
     studies = [read_json(f) for f in args.studies]
@@ -182,7 +182,7 @@ def cmd_merge(args) -> int:
 
 def cmd_lsq(args) -> int:
     """Least-squares uncertainty (Eca & Hoekstra 2014) where mesh studies hold four or more meshes."""
-    from pipeline import study
+    from valvelut.pipeline import study
     from valvelut.io import read_json, write_json
 
     studies = [read_json(f) for f in args.studies]
@@ -208,8 +208,8 @@ def cmd_lsq(args) -> int:
 
 
 def cmd_interp(args) -> int:
-    from pipeline import lut as lutmod
-    from pipeline import study
+    from valvelut.pipeline import lut as lutmod
+    from valvelut.pipeline import study
 
     lut = lutmod.read(args.lut, fill="nearest")
     x = lut.axes["stroke"]
@@ -232,7 +232,7 @@ def _nanmax(a):
 
 
 def cmd_replay(args) -> int:
-    from pipeline import solve, study
+    from valvelut.pipeline import solve, study
 
     r = solve.CaseReader(Path(args.case))
     r.update()
@@ -246,7 +246,7 @@ def cmd_replay(args) -> int:
 
 
 def cmd_collapse(args) -> int:
-    from pipeline import study
+    from valvelut.pipeline import study
 
     cfg = config.load(args.valve, args.set)
     out = args.out or study.REPORT_DIR / "re_collapse.json"
@@ -257,7 +257,7 @@ def cmd_collapse(args) -> int:
 
 def cmd_report(args) -> int:
     """Markdown tables from the study JSON files (what docs/cfd_fidelity.md quotes)."""
-    from pipeline import study
+    from valvelut.pipeline import study
 
     d = Path(args.dir) if args.dir else study.REPORT_DIR
     for name, fn in (("mesh_study.json", study.gci_table), ("models.json", study.model_table)):

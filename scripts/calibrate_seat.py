@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from lumped.forces import LutForceModel
-from lumped.measured import read_csv
-from pipeline import lut as lutmod
+from valvelut.lumped.forces import LutForceModel
+from valvelut.lumped.measured import read_csv
+from valvelut.pipeline import lut as lutmod
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -18,8 +18,8 @@ from pathlib import Path
 import h5py
 import pytest
 
-from lumped.forces import AnalyticForceModel
-from pipeline import lut as lutmod
+from valvelut.lumped.forces import AnalyticForceModel
+from valvelut.pipeline import lut as lutmod
 from valvelut import config
 
 from test_lumped_lut import analytic_points

@@ -1,4 +1,4 @@
-"""End to end on the reference valve with real OpenFOAM: pipeline.mesh.build -> solve.setup ->
+"""End to end on the reference valve with real OpenFOAM: valvelut.pipeline.mesh.build -> solve.setup ->
 solve.run -> post.point at one (stroke, dp).
 
 The default test uses a coarse wedge (mesh.refinement 0.4, ~1,100 cells; measured: converged in
@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 import valvelut.config
-from pipeline import foam, post, solve
+from valvelut.pipeline import foam, post, solve
 
 pytestmark = [pytest.mark.cfd, pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")]
-mesh = pytest.importorskip("pipeline.mesh")
+mesh = pytest.importorskip("valvelut.pipeline.mesh")
 
 
 # monitor and mesh settings pinned here (the reference valve file may change its own; the sizes and
@@ -72,7 +72,7 @@ def test_reference_valve_point_full_mesh(tmp_path):
                                                      "solver.max_iterations": 1500}, x, dp)
     assert res["status"] in ("converged", "averaged"), res["reason"]
     # an iteration stopped on its running means keeps an inlet-outlet imbalance of 1-2 % here (measured
-    # 1.9 %); the LUT carries it as a term of the Cd uncertainty (|imbalance| / sqrt 3, pipeline.lut)
+    # 1.9 %); the LUT carries it as a term of the Cd uncertainty (|imbalance| / sqrt 3, valvelut.pipeline.lut)
     _check_physics(cfg, pt, dp, max_imbalance=3e-2)
 
 

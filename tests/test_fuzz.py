@@ -1,5 +1,5 @@
 """Fuzzing the two user-file readers: the valve-file loader (``valvelut.config.load``, with ``--set``
-overrides) and the measured-data CSV reader (``lumped.measured``).  Whatever the input, they either
+overrides) and the measured-data CSV reader (``valvelut.lumped.measured``).  Whatever the input, they either
 return a result or raise :class:`ValveLutError` with a one-line message; nothing else escapes.
 
 Inputs are random bytes, random text, and text built from the files' own grammar (TOML sections and
@@ -15,7 +15,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from lumped import measured
+from valvelut.lumped import measured
 from valvelut import config
 from valvelut.errors import ValveLutError
 

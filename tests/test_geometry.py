@@ -1,4 +1,4 @@
-"""pipeline.geometry: profile formulas, checks, trimesh surfaces."""
+"""valvelut.pipeline.geometry: profile formulas, checks, trimesh surfaces."""
 import copy
 import math
 
@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import valvelut.config as vc
-from pipeline import geometry
+from valvelut.pipeline import geometry
 from valvelut.errors import ValveLutError
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline import foam
+from valvelut.pipeline import foam
 from test_workflow import TINY, run_workflow, write_valve
 
 pytestmark = [pytest.mark.cfd, pytest.mark.slow,
@@ -45,7 +45,7 @@ def _running_solves(work: Path) -> list[Path]:
 
 @pytest.mark.parametrize("finished_before_kill", [0, 2])
 def test_kill_while_a_case_is_solving(reference, tmp_path, finished_before_kill):
-    from pipeline import lut as lutmod
+    from valvelut.pipeline import lut as lutmod
 
     valve = write_valve(tmp_path / "tiny.toml", **TINY)
     lut = tmp_path / "tiny.h5"

@@ -22,8 +22,8 @@ import pytest
 from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
-from lumped import dynamics, forces, friction, inputs, steady
-from lumped.forces import AnalyticForceModel, LutForceModel
+from valvelut.lumped import dynamics, forces, friction, inputs, steady
+from valvelut.lumped.forces import AnalyticForceModel, LutForceModel
 from valvelut import config
 
 LPM = steady.LPM

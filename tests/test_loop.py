@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from lumped import effects as fx
-from lumped import loop, steady, synth
+from valvelut.lumped import effects as fx
+from valvelut.lumped import loop, steady, synth
 from valvelut import config
 
 NOISE = 0.002
@@ -248,7 +248,7 @@ def test_free_orifice_reference_recovers_a_constant_cd_orifice_with_offset_and_s
     """The data-only reference of held-stroke mode: points made by p = R Q^2 + rho/2 (Q/(k (x - s)))^2
     are followed exactly by the three-parameter law (and its parameters come back), while the
     two-parameter one (no R) leaves a residual; leave-one-out is given where a point can be left out."""
-    from lumped.loop import free_orifice_reference
+    from valvelut.lumped.loop import free_orifice_reference
 
     rho, k, s, r = 870.0, 0.035, 0.15e-3, 2e5 / (1e-3) ** 2
     x = np.linspace(0.25e-3, 0.8e-3, 7)
@@ -277,7 +277,7 @@ def test_an_effect_the_tables_uncertainty_hides_is_named_against_the_instruments
     from pathlib import Path
     from types import SimpleNamespace
 
-    from lumped import commands
+    from valvelut.lumped import commands
 
     ref = config.load()
     if not Path(config.REFERENCE_LUT).is_file():
@@ -322,7 +322,7 @@ def test_a_small_effect_is_never_a_confident_wrong_answer(cfg, size, seed):
     pressure most at small flow, c dp/Q against s/x): the loop either selects it or names it beside the
     winner (ambiguous_with / also_consistent), never another effect alone.  With the analytic force
     model, the first three draws select stroke_offset by a score gap of 2-5, which is not decisive."""
-    from lumped import forces
+    from valvelut.lumped import forces
 
     model = forces.AnalyticForceModel(cfg)
     data, _ = synth.generate(cfg, model, "leakage", size, mode="held-stroke", n=12, noise=NOISE, seed=seed)
@@ -339,8 +339,8 @@ def test_the_suggested_measurement_decides_between_the_explanations(cfg, size, s
     """When the data cannot rule out an alternative, the report says where a further measurement would
     tell them apart (discriminating_points); three readings taken there on the true valve make the
     loop pick the true effect (leakage, which it had ranked behind a stroke offset)."""
-    from lumped import forces
-    from lumped.measured import LPM, Measured
+    from valvelut.lumped import forces
+    from valvelut.lumped.measured import LPM, Measured
 
     model = forces.AnalyticForceModel(cfg)
     data, _ = synth.generate(cfg, model, "leakage", size, mode="held-stroke", n=12, noise=NOISE, seed=seed)

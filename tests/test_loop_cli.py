@@ -82,7 +82,7 @@ def test_mode_flag_and_errors(tmp_path):
 def _lut_points(cfg, failed=()):
     import math
 
-    from lumped import synth
+    from valvelut.lumped import synth
 
     m = synth.reynolds_table_model(cfg)
     a_seat = math.pi * cfg["geometry"]["seat_diameter"] ** 2 / 4
@@ -105,7 +105,7 @@ def _lut_points(cfg, failed=()):
 
 
 def test_loop_on_a_lut_file_with_holes(tmp_path, capsys):
-    from pipeline import lut as L
+    from valvelut.pipeline import lut as L
 
     cfg = config.load()
     path = tmp_path / "t.h5"
@@ -132,7 +132,7 @@ def test_seed_table_with_the_reference_lut(tmp_path):
     """The committed reference run (reports/loop_dalla_vedova): held stroke; the stroke offset is the
     effect the data point to (selected, or the best partial candidate when the table leaves a residual
     it cannot explain - then the report says unexplained, never a confident wrong answer)."""
-    from pipeline import lut as L
+    from valvelut.pipeline import lut as L
 
     valve = L.read(config.REFERENCE_LUT, allow_holes=True).valve
     if valve["geometry"] != config.load()["geometry"]:

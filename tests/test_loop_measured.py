@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from lumped.measured import parse_csv, read_csv
+from valvelut.lumped.measured import parse_csv, read_csv
 from valvelut.errors import ValveLutError
 
 SEED = "/work/shared/data/prv_static_dalla_vedova.csv"
@@ -128,7 +128,7 @@ def test_semicolon_or_tab_separated_with_decimal_commas(sep):
     ([10, 20, 30, 20, 10, 20, 30, 20, 10], ["up"] * 3 + ["down"] * 2 + ["up"] * 2 + ["down"] * 2),  # two sweeps
 ])
 def test_branches_inferred_from_the_row_order_of_a_loop(flows, expected):
-    from lumped.measured import infer_branches
+    from valvelut.lumped.measured import infer_branches
 
     assert list(infer_branches(np.array(flows, float))) == expected
 
@@ -140,7 +140,7 @@ def test_branches_inferred_from_the_row_order_of_a_loop(flows, expected):
     [10, 20, 30, 40, 50, 20, 30],               # two repeats at the end: a run of one step
 ])
 def test_no_branches_inferred_from_other_orders(flows):
-    from lumped.measured import infer_branches
+    from valvelut.lumped.measured import infer_branches
 
     assert infer_branches(np.array(flows, float)) is None
 

@@ -7,9 +7,9 @@ import numpy as np
 
 import pytest
 
-from lumped import effects as fx
-from lumped import loop, synth
-from lumped.measured import Measured, parse_csv
+from valvelut.lumped import effects as fx
+from valvelut.lumped import loop, synth
+from valvelut.lumped.measured import Measured, parse_csv
 from valvelut import config
 
 NOISE = 0.002

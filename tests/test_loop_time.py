@@ -1,17 +1,17 @@
 """Closed loop on a step response (time series): hydraulic capacity (entrained air) and damping.
 
 Synthetic bench: 0.2 l of oil upstream of the valve, flow step 20 -> 40 l/min at 2 ms, 401 samples
-over 10 ms, 0.2 % noise on every reading; the transient simulator of lumped.dynamics produces both
+over 10 ms, 0.2 % noise on every reading; the transient simulator of valvelut.lumped.dynamics produces both
 the data (with the undeclared effect) and the model predictions.
 """
 import numpy as np
 import pytest
 
-from lumped import loop, synth
-from lumped.measured import parse_csv
+from valvelut.lumped import loop, synth
+from valvelut.lumped.measured import parse_csv
 from valvelut import config
 
-pytest.importorskip("lumped.dynamics")
+pytest.importorskip("valvelut.lumped.dynamics")
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +67,7 @@ def test_reference_valve_step_response_noise_only_and_damping():
     breakpoints (tests/test_lumped_dynamics.py)."""
     from pathlib import Path
 
-    from lumped import commands
+    from valvelut.lumped import commands
 
     ref = config.load()
     lut = Path(config.REFERENCE_LUT)

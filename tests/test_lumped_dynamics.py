@@ -6,8 +6,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from lumped import dynamics, forces, friction, inputs, steady
-from lumped.forces import AnalyticForceModel, LutForceModel
+from valvelut.lumped import dynamics, forces, friction, inputs, steady
+from valvelut.lumped.forces import AnalyticForceModel, LutForceModel
 from valvelut import config
 
 LPM = steady.LPM
@@ -154,7 +154,7 @@ def test_transient_settles_on_steady_point():
 
 def test_hysteresis_width_is_2F_over_Aeff():
     """Slow up-down sweep with friction F: at equal stroke the branches differ by 2F/A_eff (seed b, eq. 22)."""
-    from lumped import stability
+    from valvelut.lumped import stability
 
     F = 3.0
     cfg = config.load(overrides={"friction.static": F, "friction.dynamic": F, "damping.viscous": 5.0})

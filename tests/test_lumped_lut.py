@@ -1,15 +1,15 @@
-"""LutForceModel on a real LUT file (pipeline.lut) built from the analytic model: same answers."""
+"""LutForceModel on a real LUT file (valvelut.pipeline.lut) built from the analytic model: same answers."""
 import csv
 import io
 import math
 import numpy as np
 import pytest
 
-from lumped import dynamics, forces, inputs, steady
-from lumped.forces import AnalyticForceModel, LutForceModel
+from valvelut.lumped import dynamics, forces, inputs, steady
+from valvelut.lumped.forces import AnalyticForceModel, LutForceModel
 from valvelut import config
 
-lutmod = pytest.importorskip("pipeline.lut")
+lutmod = pytest.importorskip("valvelut.pipeline.lut")
 LPM = steady.LPM
 
 
@@ -39,7 +39,7 @@ def lut_path(tmp_path_factory):
     try:
         lutmod.write(path, analytic_points(cfg, m), cfg)
     except Exception as exc:  # the LUT writer's point schema may have moved on
-        pytest.skip(f"pipeline.lut.write refused synthetic points: {exc}")
+        pytest.skip(f"valvelut.pipeline.lut.write refused synthetic points: {exc}")
     return path
 
 

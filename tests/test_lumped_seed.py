@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from lumped import steady
-from lumped.forces import AnalyticForceModel
+from valvelut.lumped import steady
+from valvelut.lumped.forces import AnalyticForceModel
 from valvelut import config
 
 DATA = Path("/work/shared/data/prv_static_dalla_vedova.csv")

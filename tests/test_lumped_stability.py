@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from lumped import forces, stability, steady
-from lumped.forces import AnalyticForceModel
+from valvelut.lumped import forces, stability, steady
+from valvelut.lumped.forces import AnalyticForceModel
 from valvelut import config
 
 LPM = steady.LPM

@@ -8,8 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from lumped import forces, steady
-from lumped.forces import AnalyticForceModel, LutForceModel
+from valvelut.lumped import forces, steady
+from valvelut.lumped.forces import AnalyticForceModel, LutForceModel
 from valvelut import config
 from valvelut.errors import OutOfTableError, ValveLutError
 

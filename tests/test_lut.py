@@ -1,4 +1,4 @@
-"""pipeline.lut: HDF5/CF LUT writing, reading with checks, summary, export; pipeline.lut_cli."""
+"""valvelut.pipeline.lut: HDF5/CF LUT writing, reading with checks, summary, export; valvelut.pipeline.lut_cli."""
 from __future__ import annotations
 
 import argparse
@@ -16,8 +16,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pipeline import lut as L
-from pipeline import lut_cli
+from valvelut.pipeline import lut as L
+from valvelut.pipeline import lut_cli
 from valvelut import config
 from valvelut.errors import ValveLutError
 
@@ -177,7 +177,7 @@ def test_point_order_does_not_matter(tmp_path, cfg):
 
 
 def test_openfoam_version_taken_lazily(tmp_path, cfg, monkeypatch):
-    from pipeline import foam
+    from valvelut.pipeline import foam
 
     monkeypatch.setattr(foam, "version", lambda: "OpenFOAM vTEST")
     path = tmp_path / "v.h5"
@@ -232,7 +232,7 @@ def test_xarray_opens_with_units(lut_file, holey_file):
 
 
 def test_no_heavy_imports():
-    code = ("import sys, pipeline.lut; bad = [m for m in ('vtk', 'pyvista', 'PyFoam', 'trimesh', 'scipy', "
+    code = ("import sys, valvelut.pipeline.lut; bad = [m for m in ('vtk', 'pyvista', 'PyFoam', 'trimesh', 'scipy', "
             "'matplotlib') if m in sys.modules]; sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
@@ -721,11 +721,12 @@ def test_reference_lut_inspect_xarray_export(tmp_path):
 @pytest.mark.skipif(not REFERENCE_LUT.is_file(), reason="luts/reference_prv.h5 not produced yet")
 def test_reference_lut_uncertainty_is_its_budget_and_covers_the_finer_mesh():
     """The committed table's uncertainty is the quadrature sum of its terms (iterative, mesh, imbalance,
-    start path, model form: pipeline.lut.uncertainty_budget), and where the valve's finer mesh was run
+    start path, model form: valvelut.pipeline.lut.uncertainty_budget), and where the valve's finer mesh was run
     the ±2u band of Cd covers the table mesh's difference from it."""
     import valvelut.config
+    import valvelut.paths
 
-    from pipeline import study
+    from valvelut.pipeline import study
 
     lut = L.read(REFERENCE_LUT, allow_holes=True)
     cfg = valvelut.config.load()
@@ -742,7 +743,7 @@ def test_reference_lut_uncertainty_is_its_budget_and_covers_the_finer_mesh():
             assert abs(r["dev_cd"]) <= 2 * lut.tables["uncertainty_cd"][i, j]
     # the finest mesh run on this valve (refinement 4 of the 20-cell family, 71,360 cells, at 0.45 and
     # 0.85 mm x 4, 15 bar; docs/cfd_fidelity.md 2a): the table's +-2u band of Cd covers it
-    fine = json.loads((Path(valvelut.config.REPO_ROOT) / "reports/cfd_fidelity/mesh_study_fine.json").read_text())
+    fine = json.loads((Path(valvelut.paths.checkout_root()) / "reports/cfd_fidelity/mesh_study_fine.json").read_text())
     checked = 0
     for r in fine["points"]:
         k = int(np.argmax(r["refinements"]))

@@ -1,4 +1,4 @@
-"""pipeline.mesh: real blockMesh + checkMesh on the reference valve (small meshes, < 1 s each)."""
+"""valvelut.pipeline.mesh: real blockMesh + checkMesh on the reference valve (small meshes, < 1 s each)."""
 import json
 import math
 import re
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import valvelut.config as vc
-from pipeline import foam, geometry, mesh
+from valvelut.pipeline import foam, geometry, mesh
 from valvelut.errors import CaseFailedError, ValveLutError
 
 pytestmark = pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")
@@ -203,7 +203,7 @@ def test_exact_full_circle_scale(cfg, built, x):
 def test_grading_of_fine_meshes_does_not_overflow():
     """Many cells along an edge with a small first cell (refinement 4, the fourth mesh of the study)
     used to overflow r**n in the grading solve; the first cell must still come out as asked."""
-    from pipeline import mesh
+    from valvelut.pipeline import mesh
 
     for n, first in ((400, 1e-5), (120, 1e-3), (10, 0.05), (10, 0.2)):
         ratio = mesh._ratio(1.0, n, first)

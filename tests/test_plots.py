@@ -1,4 +1,4 @@
-"""pipeline.plots and ``valvelut inspect LUT --plot DIR`` on a synthetic LUT (physically shaped values
+"""valvelut.pipeline.plots and ``valvelut inspect LUT --plot DIR`` on a synthetic LUT (physically shaped values
 for the reference valve) and, when the workflow has produced it, on luts/reference_prv.h5."""
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline import lut as L
-from pipeline import plots
+from valvelut.pipeline import lut as L
+from valvelut.pipeline import plots
 from valvelut import config
 from valvelut.errors import ValveLutError
 
@@ -92,7 +92,7 @@ def test_plot_dir_is_a_file(holey, tmp_path):
 def test_seed_curves_branches_join_and_momentum_form(cfg):
     """Without CFD flow data the momentum form of the model equals eq. (4) (branches join); with a flow
     k times the model's eq. (1) flow it is k^2 times larger (rho Q^2 cos(theta) / (Cd A))."""
-    from lumped.forces import AnalyticForceModel
+    from valvelut.lumped.forces import AnalyticForceModel
 
     x = np.array([0.1e-3, 0.4e-3, 0.85e-3])
     dp = 12e5
@@ -110,7 +110,7 @@ def test_seed_curves_branches_join_and_momentum_form(cfg):
 
 
 def test_matplotlib_imported_lazily():
-    code = ("import sys, pipeline.plots, pipeline.lut_cli; "
+    code = ("import sys, valvelut.pipeline.plots, valvelut.pipeline.lut_cli; "
             "sys.exit(1 if 'matplotlib' in sys.modules or 'pyvista' in sys.modules else 0)")
     r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

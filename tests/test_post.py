@@ -1,4 +1,4 @@
-"""Tests of pipeline.post and of the force integration (known answers with real OpenFOAM)."""
+"""Tests of valvelut.pipeline.post and of the force integration (known answers with real OpenFOAM)."""
 from __future__ import annotations
 
 import json
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import valvelut.config
-from pipeline import foam, post, solve
+from valvelut.pipeline import foam, post, solve
 from test_solve import disc_cfg, make_disc_mesh
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -53,8 +53,8 @@ def test_known_answer_uniform_pressure_on_flat_disc(tmp_path):
 @needs_foam
 @pytest.mark.cfd
 def test_known_answer_uniform_pressure_on_cone_poppet(tmp_path):
-    """Same on the real valve mesh (pipeline.mesh): the cone projects to pi R_p^2."""
-    mesh = pytest.importorskip("pipeline.mesh")
+    """Same on the real valve mesh (valvelut.pipeline.mesh): the cone projects to pi R_p^2."""
+    mesh = pytest.importorskip("valvelut.pipeline.mesh")
     cfg = valvelut.config.load(overrides={"mesh.refinement": 0.4})
     mesh.build(cfg, 0.4e-3, tmp_path / "m")
     case = solve.setup(cfg, tmp_path / "m", 12e5, tmp_path / "c")

@@ -1,4 +1,4 @@
-"""pipeline.render and ``valvelut fields``: a tiny real case (coarse reference-valve wedge, ten simpleFoam
+"""valvelut.pipeline.render and ``valvelut fields``: a tiny real case (coarse reference-valve wedge, ten simpleFoam
 iterations) and, when the workflow has produced one, a finished case of results/reference_prv."""
 from __future__ import annotations
 
@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 import valvelut.config
-from pipeline import foam
+from valvelut.pipeline import foam
 from valvelut.errors import ValveLutError
 
 pytestmark = [pytest.mark.cfd, pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")]
 pytest.importorskip("pyvista")
-render = pytest.importorskip("pipeline.render")
+render = pytest.importorskip("valvelut.pipeline.render")
 
 REPO = Path(__file__).resolve().parent.parent
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -30,7 +30,7 @@ TINY = {"mesh.refinement": 0.3, "solver.max_iterations": 10, "solver.min_iterati
 @pytest.fixture(scope="module")
 def case(tmp_path_factory):
     """A set-up and briefly run case (~750 cells, 10 iterations: a few seconds)."""
-    from pipeline import mesh, solve
+    from valvelut.pipeline import mesh, solve
 
     root = tmp_path_factory.mktemp("render")
     cfg = valvelut.config.load(overrides=TINY)

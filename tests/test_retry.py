@@ -1,4 +1,4 @@
-"""pipeline.retry: a failed CFD case is retried once with safer settings, then stays failed.
+"""valvelut.pipeline.retry: a failed CFD case is retried once with safer settings, then stays failed.
 
 The real run uses the small flat-disc wedge of tests/test_solve.py (about 1,000 cells): the first
 attempt is made to diverge (no ramp, U relaxation 1.5, p relaxation 2), the retry's safer settings
@@ -14,7 +14,7 @@ import time
 import pytest
 
 import valvelut.config
-from pipeline import foam, retry
+from valvelut.pipeline import foam, retry
 
 from test_solve import disc_cfg, make_disc_mesh
 
@@ -44,7 +44,7 @@ def test_case_not_set_up_is_user_error(tmp_path):
 @pytest.mark.cfd
 @pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")
 def test_diverging_case_is_retried_and_settles(tmp_path):
-    from pipeline import post, solve
+    from valvelut.pipeline import post, solve
 
     cfg = disc_cfg()
     mesh = tmp_path / "mesh"
@@ -100,7 +100,7 @@ def test_cli_solve_failing_twice_stays_failed_and_lut_masks_it(tmp_path):
                          str(case / "point.json")], capture_output=True, text=True)
     assert lr.returncode == 0, lr.stderr
     assert "1 failed" in lr.stdout and "warning" in lr.stderr and "x=0.400mm dp=12.00bar" in lr.stderr
-    from pipeline import lut
+    from valvelut.pipeline import lut
 
     from valvelut.errors import ValveLutError
 

@@ -1,4 +1,4 @@
-"""pipeline.snappy: the revolved patch surfaces close the fluid domain of the wedge's profile (also with
+"""valvelut.pipeline.snappy: the revolved patch surfaces close the fluid domain of the wedge's profile (also with
 an eccentric poppet); the snappyHexMesh quarter body builds (a closed gap is a one-line error), and small
 3-D cases run through the wedge's set-up and post-processing: the quarter body, and the half body with
 the poppet off the axis, which gives the lateral force (real OpenFOAM, marked cfd)."""
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import valvelut.config
-from pipeline import foam, geometry, snappy
+from valvelut.pipeline import foam, geometry, snappy
 
 trimesh = pytest.importorskip("trimesh")
 
@@ -117,7 +117,7 @@ def test_snappy_quarter_mesh_builds_and_a_closed_gap_is_a_one_line_error(cfg, tm
     info = snappy.build(cfg, 0.85e-3, tmp_path / "m", background=2e-3, gap_level=3, surface_level=1, feature_level=2)
     assert info["cells"] > 1000 and info["check_mesh_ok"]
     assert info["volume"] == pytest.approx(info["volume_expected"], rel=0.01)
-    from pipeline import solve
+    from valvelut.pipeline import solve
 
     patches = solve.read_boundary(tmp_path / "m")
     for name in ("inlet", "outlet", "poppet", "seat", "chamber", "symx", "symy"):
@@ -138,7 +138,7 @@ def test_3d_quarter_and_wedge_through_the_same_set_up_and_post_processing(tmp_pa
     agree with the coarse wedge within 10 % / 3 % (measured: −3.6 % / −0.25 %): what would be wrong is a factor (the 360-degree scaling,
     a patch left out of the force), not the last percent; the 2 % comparison is the study of
     docs/cfd_fidelity.md section 5."""
-    from pipeline import study
+    from valvelut.pipeline import study
 
     cfg = valvelut.config.apply_overrides(valvelut.config.load(), {
         "mesh.refinement": 1.0, "solver.max_iterations": 300, "solver.coarse_start": 0.0,
@@ -167,7 +167,7 @@ def test_eccentric_poppet_on_the_half_body_feels_a_centring_lateral_force(tmp_pa
     (measured -3.5 N, 0.74 % of the axial force, on this 49,200-cell mesh, -4.4 N at gap level 4; the
     concentric half body gives +0.33 N, the mesh's own asymmetry, so the threshold is 1 N), the axial
     force as the wedge's within 3 % (docs/cfd_fidelity.md 5b)."""
-    from pipeline import study
+    from valvelut.pipeline import study
 
     cfg = valvelut.config.apply_overrides(valvelut.config.load(), {
         "mesh.refinement": 1.0, "solver.max_iterations": 300, "solver.coarse_start": 0.0,
@@ -259,7 +259,7 @@ def test_cad_surfaces_mesh_like_the_revolved_profile_and_a_leak_is_caught(cfg, t
     assert info["check_mesh_ok"] and info["surfaces"]["open_edges"] == 0
     assert info["surfaces"]["gapzone"] == "the valve's gap ring"
     assert info["volume"] == pytest.approx(info["volume_expected"], rel=0.01)
-    from pipeline import solve
+    from valvelut.pipeline import solve
 
     patches = solve.read_boundary(tmp_path / "m")
     assert set(patches) == {*snappy.PATCH_TYPES, "symy"} and all(p["nFaces"] > 0 for p in patches.values())

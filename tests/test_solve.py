@@ -1,5 +1,5 @@
-"""Tests of pipeline.solve: case set-up, the convergence monitor (synthetic .dat series) and
-real simpleFoam runs on a small flat-disc wedge valve written here (no pipeline.mesh needed).
+"""Tests of valvelut.pipeline.solve: case set-up, the convergence monitor (synthetic .dat series) and
+real simpleFoam runs on a small flat-disc wedge valve written here (no valvelut.pipeline.mesh needed).
 
 ``make_disc_mesh`` is also used by tests/test_post.py and tests/test_cfd_integration.py.
 """
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import valvelut.config
-from pipeline import foam, solve
+from valvelut.pipeline import foam, solve
 from valvelut.errors import ValveLutError
 
 needs_foam = pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")
@@ -41,7 +41,7 @@ def disc_cfg(**overrides) -> dict:
 
 def make_disc_mesh(cfg: dict, stroke: float, case_dir: Path, n_gap: int = 6, scale: float = 1.0,
                    closed_outlet: bool = False) -> dict:
-    """blockMesh wedge about z of a flat-disc poppet valve, patches as pipeline.mesh makes them.
+    """blockMesh wedge about z of a flat-disc poppet valve, patches as valvelut.pipeline.mesh makes them.
 
     (r, z) blocks: A bore r<Rs, -Li<z<0; B r<Rs, 0<z<x; C Rs<r<Rp, 0<z<x; D Rp<r<Rc, 0<z<x;
     E Rp<r<Rc, x<z<Lc.  Poppet = disc face z=x (r<Rp) + cylinder r=Rp (z>x); seat = bore wall +
@@ -347,7 +347,7 @@ def test_diverged_case_is_reported_failed_not_raised(disc_mesh, tmp_path):
     assert r["status"] == "failed" and not r["converged"]
     assert r["reason"]
     assert json.loads((tmp_path / "bad" / "solve.json").read_text())["status"] == "failed"
-    from pipeline import post
+    from valvelut.pipeline import post
 
     pt = post.point(bad, tmp_path / "bad")  # a failed case is still a recorded point
     assert pt["status"] == "failed" and pt["converged"] is False and tuple(pt) == post.POINT_KEYS
@@ -478,7 +478,7 @@ def test_wall_clock_limit_stops_and_judges(disc_mesh, tmp_path):
 
 @pytest.mark.cfd
 def test_wall_clock_limit_stops_the_mean_rule_too(disc_mesh, tmp_path):
-    """Both stop rules run under one monitor loop (pipeline.solve.monitor): solver.timeout ends a
+    """Both stop rules run under one monitor loop (valvelut.pipeline.solve.monitor): solver.timeout ends a
     mean-rule case that cannot meet its tolerance, which is then judged like one at max_iterations."""
     cfg, mesh_dir = disc_mesh
     cfg = valvelut.config.apply_overrides(cfg, {"solver.timeout": 2.0, "solver.max_iterations": 100000,
@@ -555,7 +555,7 @@ def test_case_of_another_stroke_starts_from_the_neighbouring_stroke_cell_by_cell
     """solver.initial_fields = neighbours: the first pressure drop of a stroke starts from the previous
     stroke's solution copied cell by cell (same blockMesh counts: the same logical cell) and scaled to its
     dp; a mesh of another refinement is not a source (cold start with a note)."""
-    from pipeline import mesh
+    from valvelut.pipeline import mesh
 
     cfg = valvelut.config.load(overrides={"mesh.refinement": 0.5, "mesh.cells_across_gap": 10,
                                           "solver.turbulence": "laminar",
@@ -599,7 +599,7 @@ def test_cold_case_starts_from_the_coarse_mesh_solution_and_reaches_the_cold_sta
     refinement, then starts from that solution interpolated to its own cells (kind ``mapped``); it
     ends in the state a start from rest reaches (within the mean rule's tolerance), in fewer
     iterations."""
-    from pipeline import mesh, start
+    from valvelut.pipeline import mesh, start
 
     cfg = valvelut.config.load(overrides={"mesh.refinement": 0.7, "solver.turbulence": "kOmegaSST",
                                           "solver.max_iterations": 2000, "solver.min_iterations": 100,
@@ -635,7 +635,7 @@ def test_cold_case_starts_from_the_coarse_mesh_solution_and_reaches_the_cold_sta
 
 @pytest.mark.cfd
 def test_a_coarse_mesh_that_cannot_be_built_leaves_a_start_from_rest(tmp_path, monkeypatch):
-    from pipeline import mesh, start
+    from valvelut.pipeline import mesh, start
     from valvelut.errors import CaseFailedError
 
     cfg = valvelut.config.load(overrides={"mesh.refinement": 0.7, "solver.turbulence": "kOmegaSST",

@@ -1,4 +1,4 @@
-"""pipeline.study: GCI on analytic sequences of known order, averaging statistics on synthetic
+"""valvelut.pipeline.study: GCI on analytic sequences of known order, averaging statistics on synthetic
 series, cavitation flag, interpolation-error estimate.  No OpenFOAM (CFD runs are marked)."""
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 import valvelut.config
-from pipeline import study
+import valvelut.paths
+from valvelut.pipeline import study
 from valvelut.errors import ValveLutError
 
 
@@ -131,7 +132,7 @@ def test_multi_mesh_uncertainty_of_the_committed_studies(capsys):
 
     from valvelut import cli
 
-    rep = valvelut.config.REPO_ROOT / "reports" / "cfd_fidelity"
+    rep = valvelut.paths.checkout_root() / "reports" / "cfd_fidelity"
     files = [rep / "mesh_study.json", rep / "mesh_study_fine.json"]
     studies = [json.loads(f.read_text()) for f in files]
     recs = study.multi_mesh_uncertainty(studies, 2.0, [str(f) for f in files])
@@ -378,7 +379,7 @@ def test_turbulence_rule_matches_where_laminar_settles():
 
 
 def test_turbulence_rule_thresholds():
-    from pipeline import solve
+    from valvelut.pipeline import solve
 
     cfg = valvelut.config.apply_overrides(valvelut.config.load(), {"solver.turbulence": "auto",
                                                                     "solver.re_turbulent": 700.0})
@@ -389,7 +390,7 @@ def test_turbulence_rule_thresholds():
 
 
 def test_lut_carries_cavitation_and_mesh_uncertainty(tmp_path):
-    from pipeline import lut
+    from valvelut.pipeline import lut
 
     if "cavitation" not in lut.TABLES:
         pytest.skip("LUT without the cavitation table")
@@ -473,7 +474,7 @@ def test_cli_lut_takes_the_mesh_uncertainty_from_the_valve_file(tmp_path):
     import subprocess
     import sys
 
-    from pipeline import lut
+    from valvelut.pipeline import lut
 
     cfg = valvelut.config.apply_overrides(valvelut.config.load(), {"sweep.strokes": [0.1e-3, 0.5e-3],
                                                                     "sweep.pressure_drops": [6e5, 12e5],
@@ -529,7 +530,7 @@ def test_valve_naming_a_missing_mesh_study_is_a_one_line_error(tmp_path):
 
 def test_a_cached_study_mesh_of_another_valve_is_rebuilt_not_reused(tmp_path):
     """Study folders are named by stroke and pressure drop only: a mesh left there by another valve
-    (or refinement) must not be reused (pipeline.study._mesh_is_current removes it)."""
+    (or refinement) must not be reused (valvelut.pipeline.study._mesh_is_current removes it)."""
     mesh_dir = tmp_path / "x0850um" / "mesh"
     spec = {"stroke": 0.85e-3, "geometry": {"seat_diameter": 0.0213}, "mesh": {"refinement": 2.0}}
     assert not study._mesh_is_current(mesh_dir, spec)  # nothing there
@@ -569,7 +570,7 @@ def test_attach_path_adds_half_the_start_path_difference_where_studied():
 
 
 def test_path_study_refuses_a_table_of_another_valve_or_a_point_off_it(tmp_path):
-    from pipeline import lut
+    from valvelut.pipeline import lut
 
     cfg = valvelut.config.apply_overrides(valvelut.config.load(), {"sweep.strokes": [0.3e-3, 0.5e-3],
                                                                     "sweep.pressure_drops": [6e5, 9e5]})
@@ -594,7 +595,7 @@ def test_path_study_solves_from_rest_and_the_lut_carries_the_difference(tmp_path
     import subprocess
     import sys
 
-    from pipeline import lut
+    from valvelut.pipeline import lut
 
     cfg = valvelut.config.apply_overrides(valvelut.config.load(), {
         "sweep.strokes": [0.3e-3, 0.5e-3], "sweep.pressure_drops": [6e5, 9e5], "mesh.refinement": 0.5,
@@ -863,7 +864,7 @@ def test_cli_lut_takes_the_finer_mesh_and_model_form_terms_from_the_valve_file(t
     import subprocess
     import sys
 
-    from pipeline import lut
+    from valvelut.pipeline import lut
 
     cfg = valvelut.config.apply_overrides(valvelut.config.load(), {"sweep.strokes": [0.45e-3, 0.85e-3],
                                                                     "sweep.pressure_drops": [6e5, 12e5],
@@ -931,9 +932,9 @@ def test_a_valve_naming_a_study_of_another_valve_is_refused_before_any_case_runs
     assert r.returncode == 2, r.stdout + r.stderr
     assert "uncertainty.mesh_study" in r.stderr and "geometry.seat_diameter" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and not any(work.iterdir())
-    r = subprocess.run([sys.executable, "-m", "snakemake", "--snakefile", str(valvelut.config.REPO_ROOT / "Snakefile"), "-n",
+    r = subprocess.run([sys.executable, "-m", "snakemake", "--snakefile", str(valvelut.paths.checkout_root() / "Snakefile"), "-n",
                         "--directory", str(work), "--cores", "1", "--config", f"valve={valve}"],
-                       capture_output=True, text=True, cwd=str(valvelut.config.REPO_ROOT))
+                       capture_output=True, text=True, cwd=str(valvelut.paths.checkout_root()))
     assert r.returncode != 0 and "uncertainty.mesh_study" in r.stdout + r.stderr
     assert not (work / "results").exists()
 

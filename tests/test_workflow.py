@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline import foam
+from valvelut.pipeline import foam
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile")]
@@ -238,7 +238,7 @@ def test_tiny_workflow_runs_and_lumped_change_reruns_no_cfd(tiny_run):
 def test_report_shows_the_lut_plots_and_the_characteristic(tiny_run):
     """snakemake --report on the finished tiny workflow: one HTML file with the plots of the LUT,
     the characteristic CSV and the workflow description."""
-    from pipeline.plots import FIGURES
+    from valvelut.pipeline.plots import FIGURES
 
     work, valve, lut = tiny_run
     assert sorted(p.name for p in (work / "results" / "tiny" / "plots").glob("*.png")) == sorted(FIGURES)
@@ -287,7 +287,7 @@ def test_killed_workflow_resumes_without_recomputing_and_gives_the_same_lut(tiny
 
     import numpy as np
 
-    from pipeline import lut as lutmod
+    from valvelut.pipeline import lut as lutmod
 
     _, _, ref_lut = tiny_run
     valve = write_valve(tmp_path / "tiny.toml", **TINY)

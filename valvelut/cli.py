@@ -9,10 +9,10 @@ Subcommands live next to the code they drive; each module offers
 
 - here: ``config``, ``cfd ...`` (the steps the Snakefile runs: geometry, mesh,
   solve, post, lut) and ``run`` (the whole workflow through Snakemake);
-- ``lumped.commands``: ``simulate``, ``transient``, ``stability``;
-- ``lumped.loop``: ``loop``;
-- ``pipeline.lut_cli``: ``inspect``, ``export``, ``fields``;
-- ``pipeline.study_cli``: ``study`` (mesh study, flow models, 3-D check).
+- ``valvelut.lumped.commands``: ``simulate``, ``transient``, ``stability``;
+- ``valvelut.lumped.loop``: ``loop``;
+- ``valvelut.pipeline.lut_cli``: ``inspect``, ``export``, ``fields``;
+- ``valvelut.pipeline.study_cli``: ``study`` (mesh study, flow models, 3-D check).
 """
 from __future__ import annotations
 
@@ -24,11 +24,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-from . import __version__, config
+from . import __version__, config, paths
 from .errors import ValveLutError
 from .io import read_json, write_json
 
-COMMAND_MODULES = ("lumped.commands", "lumped.loop", "pipeline.lut_cli", "pipeline.study_cli")
+COMMAND_MODULES = ("valvelut.lumped.commands", "valvelut.lumped.loop", "valvelut.pipeline.lut_cli", "valvelut.pipeline.study_cli")
 
 
 # ----------------------------------------------------------------- config
@@ -51,7 +51,7 @@ def _index(values: list, i: int, key: str) -> float:
 
 
 def cmd_geometry(args) -> int:
-    from pipeline import geometry
+    from valvelut.pipeline import geometry
 
     cfg = config.load(args.valve, args.set)
     x = _index(cfg["sweep"]["strokes"], args.stroke_index, "sweep.strokes")
@@ -80,7 +80,7 @@ def cmd_geometry(args) -> int:
 
 
 def cmd_mesh(args) -> int:
-    from pipeline import mesh
+    from valvelut.pipeline import mesh
 
     cfg = config.load(args.valve, args.set)
     x = _index(cfg["sweep"]["strokes"], args.stroke_index, "sweep.strokes")
@@ -91,8 +91,8 @@ def cmd_mesh(args) -> int:
 
 
 def cmd_solve(args) -> int:
-    """Set up and run one case; a failed case is retried once with safer settings (pipeline.retry)."""
-    from pipeline import start
+    """Set up and run one case; a failed case is retried once with safer settings (valvelut.pipeline.retry)."""
+    from valvelut.pipeline import start
 
     cfg = config.load(args.valve, args.set)
     dp = _index(cfg["sweep"]["pressure_drops"], args.dp_index, "sweep.pressure_drops")
@@ -112,7 +112,7 @@ def cmd_solve(args) -> int:
 
 
 def cmd_post(args) -> int:
-    from pipeline import post
+    from valvelut.pipeline import post
 
     cfg = config.load(args.valve, args.set)
     pt = post.point(cfg, Path(args.case))
@@ -124,13 +124,13 @@ def cmd_post(args) -> int:
 
 
 def cmd_lut(args) -> int:
-    from pipeline import lut
+    from valvelut.pipeline import lut
 
     cfg = config.load(args.valve, args.set)
     points = [read_json(p) for p in args.points]
     if any(cfg["uncertainty"][k] for k in config.UNCERTAINTY_FILES):
-        # the mesh GCI, start path, finer mesh and model form the valve's studies give: pipeline.study
-        from pipeline import study
+        # the mesh GCI, start path, finer mesh and model form the valve's studies give: valvelut.pipeline.study
+        from valvelut.pipeline import study
 
         study.attach_studies(points, cfg)
     lut.write(args.out, points, cfg)
@@ -172,15 +172,15 @@ def cmd_run(args) -> int:
     Resumable: after a crash or ``kill -9`` the next run removes the stale lock (when no other
     snakemake works in the folder), reruns incomplete jobs and keeps finished cases.
     """
-    root = config.REPO_ROOT
+    root = paths.checkout_root() or Path.cwd()
     workdir = Path(args.directory).resolve() if args.directory else root
     valve = Path(args.valve).resolve() if args.valve else config.REFERENCE_VALVE
     cfg = config.load(valve)  # validate before starting, with the studies the LUT step will use
     if any(cfg["uncertainty"][k] for k in config.UNCERTAINTY_FILES):
-        from pipeline import study
+        from valvelut.pipeline import study
 
         study.uncertainty_studies(cfg)
-    base = [sys.executable, "-m", "snakemake", "--snakefile", str(root / "Snakefile"), "--directory", str(workdir)]
+    base = [sys.executable, "-m", "snakemake", "--snakefile", str(paths.snakefile()), "--directory", str(workdir)]
     if not args.dry_run and (workdir / ".snakemake" / "locks").is_dir() and any((workdir / ".snakemake" / "locks").iterdir()):
         if _other_snakemake_running(workdir):
             raise ValveLutError(f"{workdir}: another snakemake run is working in this folder")

@@ -20,11 +20,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from . import paths
 from .errors import ValveLutError
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-REFERENCE_VALVE = REPO_ROOT / "cases" / "reference_prv.toml"
-REFERENCE_LUT = REPO_ROOT / "luts" / "reference_prv.h5"
+REFERENCE_VALVE = paths.reference_valve()
+REFERENCE_LUT = paths.reference_lut()
 
 
 @dataclass(frozen=True)
@@ -134,8 +134,8 @@ SCHEMA: dict[str, dict[str, Param]] = {
                             choices=("auto", "laminar", "kOmegaSST")),
         "re_turbulent": Param(2000.0, "-", "gap Reynolds number 2Q/(pi d nu) above which auto picks kOmegaSST", positive=True),
         "stop_rule": Param("mean", "", "mean: stop when the running mean of flow, dp and force is known to solver.sem_tolerance "
-                           "(oscillating cases; pipeline.study.run_case) | window: stop when the max-min spread over "
-                           "solver.window falls below solver.tolerance (pipeline.solve)", kind=C, choices=("mean", "window")),
+                           "(oscillating cases; valvelut.pipeline.study.run_case) | window: stop when the max-min spread over "
+                           "solver.window falls below solver.tolerance (valvelut.pipeline.solve)", kind=C, choices=("mean", "window")),
         "initial_fields": Param("previous_dp", "", "previous_dp: each case after the first pressure drop of a stroke starts "
                                 "from the previous one's solution scaled to its dp (the workflow chains the pressure drops "
                                 "of a stroke; 3-5x fewer iterations) | neighbours: the same, and the first pressure drop of "
@@ -148,7 +148,7 @@ SCHEMA: dict[str, dict[str, Param]] = {
                                         "the iterations 4-5x, 1.75 (0.1 -> 0.175 mm) made them 3x more)", lo=1.0),
         "coarse_start": Param(0.0, "-", "a case with no solution to start from (the first pressure drop of a stroke) "
                               "first runs on the same stroke's mesh at mesh.refinement times this factor (0.5: a "
-                              "quarter of the cells) and starts from that solution interpolated (pipeline.start); "
+                              "quarter of the cells) and starts from that solution interpolated (valvelut.pipeline.start); "
                               "0 = from rest", lo=0.0, hi=1.0),
         "sem_tolerance": Param(1e-3, "-", "relative standard error of the mean (autocorrelation-corrected) at which the mean rule stops", positive=True),
         "sem_tolerance_started": Param(0.0, "-", "stop_rule = mean: the sem_tolerance of a case started from another "

@@ -3,8 +3,8 @@
 Each trial draws a data kind (spring, spring with both branches, held stroke), a number of points,
 a noise level, an effect of the library (or none) and its size from a wide range (from near the
 noise to large), makes synthetic data with the reference valve and its CFD table
-(``lumped.synth.generate``, what ``valvelut synth`` does), runs the whole loop with default options
-(``lumped.loop.run_loop``, what ``valvelut loop`` does) and records what it selected, the size it
+(``valvelut.lumped.synth.generate``, what ``valvelut synth`` does), runs the whole loop with default options
+(``valvelut.lumped.loop.run_loop``, what ``valvelut loop`` does) and records what it selected, the size it
 recovered and the error left.
 
     .venv/bin/python reports/loop_robustness/sweep.py --trials 120 --seed 1 --out reports/loop_robustness/sweep.json
@@ -29,10 +29,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from lumped import effects as fx  # noqa: E402
-from lumped import loop, synth  # noqa: E402
-from lumped.forces import clamping  # noqa: E402
-from lumped.measured import LPM  # noqa: E402
+from valvelut.lumped import effects as fx  # noqa: E402
+from valvelut.lumped import loop, synth  # noqa: E402
+from valvelut.lumped.forces import clamping  # noqa: E402
+from valvelut.lumped.measured import LPM  # noqa: E402
 from valvelut import config as vconfig  # noqa: E402
 from valvelut.errors import ValveLutError  # noqa: E402
 
@@ -229,7 +229,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", help="comma-separated trial numbers to run the loop on (the others are drawn, not run)")
     a = ap.parse_args(argv)
     cfg = vconfig.load(a.valve, [])
-    from lumped import commands
+    from valvelut.lumped import commands
 
     class Args:  # what the CLI passes
         lut = a.lut

@@ -1,6 +1,6 @@
 import sys; sys.path.insert(0, '/work/main')
 import valvelut.config as vc
-from pipeline import study
+from valvelut.pipeline import study
 out = []
 for x in (2e-3, 4e-3):
     cfg = vc.load(overrides={"geometry.seat_diameter": 0.019, "geometry.poppet_diameter": 0.026, "geometry.chamber_diameter": 0.038, "poppet.stroke_max": 6e-3, "sweep.strokes": [x], "solver.turbulence": "kOmegaSST",

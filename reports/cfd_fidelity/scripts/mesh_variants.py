@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 import valvelut.config as vc
-from pipeline import mesh, study
+from valvelut.pipeline import mesh, study
 
 variant, x_mm, dp_bar = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
 over = {}

@@ -10,7 +10,7 @@ import glob
 import json
 import sys
 
-from pipeline import solve, study
+from valvelut.pipeline import solve, study
 from valvelut import config
 
 

@@ -1,6 +1,6 @@
 import sys; sys.path.insert(0, '/work/main')
 import valvelut.config as vc
-from pipeline import study
+from valvelut.pipeline import study
 cfg = vc.load(overrides={"solver.turbulence": "kOmegaSST", "solver.max_iterations": 2000})
 import shutil, pathlib
 # reuse the mesh built by snap1.py

@@ -8,7 +8,7 @@ from the repository root after the family's mesh study:
     .venv/bin/python reports/cfd_fidelity/scripts/state_check_gap14.py a   # 4 bar from b's 15 bar solution
     .venv/bin/python reports/cfd_fidelity/scripts/state_check_gap14.py c   # the 1.41 mesh at 15 bar from rest
 
-(pipeline.study.state_check; the runs of 2026-12-13 were made with this script before that helper was
+(valvelut.pipeline.study.state_check; the runs of 2026-12-13 were made with this script before that helper was
 factored out of it, with the mesh copies named mesh_a/b/c: the results are the same cases.)
 """
 import json
@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 import valvelut.config as vc
-from pipeline import study
+from valvelut.pipeline import study
 
 cfg = vc.apply_overrides(vc.load(), {"mesh.refinement": 2 ** 1.5, "mesh.cells_across_gap": 14})
 base = Path("results/study/mesh_study_gap14/ref2.828")

@@ -5,7 +5,7 @@ chain), 15 bar from rest (not chained).  Run from the repository root after the 
     .venv/bin/python reports/cfd_fidelity/scripts/state_check_ref283.py a &   # 4 bar from 15 bar
     .venv/bin/python reports/cfd_fidelity/scripts/state_check_ref283.py b     # 15 bar from rest
 
-(pipeline.study.state_check; the runs of 2026-12-13 07:23 were made before that helper was factored out
+(valvelut.pipeline.study.state_check; the runs of 2026-12-13 07:23 were made before that helper was factored out
 of this script, with the mesh copies named mesh_a/b: the results are the same cases.)
 """
 import json
@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 import valvelut.config as vc
-from pipeline import study
+from valvelut.pipeline import study
 
 cfg = vc.apply_overrides(vc.load(), {"mesh.refinement": 2 ** 1.5})
 base = Path("results/study/mesh_study_ref2/ref2.828")

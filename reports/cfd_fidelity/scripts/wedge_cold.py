@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT))
 
-from pipeline.study import cpu_time  # noqa: E402
+from valvelut.pipeline.study import cpu_time  # noqa: E402
 
 
 def main() -> int:

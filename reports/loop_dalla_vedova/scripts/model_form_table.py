@@ -13,7 +13,7 @@ import sys
 import h5py
 import numpy as np
 
-from pipeline import lut as plut
+from valvelut.pipeline import lut as plut
 from valvelut import config
 
 lam = float(sys.argv[1]) if len(sys.argv) > 1 else 1.0

@@ -13,9 +13,9 @@ import sys
 import numpy as np
 from scipy.optimize import minimize
 
-from lumped import loop, measured, steady
-from lumped.forces import LutForceModel
-from pipeline import lut as plut
+from valvelut.lumped import loop, measured, steady
+from valvelut.lumped.forces import LutForceModel
+from valvelut.pipeline import lut as plut
 from valvelut import config
 
 cfg = config.load()

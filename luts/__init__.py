@@ -1,0 +1,1 @@
+"""Package data: the committed look-up tables (valvelut.paths)."""

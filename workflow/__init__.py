@@ -1,0 +1,1 @@
+"""Package data: the Snakemake workflow, its configuration, schema and report (valvelut.paths)."""
