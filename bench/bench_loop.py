@@ -22,14 +22,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from valvelut.lumped import loop, synth  # noqa: E402
 from valvelut.lumped.measured import read_csv  # noqa: E402
 from valvelut import config  # noqa: E402
+from valvelut import lutfile
 
 
 def model_for(cfg):
     if config.REFERENCE_LUT.is_file():
         from valvelut.lumped.forces import LutForceModel
-        from valvelut.pipeline import lut
 
-        table = lut.read(config.REFERENCE_LUT, fill="linear")
+        table = lutfile.read(config.REFERENCE_LUT, fill="linear")
         if table.valve["geometry"] == cfg["geometry"]:
             return LutForceModel(table), "reference LUT (failed points filled)"
     return synth.reynolds_table_model(cfg), "analytic-array LUT (reference LUT not built yet)"

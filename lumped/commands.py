@@ -38,6 +38,7 @@ from valvelut.errors import ValveLutError
 from valvelut.io import atomic_write
 
 from .steady import BAR, LPM, MM  # noqa: E402  (one place for the CLI units)
+from valvelut import lutfile
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
@@ -67,11 +68,7 @@ def load_model(args, cfg: dict):
     path = Path(args.lut) if args.lut else config.REFERENCE_LUT
     if not path.is_file():
         raise ValveLutError(f"{path}: LUT file not found (use --lut FILE or --model analytic)")
-    try:
-        from valvelut.pipeline import lut as lutmod
-    except ModuleNotFoundError:
-        raise ValveLutError("valvelut.pipeline.lut is not available in this checkout (use --model analytic)") from None
-    lut = lutmod.read(path)
+    lut = lutfile.read(path)
     model = LutForceModel(lut, clamp=bool(getattr(args, "clamp", False)))
     _check_geometry(cfg, lut.valve, path)
     return model
@@ -140,9 +137,8 @@ def _with_band(args, cfg: dict, rows: list[dict], q) -> list[dict]:
 
     if getattr(args, "model", "lut") == "analytic":
         raise ValveLutError("--band needs a LUT (its per-point uncertainty); the analytic model has none")
-    from valvelut.pipeline import lut as lutmod
 
-    t = lutmod.read(Path(args.lut) if args.lut else config.REFERENCE_LUT)
+    t = lutfile.read(Path(args.lut) if args.lut else config.REFERENCE_LUT)
     for name in ("uncertainty_cd", "uncertainty_force"):
         if name not in t.tables:
             raise ValveLutError(f"{t.path}: --band: the LUT has no {name} table")

@@ -63,6 +63,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from valvelut.errors import OutOfTableError, ValveLutError
+from valvelut.valve import Valve
 
 DP_REG = 10.0  # Pa, regularisation of sqrt(dp) at dp -> 0
 
@@ -71,12 +72,6 @@ def sqrt_reg(dp):
     """Signed, regularised square root: dp / (dp^2 + DP_REG^2)^(1/4) [Pa^0.5]."""
     dp = np.asarray(dp, dtype=float)
     return dp / (dp * dp + DP_REG * DP_REG) ** 0.25
-
-
-def seat_area_of(cfg: dict) -> float:
-    """A_seat = pi/4 (d^2 - d_stem^2) [m2] from a resolved config."""
-    g = cfg["geometry"]
-    return math.pi / 4.0 * (g["seat_diameter"] ** 2 - g["stem_diameter"] ** 2)
 
 
 @runtime_checkable
@@ -324,7 +319,7 @@ class LutForceModel(_Base):
             raise ValveLutError(f"LUT interpolation method {method!r} is not cubic or linear")
         self.valve = cfg_of_lut
         self.seat_diameter = float(cfg_of_lut["geometry"]["seat_diameter"])
-        self.seat_area = seat_area_of(cfg_of_lut)
+        self.seat_area = Valve.from_config(cfg_of_lut).seat_area
         self.density = self.density_lut = float(cfg_of_lut["fluid"]["density"])
         self.viscosity = self.viscosity_lut = float(cfg_of_lut["fluid"]["viscosity"])
         cf = force / (ps[None, :] * self.seat_area)
@@ -435,7 +430,7 @@ class AnalyticForceModel(_Base):
         self.switch_stroke = float(fc["switch_stroke"] if switch_stroke is None else switch_stroke)
         self.seed_eq5 = bool(seed_eq5)
         self.seat_diameter = float(cfg["geometry"]["seat_diameter"])
-        self.seat_area = seat_area_of(cfg)
+        self.seat_area = Valve.from_config(cfg).seat_area
         self.density = float(cfg["fluid"]["density"])
         self.viscosity = float(cfg["fluid"]["viscosity"])
         self.x_range = (0.0, math.inf)

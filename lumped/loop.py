@@ -52,6 +52,7 @@ import numpy as np
 from valvelut import config as vconfig
 from valvelut import paths
 from valvelut.errors import ValveLutError
+from valvelut.valve import Valve
 
 from . import effects as fx
 from .measured import BAR, LPM, MM, Measured, atomic_write_text, read_csv
@@ -2020,7 +2021,7 @@ def load_model(args, cfg: dict):
     from . import commands
 
     if getattr(args, "fill", None) and getattr(args, "model", "lut") == "lut":
-        from valvelut.pipeline import lut as lutmod
+        from valvelut import lutfile as lutmod
 
         from .forces import LutForceModel
 
@@ -2174,7 +2175,7 @@ def held_strokes(cfg: dict, model, q) -> np.ndarray:
         lo, hi = rng[0] * 1.3 / f + p_out, rng[1] * 0.85 / f + p_out
         x_lo, x_hi = model.x_range
     else:
-        pc = cfg["spring"]["preload"] / forces.seat_area_of(cfg)
+        pc = cfg["spring"]["preload"] / Valve.from_config(cfg).seat_area
         lo, hi = 0.5 * pc + p_out, 1.5 * pc + p_out
         x_lo, x_hi = 0.05 * cfg["poppet"]["stroke_max"], cfg["poppet"]["stroke_max"]
     def p_at(qi, x):

@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass, field
 
 from valvelut.errors import ValveLutError
+from valvelut.valve import Valve
 
 # Smallest height of the inlet block below the cone tip, as a fraction of the seat radius
 # (a mesh needs room there); below it the cone tip is "at the inlet plane".
@@ -45,9 +46,9 @@ class Profile:
     poppet_radius: float  # m
     chamber_radius: float  # m
     cone_half_angle: float  # rad, from the axis
-    seat_area: float  # m2, pi R_s^2 - pi R_st^2
-    reference_area: float  # m2, pi d x (Cd reference of the seed paper)
-    gap_area: float  # m2, frustum area of the gap line S-G
+    seat_area: float  # m2, pi R_s^2 - pi R_st^2 (valvelut.valve.Valve.seat_area)
+    reference_area: float  # m2, pi d x (Cd reference of the seed paper; Valve.reference_area)
+    gap_area: float  # m2, frustum area of the gap line S-G (Valve.gap_area)
     stem_radius: float = 0.0  # m
     inlet_length: float = 0.0  # m
     chamber_length: float = 0.0  # m
@@ -169,9 +170,8 @@ def profile(cfg: dict, stroke: float, cfd: bool = True) -> Profile:
         raise ValveLutError(f"stroke {_fmt(x)} m is too large for geometry.stem_diameter {_fmt(2 * rst)} m: "
                             f"the gap line S-G misses the cone")
 
-    seat_area = math.pi * (rs ** 2 - rst ** 2)
-    reference_area = math.pi * 2 * rs * x
-    gap_area = math.pi * (rs + gr) * h  # frustum: pi (r1 + r2) * slant length
+    valve = Valve.from_config(cfg)
+    seat_area, reference_area, gap_area = valve.seat_area, valve.reference_area(x), valve.gap_area(x)
     pts = {
         "A0": (rst, -lin), "A1": (rs, -lin), "W": (rs, z_w), "T": (rst, z_tip),
         "S": (rs, 0.0), "G": (gr, gz), "H": (rp, 0.0), "B": (rp, z_base),

@@ -53,13 +53,13 @@ def register(subparsers) -> None:
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
-    from valvelut.pipeline import lut as L
+    from valvelut import lutexport, lutfile  # h5py: only when the command runs
 
-    table = L.read(args.lut, allow_holes=True)
+    table = lutfile.read(args.lut, allow_holes=True)
     if getattr(args, "json", False):
-        print(json.dumps(L.summary_dict(table), indent=2, sort_keys=False))
+        print(json.dumps(lutexport.summary_dict(table), indent=2, sort_keys=False))
     else:
-        print(L.summary(table))
+        print(lutexport.summary(table))
     if getattr(args, "plot", None):
         from valvelut.pipeline import plots
 
@@ -77,16 +77,16 @@ def cmd_fields(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from valvelut.pipeline import lut as L
+    from valvelut import lutexport, lutfile  # h5py: only when the command runs
 
     fill = getattr(args, "fill", None)
     if args.format not in ("mat", "csv"):
         raise ValveLutError(f"--format {args.format!r}: expected mat or csv")
     if fill == "none":
-        table = L.read(args.lut, allow_holes=True)
+        table = lutfile.read(args.lut, allow_holes=True)
     else:
-        table = L.read(args.lut, fill=fill)
-    out = L.export(table, args.format, args.out)
+        table = lutfile.read(args.lut, fill=fill)
+    out = lutexport.export(table, args.format, args.out)
     msg = f"wrote {out} ({args.format}, {table.shape[0]} x {table.shape[1]} points"
     if table.filled:
         msg += f", {len(table.filled)} filled ({table.fill})"

@@ -70,7 +70,7 @@ def _failed_legend(ax, lut) -> None:
 
 
 def _title(lut) -> str:
-    from valvelut.pipeline.lut import STATUS_NAMES
+    from valvelut.lutfile import STATUS_NAMES
 
     name = lut.attrs.get("valve_name") or lut.valve.get("valve", {}).get("name", "valve")
     text = f"{name}: {int(lut.converged.sum())}/{lut.converged.size} points usable"
@@ -253,7 +253,7 @@ def plot_uncertainty(lut, path: Path) -> Path:
     from matplotlib.colors import BoundaryNorm, ListedColormap
     from matplotlib.patches import Patch
 
-    from valvelut.pipeline.lut import STATUS_CODES
+    from valvelut.lutfile import STATUS_CODES
 
     ns, nd = lut.shape
     x_mm = lut.stroke * 1e3
@@ -315,7 +315,7 @@ def plot_uncertainty(lut, path: Path) -> Path:
 def _plot_budget(lut, ax_cd, ax_force, ax_note) -> None:
     """The uncertainty budget (valvelut.pipeline.lut.uncertainty_budget) against stroke: each term's median over
     the pressure drops of the converged points, and the total's."""
-    from valvelut.pipeline.lut import UNCERTAINTY_TERMS, uncertainty_budget
+    from valvelut.lutfile import UNCERTAINTY_TERMS, uncertainty_budget
 
     x_mm = lut.stroke * 1e3
     handles: dict[str, object] = {}

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from valvelut.errors import ValveLutError
+from valvelut.valve import Valve, wedge_scale
 from valvelut.io import atomic_write, read_json
 
 POINT_KEYS = (
@@ -62,9 +63,9 @@ def point(cfg: dict, case_dir: str | Path) -> dict:
     mesh = read_json(case_dir / "mesh.json", "mesh.json") if (case_dir / "mesh.json").is_file() else {}
     _check_same(cfg, case, case_dir)
     rho, nu = cfg["fluid"]["density"], cfg["fluid"]["viscosity"]
-    d = cfg["geometry"]["seat_diameter"]
+    valve = Valve.from_config(cfg)
     stroke = float(case["stroke"])
-    scale = float(case.get("wedge_scale") or 2 * math.pi / math.sin(math.radians(cfg["mesh"]["wedge_angle_deg"])))
+    scale = float(case.get("wedge_scale") or wedge_scale(cfg["mesh"]["wedge_angle_deg"]))
     m = solve.get("means") or {}
     status = solve.get("status", "failed")
 
@@ -73,11 +74,11 @@ def point(cfg: dict, case_dir: str | Path) -> dict:
     dp_act = (_f(m.get("p_in")) - _f(m.get("p_out"))) * rho
     imbalance = (q_in - q_out) / q_in if q_in and math.isfinite(q_in) else NAN
     with np.errstate(all="ignore"):
-        cd = q_in / (math.pi * d * stroke * math.sqrt(dp_act / rho * 2.0)) if dp_act > 0 else NAN
+        cd = valve.cd(q_in, stroke, dp_act, rho) if dp_act > 0 else NAN
     f_tot = _f(m.get("force_z")) * scale
     f_p = _f(m.get("force_pressure_z")) * scale
     f_v = _f(m.get("force_viscous_z")) * scale
-    seat_area, prof = _seat_area(cfg, stroke)
+    seat_area = valve.seat_area
     p_min = _f(m.get("p_min_window", m.get("p_min"))) * rho
 
     try:  # from the last written fields (also for a failed case; the LUT masks it)
@@ -114,7 +115,7 @@ def point(cfg: dict, case_dir: str | Path) -> dict:
         "uncertainty_cd": _f(solve.get("sem_cd", spread_cd)),
         "uncertainty_force": _f(solve.get("sem_force", spread_force)),
         "turbulence": case.get("turbulence", solve.get("turbulence", "laminar")),
-        "re_gap": 2.0 * q_in / (math.pi * d * nu),
+        "re_gap": valve.gap_reynolds(q_in, nu),
     }
     assert tuple(out) == POINT_KEYS
     atomic_write(case_dir / "point.json", json.dumps(out, indent=1))
@@ -132,17 +133,6 @@ def _check_same(cfg: dict, case: dict, case_dir: Path) -> None:
         if isinstance(was, (int, float)) and not math.isclose(float(was), float(now), rel_tol=1e-9, abs_tol=1e-15):
             raise ValveLutError(f"{case_dir}: case was set up with {key}={was:g}, config has {now:g}; "
                                 f"rerun the case (mesh + setup) for this valve")
-
-
-def _seat_area(cfg: dict, stroke: float):
-    g = cfg["geometry"]
-    try:
-        from valvelut.pipeline.geometry import profile
-
-        prof = profile(cfg, stroke)
-        return prof.seat_area, prof
-    except (ImportError, ValveLutError):
-        return math.pi / 4 * (g["seat_diameter"] ** 2 - g["stem_diameter"] ** 2), None
 
 
 def jet_line(cfg: dict, stroke: float) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:

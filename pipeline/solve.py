@@ -66,6 +66,7 @@ import numpy as np
 from valvelut.pipeline import foam
 from valvelut import paths
 from valvelut.errors import ValveLutError
+from valvelut.valve import Valve, wedge_scale as valve_wedge_scale
 
 CD_ESTIMATE = 0.7  # orifice-law Cd used to estimate the gap Reynolds number for solver.turbulence = auto
 C_MU = 0.09
@@ -99,10 +100,10 @@ REQUIRED = ("flow_in", "flow_out", "p_in", "p_out", "force_z")
 
 def gap_reynolds_estimate(cfg: dict, stroke: float, dp: float) -> tuple[float, float]:
     """(Q_est [m3/s], Re_gap [-]) from the orifice law with Cd = 0.7 on A = pi d x."""
-    d = cfg["geometry"]["seat_diameter"]
+    valve = Valve.from_config(cfg)
     rho, nu = cfg["fluid"]["density"], cfg["fluid"]["viscosity"]
-    q = CD_ESTIMATE * math.pi * d * stroke * math.sqrt(2.0 * max(dp, 0.0) / rho)
-    return q, 2.0 * q / (math.pi * d * nu)
+    q = float(valve.orifice_flow(CD_ESTIMATE, stroke, dp, rho))
+    return q, valve.gap_reynolds(q, nu)
 
 
 def choose_turbulence(cfg: dict, stroke: float, dp: float) -> tuple[str, float]:
@@ -123,7 +124,7 @@ def wedge_scale(mesh_info: dict, wedge_deg: float) -> float:
     """
     if mesh_info.get("scale_to_360"):
         return float(mesh_info["scale_to_360"])
-    return 2.0 * math.pi / math.sin(math.radians(wedge_deg))
+    return valve_wedge_scale(wedge_deg)
 
 
 def read_boundary(case_dir: str | Path) -> dict[str, dict]:
@@ -470,7 +471,7 @@ def _write_fields(cfg, case_dir, patches, case, stroke, dp) -> None:
     s = cfg["solver"]
     g = cfg["geometry"]
     q_est, _ = gap_reynolds_estimate(cfg, stroke, dp)
-    a_in = math.pi / 4 * (g["seat_diameter"] ** 2 - g["stem_diameter"] ** 2)
+    a_in = Valve.from_config(cfg).inlet_area
     u0 = max(q_est / a_in, 1e-6)
     inten = s["turbulence_intensity"]
     length = s["turbulence_length_fraction"] * g["seat_diameter"]

@@ -31,10 +31,12 @@ from pathlib import Path
 
 import numpy as np
 
-from valvelut.pipeline.lut import GCI_DIVISOR as U_GCI, IMBALANCE_DIVISOR as U_IMBALANCE
-from valvelut.pipeline.lut import MODEL_DIVISOR as U_MODEL, PATH_DIVISOR as U_PATH
+from valvelut.lutfile import GCI_DIVISOR as U_GCI, IMBALANCE_DIVISOR as U_IMBALANCE
+from valvelut.lutfile import MODEL_DIVISOR as U_MODEL, PATH_DIVISOR as U_PATH
 from valvelut import paths
 from valvelut.errors import ValveLutError
+from valvelut.valve import Valve
+from valvelut import lutfile
 
 FS_THREE_GRID = 1.25  # Roache's factor of safety for a three-grid study with observed order
 FS_TWO_GRID = 3.0  # ... for two grids or an order that cannot be trusted
@@ -1059,11 +1061,10 @@ def re_collapse(cfg: dict, stroke: float = 0.4e-3, dp: float = 6e5, factors=(0.5
     the same gap Reynolds number, so Cd and the force coefficient F / (dp A_seat) must agree (the
     incompressible solution depends on Re and the geometry only; the turbulence model's inlet values
     scale the same way).  Runs the points and reports the spread of Cd and of the force coefficient."""
-    from valvelut.pipeline.geometry import profile
 
     root = Path(root) if root else RESULTS / "re_collapse"
     nu0 = cfg["fluid"]["viscosity"]
-    a_seat = profile(cfg, stroke).seat_area
+    a_seat = Valve.from_config(cfg).seat_area
     recs = []
     for f in factors:
         c = _with(cfg, {"fluid.viscosity": nu0 * f})
@@ -1381,10 +1382,9 @@ def path_study(cfg: dict, lut_path: str | Path, points=None, root: str | Path | 
     reference valve) the value a table holds depends on the path to it; that difference is not in the
     iterative or mesh uncertainty.  ``path_cd`` / ``path_force`` = table / from rest - 1.  The LUT of
     ``lut_path`` must be of ``cfg``'s CFD spec (same cfd hash).  Default points: :func:`path_points`."""
-    from valvelut.pipeline import lut as plut
     from valvelut import config as vconfig
 
-    table = plut.read(lut_path, allow_holes=True)
+    table = lutfile.read(lut_path, allow_holes=True)
     want = vconfig.cfd_hash(cfg)
     if table.attrs.get("cfd_hash") != want:
         raise ValveLutError(f"{lut_path}: table of cfd hash {table.attrs.get('cfd_hash')}, the valve's is {want} "

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from valvelut import config
 from valvelut.errors import ValveLutError
+from valvelut import lutfile
 
 
 def _points(text):
@@ -208,10 +209,9 @@ def cmd_lsq(args) -> int:
 
 
 def cmd_interp(args) -> int:
-    from valvelut.pipeline import lut as lutmod
     from valvelut.pipeline import study
 
-    lut = lutmod.read(args.lut, fill="nearest")
+    lut = lutfile.read(args.lut, fill="nearest")
     x = lut.axes["stroke"]
     rep = {}
     for name in ("cd", "force_axial"):

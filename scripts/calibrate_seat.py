@@ -16,7 +16,7 @@ from scipy.optimize import least_squares
 
 from valvelut.lumped.forces import LutForceModel
 from valvelut.lumped.measured import read_csv
-from valvelut.pipeline import lut as lutmod
+from valvelut import lutfile
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -26,7 +26,7 @@ def main():
     ap.add_argument("--lut", default=str(ROOT / "luts" / "reference_prv.h5"))
     ap.add_argument("--measured", default=str(ROOT.parent / "shared" / "data" / "prv_static_dalla_vedova.csv"))
     args = ap.parse_args()
-    table = lutmod.read(args.lut)
+    table = lutfile.read(args.lut)
     model = LutForceModel(table, clamp=True)
     rho = table.valve["fluid"]["density"]
     d_lut = table.valve["geometry"]["seat_diameter"]

@@ -16,7 +16,7 @@ import valvelut.config
 from valvelut.pipeline import foam, post, solve
 
 pytestmark = [pytest.mark.cfd, pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")]
-mesh = pytest.importorskip("valvelut.pipeline.mesh")
+from valvelut.pipeline import mesh  # noqa: E402
 
 
 # monitor and mesh settings pinned here (the reference valve file may change its own; the sizes and

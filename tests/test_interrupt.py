@@ -21,6 +21,7 @@ import pytest
 
 from valvelut.pipeline import foam
 from test_workflow import TINY, run_workflow, write_valve
+from valvelut import lutfile
 
 pytestmark = [pytest.mark.cfd, pytest.mark.slow,
               pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")]
@@ -45,7 +46,6 @@ def _running_solves(work: Path) -> list[Path]:
 
 @pytest.mark.parametrize("finished_before_kill", [0, 2])
 def test_kill_while_a_case_is_solving(reference, tmp_path, finished_before_kill):
-    from valvelut.pipeline import lut as lutmod
 
     valve = write_valve(tmp_path / "tiny.toml", **TINY)
     lut = tmp_path / "tiny.h5"
@@ -73,7 +73,7 @@ def test_kill_while_a_case_is_solving(reference, tmp_path, finished_before_kill)
     assert proc.returncode == 0, out[-4000:]
     for p, mtime in finished.items():
         assert p.stat().st_mtime_ns == mtime, f"{p} was recomputed"
-    a, b = lutmod.read(reference), lutmod.read(lut)
+    a, b = lutfile.read(reference), lutfile.read(lut)
     np.testing.assert_array_equal(a.tables["converged"], b.tables["converged"])
     for name in ("cd", "force_axial", "flow_rate"):
         # the reference is a separate run: the mean rule stops at an iteration that depends on when the

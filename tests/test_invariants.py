@@ -25,6 +25,7 @@ from hypothesis import strategies as st
 from valvelut.lumped import dynamics, forces, friction, inputs, steady
 from valvelut.lumped.forces import AnalyticForceModel, LutForceModel
 from valvelut import config
+from valvelut.valve import Valve
 
 LPM = steady.LPM
 SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True,
@@ -36,7 +37,7 @@ def pressure_only_model(cfg):
     xs = np.linspace(0.1e-3, cfg["poppet"]["stroke_max"], 5)
     ps = np.array([1e3, 1e5, 1e6, 1e7])
     X, P = np.meshgrid(xs, ps, indexing="ij")
-    return LutForceModel.from_arrays(xs, ps, 0.6 + 0 * X, P * forces.seat_area_of(cfg), cfg)
+    return LutForceModel.from_arrays(xs, ps, 0.6 + 0 * X, P * Valve.from_config(cfg).seat_area, cfg)
 
 
 @settings(max_examples=40, **SETTINGS)

@@ -7,6 +7,7 @@ import pytest
 
 from valvelut import config
 from valvelut.cli import main
+from valvelut import lutfile
 
 SEED = "/work/shared/data/prv_static_dalla_vedova.csv"
 
@@ -132,9 +133,7 @@ def test_seed_table_with_the_reference_lut(tmp_path):
     """The committed reference run (reports/loop_dalla_vedova): held stroke; the stroke offset is the
     effect the data point to (selected, or the best partial candidate when the table leaves a residual
     it cannot explain - then the report says unexplained, never a confident wrong answer)."""
-    from valvelut.pipeline import lut as L
-
-    valve = L.read(config.REFERENCE_LUT, allow_holes=True).valve
+    valve = lutfile.read(config.REFERENCE_LUT, allow_holes=True).valve
     if valve["geometry"] != config.load()["geometry"]:
         pytest.skip("the reference LUT was computed for another geometry than cases/reference_prv.toml (being rebuilt)")
     rep_path = tmp_path / "rep.json"

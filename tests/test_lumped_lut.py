@@ -8,8 +8,9 @@ import pytest
 from valvelut.lumped import dynamics, forces, inputs, steady
 from valvelut.lumped.forces import AnalyticForceModel, LutForceModel
 from valvelut import config
+from valvelut import lutfile
 
-lutmod = pytest.importorskip("valvelut.pipeline.lut")
+from valvelut.pipeline import lut as lutmod  # noqa: E402
 LPM = steady.LPM
 
 
@@ -46,7 +47,7 @@ def lut_path(tmp_path_factory):
 def test_lut_model_reproduces_analytic_steady(lut_path):
     cfg = config.load()
     am = AnalyticForceModel(cfg)
-    lm = LutForceModel(lutmod.read(lut_path))
+    lm = LutForceModel(lutfile.read(lut_path))
     sw = cfg["sweep"]
     assert lm.x_range == (sw["strokes"][0], sw["strokes"][-1])
     assert lm.dp_range == (sw["pressure_drops"][0], sw["pressure_drops"][-1])
@@ -58,11 +59,11 @@ def test_lut_model_reproduces_analytic_steady(lut_path):
 
 def test_lut_transient_counts_clamps(lut_path):
     cfg = config.load()
-    lm = LutForceModel(lutmod.read(lut_path), clamp=True)
+    lm = LutForceModel(lutfile.read(lut_path), clamp=True)
     # a step to a low flow: the pressure drop leaves the table (4..15 bar) while the valve closes
     tr = dynamics.simulate(cfg, lm, 0.02, q_in=inputs.Step(0.005, 30 * LPM, 0.5 * LPM))
     assert tr.clamped > 0
-    strict = LutForceModel(lutmod.read(lut_path))
+    strict = LutForceModel(lutfile.read(lut_path))
     from valvelut.errors import OutOfTableError
 
     with pytest.raises(OutOfTableError):
@@ -74,7 +75,7 @@ def test_clamps_of_a_model_for_another_oil_are_counted_on_the_model(lut_path):
     its clamped queries on the model the caller holds: the loop and `simulate --set
     fluid.viscosity=...` report them (before, the copy's count was lost)."""
     cfg = config.load()
-    lm = LutForceModel(lutmod.read(lut_path), clamp=True)
+    lm = LutForceModel(lutfile.read(lut_path), clamp=True)
     thick = config.apply_overrides(cfg, {"fluid.viscosity": 4 * cfg["fluid"]["viscosity"]}, "test")
     m = forces.adapt(lm, thick)
     assert m is not lm
@@ -116,7 +117,7 @@ def test_simulate_cli_with_lut(lut_path, tmp_path, capsys):
 def test_reference_lut_characteristic():
     """When luts/reference_prv.h5 exists: the default simulate path, direct = pseudo-dynamic."""
     cfg = config.load()
-    lm = LutForceModel(lutmod.read(config.REFERENCE_LUT), clamp=True)
+    lm = LutForceModel(lutfile.read(config.REFERENCE_LUT), clamp=True)
     for q in (30.0, 49.6):
         a = steady.solve(cfg, lm, q * LPM)
         b = steady.solve(cfg, lm, q * LPM, method="pseudo-dynamic")
@@ -140,7 +141,7 @@ def test_simulate_band_from_the_lut_uncertainty(lut_path, tmp_path):
     xb = np.array([float(r["x_band_mm"]) for r in rows])
     assert np.all(pb > 0) and np.all(xb > 0)
     cfg = config.load()
-    t = lutmod.read(lut_path)
+    t = lutfile.read(lut_path)
     b = steady.characteristic_band(cfg, t.axes["stroke"], t.axes["pressure_drop"], t.tables["cd"],
                                    t.tables["force_axial"], 0.02, 0.02, [q * LPM for q in (20, 40, 60)], t.valve)
     np.testing.assert_allclose(pb, b["p_band"] / 1e5, rtol=1e-6)

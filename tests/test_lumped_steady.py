@@ -12,6 +12,7 @@ from valvelut.lumped import forces, steady
 from valvelut.lumped.forces import AnalyticForceModel, LutForceModel
 from valvelut import config
 from valvelut.errors import OutOfTableError, ValveLutError
+from valvelut.valve import Valve
 
 LPM = steady.LPM
 
@@ -25,7 +26,7 @@ def table(cfg, cd_fun, cf_fun, xs=None, ps=None):
     xs = np.asarray(cfg["sweep"]["strokes"] if xs is None else xs)
     ps = np.asarray(cfg["sweep"]["pressure_drops"] if ps is None else ps)
     X, P = np.meshgrid(xs, ps, indexing="ij")
-    a = forces.seat_area_of(cfg)
+    a = Valve.from_config(cfg).seat_area
     return xs, ps, cd_fun(X, P), cf_fun(X, P) * P * a
 
 
@@ -34,7 +35,7 @@ def test_force_balance_known_answer(cfg):
     cd0, cf0 = 0.7, 0.9
     xs, ps, cd, f = table(cfg, lambda X, P: cd0 + 0 * X, lambda X, P: cf0 + 0 * X)
     m = LutForceModel.from_arrays(xs, ps, cd, f, cfg)
-    a, d, rho = forces.seat_area_of(cfg), cfg["geometry"]["seat_diameter"], cfg["fluid"]["density"]
+    a, d, rho = Valve.from_config(cfg).seat_area, cfg["geometry"]["seat_diameter"], cfg["fluid"]["density"]
     f0, k = cfg["spring"]["preload"], cfg["spring"]["stiffness"]
     for xstar in (0.3e-3, 0.5e-3, 0.8e-3):
         dp = (f0 + k * xstar) / (cf0 * a)
@@ -57,7 +58,7 @@ def test_interpolation_exact_on_linear_data(cfg):
     c, cf = m.coefficients(x, p)
     np.testing.assert_allclose(c, cdf(x, p), rtol=1e-12)
     np.testing.assert_allclose(cf, cff(x, p), rtol=1e-12)
-    a, d, rho = forces.seat_area_of(cfg), cfg["geometry"]["seat_diameter"], cfg["fluid"]["density"]
+    a, d, rho = Valve.from_config(cfg).seat_area, cfg["geometry"]["seat_diameter"], cfg["fluid"]["density"]
     np.testing.assert_allclose(m.force(x, p), cff(x, p) * p * a, rtol=1e-12)
     np.testing.assert_allclose(m.flow(x, p), cdf(x, p) * math.pi * d * x * np.sqrt(2 * p / rho), rtol=1e-8)
     # the linear method too
@@ -78,7 +79,7 @@ def test_out_of_table_error_and_counted_clamp(cfg):
     mc.force(np.array([0.9e-3, 0.5e-3, 0.5e-3]), np.array([10e5, 20e5, 10e5]))
     assert mc.clamped == 2
     # seat band: between x = 0 and the first stroke, cf goes linearly to 1 (closed seat)
-    assert m.force(0.0, 10e5) == pytest.approx(10e5 * forces.seat_area_of(cfg), rel=1e-12)
+    assert m.force(0.0, 10e5) == pytest.approx(10e5 * Valve.from_config(cfg).seat_area, rel=1e-12)
     _, cfh = m.coefficients(0.05e-3, 10e5)
     assert cfh == pytest.approx(0.95, rel=1e-12)
     # a steady solution outside the table is an error, not silent extrapolation

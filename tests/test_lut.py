@@ -20,6 +20,7 @@ from valvelut.pipeline import lut as L
 from valvelut.pipeline import lut_cli
 from valvelut import config
 from valvelut.errors import ValveLutError
+from valvelut import lutexport, lutfile
 
 REPO = Path(__file__).resolve().parent.parent
 RHO = 900.0
@@ -100,7 +101,7 @@ def leftovers(folder: Path) -> list[str]:
 # ----------------------------------------------------------------------------- round trip
 
 def test_round_trip_values_units_attrs(lut_file, cfg):
-    lut = L.read(lut_file)
+    lut = lutfile.read(lut_file)
     np.testing.assert_array_equal(lut.axes["stroke"], cfg["sweep"]["strokes"])
     np.testing.assert_array_equal(lut.axes["pressure_drop"], cfg["sweep"]["pressure_drops"])
     assert lut.shape == (6, 4)
@@ -114,9 +115,9 @@ def test_round_trip_values_units_attrs(lut_file, cfg):
                 assert lut.tables[name][i, j] == p[name], name
             assert lut.tables["iterations"][i, j] == 321
             assert lut.tables["cells"][i, j] == 4350
-            assert lut.tables["turbulence"][i, j] == L.TURBULENCE_CODES[p["turbulence"]]
+            assert lut.tables["turbulence"][i, j] == lutfile.TURBULENCE_CODES[p["turbulence"]]
     assert lut.converged.all() and lut.converged.dtype == bool
-    assert (lut.tables["status"] == L.STATUS_CODES["converged"]).all()
+    assert (lut.tables["status"] == lutfile.STATUS_CODES["converged"]).all()
     assert lut.units["stroke"] == "m" and lut.units["pressure_drop"] == "Pa"
     assert lut.units["cd"] == "1" and lut.units["force_axial"] == "N" and lut.units["flow_rate"] == "m3 s-1"
     assert lut.units["jet_angle"] == "degree" and lut.units["wall_time"] == "s"
@@ -141,12 +142,12 @@ def test_round_trip_values_units_attrs(lut_file, cfg):
 
 
 def test_masks_for_failed_and_missing_points(holey_file, cfg):
-    lut = L.read(holey_file, allow_holes=True)
+    lut = lutfile.read(holey_file, allow_holes=True)
     assert not lut.converged[2, 1] and not lut.converged[0, 3]
     assert lut.converged.sum() == 22
-    assert lut.tables["status"][2, 1] == L.STATUS_CODES["failed"]
-    assert lut.tables["status"][0, 3] == L.STATUS_CODES["missing"]
-    for name in L.RESULT_TABLES:
+    assert lut.tables["status"][2, 1] == lutfile.STATUS_CODES["failed"]
+    assert lut.tables["status"][0, 3] == lutfile.STATUS_CODES["missing"]
+    for name in lutfile.RESULT_TABLES:
         assert np.isnan(lut.tables[name][2, 1]) and np.isnan(lut.tables[name][0, 3]), name
     # diagnostics of a failed case are kept (they say why it failed), absent ones are fill values
     assert lut.tables["iterations"][2, 1] == 321 and lut.tables["iterations"][0, 3] == -1
@@ -156,22 +157,22 @@ def test_masks_for_failed_and_missing_points(holey_file, cfg):
     with h5py.File(holey_file) as f:
         assert f["converged"].dtype == np.int8
         assert np.isnan(f["cd"].attrs["_FillValue"])
-        assert f["status"].attrs["flag_meanings"].split() == list(L.STATUS_CODES)
-        assert list(f["status"].attrs["flag_values"]) == list(L.STATUS_CODES.values())
+        assert f["status"].attrs["flag_meanings"].split() == list(lutfile.STATUS_CODES)
+        assert list(f["status"].attrs["flag_values"]) == list(lutfile.STATUS_CODES.values())
 
 
 def test_averaged_points_count_as_converged(tmp_path, cfg):
     path = tmp_path / "avg.h5"
     L.write(path, make_points(cfg, averaged=[(1, 1)]), cfg, EXTRA)
-    lut = L.read(path)
-    assert lut.converged.all() and lut.tables["status"][1, 1] == L.STATUS_CODES["averaged"]
+    lut = lutfile.read(path)
+    assert lut.converged.all() and lut.tables["status"][1, 1] == lutfile.STATUS_CODES["averaged"]
 
 
 def test_point_order_does_not_matter(tmp_path, cfg):
     pts = make_points(cfg)
     L.write(tmp_path / "a.h5", pts, cfg, EXTRA)
     L.write(tmp_path / "b.h5", list(reversed(pts)), cfg, EXTRA)
-    a, b = L.read(tmp_path / "a.h5"), L.read(tmp_path / "b.h5")
+    a, b = lutfile.read(tmp_path / "a.h5"), lutfile.read(tmp_path / "b.h5")
     for name in a.tables:
         np.testing.assert_array_equal(a.tables[name], b.tables[name])
 
@@ -182,14 +183,14 @@ def test_openfoam_version_taken_lazily(tmp_path, cfg, monkeypatch):
     monkeypatch.setattr(foam, "version", lambda: "OpenFOAM vTEST")
     path = tmp_path / "v.h5"
     L.write(path, make_points(cfg), cfg)
-    lut = L.read(path)
+    lut = lutfile.read(path)
     assert "OpenFOAM vTEST" in lut.attrs["source"] and lut.attrs["openfoam_version"] == "OpenFOAM vTEST"
 
 
 def test_extra_attrs_written(tmp_path, cfg):
     path = tmp_path / "x.h5"
     L.write(path, make_points(cfg), cfg, {**EXTRA, "mesh_study": {"gci_cd": 0.01}, "comment2": "hello"})
-    lut = L.read(path)
+    lut = lutfile.read(path)
     assert json.loads(lut.attrs["mesh_study"]) == {"gci_cd": 0.01} and lut.attrs["comment2"] == "hello"
 
 
@@ -203,7 +204,7 @@ def test_round_trip_property(tmp_path, values, ns, nd):
         p["force_axial"] = values[k % len(values)]
     path = tmp_path / "prop.h5"
     L.write(path, pts, cfg, EXTRA)
-    lut = L.read(path)
+    lut = lutfile.read(path)
     got = [lut.tables["force_axial"][i, j] for i in range(ns) for j in range(nd)]
     assert got == [p["force_axial"] for p in pts]
 
@@ -222,7 +223,7 @@ def test_xarray_opens_with_units(lut_file, holey_file):
         assert ds["force_axial"].attrs["units"] == "N"
         assert ds["reference_area"].dims == ("stroke",)
         assert ds.attrs["Conventions"] == "CF-1.8"
-        for name in L.TABLES:
+        for name in lutfile.TABLES:
             assert "units" in ds[name].attrs and "long_name" in ds[name].attrs, name
         sel = ds["cd"].sel(stroke=ds["stroke"][1], pressure_drop=9e5)
         assert float(sel) == pytest.approx(synth_point(float(ds["stroke"][1]), 9e5)["cd"])
@@ -248,7 +249,7 @@ def test_large_tables_are_compressed(tmp_path):
     L.write(path, make_points(cfg), cfg, EXTRA)
     with h5py.File(path) as f:
         assert f["cd"].compression == "gzip"
-    assert L.read(path).shape == (40, 30)
+    assert lutfile.read(path).shape == (40, 30)
 
 
 # ----------------------------------------------------------------------------- write errors
@@ -326,7 +327,7 @@ def test_atomic_write_keeps_old_file(lut_file, cfg, monkeypatch):
     def boom(*a, **k):
         raise OSError("disk full")
 
-    monkeypatch.setattr(L, "_dataset", boom)
+    monkeypatch.setattr(lutfile, "write_table", boom)
     with pytest.raises(OSError):
         L.write(lut_file, make_points(cfg), cfg, EXTRA)
     assert lut_file.read_bytes() == before
@@ -348,14 +349,14 @@ def test_written_file_is_readable_by_others(lut_file):
 
 def test_missing_file(tmp_path):
     with pytest.raises(ValveLutError, match="not found"):
-        L.read(tmp_path / "absent.h5")
+        lutfile.read(tmp_path / "absent.h5")
 
 
 def test_random_bytes(tmp_path):
     path = tmp_path / "junk.h5"
     path.write_bytes(np.random.default_rng(1).bytes(5000))
     with pytest.raises(ValveLutError, match="junk.h5: not a readable LUT file") as exc:
-        L.read(path)
+        lutfile.read(path)
     assert "\n" not in str(exc.value)
 
 
@@ -363,7 +364,7 @@ def test_empty_file(tmp_path):
     path = tmp_path / "empty.h5"
     path.write_bytes(b"")
     with pytest.raises(ValveLutError, match="not a readable LUT file"):
-        L.read(path)
+        lutfile.read(path)
 
 
 @pytest.mark.parametrize("fraction", [0.1, 0.5, 0.9, 0.99])
@@ -371,7 +372,7 @@ def test_truncated_file(lut_file, fraction):
     data = lut_file.read_bytes()
     lut_file.write_bytes(data[: int(len(data) * fraction)])
     with pytest.raises(ValveLutError, match=str(lut_file.name)) as exc:
-        L.read(lut_file)
+        lutfile.read(lut_file)
     assert "\n" not in str(exc.value)
 
 
@@ -380,7 +381,7 @@ def test_not_a_lut_but_hdf5(tmp_path):
     with h5py.File(path, "w") as f:
         f["something"] = [1, 2, 3]
     with pytest.raises(ValveLutError, match="missing axis stroke"):
-        L.read(path)
+        lutfile.read(path)
 
 
 def _edit(path, fn):
@@ -391,30 +392,30 @@ def _edit(path, fn):
 def test_wrong_axis_units(lut_file):
     _edit(lut_file, lambda f: f["stroke"].attrs.__setitem__("units", "mm"))
     with pytest.raises(ValveLutError, match=r"stroke is in 'mm', expected 'm'"):
-        L.read(lut_file)
+        lutfile.read(lut_file)
 
 
 def test_wrong_table_units(lut_file):
     _edit(lut_file, lambda f: f["force_axial"].attrs.__setitem__("units", "kN"))
     with pytest.raises(ValveLutError, match=r"force_axial is in 'kN', expected 'N'"):
-        L.read(lut_file)
+        lutfile.read(lut_file)
 
 
 def test_unit_aliases_accepted(lut_file):
     _edit(lut_file, lambda f: f["flow_rate"].attrs.__setitem__("units", "m3/s"))
-    assert L.read(lut_file).units["flow_rate"] == "m3 s-1"
+    assert lutfile.read(lut_file).units["flow_rate"] == "m3 s-1"
 
 
 def test_missing_units(lut_file):
     _edit(lut_file, lambda f: f["cd"].attrs.__delitem__("units"))
     with pytest.raises(ValveLutError, match="cd has no units"):
-        L.read(lut_file)
+        lutfile.read(lut_file)
 
 
 def test_missing_table(lut_file):
     _edit(lut_file, lambda f: f.__delitem__("force_axial"))
     with pytest.raises(ValveLutError, match="missing table force_axial"):
-        L.read(lut_file)
+        lutfile.read(lut_file)
 
 
 def test_axis_not_increasing(lut_file):
@@ -424,7 +425,7 @@ def test_axis_not_increasing(lut_file):
         f["pressure_drop"][...] = a
     _edit(lut_file, fn)
     with pytest.raises(ValveLutError, match="pressure_drop is not strictly increasing"):
-        L.read(lut_file)
+        lutfile.read(lut_file)
 
 
 def test_nan_at_converged_point(lut_file):
@@ -434,33 +435,33 @@ def test_nan_at_converged_point(lut_file):
         f["flow_rate"][...] = a
     _edit(lut_file, fn)
     with pytest.raises(ValveLutError, match=r"flow_rate has NaN at converged point.*0.25 mm, 12 bar"):
-        L.read(lut_file)
+        lutfile.read(lut_file)
 
 
 def test_bad_valve_attribute(lut_file):
     _edit(lut_file, lambda f: f.attrs.__setitem__("valve", "{not json"))
     with pytest.raises(ValveLutError, match="attribute valve is not valid JSON"):
-        L.read(lut_file)
+        lutfile.read(lut_file)
     _edit(lut_file, lambda f: f.attrs.__setitem__("valve", json.dumps({"spring": {"colour": 1}})))
     with pytest.raises(ValveLutError, match="spring.colour"):
-        L.read(lut_file)
+        lutfile.read(lut_file)
 
 
 def test_bad_fill_argument(lut_file):
     with pytest.raises(ValveLutError, match="fill='cubic'"):
-        L.read(lut_file, fill="cubic")
+        lutfile.read(lut_file, fill="cubic")
 
 
 # ----------------------------------------------------------------------------- holes
 
 def test_hole_refused(holey_file):
     with pytest.raises(ValveLutError, match=r"2 failed/missing point\(s\).*fill=") as exc:
-        L.read(holey_file)
+        lutfile.read(holey_file)
     assert "0.4 mm, 9 bar" in str(exc.value) and "0.1 mm, 15 bar" in str(exc.value)
 
 
 def test_hole_filled_linear(holey_file, cfg):
-    lut = L.read(holey_file, fill="linear")
+    lut = lutfile.read(holey_file, fill="linear")
     xs, dps = cfg["sweep"]["strokes"], cfg["sweep"]["pressure_drops"]
     assert lut.filled == sorted([(xs[0], dps[3]), (xs[2], dps[1])])
     assert lut.filled_mask[2, 1] and lut.filled_mask[0, 3] and lut.filled_mask.sum() == 2
@@ -469,12 +470,12 @@ def test_hole_filled_linear(holey_file, cfg):
     assert lut.tables["cd"][2, 1] == pytest.approx(synth_point(xs[2], dps[1])["cd"], rel=1e-12)
     # an end hole takes the nearest end value (no extrapolation)
     assert lut.tables["cd"][0, 3] == pytest.approx(synth_point(xs[1], dps[3])["cd"], rel=1e-12)
-    for name in L.RESULT_TABLES:
+    for name in lutfile.RESULT_TABLES:
         assert np.isfinite(lut.tables[name]).all(), name
 
 
 def test_hole_filled_nearest(holey_file, cfg):
-    lut = L.read(holey_file, fill="nearest")
+    lut = lutfile.read(holey_file, fill="nearest")
     xs, dps = cfg["sweep"]["strokes"], cfg["sweep"]["pressure_drops"]
     p1, p3 = synth_point(xs[1], dps[1]), synth_point(xs[3], dps[1])
     assert lut.tables["force_axial"][2, 1] in (p1["force_axial"], p3["force_axial"])
@@ -486,19 +487,19 @@ def test_fill_impossible_without_any_converged_point(tmp_path, cfg):
     path = tmp_path / "col.h5"
     L.write(path, make_points(cfg, failed=[(i, 0) for i in range(6)]), cfg, EXTRA)
     with pytest.raises(ValveLutError, match="cannot fill at pressure_drop 600000 Pa"):
-        L.read(path, fill="linear")
+        lutfile.read(path, fill="linear")
 
 
 # ----------------------------------------------------------------------------- summary
 
 def test_summary(holey_file):
-    lut = L.read(holey_file, allow_holes=True)
-    text = L.summary(lut)
+    lut = lutfile.read(holey_file, allow_holes=True)
+    text = lutexport.summary(lut)
     for word in ("stroke", "pressure_drop", "[m]", "[Pa]", "cd", "force_axial", "[N]", "22/24 converged",
                  "failed 1", "missing 1", "0.4 mm, 9 bar", "uncertainty_cd", "reference_prv",
                  "OpenFOAM v1912 (test)", lut.attrs["git_commit"], lut.attrs["date_created"]):
         assert word in text, word
-    d = L.summary_dict(lut)
+    d = lutexport.summary_dict(lut)
     json.dumps(d)
     assert d["converged"] == 22 and len(d["failed_points"]) == 2
     assert d["tables"]["cd"]["units"] == "1"
@@ -508,8 +509,8 @@ def test_summary(holey_file):
 # ----------------------------------------------------------------------------- export
 
 def test_export_csv(lut_file, tmp_path):
-    lut = L.read(lut_file)
-    out = L.export(lut, "csv", tmp_path / "t.csv")
+    lut = lutfile.read(lut_file)
+    out = lutexport.export(lut, "csv", tmp_path / "t.csv")
     with open(out, newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 24
@@ -531,8 +532,8 @@ def test_export_csv(lut_file, tmp_path):
 
 
 def test_export_csv_with_holes(holey_file, tmp_path):
-    lut = L.read(holey_file, allow_holes=True)
-    out = L.export(lut, "csv", tmp_path / "h.csv")
+    lut = lutfile.read(holey_file, allow_holes=True)
+    out = lutexport.export(lut, "csv", tmp_path / "h.csv")
     rows = list(csv.DictReader(open(out, newline="")))
     hole = rows[2 * 4 + 1]
     assert hole["cd"] == "" and hole["status"] == "failed" and hole["converged"] == "0"
@@ -541,8 +542,8 @@ def test_export_csv_with_holes(holey_file, tmp_path):
 
 def test_export_mat(holey_file, tmp_path):
     sio = pytest.importorskip("scipy.io")
-    lut = L.read(holey_file, fill="linear")
-    out = L.export(lut, "mat", tmp_path / "t.mat")
+    lut = lutfile.read(holey_file, fill="linear")
+    out = lutexport.export(lut, "mat", tmp_path / "t.mat")
     m = sio.loadmat(out, squeeze_me=True, struct_as_record=False)
     np.testing.assert_array_equal(m["bp_stroke"], lut.stroke)
     np.testing.assert_array_equal(m["bp_pressure_drop"], lut.pressure_drop)
@@ -560,20 +561,20 @@ def test_export_mat(holey_file, tmp_path):
 
 
 def test_export_bad_format_and_folder(lut_file, tmp_path):
-    lut = L.read(lut_file)
+    lut = lutfile.read(lut_file)
     with pytest.raises(ValveLutError, match="'xlsx'"):
-        L.export(lut, "xlsx", tmp_path / "t.xlsx")
+        lutexport.export(lut, "xlsx", tmp_path / "t.xlsx")
     with pytest.raises(ValveLutError, match="does not exist"):
-        L.export(lut, "csv", tmp_path / "no" / "t.csv")
+        lutexport.export(lut, "csv", tmp_path / "no" / "t.csv")
 
 
 def test_export_atomic(lut_file, tmp_path, monkeypatch):
-    lut = L.read(lut_file)
+    lut = lutfile.read(lut_file)
     out = tmp_path / "t.csv"
     out.write_text("old")
-    monkeypatch.setattr(L, "_csv_text", lambda lut: (_ for _ in ()).throw(RuntimeError("midway")))
+    monkeypatch.setattr(lutexport, "_csv_text", lambda lut: (_ for _ in ()).throw(RuntimeError("midway")))
     with pytest.raises(RuntimeError):
-        L.export(lut, "csv", out)
+        lutexport.export(lut, "csv", out)
     assert out.read_text() == "old" and leftovers(tmp_path) == []
 
 
@@ -625,7 +626,7 @@ def test_cli_export_needs_format(lut_file, tmp_path):
 
 
 def test_through_valvelut_cli(holey_file, tmp_path, capsys):
-    cli = pytest.importorskip("valvelut.cli")
+    from valvelut import cli
     try:
         cli.build_parser()
     except ImportError as exc:  # another module of the CLI still being written
@@ -646,7 +647,7 @@ def test_numpy_values_in_cfg_and_points(tmp_path, cfg):
     pts[0] = {k: (np.float64(v) if isinstance(v, float) else v) for k, v in pts[0].items()}
     pts[0]["iterations"] = np.int64(321)
     L.write(tmp_path / "n.h5", pts, cfg2, EXTRA)
-    assert L.read(tmp_path / "n.h5").valve["fluid"]["density"] == 900.0
+    assert lutfile.read(tmp_path / "n.h5").valve["fluid"]["density"] == 900.0
 
 
 # ----------------------------------------------------------------------------- xarray / export, completed
@@ -655,7 +656,7 @@ def test_xarray_matches_read_everywhere(holey_file):
     """Every table opens in xarray on the LUT's coordinates with the values, units and flags of read()."""
     xr = pytest.importorskip("xarray")
     pytest.importorskip("h5netcdf")
-    lut = L.read(holey_file, allow_holes=True)
+    lut = lutfile.read(holey_file, allow_holes=True)
     with xr.open_dataset(holey_file, engine="h5netcdf") as ds:
         np.testing.assert_array_equal(ds["stroke"].values, lut.stroke)
         np.testing.assert_array_equal(ds["pressure_drop"].values, lut.pressure_drop)
@@ -663,7 +664,7 @@ def test_xarray_matches_read_everywhere(holey_file):
         for name, a in lut.tables.items():
             v = ds[name]
             assert v.dims == ("stroke", "pressure_drop"), name
-            assert L._norm_unit(v.attrs["units"]) == lut.units[name], name
+            assert lutfile.norm_unit(v.attrs["units"]) == lut.units[name], name
             got = v.values.astype(float)
             want = a.astype(float)
             if a.dtype.kind in "iu" and name not in ("converged", "status"):
@@ -673,8 +674,8 @@ def test_xarray_matches_read_everywhere(holey_file):
             assert ds[name].dims == ("stroke",)
             np.testing.assert_array_equal(ds[name].values, a)
         st = ds["status"]
-        assert list(st.attrs["flag_values"]) == list(L.STATUS_CODES.values())
-        assert st.attrs["flag_meanings"].split() == list(L.STATUS_CODES)
+        assert list(st.attrs["flag_values"]) == list(lutfile.STATUS_CODES.values())
+        assert st.attrs["flag_meanings"].split() == list(lutfile.STATUS_CODES)
         for key in ("Conventions", "title", "source", "history", "valve", "sweep", "git_commit", "openfoam_version",
                     "date_created"):
             assert key in ds.attrs, key
@@ -687,8 +688,8 @@ def test_xarray_matches_read_everywhere(holey_file):
 def test_export_mat_companion_structs(lut_file, tmp_path):
     """The .mat has one units and one long_names entry per variable, status codes and provenance."""
     sio = pytest.importorskip("scipy.io")
-    lut = L.read(lut_file)
-    m = sio.loadmat(L.export(lut, "mat", tmp_path / "t.mat"), squeeze_me=True, struct_as_record=False)
+    lut = lutfile.read(lut_file)
+    m = sio.loadmat(lutexport.export(lut, "mat", tmp_path / "t.mat"), squeeze_me=True, struct_as_record=False)
     variables = [k for k in m if not k.startswith("__") and k not in ("units", "long_names", "status_codes",
                                                                        "provenance")]
     for k in variables:
@@ -708,14 +709,14 @@ REFERENCE_LUT = REPO / "luts" / "reference_prv.h5"
 @pytest.mark.skipif(not REFERENCE_LUT.is_file(), reason="luts/reference_prv.h5 not produced yet")
 def test_reference_lut_inspect_xarray_export(tmp_path):
     xr = pytest.importorskip("xarray")
-    lut = L.read(REFERENCE_LUT, allow_holes=True)
-    text = L.summary(lut)
+    lut = lutfile.read(REFERENCE_LUT, allow_holes=True)
+    text = lutexport.summary(lut)
     assert "reference_prv" in text and "OpenFOAM" in text
     with xr.open_dataset(REFERENCE_LUT, engine="h5netcdf") as ds:
         assert ds["cd"].dims == ("stroke", "pressure_drop") and ds["stroke"].attrs["units"] == "m"
-    out = L.export(lut, "csv", tmp_path / "ref.csv")
+    out = lutexport.export(lut, "csv", tmp_path / "ref.csv")
     assert len(out.read_text().splitlines()) == lut.converged.size + 1
-    L.export(lut, "mat", tmp_path / "ref.mat")
+    lutexport.export(lut, "mat", tmp_path / "ref.mat")
 
 
 @pytest.mark.skipif(not REFERENCE_LUT.is_file(), reason="luts/reference_prv.h5 not produced yet")
@@ -728,10 +729,10 @@ def test_reference_lut_uncertainty_is_its_budget_and_covers_the_finer_mesh():
 
     from valvelut.pipeline import study
 
-    lut = L.read(REFERENCE_LUT, allow_holes=True)
+    lut = lutfile.read(REFERENCE_LUT, allow_holes=True)
     cfg = valvelut.config.load()
     for q in ("cd", "force"):
-        b = L.uncertainty_budget(lut, q)
+        b = lutfile.uncertainty_budget(lut, q)
         total = np.sqrt(sum(v ** 2 for v in b.values()))
         np.testing.assert_allclose(total, lut.tables[f"uncertainty_{q}"], rtol=1e-9)
         assert all(np.all(v >= 0) for v in b.values()) and np.all(b["mesh"] > 0) and np.all(b["model form"] > 0)
@@ -754,7 +755,7 @@ def test_reference_lut_uncertainty_is_its_budget_and_covers_the_finer_mesh():
         assert abs(dev) <= 2 * lut.tables["uncertainty_cd"][i, j], (r["stroke"], r["pressure_drop"], dev)
         checked += 1
     assert checked >= 4
-    text = L.summary(lut)  # valvelut inspect shows the budget
+    text = lutexport.summary(lut)  # valvelut inspect shows the budget
     assert "uncertainty budget" in text and "model form" in text.splitlines()[-2]
-    d = L.summary_dict(lut)["uncertainty_budget"]
-    assert set(d) == {"cd", "force"} and list(d["cd"]) == list(L.UNCERTAINTY_TERMS)
+    d = lutexport.summary_dict(lut)["uncertainty_budget"]
+    assert set(d) == {"cd", "force"} and list(d["cd"]) == list(lutfile.UNCERTAINTY_TERMS)

@@ -14,6 +14,7 @@ from valvelut.pipeline import lut as L
 from valvelut.pipeline import plots
 from valvelut import config
 from valvelut.errors import ValveLutError
+from valvelut import lutfile
 
 REPO = Path(__file__).resolve().parent.parent
 REFERENCE_LUT = REPO / "luts" / "reference_prv.h5"
@@ -78,7 +79,7 @@ def check_png(path: Path, min_size=(600, 400)) -> None:
 
 def test_plot_lut_filled(holey, tmp_path):
     """Filled points are plotted like converged ones (the full set with holes: test_cli_inspect_plot)."""
-    lut = L.read(holey, fill="linear")
+    lut = lutfile.read(holey, fill="linear")
     check_png(plots.plot_uncertainty(lut, tmp_path / "uncertainty.png"))
 
 
@@ -86,7 +87,7 @@ def test_plot_dir_is_a_file(holey, tmp_path):
     f = tmp_path / "file"
     f.write_text("x")
     with pytest.raises(ValveLutError, match="not a folder"):
-        plots.plot_lut(L.read(holey, allow_holes=True), f)
+        plots.plot_lut(lutfile.read(holey, allow_holes=True), f)
 
 
 def test_seed_curves_branches_join_and_momentum_form(cfg):
@@ -117,7 +118,7 @@ def test_matplotlib_imported_lazily():
 
 
 def test_cli_inspect_plot(holey, tmp_path, capsys):
-    cli = pytest.importorskip("valvelut.cli")
+    from valvelut import cli
     out = tmp_path / "figs"
     assert cli.main(["inspect", str(holey), "--plot", str(out)]) == 0
     cap = capsys.readouterr()
@@ -133,7 +134,7 @@ def test_cli_inspect_plot(holey, tmp_path, capsys):
 @pytest.mark.skipif(not REFERENCE_LUT.is_file(), reason="luts/reference_prv.h5 not produced yet")
 def test_plot_reference_lut(tmp_path):
     """The two busiest figures on the real table (all four: test_cli_inspect_plot, docs/figures)."""
-    lut = L.read(REFERENCE_LUT, allow_holes=True)
+    lut = lutfile.read(REFERENCE_LUT, allow_holes=True)
     check_png(plots.plot_force(lut, tmp_path / "force.png"))
     check_png(plots.plot_uncertainty(lut, tmp_path / "uncertainty.png"))
 
@@ -142,10 +143,10 @@ def test_small_and_all_failed_tables(tmp_path):
     """One pressure drop, two strokes, one of them failed; and a table with no usable point at all."""
     cfg = config.apply_overrides(config.load(), {"sweep.strokes": [0.2e-3, 0.6e-3], "sweep.pressure_drops": [9e5]})
     L.write(tmp_path / "s.h5", synth_points(cfg, failed=[(0, 0)]), cfg, EXTRA)
-    lut = L.read(tmp_path / "s.h5", allow_holes=True)
+    lut = lutfile.read(tmp_path / "s.h5", allow_holes=True)
     check_png(plots.plot_force(lut, tmp_path / "f.png"))
     check_png(plots.plot_uncertainty(lut, tmp_path / "u.png"), min_size=(600, 300))
     L.write(tmp_path / "n.h5", synth_points(cfg, failed=[(0, 0), (1, 0)]), cfg, EXTRA)
-    lut = L.read(tmp_path / "n.h5", allow_holes=True)
+    lut = lutfile.read(tmp_path / "n.h5", allow_holes=True)
     for p in (plots.plot_cd(lut, tmp_path / "c.png"), plots.plot_jet_angle(lut, tmp_path / "j.png")):
         assert p.read_bytes()[:8] == PNG_MAGIC

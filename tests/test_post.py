@@ -54,7 +54,7 @@ def test_known_answer_uniform_pressure_on_flat_disc(tmp_path):
 @pytest.mark.cfd
 def test_known_answer_uniform_pressure_on_cone_poppet(tmp_path):
     """Same on the real valve mesh (valvelut.pipeline.mesh): the cone projects to pi R_p^2."""
-    mesh = pytest.importorskip("valvelut.pipeline.mesh")
+    from valvelut.pipeline import mesh
     cfg = valvelut.config.load(overrides={"mesh.refinement": 0.4})
     mesh.build(cfg, 0.4e-3, tmp_path / "m")
     case = solve.setup(cfg, tmp_path / "m", 12e5, tmp_path / "c")

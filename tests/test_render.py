@@ -15,7 +15,7 @@ from valvelut.errors import ValveLutError
 
 pytestmark = [pytest.mark.cfd, pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")]
 pytest.importorskip("pyvista")
-render = pytest.importorskip("valvelut.pipeline.render")
+from valvelut.pipeline import render  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -113,7 +113,7 @@ def test_errors(case, tmp_path):
 
 def test_cli_fields_initial_pressure(case, tmp_path, capsys):
     """``valvelut fields`` with one field at time 0 (the set-up's initial fields) and a given zoom."""
-    cli = pytest.importorskip("valvelut.cli")
+    from valvelut import cli
     out = tmp_path / "p0.png"
     assert cli.main(["fields", str(case), "--out", str(out), "--field", "p", "--time", "0", "--zoom", "0.8"]) == 0
     img = check_png(out)

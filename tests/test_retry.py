@@ -17,6 +17,7 @@ import valvelut.config
 from valvelut.pipeline import foam, retry
 
 from test_solve import disc_cfg, make_disc_mesh
+from valvelut import lutfile
 
 BAD = {"solver.ramp_iterations": 0, "solver.relax_U": 1.5, "solver.relax_p": 2.0, "solver.max_iterations": 400}
 
@@ -100,9 +101,8 @@ def test_cli_solve_failing_twice_stays_failed_and_lut_masks_it(tmp_path):
                          str(case / "point.json")], capture_output=True, text=True)
     assert lr.returncode == 0, lr.stderr
     assert "1 failed" in lr.stdout and "warning" in lr.stderr and "x=0.400mm dp=12.00bar" in lr.stderr
-    from valvelut.pipeline import lut
 
     from valvelut.errors import ValveLutError
 
     with pytest.raises(ValveLutError, match="failed/missing"):
-        lut.read(out)
+        lutfile.read(out)

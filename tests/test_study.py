@@ -12,6 +12,7 @@ import valvelut.config
 import valvelut.paths
 from valvelut.pipeline import study
 from valvelut.errors import ValveLutError
+from valvelut import lutfile
 
 
 def _seq(p, hs, phi0=1.0, c=0.3):
@@ -392,7 +393,7 @@ def test_turbulence_rule_thresholds():
 def test_lut_carries_cavitation_and_mesh_uncertainty(tmp_path):
     from valvelut.pipeline import lut
 
-    if "cavitation" not in lut.TABLES:
+    if "cavitation" not in lutfile.TABLES:
         pytest.skip("LUT without the cavitation table")
     cfg = valvelut.config.apply_overrides(valvelut.config.load(), {"sweep.strokes": [0.1e-3, 0.5e-3],
                                                                     "sweep.pressure_drops": [6e5, 12e5]})
@@ -414,7 +415,7 @@ def test_lut_carries_cavitation_and_mesh_uncertainty(tmp_path):
     study.attach_uncertainty(pts, data, 2.0)
     assert all(p["gci_cd"] > 0 and p["uncertainty_cd"] > p["gci_cd"] / 2 for p in pts)
     path = lut.write(tmp_path / "t.h5", pts, cfg)
-    L = lut.read(path)
+    L = lutfile.read(path)
     assert np.array_equal(L.tables["cavitation"], [[0, 1], [0, 1]])
     assert L.tables["p_min_abs"][0, 0] == pytest.approx(101325 - 50e3)
     assert np.all(L.tables["gci_cd"] > 0) and np.all(L.tables["sem_force"] == 2e-3)
@@ -474,8 +475,6 @@ def test_cli_lut_takes_the_mesh_uncertainty_from_the_valve_file(tmp_path):
     import subprocess
     import sys
 
-    from valvelut.pipeline import lut
-
     cfg = valvelut.config.apply_overrides(valvelut.config.load(), {"sweep.strokes": [0.1e-3, 0.5e-3],
                                                                     "sweep.pressure_drops": [6e5, 12e5],
                                                                     "mesh.refinement": 2.0})
@@ -502,7 +501,7 @@ def test_cli_lut_takes_the_mesh_uncertainty_from_the_valve_file(tmp_path):
     r = subprocess.run([sys.executable, "-m", "valvelut.cli", "cfd", "lut", "--valve", str(valve), "--out", str(out),
                         *files], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    L = lut.read(out)
+    L = lutfile.read(out)
     gci = study.gci([1.0, 1.01, 1.04], [1, 1.4, 2]).gci[0]
     np.testing.assert_allclose(L.tables["gci_cd"], gci, rtol=1e-12)
     np.testing.assert_allclose(L.tables["sem_cd"], 1e-3)
@@ -634,7 +633,7 @@ def test_path_study_solves_from_rest_and_the_lut_carries_the_difference(tmp_path
     r = subprocess.run([sys.executable, "-m", "valvelut.cli", "cfd", "lut", "--valve", str(valve), "--out", str(out),
                         *files], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    L = lut.read(out)
+    L = lutfile.read(out)
     d = abs(rec["path_cd"])
     assert L.tables["path_cd"][0, 0] == pytest.approx(d)
     assert np.isnan(L.tables["path_cd"][1:, :]).all() and np.isnan(L.tables["path_cd"][0, 1])
@@ -864,8 +863,6 @@ def test_cli_lut_takes_the_finer_mesh_and_model_form_terms_from_the_valve_file(t
     import subprocess
     import sys
 
-    from valvelut.pipeline import lut
-
     cfg = valvelut.config.apply_overrides(valvelut.config.load(), {"sweep.strokes": [0.45e-3, 0.85e-3],
                                                                     "sweep.pressure_drops": [6e5, 12e5],
                                                                     "mesh.refinement": 2.0})
@@ -891,7 +888,7 @@ def test_cli_lut_takes_the_finer_mesh_and_model_form_terms_from_the_valve_file(t
     cmd = [sys.executable, "-m", "valvelut.cli", "cfd", "lut", "--valve", str(valve), "--out", str(out), *files]
     r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    L = lut.read(out)
+    L = lutfile.read(out)
     np.testing.assert_allclose(L.tables["mesh_dev_cd"], [[0.006, 0.006], [0.018, 0.018]], rtol=1e-9)
     np.testing.assert_allclose(L.tables["model_cd"], [[0.01, 0.02], [0.01, 0.02]], rtol=1e-12)
     np.testing.assert_allclose(L.tables["model_force"], [[0.004, 0.008], [0.004, 0.008]], rtol=1e-12)
@@ -900,10 +897,10 @@ def test_cli_lut_takes_the_finer_mesh_and_model_form_terms_from_the_valve_file(t
     want = np.sqrt(1e-6 + u_mesh ** 2 + np.array([[0.01, 0.02]]) ** 2 / 3)
     np.testing.assert_allclose(L.tables["uncertainty_cd"], want, rtol=1e-9)
     for q in ("cd", "force"):  # the budget's terms add up to the total in quadrature
-        b = lut.uncertainty_budget(L, q)
-        assert list(b) == list(lut.UNCERTAINTY_TERMS)
+        b = lutfile.uncertainty_budget(L, q)
+        assert list(b) == list(lutfile.UNCERTAINTY_TERMS)
         np.testing.assert_allclose(np.sqrt(sum(v ** 2 for v in b.values())), L.tables[f"uncertainty_{q}"], rtol=1e-9)
-    np.testing.assert_allclose(lut.uncertainty_budget(L, "cd")["model form"], L.tables["model_cd"] / math.sqrt(3))
+    np.testing.assert_allclose(lutfile.uncertainty_budget(L, "cd")["model form"], L.tables["model_cd"] / math.sqrt(3))
     # a model study on another mesh: refused in one line, nothing written
     (tmp_path / "studies" / "model.json").write_text(json.dumps(_transient_study(
         cfg, [(0.55e-3, 4e5, 300.0, 0.01, 0.004)], refinement=1.0)))

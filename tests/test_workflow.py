@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from valvelut.pipeline import foam
+from valvelut import lutfile
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile")]
@@ -287,8 +288,6 @@ def test_killed_workflow_resumes_without_recomputing_and_gives_the_same_lut(tiny
 
     import numpy as np
 
-    from valvelut.pipeline import lut as lutmod
-
     _, _, ref_lut = tiny_run
     valve = write_valve(tmp_path / "tiny.toml", **TINY)
     lut = tmp_path / "tiny.h5"
@@ -311,7 +310,7 @@ def test_killed_workflow_resumes_without_recomputing_and_gives_the_same_lut(tiny
     assert proc.returncode == 0, out[-4000:]
     for p, mtime in finished.items():  # finished cases were not recomputed
         assert p.stat().st_mtime == mtime, p
-    a, b = lutmod.read(ref_lut), lutmod.read(lut)
+    a, b = lutfile.read(ref_lut), lutfile.read(lut)
     for name in ("cd", "force_axial", "flow_rate", "converged"):
         np.testing.assert_allclose(a.tables[name], b.tables[name], rtol=1e-12, equal_nan=True, err_msg=name)
 

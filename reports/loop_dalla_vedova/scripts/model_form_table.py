@@ -13,8 +13,8 @@ import sys
 import h5py
 import numpy as np
 
-from valvelut.pipeline import lut as plut
 from valvelut import config
+from valvelut import lutfile
 
 lam = float(sys.argv[1]) if len(sys.argv) > 1 else 1.0
 out = sys.argv[2] if len(sys.argv) > 2 else f"/tmp/lam{lam:g}.h5"
@@ -22,7 +22,7 @@ src = "luts/reference_prv.h5"
 terms = sorted((r["steady"]["re_gap"], r["d_cd_steady"], r["d_force_steady"])
                for r in json.load(open(config.load()["uncertainty"]["model_study"]))["points"])
 lre = np.log([t[0] for t in terms])
-table = plut.read(src)
+table = lutfile.read(src)
 lre_table = np.log(table.tables["re_gap"])
 d_cd = np.interp(lre_table, lre, [t[1] for t in terms])
 d_force = np.interp(lre_table, lre, [t[2] for t in terms])

@@ -15,11 +15,11 @@ from scipy.optimize import minimize
 
 from valvelut.lumped import loop, measured, steady
 from valvelut.lumped.forces import LutForceModel
-from valvelut.pipeline import lut as plut
 from valvelut import config
+from valvelut import lutfile
 
 cfg = config.load()
-model = LutForceModel(plut.read(config.REFERENCE_LUT))
+model = LutForceModel(lutfile.read(config.REFERENCE_LUT))
 model.clamp = True
 data = measured.read_csv(sys.argv[1] if len(sys.argv) > 1 else
                          config.REPO_ROOT.parent / "shared" / "data" / "prv_static_dalla_vedova.csv")
