@@ -33,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import ValveLutError
+
 
 @dataclass(frozen=True)
 class Valve:
@@ -124,3 +126,11 @@ def _arr(v: Any) -> Any:
     if isinstance(v, (int, float)):
         return float(v)
     return np.asarray(v, dtype=float)
+
+
+def check_same_geometry(cfg: dict, cfg_of_lut: dict, path) -> None:
+    """Refuse a table computed for another geometry than the valve's (one line naming the key)."""
+    for key, val in cfg["geometry"].items():
+        ref = cfg_of_lut.get("geometry", {}).get(key)
+        if isinstance(val, float) and isinstance(ref, (int, float)) and abs(val - ref) > 1e-9 * max(abs(ref), 1e-12):
+            raise ValveLutError(f"{path}: LUT computed for geometry.{key}={ref:g}, the valve has {val:g}")
