@@ -25,9 +25,10 @@ from __future__ import annotations
 
 import copy
 import os
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -76,7 +77,7 @@ class LookupTable:
         return self._lut.converged.copy()
 
     @property
-    def valve(self) -> "ValveDefinition":
+    def valve(self) -> ValveDefinition:
         """The valve (geometry, fluid, sweep) the table was computed for."""
         return ValveDefinition(self._lut.valve)
 
@@ -151,7 +152,7 @@ class ValveDefinition:
         except KeyError:
             raise ValveLutError(f"{key}: no such parameter (see `valvelut config --schema`)") from None
 
-    def with_values(self, values: Mapping[str, Any]) -> "ValveDefinition":
+    def with_values(self, values: Mapping[str, Any]) -> ValveDefinition:
         """A copy with parameters changed by their ``--set`` names (SI), validated like the file."""
         return ValveDefinition(_config.apply_overrides(self.config, dict(values)))
 
@@ -164,7 +165,7 @@ def open_lut(path: PathLike | None = None, fill: str | None = None) -> LookupTab
 
 def load_valve(path: PathLike | None = None, values: Mapping[str, Any] | None = None) -> ValveDefinition:
     """Load and validate a valve TOML (default: the reference valve), with optional ``--set`` values."""
-    return ValveDefinition(_config.load(path, dict(values or {})))
+    return ValveDefinition(_config.load(Path(path) if path else None, dict(values or {})))
 
 
 def force_model(valve: ValveDefinition, lut: LookupTable | str | None = None, clamp: bool = False):

@@ -9,14 +9,24 @@ import io
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from valvelut.errors import ValveLutError
-from typing import Any
+from valvelut.lutfile import (
+    FLAG_META,
+    RESULT_TABLES,
+    STATUS_CODES,
+    STATUS_NAMES,
+    TURBULENCE_NAMES,
+    Lut,
+    atomic_file,
+    format_points,
+    range_of,
+    uncertainty_budget,
+)
 
-from valvelut.lutfile import (FLAG_META, RESULT_TABLES, STATUS_CODES, STATUS_NAMES, TURBULENCE_NAMES, Lut,
-                              atomic_file, format_points, range_of, uncertainty_budget)
 
 def summary_dict(lut: Lut) -> dict:
     """Everything :func:`summary` prints, as plain JSON-able data (``inspect --json``)."""
@@ -42,12 +52,12 @@ def summary_dict(lut: Lut) -> dict:
             lo, hi = range_of(np.where(lut.converged, lut.tables[name], np.nan))
             vals = lut.tables[name][lut.converged & np.isfinite(lut.tables[name])]
             unc[name] = {"min": lo, "max": hi, "median": float(np.median(vals)) if vals.size else None}
-    budget = {}
+    budget: dict[str, dict] = {}
     for q in ("cd", "force"):
         if f"uncertainty_{q}" in lut.tables and lut.converged.any():
             budget[q] = {term: {"median": float(np.median(v[lut.converged])), "max": float(np.max(v[lut.converged]))}
                          for term, v in uncertainty_budget(lut, q).items()}
-    a = lut.attrs
+    attrs = lut.attrs
     return {
         "path": str(lut.path),
         "axes": {n: {"n": int(v.size), "min": float(v[0]), "max": float(v[-1]), "units": lut.units[n],
@@ -61,7 +71,7 @@ def summary_dict(lut: Lut) -> dict:
         "fill": lut.fill,
         "uncertainty": unc,
         "uncertainty_budget": budget,
-        "provenance": {k: a.get(k, "unknown") for k in
+        "provenance": {k: attrs.get(k, "unknown") for k in
                        ("valve_name", "title", "source", "openfoam_version", "valvelut_version", "git_commit",
                         "git_dirty", "cfd_hash", "date_created", "history")},
     }
@@ -119,11 +129,15 @@ def _export_tables(lut: Lut) -> list[str]:
     return list(lut.tables)
 
 
+def _write_csv(lut: Lut, tmp: Path) -> None:
+    tmp.write_text(_csv_text(lut), encoding="utf-8")
+
+
 def export(lut: Lut, fmt: str, out: str | Path) -> Path:
     """Export a LUT as "csv" (long form, one row per grid point) or "mat" (Simulink n-D Lookup Table)."""
     out = Path(out)
     if fmt == "csv":
-        return atomic_file(out, lambda tmp: tmp.write_text(_csv_text(lut), encoding="utf-8"))
+        return atomic_file(out, lambda tmp: _write_csv(lut, tmp))
     if fmt == "mat":
         return atomic_file(out, lambda tmp: _write_mat(lut, tmp))
     raise ValveLutError(f"export format {fmt!r}: expected mat or csv")

@@ -28,9 +28,10 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any
 
 import h5py
 import numpy as np
@@ -438,6 +439,7 @@ def _fill(lut: Lut, method: str) -> None:
                 col[holes] = ys[idx]
             else:  # linear inside, constant (nearest end value) outside the converged range
                 col[holes] = np.interp(x[holes], xs, ys)
+        assert lut.filled_mask is not None  # made by the reader
         for i in holes:
             lut.filled_mask[i, j] = True
             lut.filled.append((float(x[i]), float(dp)))

@@ -49,7 +49,7 @@ class Valve:
     chamber_length: float
 
     @classmethod
-    def from_config(cls, cfg: dict) -> "Valve":
+    def from_config(cls, cfg: dict) -> Valve:
         """The valve of a resolved config (only its ``geometry`` section is read)."""
         g = cfg["geometry"]
         return cls(seat_diameter=float(g["seat_diameter"]), stem_diameter=float(g["stem_diameter"]),
