@@ -1,8 +1,8 @@
 """Subcommands of the lumped model: ``simulate``, ``transient``, ``stability``.
 
-``register(subparsers)`` adds them to the ``valvelut`` parser (valvelut/cli.py).  Handlers
-raise :class:`valvelut.errors.ValveLutError` for user errors (one line, exit 2) and write
-output files atomically (temporary file + os.replace).
+Their options are defined in ``valvelut/cli_args.py`` (so the parser stays light); the CLI
+imports this module when one of them runs.  Handlers raise :class:`valvelut.errors.ValveLutError`
+for user errors (one line, exit 2) and write output files atomically (temporary file + os.replace).
 
 ``valvelut simulate [--valve FILE] [--lut FILE] --q-lpm 10,20,30 [--direction up|down]
 [--method direct|pseudo-dynamic] [--set KEY=VALUE ...] [--out FILE] [--model lut|analytic]``
@@ -84,16 +84,6 @@ def _check_geometry(cfg: dict, valve: dict, path) -> None:
             raise ValveLutError(f"{path}: LUT computed for geometry.{key}={ref:g}, the valve has {val:g}")
 
 
-def _add_common(p, lut=True):
-    p.add_argument("--valve", help="valve definition TOML (default: cases/reference_prv.toml)")
-    if lut:
-        p.add_argument("--lut", help="LUT HDF5 (default: luts/reference_prv.h5)")
-        p.add_argument("--model", choices=("lut", "analytic"), default="lut",
-                       help="force model: CFD table (default) or the seed paper's formulas")
-        p.add_argument("--clamp", action="store_true", help="clamp queries outside the LUT (counted, reported)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)")
-
-
 def _rows_to_csv(rows: list[dict]) -> str:
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(rows[0].keys()), lineterminator="\n")
@@ -157,20 +147,6 @@ def _with_band(args, cfg: dict, rows: list[dict], q) -> list[dict]:
         r["x_band_mm"] = float(dx) / MM
         out.append(r)
     return out
-
-
-def register(subparsers) -> None:
-    p = subparsers.add_parser("simulate", help="steady characteristic of the lumped model (CSV)")
-    _add_common(p)
-    p.add_argument("--q-lpm", required=True, help="inlet flows [l/min], comma-separated")
-    p.add_argument("--direction", choices=("up", "down"), default="up",
-                   help="branch: approached from lower (up) or higher (down) flow; matters with friction")
-    p.add_argument("--method", choices=("direct", "pseudo-dynamic"), default="direct")
-    p.add_argument("--band", action="store_true",
-                   help="add p_band_bar, x_band_mm: ~95 %% band (+-2u) from the LUT's per-point uncertainty")
-    p.add_argument("--out", help="CSV file (default: stdout)")
-    p.set_defaults(func=cmd_simulate)
-    _register_dynamic(subparsers)
 
 
 # ------------------------------------------------------------------ transient
@@ -333,39 +309,3 @@ def cmd_stability(args) -> int:
         atomic_write_text(args.out, json.dumps(out, indent=2, default=lambda o: o.__dict__ if hasattr(o, "__dict__")
                                                else str(o)) + "\n")
     return 0
-
-
-def _register_dynamic(subparsers) -> None:
-    p = subparsers.add_parser("transient", help="hybrid transient of the lumped model (CSV/HDF5, PNG)")
-    _add_common(p)
-    p.add_argument("--input", choices=("constant", "step", "ramp", "sweep"), default="step",
-                   help="signal shape: constant A | step A->B | ramp A->B | sweep nominal[,high,low] (up-down test; "
-                        "with one flow: high = 1.1 x the flow that saturates the valve, low = 0)")
-    p.add_argument("--q-lpm", help="inlet flow values [l/min] for the signal")
-    p.add_argument("--p-bar", help="inlet pressure values [bar gauge] for the signal (instead of --q-lpm)")
-    p.add_argument("--t-start", type=float, default=0.01, help="signal start [s]")
-    p.add_argument("--t-ramp", type=float, default=0.02, help="ramp time / sweep span time [s]")
-    p.add_argument("--t-end", type=float, help="end time [s] (default 0.1, or the end of the sweep)")
-    p.add_argument("--dt-out", type=float, default=None, help="uniform output step [s] (default: solver steps)")
-    p.add_argument("--rtol", type=float, default=1e-6)
-    p.add_argument("--out", help="CSV or HDF5 (.h5) output (default: CSV on stdout)")
-    p.add_argument("--plot", help="PNG: x, v, p, flows vs time")
-    p.add_argument("--loop-plot", help="PNG: p vs Q and x vs p (hysteresis loop of a sweep)")
-    p.set_defaults(func=cmd_transient)
-
-    p = subparsers.add_parser("stability", help="eigenvalues at operating points; friction x damping map")
-    _add_common(p)
-    p.add_argument("--q-lpm", default="1,2,5,10,30,65", help="operating points [l/min]")
-    p.add_argument("--map", action="store_true", help="classify transients over --frictions x --dampings")
-    p.add_argument("--loop", action="store_true", help="up-down loop width for each friction (at --loop-damping)")
-    p.add_argument("--frictions", default="0,0.25,0.5,1,2,4", help="friction forces FS = FD [N]")
-    p.add_argument("--dampings", default="0,5,10,20,40,60", help="viscous damping [N s/m]")
-    p.add_argument("--map-q-lpm", type=float, default=1.0, help="flow of the map [l/min]")
-    p.add_argument("--loop-q-lpm", type=lambda s: parse_floats(s, "--loop-q-lpm"), default=[20.0, 70.0, 0.5],
-                   help="nominal,high,low flow of the up-down sweep [l/min]")
-    p.add_argument("--loop-damping", type=float, default=5.0)
-    p.add_argument("--t-end", type=float, default=0.03, help="transient length per map cell [s]")
-    p.add_argument("--t-ramp", type=float, default=0.5, help="sweep span time [s]")
-    p.add_argument("--out", help="JSON output")
-    p.add_argument("--plot", help="PNG map (+ loop widths)")
-    p.set_defaults(func=cmd_stability)

@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from valvelut.errors import ValveLutError
+from valvelut.errors import ConfigError
 
 # Smallest height of the inlet block below the cone tip, as a fraction of the seat radius
 # (a mesh needs room there); below it the cone tip is "at the inlet plane".
@@ -97,20 +97,20 @@ def _fmt(v: float) -> str:
 
 
 def profile(cfg: dict, stroke: float, cfd: bool = True) -> Profile:
-    """Profile of the valve at ``stroke`` [m]; raises ValveLutError on impossible geometry.
+    """Profile of the valve at ``stroke`` [m]; raises ConfigError on impossible geometry.
 
     ``cfd=True`` (default) requires an open gap (stroke > 0).
     """
     g, pop = cfg["geometry"], cfg["poppet"]
     x = float(stroke)
     if not math.isfinite(x):
-        raise ValveLutError(f"stroke: must be finite, got {stroke!r}")
+        raise ConfigError(f"stroke: must be finite, got {stroke!r}")
     lo, hi = pop["stroke_min"], pop["stroke_max"]
     if x < lo or x > hi:
-        raise ValveLutError(f"stroke {_fmt(x)} m is outside [poppet.stroke_min={_fmt(lo)}, "
-                            f"poppet.stroke_max={_fmt(hi)}] m")
+        raise ConfigError(f"stroke {_fmt(x)} m is outside [poppet.stroke_min={_fmt(lo)}, "
+                          f"poppet.stroke_max={_fmt(hi)}] m")
     if cfd and x <= 0:
-        raise ValveLutError(f"stroke {_fmt(x)} m: must be > 0 for CFD (the gap is closed)")
+        raise ConfigError(f"stroke {_fmt(x)} m: must be > 0 for CFD (the gap is closed)")
 
     rs = g["seat_diameter"] / 2
     rp = g["poppet_diameter"] / 2
@@ -121,53 +121,53 @@ def profile(cfg: dict, stroke: float, cfd: bool = True) -> Profile:
     for key, v in (("seat_diameter", rs), ("poppet_diameter", rp), ("chamber_diameter", rc),
                    ("inlet_length", lin), ("chamber_length", lch)):
         if not v > 0:
-            raise ValveLutError(f"geometry.{key}: must be > 0, got {_fmt(v)}")
+            raise ConfigError(f"geometry.{key}: must be > 0, got {_fmt(v)}")
     if rst < 0:
-        raise ValveLutError(f"geometry.stem_diameter: must be >= 0, got {_fmt(2 * rst)} m")
+        raise ConfigError(f"geometry.stem_diameter: must be >= 0, got {_fmt(2 * rst)} m")
     if not 0 < beta_deg < 90:
-        raise ValveLutError(f"geometry.cone_half_angle_deg: must be in (0, 90) deg, got {_fmt(beta_deg)}")
+        raise ConfigError(f"geometry.cone_half_angle_deg: must be in (0, 90) deg, got {_fmt(beta_deg)}")
     beta = math.radians(beta_deg)
     sb, cb, tb = math.sin(beta), math.cos(beta), math.tan(beta)
 
     if rp <= rs:
-        raise ValveLutError(f"geometry.poppet_diameter {_fmt(2 * rp)} m must exceed geometry.seat_diameter "
-                            f"{_fmt(2 * rs)} m (the cone must cover the seat)")
+        raise ConfigError(f"geometry.poppet_diameter {_fmt(2 * rp)} m must exceed geometry.seat_diameter "
+                          f"{_fmt(2 * rs)} m (the cone must cover the seat)")
     if rc <= rp:
-        raise ValveLutError(f"geometry.chamber_diameter {_fmt(2 * rc)} m is too small: must exceed "
-                            f"geometry.poppet_diameter {_fmt(2 * rp)} m")
+        raise ConfigError(f"geometry.chamber_diameter {_fmt(2 * rc)} m is too small: must exceed "
+                          f"geometry.poppet_diameter {_fmt(2 * rp)} m")
     if rst >= rs:
-        raise ValveLutError(f"geometry.stem_diameter {_fmt(2 * rst)} m must be below geometry.seat_diameter "
-                            f"{_fmt(2 * rs)} m")
+        raise ConfigError(f"geometry.stem_diameter {_fmt(2 * rst)} m must be below geometry.seat_diameter "
+                          f"{_fmt(2 * rs)} m")
 
     h = x * sb
     if cfd and not h > 0:
-        raise ValveLutError(f"stroke {_fmt(x)} m gives a non-positive gap {_fmt(h)} m")
+        raise ConfigError(f"stroke {_fmt(x)} m gives a non-positive gap {_fmt(h)} m")
 
     z_tip = x + (rst - rs) / tb  # cone surface z = x + (r - R_s)/tan(beta)
     z_base = x + (rp - rs) / tb
     if z_base <= 0:
-        raise ValveLutError(f"geometry.poppet_diameter {_fmt(2 * rp)} m: cone base at z={_fmt(z_base)} m "
-                            f"is below the seat plane")
+        raise ConfigError(f"geometry.poppet_diameter {_fmt(2 * rp)} m: cone base at z={_fmt(z_base)} m "
+                          f"is below the seat plane")
     if z_base >= lch:
-        raise ValveLutError(f"geometry.chamber_length {_fmt(lch)} m is too short: the cone base at stroke "
-                            f"{_fmt(x)} m is at z={_fmt(z_base)} m (poppet reaches the outlet)")
+        raise ConfigError(f"geometry.chamber_length {_fmt(lch)} m is too short: the cone base at stroke "
+                          f"{_fmt(x)} m is at z={_fmt(z_base)} m (poppet reaches the outlet)")
     if z_tip <= -lin + MIN_INLET_CLEARANCE * rs:
-        raise ValveLutError(f"geometry.inlet_length {_fmt(lin)} m is too short: the cone tip is at "
-                            f"z={_fmt(z_tip)} m (at or below the inlet plane)")
+        raise ConfigError(f"geometry.inlet_length {_fmt(lin)} m is too short: the cone tip is at "
+                          f"z={_fmt(z_tip)} m (at or below the inlet plane)")
     if z_tip >= 0:
         which = "geometry.stem_diameter" if rst > 0 else "geometry.cone_half_angle_deg"
         val = 2 * rst if rst > 0 else beta_deg
-        raise ValveLutError(f"{which} {_fmt(val)}: the cone/stem corner at stroke {_fmt(x)} m is at "
-                            f"z={_fmt(z_tip)} m, above the seat plane (poppet leaves the bore)")
+        raise ConfigError(f"{which} {_fmt(val)}: the cone/stem corner at stroke {_fmt(x)} m is at "
+                          f"z={_fmt(z_tip)} m, above the seat plane (poppet leaves the bore)")
     z_w = z_tip - (rs - rst) * math.tan(max(0.0, beta - math.radians(45.0)))
     if z_w <= -lin + MIN_INLET_CLEARANCE * rs:
-        raise ValveLutError(f"geometry.inlet_length {_fmt(lin)} m is too short for the cone "
-                            f"(geometry.cone_half_angle_deg={_fmt(beta_deg)}): needs more than {_fmt(-z_w)} m")
+        raise ConfigError(f"geometry.inlet_length {_fmt(lin)} m is too short for the cone "
+                          f"(geometry.cone_half_angle_deg={_fmt(beta_deg)}): needs more than {_fmt(-z_w)} m")
     # gap line: foot of the normal from S on the cone
     gr, gz = rs - h * cb, h * sb
     if gr <= rst:
-        raise ValveLutError(f"stroke {_fmt(x)} m is too large for geometry.stem_diameter {_fmt(2 * rst)} m: "
-                            f"the gap line S-G misses the cone")
+        raise ConfigError(f"stroke {_fmt(x)} m is too large for geometry.stem_diameter {_fmt(2 * rst)} m: "
+                          f"the gap line S-G misses the cone")
 
     seat_area = math.pi * (rs ** 2 - rst ** 2)
     reference_area = math.pi * 2 * rs * x
@@ -227,7 +227,7 @@ def seat_surface(cfg: dict, sections: int = 256, wall: float | None = None):
     rs, rc = g["seat_diameter"] / 2, g["chamber_diameter"] / 2
     lin, lch = g["inlet_length"], g["chamber_length"]
     if rc <= rs:
-        raise ValveLutError(f"geometry.chamber_diameter {_fmt(2 * rc)} m must exceed geometry.seat_diameter")
+        raise ConfigError(f"geometry.chamber_diameter {_fmt(2 * rc)} m must exceed geometry.seat_diameter")
     t = wall if wall is not None else 0.25 * rc
     ro = rc + t
     rz = [(rs, -lin), (ro, -lin), (ro, lch), (rc, lch), (rc, 0.0), (rs, 0.0), (rs, -lin)]

@@ -3,7 +3,8 @@
 
 ``valvelut/cli.py`` calls :func:`register` with its argparse sub-parsers object; each
 sub-command sets ``func`` to a handler taking the parsed arguments and returning the exit
-status. Errors are raised as ValveLutError (the CLI prints one line, exit 2).
+status. Errors are valvelut.errors classes (ConfigError for a bad option, DataFileError for a bad file; the CLI
+prints one line and exits 2).
 """
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import argparse
 import json
 import sys
 
-from valvelut.errors import ValveLutError
+from valvelut.errors import ConfigError
 
 
 def register(subparsers) -> None:
@@ -81,7 +82,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     fill = getattr(args, "fill", None)
     if args.format not in ("mat", "csv"):
-        raise ValveLutError(f"--format {args.format!r}: expected mat or csv")
+        raise ConfigError(f"--format {args.format!r}: expected mat or csv")
     if fill == "none":
         table = L.read(args.lut, allow_holes=True)
     else:

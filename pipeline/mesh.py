@@ -250,7 +250,7 @@ def parse_check_mesh(text: str) -> dict:
 def build(cfg: dict, stroke: float, case_dir: str | Path) -> dict:
     """Write and run blockMesh + checkMesh for ``stroke`` in ``case_dir``; returns (and writes
     case_dir/mesh.json) cells, cells_across_gap, checkMesh figures, wedge angle, stroke and gap.
-    Raises ValveLutError on bad geometry and CaseFailedError if the mesh fails checkMesh."""
+    Raises ConfigError on bad geometry and CaseFailedError (exit 3) if the mesh fails checkMesh."""
     case = Path(case_dir)
     text, summary = block_mesh_dict(cfg, stroke)
     (case / "system").mkdir(parents=True, exist_ok=True)

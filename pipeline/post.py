@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from valvelut.errors import ValveLutError
+from valvelut.errors import DataFileError, ValveLutError
 from valvelut.io import atomic_write, read_json
 
 POINT_KEYS = (
@@ -130,7 +130,7 @@ def _check_same(cfg: dict, case: dict, case_dir: Path) -> None:
         if was is None or now is None:
             continue
         if isinstance(was, (int, float)) and not math.isclose(float(was), float(now), rel_tol=1e-9, abs_tol=1e-15):
-            raise ValveLutError(f"{case_dir}: case was set up with {key}={was:g}, config has {now:g}; "
+            raise DataFileError(f"{case_dir}: case was set up with {key}={was:g}, config has {now:g}; "
                                 f"rerun the case (mesh + setup) for this valve")
 
 
@@ -171,7 +171,7 @@ def read_fields(case_dir: str | Path, time: float | None = None):
     reader = pyvista.POpenFOAMReader(str(foam_file))
     times = list(reader.time_values)
     if not times:
-        raise ValveLutError(f"{case_dir}: no time folders to read")
+        raise DataFileError(f"{case_dir}: no time folders to read")
     t = times[-1] if time is None else min(times, key=lambda v: abs(v - time))
     reader.set_active_time_value(t)
     data = reader.read()

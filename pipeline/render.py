@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from valvelut.errors import ValveLutError
+from valvelut.errors import ConfigError, DataFileError
 
 FIELDS = ("p", "U")
 FIELD_META = {
@@ -50,21 +50,21 @@ def _load_json(path: Path) -> dict:
     try:
         return json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as exc:
-        raise ValveLutError(f"{path}: cannot read ({exc})") from None
+        raise DataFileError(f"{path}: cannot read ({exc})") from None
 
 
 def case_info(case_dir: str | Path) -> dict:
     """Set-up facts of a case (``case.json``) plus the point dict (``point.json``) if present."""
     case_dir = Path(case_dir)
     if not case_dir.is_dir():
-        raise ValveLutError(f"{case_dir}: case folder not found")
+        raise DataFileError(f"{case_dir}: case folder not found")
     cj = case_dir / "case.json"
     if not cj.is_file():
-        raise ValveLutError(f"{cj}: not found (not a case set up by valvelut: run valvelut.pipeline.solve.setup)")
+        raise DataFileError(f"{cj}: not found (not a case set up by valvelut: run valvelut.pipeline.solve.setup)")
     info = _load_json(cj)
     for key in ("stroke", "geometry", "density"):
         if key not in info:
-            raise ValveLutError(f"{cj}: has no {key}")
+            raise DataFileError(f"{cj}: has no {key}")
     pj = case_dir / "point.json"
     info["point"] = _load_json(pj) if pj.is_file() else None
     sj = case_dir / "solve.json"
@@ -80,21 +80,21 @@ def read_case(case_dir: str | Path, time: float | None = None):
     case_dir = Path(case_dir)
     control = case_dir / "system" / "controlDict"
     if not control.is_file():
-        raise ValveLutError(f"{control}: not found (not an OpenFOAM case)")
+        raise DataFileError(f"{control}: not found (not an OpenFOAM case)")
     reader = pyvista.POpenFOAMReader(str(control))
     times = list(reader.time_values)
     if len(times) <= 1 and any(case_dir.glob("processor*")):
         reader.case_type = "decomposed"
         times = list(reader.time_values) or times
     if not times:
-        raise ValveLutError(f"{case_dir}: no time folders to read")
+        raise DataFileError(f"{case_dir}: no time folders to read")
     t = times[-1] if time is None else min(times, key=lambda v: abs(v - time))
     reader.set_active_time_value(t)
     data = reader.read()
     mesh = data["internalMesh"]
     for name in FIELDS:
         if name not in mesh.point_data:
-            raise ValveLutError(f"{case_dir}: time {t:g} has no field {name}")
+            raise DataFileError(f"{case_dir}: time {t:g} has no field {name}")
     return mesh, float(t)
 
 
@@ -105,7 +105,7 @@ def section(mesh, density: float):
 
     cut = mesh.slice(normal=(0.0, 1.0, 0.0), origin=(0.0, 0.0, 0.0))
     if cut.n_points == 0:
-        raise ValveLutError("the mid-plane y = 0 does not cut the mesh (not a valvelut wedge?)")
+        raise DataFileError("the mid-plane y = 0 does not cut the mesh (not a valvelut wedge?)")
     cut = cut.triangulate()
     pts = np.asarray(cut.points, dtype=float)
     faces = np.asarray(cut.faces).reshape(-1, 4)[:, 1:]
@@ -157,7 +157,7 @@ def gap_window(info: dict, zoom_mm: float | None = None) -> tuple[float, float, 
     cr, cz = rs - 0.5 * h * math.cos(beta), 0.5 * h * math.sin(beta)
     w = float(zoom_mm) if zoom_mm else max(5.0 * h, 1.0)
     if w <= 0:
-        raise ValveLutError(f"--zoom {zoom_mm}: must be > 0 mm")
+        raise ConfigError(f"--zoom {zoom_mm}: must be > 0 mm")
     # window a bit downstream (the jet leaves along the cone, up and outwards)
     cr += 0.25 * w * math.sin(beta)
     cz += 0.25 * w * math.cos(beta)
@@ -249,14 +249,14 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
     if field == "wall":
         return render_wall(case_dir, out, time)
     if field is not None and field not in FIELDS:
-        raise ValveLutError(f"--field {field!r}: expected p, U or wall")
+        raise ConfigError(f"--field {field!r}: expected p, U or wall")
     fields = FIELDS if field is None else (field,)
     out = Path(out)
     if out.suffix.lower() != ".png":
-        raise ValveLutError(f"--out {out}: expected a .png file")
+        raise ConfigError(f"--out {out}: expected a .png file")
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
-        raise ValveLutError(f"--out {out}: folder {folder} does not exist")
+        raise ConfigError(f"--out {out}: folder {folder} does not exist")
     info = case_info(case_dir)
     mesh, t = read_case(case_dir, time)
     pyvista.OFF_SCREEN = True
@@ -269,8 +269,8 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
     pts = np.asarray(poly.points)
     inside = ((pts[:, 0] >= zoom[0]) & (pts[:, 0] <= zoom[1]) & (pts[:, 1] >= zoom[2]) & (pts[:, 1] <= zoom[3]))
     if not inside.any():
-        raise ValveLutError(f"{case_dir}: zoom window r {zoom[0]:.3g}..{zoom[1]:.3g} mm, "
-                            f"z {zoom[2]:.3g}..{zoom[3]:.3g} mm holds no mesh point")
+        raise ConfigError(f"{case_dir}: zoom window r {zoom[0]:.3g}..{zoom[1]:.3g} mm, "
+                          f"z {zoom[2]:.3g}..{zoom[3]:.3g} mm holds no mesh point")
 
     g = info["geometry"]
     rs = g["seat_diameter"] / 2 * 1e3
@@ -361,19 +361,19 @@ def wall_profile(case_dir: str | Path, time: float | None = None) -> dict:
     info = case_info(case_dir)
     control = case_dir / "system" / "controlDict"
     if not control.is_file():
-        raise ValveLutError(f"{control}: not found (not an OpenFOAM case)")
+        raise DataFileError(f"{control}: not found (not an OpenFOAM case)")
     reader = pyvista.POpenFOAMReader(str(control))
     if len(reader.time_values) <= 1 and any(case_dir.glob("processor*")):
         reader.case_type = "decomposed"
     times = list(reader.time_values)
     if not times:
-        raise ValveLutError(f"{case_dir}: no time folders to read")
+        raise DataFileError(f"{case_dir}: no time folders to read")
     t = times[-1] if time is None else min(times, key=lambda v: abs(v - time))
     reader.enable_all_patch_arrays()
     reader.set_active_time_value(t)
     data = reader.read()
     if "boundary" not in data.keys() or "poppet" not in data["boundary"].keys():
-        raise ValveLutError(f"{case_dir}: no patch poppet")
+        raise DataFileError(f"{case_dir}: no patch poppet")
     patch = data["boundary"]["poppet"]
     pts = np.asarray(patch.cell_centers().points, dtype=float)
     p = np.asarray(patch.cell_data["p"], dtype=float) * float(info["density"]) / 1e5
@@ -393,10 +393,10 @@ def render_wall(case_dir: str | Path, out: str | Path, time: float | None = None
 
     out = Path(out)
     if out.suffix.lower() != ".png":
-        raise ValveLutError(f"--out {out}: expected a .png file")
+        raise ConfigError(f"--out {out}: expected a .png file")
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
-        raise ValveLutError(f"--out {out}: folder {folder} does not exist")
+        raise ConfigError(f"--out {out}: folder {folder} does not exist")
     w = wall_profile(case_dir, time)
     info = w["info"]
     g = info["geometry"]

@@ -105,3 +105,88 @@ def test_written_valve_names_its_mesh_study_relative_to_itself(tmp_path):
     assert 'mesh_study = "studies/ms.json"' in (tmp_path / "a" / "v.toml").read_text()
     shutil.move(tmp_path / "a", tmp_path / "b")
     assert config.load(tmp_path / "b" / "v.toml")["uncertainty"]["mesh_study"] == str(tmp_path / "b" / "studies" / "ms.json")
+
+
+# ----------------------------------------------------------------------------- valve-file format version
+
+def _valve_file(tmp_path, valve_lines: str):
+    """The reference valve (written out here, its study files named relative to the copy) with its
+    [valve] section replaced by ``valve_lines``."""
+    p = tmp_path / "v.toml"
+    config.write_valve(p, config.load(), ["copy of the reference valve"])
+    head, _, rest = p.read_text().partition("[valve]\n")
+    body = rest[rest.index("\n[") + 1:]  # the sections after [valve]
+    p.write_text(f"{head}[valve]\n{valve_lines}\n\n{body}")
+    return p
+
+
+def test_format_version_is_declared_in_the_schema():
+    rows = {r["key"]: r for r in config.describe()}
+    assert rows["valve.format_version"]["default"] == config.VALVE_FORMAT == 1
+    assert rows["valve.format_version"]["doc"]
+    assert config.load()["valve"]["format_version"] == 1
+    assert "format_version = 1" in config.REFERENCE_VALVE.read_text().split("[fluid]")[0]
+
+
+def test_a_file_without_format_version_is_format_1(tmp_path):
+    p = _valve_file(tmp_path, 'name = "old"')
+    assert config.load(p)["valve"]["format_version"] == 1
+    assert config.check_format({"spring": {"stiffness": 1.0}}) == 1
+
+
+def test_format_version_1_is_accepted_and_written(tmp_path):
+    p = _valve_file(tmp_path, 'name = "v1"\nformat_version = 1')
+    cfg = config.load(p)
+    assert cfg["valve"]["format_version"] == 1
+    out = tmp_path / "w.toml"
+    config.write_valve(out, cfg, ["test"])
+    assert "format_version = 1" in out.read_text()
+    assert config.load(out) == cfg  # loads back to the same values
+
+
+def test_a_newer_format_is_refused_in_one_line_saying_to_upgrade_valvelut(tmp_path):
+    # a newer file may carry keys this code does not know: the version is what is reported
+    p = _valve_file(tmp_path, 'name = "future"\nformat_version = 2\nnew_key = 3')
+    with pytest.raises(ValveLutError, match=r"valve\.format_version = 2 is newer.*upgrade valvelut") as exc:
+        config.load(p)
+    assert "\n" not in str(exc.value) and str(p) in str(exc.value)
+    with pytest.raises(ValveLutError, match="format_version = 2 is newer"):
+        config.load(overrides=["valve.format_version=2"])
+
+
+@pytest.mark.parametrize("value,match", [("0", "must be >= 1"), ("1.5", "expected an integer"),
+                                         ('"one"', "expected a number")])
+def test_a_bad_format_version_is_refused(tmp_path, value, match):
+    p = _valve_file(tmp_path, f'name = "bad"\nformat_version = {value}')
+    with pytest.raises(ValveLutError, match=rf"valve\.format_version.*{match}"):
+        config.load(p)
+
+
+def test_a_retired_format_is_refused_with_how_to_upgrade_the_file(tmp_path, monkeypatch):
+    """When format 2 arrives and format 1 is no longer read, a format-1 file gets the upgrade line."""
+    p = _valve_file(tmp_path, 'name = "v1"\nformat_version = 1')
+    monkeypatch.setattr(config, "VALVE_FORMAT", 2)
+    monkeypatch.setattr(config, "VALVE_FORMAT_OLDEST", 2)
+    monkeypatch.setitem(config.VALVE_FORMAT_UPGRADES, 1, "rename x to y, then set format_version = 2")
+    with pytest.raises(ValveLutError, match=r"format_version = 1 is no longer supported.*formats 2\.\.2.*"
+                                            r"upgrade the file: rename x to y, then set format_version = 2") as exc:
+        config.load(p)
+    assert "\n" not in str(exc.value)
+    assert config.check_format({"valve": {"format_version": 2}}) == 2
+
+
+def test_every_retired_format_says_how_to_upgrade():
+    for v in range(1, config.VALVE_FORMAT_OLDEST):
+        assert config.VALVE_FORMAT_UPGRADES.get(v), v
+
+
+def test_format_version_does_not_change_the_cfd_hash(tmp_path):
+    """The [valve] section is outside the CFD hash: the reference valve keeps the hash of its shipped LUT."""
+    import h5py
+
+    assert "valve" not in config.CFD_SECTIONS
+    ref = config.load()
+    without = config.load(_valve_file(tmp_path, 'name = "reference_prv"'))
+    assert config.cfd_hash(ref) == config.cfd_hash(without)
+    with h5py.File(config.REFERENCE_LUT, "r") as f:
+        assert config.cfd_hash(ref) == f.attrs["cfd_hash"]

@@ -1,34 +1,35 @@
 """``valvelut`` command line.
 
-Contract (see ../shared/DESIGN.md): every error a user can cause prints one line
-on stderr naming the key/column/file and the bad value and exits with status 2,
-without a traceback and without leaving a partial output file.
+Contract (see ../shared/DESIGN.md): every error a user can cause prints one line on stderr naming
+the key/column/file and the bad value and exits with status 2, without a traceback and without
+leaving a partial output file; a computation that failed (valvelut.errors.CaseFailedError: a
+diverged or crashed CFD case, a mesh failing its checks, a solver that did not converge) prints
+one line too and exits with status 3.  The classes and codes: valvelut/errors.py.
 
-Subcommands live next to the code they drive; each module offers
-``register(subparsers)``:
+Building the parser imports no numpy/scipy/h5py (tests/test_errors.py): a command's
+implementation is imported when that command runs.  The commands:
 
 - here: ``config``, ``cfd ...`` (the steps the Snakefile runs: geometry, mesh,
   solve, post, lut) and ``run`` (the whole workflow through Snakemake);
-- ``valvelut.lumped.commands``: ``simulate``, ``transient``, ``stability``;
-- ``valvelut.lumped.loop``: ``loop``;
+- ``simulate``, ``transient``, ``stability`` (``valvelut.lumped.commands``) and ``loop``, ``synth``
+  (``valvelut.lumped.loop``): options in ``valvelut.cli_args``, handlers imported on dispatch;
 - ``valvelut.pipeline.lut_cli``: ``inspect``, ``export``, ``fields``;
-- ``valvelut.pipeline.study_cli``: ``study`` (mesh study, flow models, 3-D check).
+- ``valvelut.pipeline.study_cli``: ``study`` (mesh study, flow models, 3-D check); both modules
+  are light (their handlers import the pipeline when they run) and offer ``register(subparsers)``.
 """
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
-from . import __version__, config, paths
-from .errors import ValveLutError
+from . import __version__, cli_args, config, paths
+from .errors import ConfigError, ValveLutError
 from .io import read_json, write_json
-
-COMMAND_MODULES = ("valvelut.lumped.commands", "valvelut.lumped.loop", "valvelut.pipeline.lut_cli", "valvelut.pipeline.study_cli")
+from .pipeline import lut_cli, study_cli
 
 
 # ----------------------------------------------------------------- config
@@ -46,7 +47,7 @@ def cmd_config(args) -> int:
 
 def _index(values: list, i: int, key: str) -> float:
     if not 0 <= i < len(values):
-        raise ValveLutError(f"{key} index {i} outside 0..{len(values) - 1}")
+        raise ConfigError(f"{key} index {i} outside 0..{len(values) - 1}")
     return values[i]
 
 
@@ -265,14 +266,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("points", nargs="+")
     p.set_defaults(func=cmd_lut)
 
-    for name in COMMAND_MODULES:
-        try:
-            mod = importlib.import_module(name)
-        except ModuleNotFoundError as exc:  # a module still being written in this checkout
-            if exc.name != name:
-                raise
-            continue
-        mod.register(sub)
+    cli_args.register_lumped(sub)
+    cli_args.register_loop(sub)
+    lut_cli.register(sub)
+    study_cli.register(sub)
     return ap
 
 
@@ -281,9 +278,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except ValveLutError as exc:
+    except ValveLutError as exc:  # one line; 2 for what the user caused, 3 for a failed computation
         print(f"valvelut: error: {exc}", file=sys.stderr)
-        return 2
+        return exc.exit_code
     except KeyboardInterrupt:
         print("valvelut: interrupted", file=sys.stderr)
         return 130

@@ -15,16 +15,26 @@ import copy
 import hashlib
 import json
 import math
+import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from . import paths
-from .errors import ValveLutError
+from .errors import ConfigError
+from .io import atomic_write
 
 REFERENCE_VALVE = paths.reference_valve()
 REFERENCE_LUT = paths.reference_lut()
+
+# Valve-file format (key valve.format_version; a file without it is format 1).  A change that an
+# older file cannot be read under (a key renamed, a unit changed) raises VALVE_FORMAT by one; a format no
+# longer read moves VALVE_FORMAT_OLDEST up and gets a line in VALVE_FORMAT_UPGRADES saying how to
+# bring such a file to VALVE_FORMAT.
+VALVE_FORMAT = 1  # the format this code writes, and the newest it reads
+VALVE_FORMAT_OLDEST = 1  # the oldest format it still reads
+VALVE_FORMAT_UPGRADES: dict[int, str] = {}  # retired format -> how to upgrade a file of it (none yet)
 
 
 @dataclass(frozen=True)
@@ -45,6 +55,9 @@ SCHEMA: dict[str, dict[str, Param]] = {
     "valve": {
         "name": Param("valve", "", "short name, used for result folders", kind=S),
         "description": Param("", "", "free text", kind=S),
+        "format_version": Param(VALVE_FORMAT, "-", "valve-file format (a file without it is format 1); a file of a "
+                                "newer format than this valvelut reads is refused (upgrade valvelut), one of a retired "
+                                "format too (the message says how to upgrade the file)", lo=1, kind=I),
     },
     "fluid": {
         "density": Param(900.0, "kg/m3", "oil density", positive=True),
@@ -188,45 +201,45 @@ def _check_value(section: str, key: str, p: Param, value: Any) -> Any:
     name = f"{section}.{key}"
     if p.kind == S:
         if not isinstance(value, str):
-            raise ValveLutError(f"{name}: expected text, got {value!r}")
+            raise ConfigError(f"{name}: expected text, got {value!r}")
         return value
     if p.kind == C:
         if value not in p.choices:
-            raise ValveLutError(f"{name}: {value!r} is not one of {', '.join(p.choices)}")
+            raise ConfigError(f"{name}: {value!r} is not one of {', '.join(p.choices)}")
         return value
     if p.kind == B:
         if not isinstance(value, bool):
-            raise ValveLutError(f"{name}: expected true/false, got {value!r}")
+            raise ConfigError(f"{name}: expected true/false, got {value!r}")
         return value
     if p.kind == L:
         if not isinstance(value, (list, tuple)) or len(value) == 0:
-            raise ValveLutError(f"{name}: expected a non-empty list of numbers, got {value!r}")
+            raise ConfigError(f"{name}: expected a non-empty list of numbers, got {value!r}")
         out = [_check_number(f"{name}[{i}]", p, v) for i, v in enumerate(value)]
         if any(b <= a for a, b in zip(out, out[1:])):
-            raise ValveLutError(f"{name}: values must be strictly increasing, got {out}")
+            raise ConfigError(f"{name}: values must be strictly increasing, got {out}")
         return out
     return _check_number(name, p, value)
 
 
 def _check_number(name: str, p: Param, value: Any) -> float | int:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValveLutError(f"{name}: expected a number, got {value!r}")
+        raise ConfigError(f"{name}: expected a number, got {value!r}")
     try:
         v = float(value)
     except OverflowError:  # a TOML integer beyond the float range
-        raise ValveLutError(f"{name}: must be finite, got an integer of {len(str(abs(value)))} digits") from None
+        raise ConfigError(f"{name}: must be finite, got an integer of {len(str(abs(value)))} digits") from None
     if not math.isfinite(v):
-        raise ValveLutError(f"{name}: must be finite, got {value!r}")
+        raise ConfigError(f"{name}: must be finite, got {value!r}")
     if p.kind == I:
         if v != int(v):
-            raise ValveLutError(f"{name}: expected an integer, got {value!r}")
+            raise ConfigError(f"{name}: expected an integer, got {value!r}")
         v = int(v)
     if p.positive and v <= 0:
-        raise ValveLutError(f"{name}: must be > 0 [{p.unit}], got {value!r}")
+        raise ConfigError(f"{name}: must be > 0 [{p.unit}], got {value!r}")
     if p.lo is not None and v < p.lo:
-        raise ValveLutError(f"{name}: must be >= {p.lo:g} [{p.unit}], got {value!r}")
+        raise ConfigError(f"{name}: must be >= {p.lo:g} [{p.unit}], got {value!r}")
     if p.hi is not None and v > p.hi:
-        raise ValveLutError(f"{name}: must be <= {p.hi:g} [{p.unit}], got {value!r}")
+        raise ConfigError(f"{name}: must be <= {p.hi:g} [{p.unit}], got {value!r}")
     return v
 
 
@@ -237,56 +250,76 @@ def defaults() -> dict:
 def resolve(raw: dict, source: str = "valve definition") -> dict:
     """Defaults + ``raw``, every value checked; unknown sections/keys are errors."""
     if not isinstance(raw, dict):
-        raise ValveLutError(f"{source}: expected a table of sections, got {type(raw).__name__}")
+        raise ConfigError(f"{source}: expected a table of sections, got {type(raw).__name__}")
+    check_format(raw, source)
     cfg = defaults()
     for section, values in raw.items():
         if section not in SCHEMA:
-            raise ValveLutError(f"{source}: unknown section [{section}] (known: {', '.join(SCHEMA)})")
+            raise ConfigError(f"{source}: unknown section [{section}] (known: {', '.join(SCHEMA)})")
         if not isinstance(values, dict):
-            raise ValveLutError(f"{source}: [{section}] must be a table, got {values!r}")
+            raise ConfigError(f"{source}: [{section}] must be a table, got {values!r}")
         for key, value in values.items():
             if key not in SCHEMA[section]:
-                raise ValveLutError(f"{source}: unknown key {section}.{key}")
+                raise ConfigError(f"{source}: unknown key {section}.{key}")
             cfg[section][key] = _check_value(section, key, SCHEMA[section][key], value)
     _check_consistency(cfg, source)
     return cfg
 
 
+def check_format(raw: dict, source: str = "valve definition") -> int:
+    """The valve-file format of ``raw`` (valve.format_version, 1 when absent), checked before any other key
+    so that a file of a newer format is refused as such and not for a key this code does not know."""
+    valve = raw.get("valve")
+    if not isinstance(valve, dict) or "format_version" not in valve:
+        return 1
+    v = _check_number("valve.format_version", SCHEMA["valve"]["format_version"], valve["format_version"])
+    if v > VALVE_FORMAT:
+        raise ConfigError(f"{source}: valve.format_version = {v} is newer than this valvelut reads "
+                          f"(formats {VALVE_FORMAT_OLDEST}..{VALVE_FORMAT}): upgrade valvelut "
+                          f"(pip install --upgrade valvelut) to read it")
+    if v < VALVE_FORMAT_OLDEST:
+        how = VALVE_FORMAT_UPGRADES.get(v, f"change it as docs/architecture.md (valve-file formats) says for each "
+                                           f"format up to {VALVE_FORMAT}, then set format_version = {VALVE_FORMAT}")
+        raise ConfigError(f"{source}: valve.format_version = {v} is no longer supported (this valvelut reads "
+                          f"formats {VALVE_FORMAT_OLDEST}..{VALVE_FORMAT}); upgrade the file: {how}")
+    return v
+
+
 def _check_consistency(cfg: dict, source: str) -> None:
     g, pop = cfg["geometry"], cfg["poppet"]
     if g["poppet_diameter"] <= g["seat_diameter"]:
-        raise ValveLutError(f"{source}: geometry.poppet_diameter ({g['poppet_diameter']:g} m) must exceed "
-                            f"geometry.seat_diameter ({g['seat_diameter']:g} m): the poppet would intersect the seat")
+        raise ConfigError(f"{source}: geometry.poppet_diameter ({g['poppet_diameter']:g} m) must exceed "
+                          f"geometry.seat_diameter ({g['seat_diameter']:g} m): the poppet would intersect the seat")
     if g["chamber_diameter"] <= g["poppet_diameter"]:
-        raise ValveLutError(f"{source}: geometry.chamber_diameter ({g['chamber_diameter']:g} m) must exceed "
-                            f"geometry.poppet_diameter ({g['poppet_diameter']:g} m)")
+        raise ConfigError(f"{source}: geometry.chamber_diameter ({g['chamber_diameter']:g} m) must exceed "
+                          f"geometry.poppet_diameter ({g['poppet_diameter']:g} m)")
     if g["stem_diameter"] >= g["seat_diameter"]:
-        raise ValveLutError(f"{source}: geometry.stem_diameter ({g['stem_diameter']:g} m) must be below "
-                            f"geometry.seat_diameter ({g['seat_diameter']:g} m)")
+        raise ConfigError(f"{source}: geometry.stem_diameter ({g['stem_diameter']:g} m) must be below "
+                          f"geometry.seat_diameter ({g['seat_diameter']:g} m)")
     if pop["stroke_max"] <= pop["stroke_min"]:
-        raise ValveLutError(f"{source}: poppet.stroke_max must exceed poppet.stroke_min")
+        raise ConfigError(f"{source}: poppet.stroke_max must exceed poppet.stroke_min")
     for x in cfg["sweep"]["strokes"]:
         if x <= 0 or x > pop["stroke_max"]:
-            raise ValveLutError(f"{source}: sweep.strokes value {x:g} m is outside (0, poppet.stroke_max={pop['stroke_max']:g}]"
-                                + (" (the gap would be closed or negative)" if x <= 0 else ""))
+            raise ConfigError(f"{source}: sweep.strokes value {x:g} m is outside (0, poppet.stroke_max={pop['stroke_max']:g}]"
+                              + (" (the gap would be closed or negative)" if x <= 0 else ""))
     for dp in cfg["sweep"]["pressure_drops"]:
         if dp <= 0:
-            raise ValveLutError(f"{source}: sweep.pressure_drops value {dp:g} Pa must be > 0")
+            raise ConfigError(f"{source}: sweep.pressure_drops value {dp:g} Pa must be > 0")
     if cfg["friction"]["dynamic"] > cfg["friction"]["static"]:
-        raise ValveLutError(f"{source}: friction.dynamic ({cfg['friction']['dynamic']:g} N) must not exceed "
-                            f"friction.static ({cfg['friction']['static']:g} N)")
+        raise ConfigError(f"{source}: friction.dynamic ({cfg['friction']['dynamic']:g} N) must not exceed "
+                          f"friction.static ({cfg['friction']['static']:g} N)")
 
 
 def load_raw(path: str | Path) -> dict:
     path = Path(path)
     if not path.is_file():
-        raise ValveLutError(f"{path}: valve file not found")
+        raise ConfigError(f"{path}: valve file not found")
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ValveLutError(f"{path}: malformed valve file ({exc})") from None
+        raise ConfigError(f"{path}: malformed valve file ({exc})") from None
     except RecursionError:  # tomllib recurses into nested arrays/tables
-        raise ValveLutError(f"{path}: malformed valve file (arrays or tables nested too deeply)") from None
+        raise ConfigError(f"{path}: malformed valve file (arrays or tables nested too deeply)") from None
 
 
 def load(path: str | Path | None = None, overrides: list[str] | dict | None = None) -> dict:
@@ -295,9 +328,9 @@ def load(path: str | Path | None = None, overrides: list[str] | dict | None = No
     raw = load_raw(path)
     try:
         cfg = resolve(raw, str(path))
-    except ValveLutError as exc:  # name the file in every message about its values
+    except ConfigError as exc:  # name the file in every message about its values
         msg = str(exc)
-        raise ValveLutError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
+        raise ConfigError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
     if overrides:
         cfg = apply_overrides(cfg, overrides, f"{path} with --set")
     for key in UNCERTAINTY_FILES:
@@ -305,7 +338,7 @@ def load(path: str | Path | None = None, overrides: list[str] | dict | None = No
         if study and not Path(study).is_absolute():  # files named in a valve file are relative to it
             cfg["uncertainty"][key] = str((path.parent / study).resolve())
         if study and not Path(cfg["uncertainty"][key]).is_file():
-            raise ValveLutError(f"{path}: uncertainty.{key}: {cfg['uncertainty'][key]} not found")
+            raise ConfigError(f"{path}: uncertainty.{key}: {cfg['uncertainty'][key]} not found")
     return cfg
 
 
@@ -314,12 +347,12 @@ UNCERTAINTY_FILES = ("mesh_study", "path_study", "fine_mesh_study", "model_study
 
 def parse_set(item: str) -> tuple[str, str, Any]:
     if "=" not in item:
-        raise ValveLutError(f"--set {item!r}: expected KEY=VALUE, e.g. spring.stiffness=9150")
+        raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. spring.stiffness=9150")
     key, _, text = item.partition("=")
     key = key.strip()
     section, _, name = key.partition(".")
     if section not in SCHEMA or name not in SCHEMA[section]:
-        raise ValveLutError(f"--set: unknown key {key!r}")
+        raise ConfigError(f"--set: unknown key {key!r}")
     p = SCHEMA[section][name]
     text = text.strip()
     if p.kind in (S, C):
@@ -328,16 +361,16 @@ def parse_set(item: str) -> tuple[str, str, Any]:
         try:
             value = [float(t) for t in text.strip("[]").split(",")]
         except ValueError:
-            raise ValveLutError(f"--set {key}: expected comma-separated numbers, got {text!r}") from None
+            raise ConfigError(f"--set {key}: expected comma-separated numbers, got {text!r}") from None
     elif p.kind == B:
         if text.lower() not in ("true", "false"):
-            raise ValveLutError(f"--set {key}: expected true or false, got {text!r}")
+            raise ConfigError(f"--set {key}: expected true or false, got {text!r}")
         value = text.lower() == "true"
     else:
         try:
             value = float(text)
         except ValueError:
-            raise ValveLutError(f"--set {key}: expected a number, got {text!r}") from None
+            raise ConfigError(f"--set {key}: expected a number, got {text!r}") from None
     return section, name, value
 
 
@@ -348,7 +381,7 @@ def apply_overrides(cfg: dict, overrides: list[str] | dict, source: str = "--set
         for key, value in overrides.items():
             section, _, name = key.partition(".")
             if section not in SCHEMA or name not in SCHEMA[section]:
-                raise ValveLutError(f"--set: unknown key {key!r}")
+                raise ConfigError(f"--set: unknown key {key!r}")
             items.append((section, name, value))
     else:
         items = [parse_set(s) for s in overrides]
@@ -402,10 +435,6 @@ def valve_toml(cfg: dict, header: list[str]) -> str:
 
 def write_valve(path, cfg: dict, header: list[str]) -> None:
     """Write ``cfg`` as a valve file that loads back to the same values (checked before writing)."""
-    import os
-
-    from valvelut.io import atomic_write
-
     cfg = copy.deepcopy(cfg)
     for key in UNCERTAINTY_FILES:
         study = cfg.get("uncertainty", {}).get(key)

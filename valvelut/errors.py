@@ -1,18 +1,40 @@
-"""User-facing errors.
+"""User-facing errors: a small hierarchy, every message one line.
 
-Every error a user can cause (bad key, bad value, bad file, query outside a
-table, a diverged CFD case) is raised as :class:`ValveLutError` with a one-line
-message that names the offending key/column/file and value.  The CLI prints it
-on stderr and exits with status 2, without a traceback.
+Every error a user can cause is raised as a :class:`ValveLutError` subclass with a one-line
+message that names the offending key/column/file and value; the CLI (``valvelut/cli.py``
+``main``) prints it on stderr without a traceback and exits with the class's ``exit_code``:
+
+- :class:`ConfigError` (2): a bad valve file, ``--set`` item, key, value or command-line option;
+- :class:`DataFileError` (2): a data file (measured CSV, LUT, JSON point/study file, case folder)
+  missing, unreadable or of the wrong kind;
+- :class:`OutOfTableError` (2): a LUT query outside the tabulated range;
+- :class:`CaseFailedError` (3): a computation failed (a CFD case diverged or crashed, a mesh failed
+  its checks, a solver did not converge): not the user's fault, but no result either.
+
+A plain :class:`ValveLutError` (2) is any other error the user caused (e.g. a busy work folder).
+``except ValveLutError`` catches all of them.
 """
 from __future__ import annotations
 
+EXIT_USER = 2  # exit status of an error the user caused
+EXIT_FAILED = 3  # exit status of a computation that failed
+
 
 class ValveLutError(ValueError):
-    """An error caused by user input; its message is one line."""
+    """An error the user can act on; its message is one line."""
+
+    exit_code = EXIT_USER
 
     def __init__(self, msg: str):
         super().__init__(" ".join(str(msg).split()))
+
+
+class ConfigError(ValveLutError):
+    """A bad valve file, ``--set`` item, parameter key or value, or command-line option value."""
+
+
+class DataFileError(ValveLutError):
+    """A data file (measured CSV, LUT, JSON, case folder) missing, unreadable or not what it should be."""
 
 
 class OutOfTableError(ValveLutError):
@@ -20,7 +42,10 @@ class OutOfTableError(ValveLutError):
 
 
 class CaseFailedError(ValveLutError):
-    """An OpenFOAM case failed (diverged, crashed, or never settled)."""
+    """A computation failed: an OpenFOAM case diverged, crashed or never settled, a mesh failed its
+    checks, a solver did not converge.  Not a user error: exit status 3."""
+
+    exit_code = EXIT_FAILED
 
 
 def config_error_line(exc: BaseException, what: str = "config") -> str:

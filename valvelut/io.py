@@ -18,6 +18,8 @@ import os
 from pathlib import Path
 from typing import Any, Iterator
 
+from .errors import DataFileError
+
 
 def temp_name(path: str | Path) -> Path:
     """The temporary file for ``path``: hidden, same folder and suffix, unique per process."""
@@ -71,13 +73,11 @@ def write_json(path: str | Path, data: Any) -> Path:
 
 
 def read_json(path: str | Path, what: str = "JSON file") -> Any:
-    """Read a JSON file; a missing or malformed file is a one-line ValveLutError naming it."""
-    from .errors import ValveLutError
-
+    """Read a JSON file; a missing or malformed file is a one-line DataFileError naming it."""
     path = Path(path)
     if not path.is_file():
-        raise ValveLutError(f"{path}: {what} not found")
+        raise DataFileError(f"{path}: {what} not found")
     try:
         return json.loads(path.read_text())
     except json.JSONDecodeError as exc:
-        raise ValveLutError(f"{path}: malformed {what} ({exc})") from None
+        raise DataFileError(f"{path}: malformed {what} ({exc})") from None
