@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from valvelut import paths
-from valvelut.errors import ValveLutError
+from valvelut.errors import DataFileError
 from valvelut.io import json_default as _json_default
 from valvelut.valve import Valve
 from valvelut.lutfile import INT_FILL, LUT_FORMAT_VERSION, STATUS_CODES, TABLES, TURBULENCE_CODES, write_file
@@ -37,13 +37,13 @@ def _index(axis: np.ndarray, value: Any, name: str, label: str) -> int:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValveLutError(f"point {label}: {name} is not a number: {value!r}") from None
+        raise DataFileError(f"point {label}: {name} is not a number: {value!r}") from None
     if not math.isfinite(v):
-        raise ValveLutError(f"point {label}: {name} must be finite, got {value!r}")
+        raise DataFileError(f"point {label}: {name} must be finite, got {value!r}")
     tol = 1e-9 * max(abs(axis).max(), 1e-300)
     hits = np.flatnonzero(np.abs(axis - v) <= tol)
     if len(hits) != 1:
-        raise ValveLutError(f"point {label}: {name} {v:.6g} is not on the sweep "
+        raise DataFileError(f"point {label}: {name} {v:.6g} is not on the sweep "
                             f"({', '.join(f'{a:.6g}' for a in axis)})")
     return int(hits[0])
 
@@ -53,26 +53,26 @@ def _status_of(p: dict, label: str) -> str:
     conv = p.get("converged")
     if status is None:
         if conv is None:
-            raise ValveLutError(f"point {label}: has neither status nor converged")
+            raise DataFileError(f"point {label}: has neither status nor converged")
         return "converged" if bool(conv) else "failed"
     if status not in ("converged", "averaged", "failed"):
-        raise ValveLutError(f"point {label}: status {status!r} is not one of converged, averaged, failed")
+        raise DataFileError(f"point {label}: status {status!r} is not one of converged, averaged, failed")
     if conv is not None and bool(conv) != (status != "failed"):
-        raise ValveLutError(f"point {label}: converged={conv!r} contradicts status {status!r}")
+        raise DataFileError(f"point {label}: converged={conv!r} contradicts status {status!r}")
     return status
 
 
 def _float(p: dict, key: str, label: str, required: bool) -> float:
     if key not in p or p[key] is None:
         if required:
-            raise ValveLutError(f"point {label}: missing {key}")
+            raise DataFileError(f"point {label}: missing {key}")
         return math.nan
     v = p[key]
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ValveLutError(f"point {label}: {key} is not a number: {v!r}")
+        raise DataFileError(f"point {label}: {key} is not a number: {v!r}")
     v = float(v)
     if required and not math.isfinite(v):
-        raise ValveLutError(f"point {label}: {key} must be finite at a converged point, got {v!r}")
+        raise DataFileError(f"point {label}: {key} must be finite at a converged point, got {v!r}")
     return v
 
 
@@ -81,11 +81,11 @@ def _int(p: dict, key: str, label: str) -> int:
     if v is None:
         return -1
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ValveLutError(f"point {label}: {key} is not a number: {v!r}")
+        raise DataFileError(f"point {label}: {key} is not a number: {v!r}")
     if isinstance(v, (float, np.floating)) and not math.isfinite(v):
         return -1
     if float(v) != int(v) or v < 0:
-        raise ValveLutError(f"point {label}: {key} must be a whole number >= 0, got {v!r}")
+        raise DataFileError(f"point {label}: {key} must be a whole number >= 0, got {v!r}")
     return int(v)
 
 
@@ -94,7 +94,7 @@ def _turbulence(p: dict, label: str) -> int:
     if t is None:
         return -1
     if t not in TURBULENCE_CODES:
-        raise ValveLutError(f"point {label}: turbulence {t!r} is not one of {', '.join(TURBULENCE_CODES)}")
+        raise DataFileError(f"point {label}: turbulence {t!r} is not one of {', '.join(TURBULENCE_CODES)}")
     return TURBULENCE_CODES[t]
 
 
@@ -114,12 +114,12 @@ def grid_points(points: list[dict], cfg: dict) -> dict[str, np.ndarray]:
     seen: dict[tuple[int, int], str] = {}
     for k, p in enumerate(points):
         if not isinstance(p, dict):
-            raise ValveLutError(f"point #{k}: expected a point dict, got {type(p).__name__}")
+            raise DataFileError(f"point #{k}: expected a point dict, got {type(p).__name__}")
         label = _point_label(p)
         i = _index(strokes, p.get("stroke"), "stroke", label)
         j = _index(dps, p.get("pressure_drop"), "pressure_drop", label)
         if (i, j) in seen:
-            raise ValveLutError(f"point {label}: duplicate point on the sweep grid (also point #{seen[(i, j)]})")
+            raise DataFileError(f"point {label}: duplicate point on the sweep grid (also point #{seen[(i, j)]})")
         seen[(i, j)] = str(k)
         status = _status_of(p, label)
         ok = status != "failed"

@@ -23,7 +23,6 @@ from pathlib import Path
 
 from valvelut import config
 from valvelut.errors import ValveLutError
-from valvelut import lutfile
 
 
 def _points(text):
@@ -210,6 +209,8 @@ def cmd_lsq(args) -> int:
 
 def cmd_interp(args) -> int:
     from valvelut.pipeline import study
+
+    from valvelut import lutfile  # h5py: only when the command runs
 
     lut = lutfile.read(args.lut, fill="nearest")
     x = lut.axes["stroke"]

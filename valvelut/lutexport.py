@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from valvelut.errors import ValveLutError
+from valvelut.errors import ConfigError
 from valvelut.lutfile import (
     FLAG_META,
     RESULT_TABLES,
@@ -140,7 +140,7 @@ def export(lut: Lut, fmt: str, out: str | Path) -> Path:
         return atomic_file(out, lambda tmp: _write_csv(lut, tmp))
     if fmt == "mat":
         return atomic_file(out, lambda tmp: _write_mat(lut, tmp))
-    raise ValveLutError(f"export format {fmt!r}: expected mat or csv")
+    raise ConfigError(f"export format {fmt!r}: expected mat or csv")
 
 
 def _csv_text(lut: Lut) -> str:

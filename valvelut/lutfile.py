@@ -36,7 +36,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from valvelut.errors import ValveLutError
+from valvelut.errors import ConfigError, DataFileError, ValveLutError
 
 LUT_FORMAT_VERSION = 1  # written as the file attribute lut_format_version
 OLDEST_LUT_FORMAT = 1  # the oldest version this code still reads
@@ -151,7 +151,7 @@ def atomic_file(out: str | Path, writer: Callable[[Path], None]) -> Path:
     out = Path(out)
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
-        raise ValveLutError(f"{out}: folder {folder} does not exist")
+        raise ConfigError(f"{out}: folder {folder} does not exist")
     fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=folder)
     os.close(fd)
     tmp = Path(tmp_name)
@@ -206,7 +206,7 @@ def write_file(path: str | Path, attrs: dict[str, str], strokes: np.ndarray, dps
     are assembled leaves no file under ``path`` (an existing file there is kept unchanged)."""
     path = Path(path)
     if np.any(np.diff(strokes) <= 0) or np.any(np.diff(dps) <= 0):
-        raise ValveLutError(f"{path}: sweep axes must be strictly increasing")
+        raise ConfigError(f"{path}: sweep axes must be strictly increasing")
 
     def writer(tmp: Path) -> None:
         with h5py.File(tmp, "w", track_order=True) as f:
@@ -289,12 +289,12 @@ def check_format_version(path: str | Path, version: Any) -> int:
     try:
         v = int(str(version).strip())
     except ValueError:
-        raise ValveLutError(f"{path}: lut_format_version {version!r} is not an integer") from None
+        raise DataFileError(f"{path}: lut_format_version {version!r} is not an integer") from None
     if v > LUT_FORMAT_VERSION:
-        raise ValveLutError(f"{path}: LUT format version {v} is newer than this valvelut reads "
+        raise DataFileError(f"{path}: LUT format version {v} is newer than this valvelut reads "
                             f"({LUT_FORMAT_VERSION}); upgrade valvelut to read it")
     if v < OLDEST_LUT_FORMAT:
-        raise ValveLutError(f"{path}: LUT format version {v} is no longer read (oldest {OLDEST_LUT_FORMAT}); "
+        raise DataFileError(f"{path}: LUT format version {v} is no longer read (oldest {OLDEST_LUT_FORMAT}); "
                             f"rebuild the table from its cases with `valvelut cfd lut`")
     return v
 
@@ -308,25 +308,25 @@ def read(path: str | Path, fill: str | None = None, allow_holes: bool = False) -
     """
     path = Path(path)
     if fill not in (None, "nearest", "linear"):
-        raise ValveLutError(f"fill={fill!r}: expected nearest or linear")
+        raise ConfigError(f"fill={fill!r}: expected nearest or linear")
     if not path.exists():
-        raise ValveLutError(f"{path}: LUT file not found")
+        raise DataFileError(f"{path}: LUT file not found")
     if not path.is_file():
-        raise ValveLutError(f"{path}: not a file")
+        raise DataFileError(f"{path}: not a file")
     try:
         lut = _read(path)
     except ValveLutError:
         raise
     except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ValveLutError(f"{path}: not a readable LUT file (corrupt, truncated or not HDF5: {msg})") from None
+        raise DataFileError(f"{path}: not a readable LUT file (corrupt, truncated or not HDF5: {msg})") from None
     _check_converged_values(lut)
     holes = lut.holes
     if holes:
         if fill:
             _fill(lut, fill)
         elif not allow_holes:
-            raise ValveLutError(f"{path}: {len(holes)} failed/missing point(s) {format_points(holes)}; "
+            raise DataFileError(f"{path}: {len(holes)} failed/missing point(s) {format_points(holes)}; "
                                 f"rerun them, or fill them along stroke (fill='nearest' or 'linear'; CLI --fill)")
     return lut
 
@@ -338,15 +338,15 @@ def _read(path: Path) -> Lut:
         axes, units, long_names = {}, {}, {}
         for name in AXES:
             if name not in f or not isinstance(f[name], h5py.Dataset):
-                raise ValveLutError(f"{path}: missing axis {name}")
+                raise DataFileError(f"{path}: missing axis {name}")
             ds = f[name]
             a = np.asarray(ds[()], dtype=float)
             if a.ndim != 1 or a.size == 0:
-                raise ValveLutError(f"{path}: axis {name} must be a non-empty 1-D array, has shape {a.shape}")
+                raise DataFileError(f"{path}: axis {name} must be a non-empty 1-D array, has shape {a.shape}")
             if not np.all(np.isfinite(a)):
-                raise ValveLutError(f"{path}: axis {name} has non-finite values")
+                raise DataFileError(f"{path}: axis {name} has non-finite values")
             if a.size > 1 and np.any(np.diff(a) <= 0):
-                raise ValveLutError(f"{path}: axis {name} is not strictly increasing: {a.tolist()}")
+                raise DataFileError(f"{path}: axis {name} is not strictly increasing: {a.tolist()}")
             _check_units(path, name, ds)
             axes[name] = a
             units[name] = norm_unit(_attr(ds.attrs["units"]))
@@ -354,7 +354,7 @@ def _read(path: Path) -> Lut:
         shape = (len(axes["stroke"]), len(axes["pressure_drop"]))
         for name in REQUIRED_TABLES:
             if name not in f:
-                raise ValveLutError(f"{path}: missing table {name}")
+                raise DataFileError(f"{path}: missing table {name}")
         tables, per_stroke = {}, {}
         for name, ds in f.items():
             if name in AXES or not isinstance(ds, h5py.Dataset):
@@ -363,11 +363,11 @@ def _read(path: Path) -> Lut:
             data = ds[()]
             if name in STROKE_TABLES or data.ndim == 1:
                 if data.shape != shape[:1]:
-                    raise ValveLutError(f"{path}: table {name} has shape {data.shape}, expected {shape[:1]}")
+                    raise DataFileError(f"{path}: table {name} has shape {data.shape}, expected {shape[:1]}")
                 per_stroke[name] = np.asarray(data, dtype=float)
             else:
                 if data.shape != shape:
-                    raise ValveLutError(f"{path}: table {name} has shape {data.shape}, expected {shape}")
+                    raise DataFileError(f"{path}: table {name} has shape {data.shape}, expected {shape}")
                 if data.dtype.kind == "f":
                     data = np.asarray(data, dtype=float)
                 else:
@@ -376,21 +376,21 @@ def _read(path: Path) -> Lut:
             units[name] = norm_unit(_attr(ds.attrs["units"]))
             long_names[name] = str(_attr(ds.attrs.get("long_name", name)))
     if "valve" not in attrs:
-        raise ValveLutError(f"{path}: missing file attribute valve (the valve definition as JSON)")
+        raise DataFileError(f"{path}: missing file attribute valve (the valve definition as JSON)")
     for key in ("valve", "sweep"):
         if key in attrs and isinstance(attrs[key], str):
             try:
                 attrs[key] = json.loads(attrs[key])
             except json.JSONDecodeError as exc:
-                raise ValveLutError(f"{path}: file attribute {key} is not valid JSON ({exc})") from None
+                raise DataFileError(f"{path}: file attribute {key} is not valid JSON ({exc})") from None
     from valvelut.config import resolve
     try:
         valve = resolve(attrs["valve"], f"{path} (attribute valve)")
     except ValveLutError as exc:
-        raise ValveLutError(f"{path}: valve definition in the file is not valid: {exc}") from None
+        raise DataFileError(f"{path}: valve definition in the file is not valid: {exc}") from None
     conv = tables["converged"]
     if not np.all(np.isin(conv, (0, 1))):
-        raise ValveLutError(f"{path}: table converged must hold 0/1, has {np.unique(conv).tolist()}")
+        raise DataFileError(f"{path}: table converged must hold 0/1, has {np.unique(conv).tolist()}")
     return Lut(path=path, axes=axes, tables=tables, units=units, attrs=attrs, valve=valve,
                converged=conv.astype(bool), per_stroke=per_stroke, long_names=long_names,
                filled_mask=np.zeros(shape, dtype=bool))
@@ -398,11 +398,11 @@ def _read(path: Path) -> Lut:
 
 def _check_units(path: Path, name: str, ds: h5py.Dataset) -> None:
     if "units" not in ds.attrs:
-        raise ValveLutError(f"{path}: {name} has no units attribute")
+        raise DataFileError(f"{path}: {name} has no units attribute")
     got = norm_unit(_attr(ds.attrs["units"]))
     want = EXPECTED_UNITS.get(name)
     if want is not None and got != norm_unit(want):
-        raise ValveLutError(f"{path}: {name} is in {got!r}, expected {want!r}")
+        raise DataFileError(f"{path}: {name} is in {got!r}, expected {want!r}")
 
 
 def _check_converged_values(lut: Lut) -> None:
@@ -412,7 +412,7 @@ def _check_converged_values(lut: Lut) -> None:
         bad = lut.converged & ~np.isfinite(lut.tables[name])
         if bad.any():
             i, j = np.argwhere(bad)[0]
-            raise ValveLutError(f"{lut.path}: table {name} has NaN at converged point(s) "
+            raise DataFileError(f"{lut.path}: table {name} has NaN at converged point(s) "
                                 f"{format_points([(lut.stroke[i], lut.pressure_drop[j])])} ({int(bad.sum())} in all)")
 
 
@@ -423,7 +423,7 @@ def _fill(lut: Lut, method: str) -> None:
     for j, dp in enumerate(lut.pressure_drop):
         ok = conv[:, j]
         if not ok.any():
-            raise ValveLutError(f"{lut.path}: cannot fill at pressure_drop {dp:.6g} Pa: no converged point "
+            raise DataFileError(f"{lut.path}: cannot fill at pressure_drop {dp:.6g} Pa: no converged point "
                                 f"at any stroke")
         holes = np.flatnonzero(~ok)
         if holes.size == 0:
@@ -474,11 +474,11 @@ def uncertainty_budget(lut: Lut, quantity: str = "cd") -> dict[str, np.ndarray]:
     start path (path/2) and model form (model/sqrt 3); a term the table does not hold is 0.  A table
     without ``sem_<quantity>`` (no mesh study named) holds the iterative uncertainty only."""
     if quantity not in ("cd", "force"):
-        raise ValveLutError(f"uncertainty budget of {quantity!r}: cd or force")
+        raise ConfigError(f"uncertainty budget of {quantity!r}: cd or force")
     t = lut.tables
     total = t.get(f"uncertainty_{quantity}")
     if total is None:
-        raise ValveLutError(f"{lut.path}: no uncertainty_{quantity} table")
+        raise DataFileError(f"{lut.path}: no uncertainty_{quantity} table")
 
     def get(name):
         a = t.get(name)
