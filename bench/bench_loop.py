@@ -19,7 +19,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from valvelut.lumped import loop, synth  # noqa: E402
+from valvelut.lumped import synth  # noqa: E402
+from valvelut.lumped.loop import run_loop  # noqa: E402
+from valvelut.lumped.loop.plots import write_plots  # noqa: E402
+from valvelut.lumped.loop.report import write_report  # noqa: E402
 from valvelut.lumped.measured import read_csv  # noqa: E402
 from valvelut import config  # noqa: E402
 
@@ -37,11 +40,11 @@ def model_for(cfg):
 
 def whole_loop(data, model, cfg, out: Path, synthetic: bool = True, mode: str = "auto"):
     # synthetic data come from the same table, so the table's own uncertainty does not apply to them
-    res = loop.run_loop(data, model, cfg, model_uncertainty=not synthetic, mode=mode)
-    loop.write_plots(res, out)
-    loop.write_report(out / "report.json", res["report"])
-    loop.write_valve(out / "fitted.toml", res["cfg_final"], ["bench"])
-    return res["report"]
+    res = run_loop(data, model, cfg, model_uncertainty=not synthetic, mode=mode)
+    write_plots(res, out)
+    write_report(out / "report.json", res.report)
+    config.write_valve(out / "fitted.toml", res.cfg_final, ["bench"])
+    return res.report
 
 
 def main(argv=None):

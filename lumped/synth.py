@@ -12,13 +12,18 @@ a's bench: the stroke is set by a screw, rising with the flow from ``x_lo`` to `
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from valvelut import config as vconfig
 from valvelut.errors import ValveLutError
 
 from . import effects as fx
+from . import forces, steady
+from .forces import AnalyticForceModel, LutForceModel
 from .measured import LPM, Measured
+from .timeseries import simulate_time, step_input
 
 
 def true_config(cfg: dict, effect: str | None = None, size: float | None = None, truth_set=()) -> dict:
@@ -47,8 +52,6 @@ def generate(cfg: dict, model, effect: str | None = None, size: float | None = N
              time_opts: dict | None = None, x_held=None):
     """(Measured, truth): synthetic data set and what was put in.  Held-stroke data: the true strokes
     ``x_held`` [m] (one per flow), default evenly from ``x_lo`` to ``x_hi``."""
-    from . import steady
-
     truth_cfg = true_config(cfg, effect, size, truth_set)
     rng = np.random.default_rng(seed)
     if q is None:
@@ -85,13 +88,11 @@ def generate(cfg: dict, model, effect: str | None = None, size: float | None = N
         p = np.atleast_1d(steady.orifice_pressure(truth_cfg, model, q, xt))
         x = xt + truth_cfg["sensor"]["stroke_offset"]
     elif mode == "time":
-        from . import loop
-
-        t, qt = loop.step_input(**(time_opts or {}))
+        t, qt = step_input(**(time_opts or {}))
         # the true flow is the piecewise-linear signal through the (noise-free) samples, which is
         # what the loop reconstructs from the readings
         data_t = Measured(q=qt, p=np.ones_like(qt), x=np.ones_like(qt), t=t)
-        p, x = loop.simulate_time(truth_cfg, model, data_t)
+        p, x = simulate_time(truth_cfg, model, data_t)
         x = np.maximum(x, 0.0)
     else:
         raise ValveLutError(f"synthetic mode {mode!r} is not spring, held-stroke or time")
@@ -112,8 +113,6 @@ def reynolds_table_model(cfg: dict, cd_scale: float = 1.0, clamp: bool = False):
     table's equivalent-pressure mapping), the force from the analytic seed model. Strokes
     0.02..1 mm, pressure drops 1..40 bar (geometric), 12 x 12 points.
     """
-    from .forces import AnalyticForceModel, LutForceModel
-
     am = AnalyticForceModel(cfg)
     xs = np.linspace(0.02e-3, 1.0e-3, 12)
     ps = np.geomspace(1e5, 40e5, 12)
@@ -121,3 +120,42 @@ def reynolds_table_model(cfg: dict, cd_scale: float = 1.0, clamp: bool = False):
     reh = X * np.sqrt(2 * P / cfg["fluid"]["density"]) / cfg["fluid"]["viscosity"]
     cd = cd_scale * (0.72 - 0.2 * np.exp(-reh / 400.0))
     return LutForceModel.from_arrays(xs, ps, cd, am.force(X, P), cfg, clamp=clamp)
+
+
+def held_strokes(cfg: dict, model, q) -> np.ndarray:
+    """Strokes [m] a held-stroke bench would set for the flows ``q``: the screw turned so that the
+    pressure rises evenly with the flow across the model's range (a CFD table's pressure drops, from 30 %
+    inside its ends; the analytic model: 0.5-1.5 x the cracking pressure), like the seed bench's
+    8.4-13.6 bar, each within what the flow can give between the smallest and largest stroke.  Not
+    the spring's equilibria (data on those could not be told from spring data)."""
+    from scipy.optimize import brentq
+
+    q = np.atleast_1d(np.asarray(q, float))
+    rng = getattr(model, "dp_range", None)
+    p_out = cfg["outlet"]["pressure"]
+    if rng and all(math.isfinite(v) and v > 0 for v in rng):
+        # the table is read at the pressure drop of equal Reynolds number for this valve's oil
+        adapted = forces.adapt(model, cfg)
+        f = adapted._dp_scale() if hasattr(adapted, "_dp_scale") else 1.0
+        lo, hi = rng[0] * 1.3 / f + p_out, rng[1] * 0.85 / f + p_out
+        x_lo, x_hi = model.x_range
+    else:
+        pc = cfg["spring"]["preload"] / forces.seat_area_of(cfg)
+        lo, hi = 0.5 * pc + p_out, 1.5 * pc + p_out
+        x_lo, x_hi = 0.05 * cfg["poppet"]["stroke_max"], cfg["poppet"]["stroke_max"]
+    def p_at(qi, x):
+        return float(steady.orifice_pressure(cfg, model, qi, x))
+
+    out = []
+    with forces.clamping(model, "quiet"):  # the bounds may lie outside the table; the chosen points do not
+        for i, qi in enumerate(q):
+            frac = i / (q.size - 1) if q.size > 1 else 0.5
+            p_min, p_max = p_at(qi, x_hi), p_at(qi, x_lo)
+            pt = min(max(lo + frac * (hi - lo), p_min * 1.01, lo), p_max * 0.99, hi)
+            if not (p_min < pt < p_max):
+                raise ValveLutError(
+                    f"synthetic held-stroke data: {qi / LPM:.4g} l/min gives {p_min / 1e5:.4g}-{p_max / 1e5:.4g} bar "
+                    f"between strokes {x_lo * 1e3:g} and {x_hi * 1e3:g} mm, outside the model's {lo / 1e5:.4g}-"
+                    f"{hi / 1e5:.4g} bar; give the strokes with --x-mm")
+            out.append(brentq(lambda x: p_at(qi, x) - pt, x_lo, x_hi, xtol=1e-12))
+    return np.array(out)

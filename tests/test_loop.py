@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 from valvelut.lumped import effects as fx
-from valvelut.lumped import loop, steady, synth
+from valvelut.lumped import steady, synth
+from valvelut.lumped.loop import run_loop, thresholds
+from valvelut.lumped.loop.report import jsonable
 from valvelut import config
 
 NOISE = 0.002
@@ -38,7 +40,7 @@ def run(cfg, model, effect=None, size=None, mode="spring", branches=False, truth
         truth_model=None):
     data, _ = synth.generate(cfg, truth_model or model, effect, size, truth_set=truth_set, mode=mode,
                              branches=branches, n=n, noise=NOISE, seed=seed)
-    return loop.run_loop(data, model, cfg, mode="auto")
+    return run_loop(data, model, cfg, mode="auto")
 
 
 def recovered(rep, cfg, effect, size):
@@ -72,7 +74,7 @@ CASES = [
 @pytest.mark.parametrize("mode,branches,effect,size", CASES)
 def test_loop_finds_the_undeclared_effect(cfg, model, mode, branches, effect, size):
     res = run(cfg, model, effect, size, mode=mode, branches=branches)
-    rep = res["report"]
+    rep = res.report
     assert rep["mode"] == mode  # auto detection
     assert rep["selected"] == effect, rep["selected_reason"]
     assert rep["unexplained"] is False
@@ -92,7 +94,7 @@ def test_loop_finds_the_undeclared_effect(cfg, model, mode, branches, effect, si
 @pytest.mark.parametrize("mode,branches", [("spring", False), ("spring", True), ("held-stroke", False)])
 @pytest.mark.parametrize("seed", [0, 1])
 def test_noise_only_selects_nothing(cfg, model, mode, branches, seed):
-    rep = run(cfg, model, mode=mode, branches=branches, seed=seed)["report"]
+    rep = run(cfg, model, mode=mode, branches=branches, seed=seed).report
     assert rep["selected"] is None and rep["unexplained"] is False
     assert rep["final"] == rep["baseline"]
     # the noise estimated from the data is the 0.2 % put in (p in held-stroke mode carries Q and x noise too)
@@ -104,7 +106,7 @@ def test_cd_scale_error_is_unexplained(cfg, model, mode, branches):
     """A discharge coefficient 5 % above the table's at every point (a seat edge the CFD geometry
     does not have): no effect of the library makes it, so the loop says unexplained."""
     truth = synth.reynolds_table_model(cfg, cd_scale=1.05)
-    rep = run(cfg, model, mode=mode, branches=branches, truth_model=truth)["report"]
+    rep = run(cfg, model, mode=mode, branches=branches, truth_model=truth).report
     assert rep["selected"] is None and rep["unexplained"] is True, (mode, rep["selected_reason"])
     assert rep["best_partial"] is not None  # something helps, but nothing explains it
 
@@ -116,7 +118,7 @@ def test_a_flow_meter_gain_error_is_unexplained(cfg, model, gain):
     unexplained."""
     data, _ = synth.generate(cfg, model, n=40, noise=NOISE, seed=0)
     data.q = data.q * gain
-    rep = loop.run_loop(data, model, cfg, mode="spring")["report"]
+    rep = run_loop(data, model, cfg, mode="spring").report
     assert rep["selected"] is None and rep["unexplained"] is True, rep["selected_reason"]
     assert rep["baseline_norm_rms"] > 3
 
@@ -141,7 +143,7 @@ def test_two_undeclared_effects_at_once_are_both_found(cfg, model, mode, branche
     s2, k2 = fx.LIBRARY[e2].params[0].key.split(".")
     data, _ = synth.generate(cfg, model, e1, v1, truth_set={f"{s2}.{k2}": v2}, mode=mode, branches=branches,
                              n=40, noise=NOISE, seed=0)
-    rep = loop.run_loop(data, model, cfg, mode="auto")["report"]
+    rep = run_loop(data, model, cfg, mode="auto").report
     assert rep["mode"] == mode
     assert sorted(rep["selected_effects"]) == sorted([e1, e2]), rep["selected_reason"]
     assert rep["unexplained"] is False and rep["best_partial"] is None
@@ -150,10 +152,10 @@ def test_two_undeclared_effects_at_once_are_both_found(cfg, model, mode, branche
     assert rep["final_norm_rms"] < 1.3 and rep["baseline_norm_rms"] > 3
     if route == "pair":
         best_single = rep["candidates"][0]
-        assert best_single["explained"] < loop.EXPLAINED_MIN  # none alone explains
+        assert best_single["explained"] < thresholds.EXPLAINED_MIN  # none alone explains
         assert "no single candidate explains" in rep["selected_reason"]
         top = rep["pair_round"][0]
-        assert top["fits_noise"] and top["delta_score"] >= loop.SELECT_MARGIN and sorted(top["effects"]) == sorted([e1, e2])
+        assert top["fits_noise"] and top["delta_score"] >= thresholds.SELECT_MARGIN and sorted(top["effects"]) == sorted([e1, e2])
     else:
         assert rep["pair_round"] == [] and rep["further_rounds"]
 
@@ -166,31 +168,31 @@ def test_a_dozen_or_two_points_find_the_effect_without_a_false_alarm(cfg, model,
     replacing it, so an effect the model explains to the noise is not called unexplained because the
     data's scatter came out low by chance (it did with 20 held-stroke points before)."""
     for seed in range(3):
-        rep = run(cfg, model, "stroke_offset", 0.03e-3, mode=mode, n=n, seed=seed)["report"]
+        rep = run(cfg, model, "stroke_offset", 0.03e-3, mode=mode, n=n, seed=seed).report
         assert rep["selected"] == "stroke_offset" and rep["unexplained"] is False, (seed, rep["selected_reason"])
         assert recovered(rep, cfg, "stroke_offset", 0.03e-3) == pytest.approx(1.0, abs=0.2)
         assert 0.3 < rep["noise"]["data_weight"] < 0.8
 
 
 def test_candidate_set_depends_on_mode(cfg, model):
-    rep = run(cfg, model, "stroke_offset", 0.03e-3, mode="held-stroke", n=12)["report"]
+    rep = run(cfg, model, "stroke_offset", 0.03e-3, mode="held-stroke", n=12).report
     excl = {e["effect"] for e in rep["excluded"]}
     assert {"preload_error", "dry_friction"} <= excl
     assert "held-stroke" in rep["mode_note"]
-    single = run(cfg, model, n=12)["report"]
+    single = run(cfg, model, n=12).report
     assert "dry_friction" in {e["effect"] for e in single["excluded"]}  # needs both branches
 
 
 def test_small_data_use_leave_one_out(cfg, model):
     res = run(cfg, model, "back_pressure", 6e10, mode="held-stroke", n=6)
-    rep = res["report"]
+    rep = res.report
     assert rep["criterion"] == "LOO" and rep["selected"] == "back_pressure"
     assert "final_loo" in rep and rep["final_loo"]["p_rms_pct"] >= rep["final"]["p_rms_pct"] * 0.99
     assert all("p_err_loo_pct" in r for r in rep["per_point"])
 
 
 def test_report_contract_keys(cfg, model):
-    rep = run(cfg, model, "preload_error", 160.0, n=12)["report"]
+    rep = run(cfg, model, "preload_error", 160.0, n=12).report
     for k in ("baseline", "candidates", "selected", "final", "unexplained"):
         assert k in rep
     for s in (rep["baseline"], rep["final"]):
@@ -198,16 +200,16 @@ def test_report_contract_keys(cfg, model):
     for c in rep["candidates"]:
         assert set(c) >= {"effect", "params", "p_rms_pct", "x_rms_pct", "score"}
     assert set(fx.STATIC_EFFECTS) <= set(fx.LIBRARY)
-    json.dumps(loop._jsonable(rep))  # serialisable
+    json.dumps(jsonable(rep))  # serialisable
 
 
 def test_percent_error_definition(cfg, model):
     data, _ = synth.generate(cfg, model, n=5, noise=0.0)
     data.p = data.p * 1.01  # measured 1 % above the model
-    res = loop.run_loop(data, model, cfg, mode="spring")
-    ep = [r["p_err0_pct"] for r in res["report"]["per_point"]]
+    res = run_loop(data, model, cfg, mode="spring")
+    ep = [r["p_err0_pct"] for r in res.report["per_point"]]
     assert np.allclose(ep, 100 * (1 / 1.01 - 1))  # 100 (model - measured) / measured
-    assert res["report"]["baseline"]["p_max_pct"] == pytest.approx(100 * (1 - 1 / 1.01))
+    assert res.report["baseline"]["p_max_pct"] == pytest.approx(100 * (1 - 1 / 1.01))
 
 
 def test_fitted_effect_is_part_of_the_model(cfg, model, tmp_path):
@@ -215,10 +217,10 @@ def test_fitted_effect_is_part_of_the_model(cfg, model, tmp_path):
     res = run(cfg, model, "back_pressure", 3e10, n=20)
     path = tmp_path / "fitted.toml"
     head = ["test"]
-    loop.write_valve(path, res["cfg_final"], head)
+    config.write_valve(path, res.cfg_final, head)
     fitted = config.load(path)
     assert fitted["outlet"]["line_resistance"] == pytest.approx(3e10, rel=0.2)
-    d = res["prob"].data
+    d = res.prob.data
     ch = steady.characteristic(fitted, model, d.q)
     assert np.sqrt(np.mean((ch.p / d.p - 1) ** 2)) < 2 * NOISE
 
@@ -226,7 +228,7 @@ def test_fitted_effect_is_part_of_the_model(cfg, model, tmp_path):
 def test_unknown_effect_name(cfg, model):
     data, _ = synth.generate(cfg, model, n=5)
     with pytest.raises(Exception, match="unknown effect"):
-        loop.run_loop(data, model, cfg, effect_names=["gremlins"])
+        run_loop(data, model, cfg, effect_names=["gremlins"])
 
 
 def test_lut_uncertainty_enters_the_noise_level(cfg, model):
@@ -237,10 +239,10 @@ def test_lut_uncertainty_enters_the_noise_level(cfg, model):
     u = np.full((len(m.stroke_axis), len(m.dp_axis)), 0.03)
     m.lut = SimpleNamespace(tables={"uncertainty_cd": u}, axes={"stroke": m.stroke_axis, "pressure_drop": m.dp_axis})
     data, _ = synth.generate(cfg, m, "stroke_offset", 0.03e-3, mode="held-stroke", n=8)
-    rep = loop.run_loop(data, m, cfg)["report"]
+    rep = run_loop(data, m, cfg).report
     assert rep["noise"]["model_cd_pct"] == pytest.approx(3.0)
     assert rep["noise"]["p_pct"] > 6.0  # 2 x 3 % at a held stroke (p ~ 1/Cd^2) on top of the readings
-    off = loop.run_loop(data, m, cfg, model_uncertainty=False)["report"]
+    off = run_loop(data, m, cfg, model_uncertainty=False).report
     assert "model_cd_pct" not in off["noise"] and off["noise"]["p_pct"] < 1.0
 
 
@@ -248,7 +250,7 @@ def test_free_orifice_reference_recovers_a_constant_cd_orifice_with_offset_and_s
     """The data-only reference of held-stroke mode: points made by p = R Q^2 + rho/2 (Q/(k (x - s)))^2
     are followed exactly by the three-parameter law (and its parameters come back), while the
     two-parameter one (no R) leaves a residual; leave-one-out is given where a point can be left out."""
-    from valvelut.lumped.loop import free_orifice_reference
+    from valvelut.lumped.loop.reference import free_orifice_reference
 
     rho, k, s, r = 870.0, 0.035, 0.15e-3, 2e5 / (1e-3) ** 2
     x = np.linspace(0.25e-3, 0.8e-3, 7)
@@ -285,8 +287,8 @@ def test_an_effect_the_tables_uncertainty_hides_is_named_against_the_instruments
     m = commands.load_model(SimpleNamespace(model="lut", lut=str(config.REFERENCE_LUT), clamp=False), ref)
     q = np.linspace(10.0, 65.0, 40) * steady.LPM
     data, _ = synth.generate(ref, m, "back_pressure", 3e10, mode="held-stroke", q=q, noise=NOISE,
-                             x_held=loop.held_strokes(ref, m, q))
-    rep = loop.run_loop(data, m, ref, mode="auto")["report"]
+                             x_held=synth.held_strokes(ref, m, q))
+    rep = run_loop(data, m, ref, mode="auto").report
     assert rep["mode"] == "held-stroke" and rep["selected"] is None and rep["unexplained"] is False
     alt = rep["against_instruments_only"]
     assert alt["selected"] == "back_pressure" and alt["unexplained"] is False
@@ -304,7 +306,7 @@ def test_fitted_size_has_an_interval_that_covers_the_truth_and_shrinks_with_more
         for seed in range(4):
             data, _ = synth.generate(cfg, model, "stroke_offset", size, mode="held-stroke", n=n, noise=NOISE,
                                      seed=100 + seed)
-            rep = loop.run_loop(data, model, cfg, mode="auto")["report"]
+            rep = run_loop(data, model, cfg, mode="auto").report
             assert rep["selected"] == "stroke_offset", rep["selected_reason"]
             pu = rep["final_params_uncertainty"][key]
             assert pu["ci95"][0] < pu["value"] < pu["ci95"][1]
@@ -326,11 +328,11 @@ def test_a_small_effect_is_never_a_confident_wrong_answer(cfg, size, seed):
 
     model = forces.AnalyticForceModel(cfg)
     data, _ = synth.generate(cfg, model, "leakage", size, mode="held-stroke", n=12, noise=NOISE, seed=seed)
-    rep = loop.run_loop(data, model, cfg, mode="auto")["report"]
+    rep = run_loop(data, model, cfg, mode="auto").report
     named = rep["ambiguous_with"] + [a["effect"] for a in rep["also_consistent"]]
     assert rep["selected"] in (None, "leakage") or "leakage" in named, rep["selected_reason"]
     for a in rep["also_consistent"]:
-        assert 0 <= a["score_gap"] < loop.SELECT_MARGIN
+        assert 0 <= a["score_gap"] < thresholds.SELECT_MARGIN
         assert a["effect"] in rep["selected_reason"]
 
 
@@ -344,7 +346,7 @@ def test_the_suggested_measurement_decides_between_the_explanations(cfg, size, s
 
     model = forces.AnalyticForceModel(cfg)
     data, _ = synth.generate(cfg, model, "leakage", size, mode="held-stroke", n=12, noise=NOISE, seed=seed)
-    rep = loop.run_loop(data, model, cfg, mode="auto")["report"]
+    rep = run_loop(data, model, cfg, mode="auto").report
     assert rep["selected"] == "stroke_offset"
     (pt,) = [t for t in rep["discriminating_points"] if t["alternative"] == "leakage"]
     assert pt["separation_sigma"] > 3
@@ -356,7 +358,7 @@ def test_the_suggested_measurement_decides_between_the_explanations(cfg, size, s
     p = np.atleast_1d(steady.orifice_pressure(truth, model, q, x))
     e = np.random.default_rng(seed + 1).standard_normal((3, 3)) * NOISE
     more = Measured(q=np.r_[data.q, q * (1 + e[0])], p=np.r_[data.p, p * (1 + e[1])], x=np.r_[data.x, x * (1 + e[2])])
-    rep2 = loop.run_loop(more, model, cfg, mode="auto")["report"]
+    rep2 = run_loop(more, model, cfg, mode="auto").report
     assert rep2["selected"] == "leakage", rep2["selected_reason"]
     assert rep2["final_params"]["hydraulics.leak_coefficient"] == pytest.approx(size, rel=0.5)
 
@@ -374,12 +376,12 @@ def test_a_size_beyond_the_table_is_reported_as_a_bound_and_the_model_is_left_as
         assert model.clamped > 0  # the truth is outside the table
     finally:
         model.clamp = False
-    rep = loop.run_loop(data, model, cfg, mode="auto")["report"]
+    rep = run_loop(data, model, cfg, mode="auto").report
     assert model.clamp is False
     assert rep["selected"] == "viscosity"
     pu = rep["final_params_uncertainty"]["fluid.viscosity"]
     assert "upper" in pu["open"] and "only" in rep["selected_reason"] and "bound" in rep["selected_reason"]
     # a size inside the table keeps a closed interval
     data, _ = synth.generate(cfg, model, "viscosity", 40e-6, n=40, noise=NOISE, seed=0)
-    rep = loop.run_loop(data, model, cfg, mode="auto")["report"]
+    rep = run_loop(data, model, cfg, mode="auto").report
     assert "open" not in rep["final_params_uncertainty"]["fluid.viscosity"]

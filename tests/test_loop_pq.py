@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 
 from valvelut.lumped import effects as fx
-from valvelut.lumped import loop, synth
+from valvelut.lumped import synth
+from valvelut.lumped.loop import run_loop
+from valvelut.lumped.loop.report import jsonable
+from valvelut.lumped.loop.summary import markdown_summary
 from valvelut.lumped.measured import Measured, parse_csv
 from valvelut import config
 
@@ -44,7 +47,7 @@ def p_only(data: Measured) -> Measured:
 
 def run_pq(cfg, model, effect=None, size=None, branches=False, mode="spring", seed=0):
     data, _ = synth.generate(cfg, model, effect, size, mode=mode, branches=branches, n=40, noise=NOISE, seed=seed)
-    return loop.run_loop(p_only(data), model, cfg, mode="auto")
+    return run_loop(p_only(data), model, cfg, mode="auto")
 
 
 @pytest.mark.parametrize("branches,effect,size", [
@@ -55,7 +58,7 @@ def run_pq(cfg, model, effect=None, size=None, branches=False, mode="spring", se
 ])
 def test_pq_data_find_the_effect_on_p_alone(cfg, model, branches, effect, size):
     res = run_pq(cfg, model, effect, size, branches=branches)
-    rep = res["report"]
+    rep = res.report
     assert rep["mode"] == "spring" and "no stroke column" in rep["mode_reason"]
     assert rep["selected"] == effect, rep["selected_reason"]
     assert recovered(rep, cfg, effect, size) == pytest.approx(1.0, abs=0.2)
@@ -64,19 +67,19 @@ def test_pq_data_find_the_effect_on_p_alone(cfg, model, branches, effect, size):
     assert "stroke_offset" in {e["effect"] for e in rep["excluded"]}
     assert "stroke_offset" not in {c["effect"] for c in rep["candidates"]}
     # the report is valid JSON (no NaN) and its summary renders from the file, x shown as absent
-    text = json.dumps(loop._jsonable(rep), allow_nan=False)
-    md = loop.markdown_summary(json.loads(text))
+    text = json.dumps(jsonable(rep), allow_nan=False)
+    md = markdown_summary(json.loads(text))
     assert "| – |" in md and "nan" not in md
 
 
 def test_pq_noise_only_selects_nothing(cfg, model):
-    rep = run_pq(cfg, model, branches=True, seed=3)["report"]
+    rep = run_pq(cfg, model, branches=True, seed=3).report
     assert rep["selected"] is None and rep["unexplained"] is False
 
 
 def test_pq_time_series_identifies_the_capacity(cfg, model):
     data, _ = synth.generate(cfg, model, "entrained_air", 3e8, mode="time", noise=NOISE, seed=0)
-    rep = loop.run_loop(p_only(data), model, cfg, mode="auto")["report"]
+    rep = run_loop(p_only(data), model, cfg, mode="auto").report
     assert rep["mode"] == "time" and rep["selected"] == "entrained_air", rep["selected_reason"]
     assert recovered(rep, cfg, "entrained_air", 3e8) == pytest.approx(1.0, abs=0.2)
     assert "stroke overshoot" not in rep["selected_reason"]
@@ -109,7 +112,7 @@ def test_pq_effects_that_show_mainly_in_the_stroke_are_named_not_confidently_wro
     """Leakage and viscosity move the stroke of a spring valve (6 % / 4 % rms in x) far more than its
     pressure (0.3-0.4 %): on p alone a small preload change fits as well. The loop may then pick any
     of them, but must name the true one as not distinguishable (and say where to measure)."""
-    rep = run_pq(cfg, model, effect, size)["report"]
+    rep = run_pq(cfg, model, effect, size).report
     assert rep["unexplained"] is False
     if rep["selected"] != effect:
         assert effect in (rep.get("ambiguous_with") or []) + (rep.get("also_consistent") or []), rep["selected_reason"]
@@ -126,8 +129,8 @@ def test_a_hysteresis_test_logged_in_time_order_without_direction_column_finds_t
     lines = ["q_lpm,p_bar,x_mm"] + [f"{data.q[i] / 1.6666666666666667e-05:.6g},{data.p[i] / 1e5:.6g},"
                                     f"{data.x[i] * 1e3:.6g}" for i in order]
     d = parse_csv("\n".join(lines) + "\n", "bench.csv")
-    rep = loop.run_loop(d, model, cfg, mode="auto")["report"]
+    rep = run_loop(d, model, cfg, mode="auto").report
     assert rep["data"]["has_branches"] and any("row order" in n for n in rep["data"]["notes"])
     assert rep["selected"] == "dry_friction"
     assert recovered(rep, cfg, "dry_friction", 4.0) == pytest.approx(1.0, abs=0.2)
-    assert "row order" in loop.markdown_summary(rep)
+    assert "row order" in markdown_summary(rep)

@@ -7,11 +7,12 @@ the data (with the undeclared effect) and the model predictions.
 import numpy as np
 import pytest
 
-from valvelut.lumped import loop, synth
+from valvelut.lumped import dynamics, synth  # noqa: F401  (dynamics: the transient simulator)
+from valvelut.lumped.loop import run_loop
+from valvelut.lumped.timeseries import flow_input
 from valvelut.lumped.measured import parse_csv
 from valvelut import config
 
-pytest.importorskip("valvelut.lumped.dynamics")
 
 
 @pytest.fixture(scope="module")
@@ -33,8 +34,8 @@ def model(cfg):
 def test_step_response_identifies_capacity_and_damping(cfg, model, effect, size, key):
     data, _ = synth.generate(cfg, model, effect, size, mode="time")
     assert data.is_time_series
-    res = loop.run_loop(data, model, cfg)
-    rep = res["report"]
+    res = run_loop(data, model, cfg)
+    rep = res.report
     assert rep["mode"] == "time"
     assert rep["selected"] == effect and rep["unexplained"] is False, rep["selected_reason"]
     assert rep["final_params"][key] == pytest.approx(size, rel=0.2)
@@ -53,7 +54,7 @@ def test_step_response_with_air_and_other_damping_finds_both(cfg, model):
     """Both dynamic effects at once (0.3 GPa effective bulk modulus and 30 N s/m): both selected,
     both recovered within 20 %, the residual brought to the noise."""
     data, _ = synth.generate(cfg, model, "entrained_air", 3e8, truth_set={"damping.viscous": 30.0}, mode="time")
-    rep = loop.run_loop(data, model, cfg)["report"]
+    rep = run_loop(data, model, cfg).report
     assert sorted(rep["selected_effects"]) == ["damping", "entrained_air"], rep["selected_reason"]
     assert rep["unexplained"] is False and rep["final_norm_rms"] < 1.3
     assert rep["final_params"]["fluid.bulk_modulus"] == pytest.approx(3e8, rel=0.2)
@@ -79,10 +80,10 @@ def test_reference_valve_step_response_noise_only_and_damping():
     m = commands.load_model(SimpleNamespace(model="lut", lut=str(lut), clamp=False), ref)
     opts = {"q0_lpm": 15.0, "q1_lpm": 30.0}
     data, _ = synth.generate(ref, m, None, None, mode="time", time_opts=opts)
-    rep = loop.run_loop(data, m, ref)["report"]
+    rep = run_loop(data, m, ref).report
     assert rep["selected"] is None and rep["unexplained"] is False, rep["selected_reason"]
     data, _ = synth.generate(ref, m, "damping", 20.0, mode="time", time_opts=opts)
-    rep = loop.run_loop(data, m, ref)["report"]
+    rep = run_loop(data, m, ref).report
     assert rep["selected"] == "damping" and rep["unexplained"] is False, rep["selected_reason"]
     assert rep["final_params"]["damping.viscous"] == pytest.approx(20.0, rel=0.1)
 
@@ -93,7 +94,7 @@ def test_flow_input_is_simplified_and_denoised():
     rng = np.random.default_rng(0)
     d = parse_csv("t_s,q_lpm,p_bar,x_mm\n" + "".join(
         f"{ti},{qi * 6e4 * (1 + 0.002 * rng.standard_normal())},9,0.3\n" for ti, qi in zip(t, q)), "ts.csv")
-    sig, n = loop.flow_input(d)
+    sig, n = flow_input(d)
     assert n <= 6  # a step: a handful of knots, not 401 breakpoints
     assert sig(0.001) == pytest.approx(20 / 6e4, rel=5e-4) and sig(0.008) == pytest.approx(40 / 6e4, rel=5e-4)
 
@@ -103,12 +104,12 @@ def test_a_static_effect_in_a_step_response_is_unexplained_and_traced_to_the_sta
     the loop says unexplained, and its reason traces the residual to the steady levels before and
     after the step (p higher than the model in both), i.e. to the static characteristic."""
     data, _ = synth.generate(cfg, model, "preload_error", 165.0, mode="time")
-    rep = loop.run_loop(data, model, cfg)["report"]
+    rep = run_loop(data, model, cfg).report
     assert rep["selected"] is None and rep["unexplained"] is True
     lv = rep["static_levels"]
     assert lv["significant"] and lv["p_before_pct"] < -3 and lv["p_after_pct"] < -3  # model below measured
     assert "static characteristic" in rep["selected_reason"]
     # a dynamic effect leaves the steady levels alone
     data, _ = synth.generate(cfg, model, "entrained_air", 3e8, mode="time")
-    rep = loop.run_loop(data, model, cfg)["report"]
+    rep = run_loop(data, model, cfg).report
     assert rep["selected"] == "entrained_air" and not rep["static_levels"]["significant"]

@@ -10,7 +10,7 @@ Subcommands live next to the code they drive; each module offers
 - here: ``config``, ``cfd ...`` (the steps the Snakefile runs: geometry, mesh,
   solve, post, lut) and ``run`` (the whole workflow through Snakemake);
 - ``valvelut.lumped.commands``: ``simulate``, ``transient``, ``stability``;
-- ``valvelut.lumped.loop``: ``loop``;
+- ``valvelut.lumped.loop.cli``: ``loop``, ``synth``;
 - ``valvelut.pipeline.lut_cli``: ``inspect``, ``export``, ``fields``;
 - ``valvelut.pipeline.study_cli``: ``study`` (mesh study, flow models, 3-D check).
 """
@@ -28,7 +28,7 @@ from . import __version__, config, paths
 from .errors import ValveLutError
 from .io import read_json, write_json
 
-COMMAND_MODULES = ("valvelut.lumped.commands", "valvelut.lumped.loop", "valvelut.pipeline.lut_cli", "valvelut.pipeline.study_cli")
+COMMAND_MODULES = ("valvelut.lumped.commands", "valvelut.lumped.loop.cli", "valvelut.pipeline.lut_cli", "valvelut.pipeline.study_cli")
 
 
 # ----------------------------------------------------------------- config

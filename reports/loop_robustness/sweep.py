@@ -30,7 +30,8 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from valvelut.lumped import effects as fx  # noqa: E402
-from valvelut.lumped import loop, synth  # noqa: E402
+from valvelut.lumped import synth  # noqa: E402
+from valvelut.lumped.loop import run_loop  # noqa: E402
 from valvelut.lumped.forces import clamping  # noqa: E402
 from valvelut.lumped.measured import LPM  # noqa: E402
 from valvelut import config as vconfig  # noqa: E402
@@ -96,7 +97,7 @@ def trial(rng, cfg, model, i: int, keep: Path | None = None, only=None, no_strok
     try:
         with clamping(model, mode == "time"):
             if mode == "held-stroke":
-                x_held = loop.held_strokes(synth.true_config(cfg, effect, size), model, q)
+                x_held = synth.held_strokes(synth.true_config(cfg, effect, size), model, q)
             data, _ = synth.generate(cfg, model, effect, size, mode=mode, q=q, branches=branches, noise=noise,
                                      seed=int(rng.integers(1 << 30)), x_held=x_held, time_opts=time_opts)
     except ValveLutError as e:
@@ -114,12 +115,12 @@ def trial(rng, cfg, model, i: int, keep: Path | None = None, only=None, no_strok
         return None
     t0 = time.perf_counter()
     try:
-        res = loop.run_loop(data, model, cfg, mode="auto", accuracy=noise, workers=1)
+        res = run_loop(data, model, cfg, mode="auto", accuracy=noise, workers=1)
     except ValveLutError as e:
         rec["outcome"] = "error"
         rec["why"] = str(e)[:300]
         return rec
-    rep = res["report"]
+    rep = res.report
     rec["seconds"] = round(time.perf_counter() - t0, 2)
     sel = rep["selected"]
     sel_list = list(rep.get("selected_effects") or ([] if sel is None else [sel]))

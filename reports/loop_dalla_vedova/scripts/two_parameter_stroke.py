@@ -13,7 +13,8 @@ import sys
 import numpy as np
 from scipy.optimize import minimize
 
-from valvelut.lumped import loop, measured, steady
+from valvelut.lumped import measured, steady
+from valvelut.lumped.loop.problem import Problem
 from valvelut.lumped.forces import LutForceModel
 from valvelut.pipeline import lut as plut
 from valvelut import config
@@ -23,7 +24,7 @@ model = LutForceModel(plut.read(config.REFERENCE_LUT))
 model.clamp = True
 data = measured.read_csv(sys.argv[1] if len(sys.argv) > 1 else
                          config.REPO_ROOT.parent / "shared" / "data" / "prv_static_dalla_vedova.csv")
-prob = loop.Problem(data=data, model=model, mode="held-stroke", cfg0=cfg)
+prob = Problem(data=data, model=model, mode="held-stroke", cfg0=cfg)
 ALL = np.arange(data.n)
 
 

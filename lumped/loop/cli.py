@@ -1,0 +1,163 @@
+"""``valvelut loop`` and ``valvelut synth``: argument handling, outputs (report, plots, summary,
+fitted valve file)."""
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+
+from valvelut import config as vconfig
+from valvelut import paths
+from valvelut.errors import ValveLutError
+
+from .. import synth
+from ..commands import parse_floats
+from ..measured import LPM, atomic_write_text, read_csv
+from .model import load_model, smoothed_lut_model
+from .plots import write_plots
+from .report import jsonable, write_report
+from .run import run_loop
+from .summary import markdown_summary, print_summary
+from .thresholds import DEFAULT_ACCURACY, LOO_MAX
+
+
+def _rel(path) -> str:
+    """A path relative to the repository when it lies inside it (reports stay portable)."""
+    return paths.relative_to_checkout(path)
+
+
+def cmd_loop(args) -> int:
+    cfg = vconfig.load(args.valve, args.set)
+    data = read_csv(args.measured)
+    if not (0 < args.accuracy < 0.5):
+        raise ValveLutError(f"--accuracy {args.accuracy:g}: expected a relative accuracy in (0, 0.5), e.g. 0.002")
+    model = load_model(args, cfg)
+    smooth_info = None
+    if args.smooth_lut:
+        model, smooth_info = smoothed_lut_model(model)
+    names = [s.strip() for s in args.effects.split(",") if s.strip()] if args.effects else None
+    log = (lambda m: print(m, file=sys.stderr)) if args.verbose else None
+    if args.max_effects < 1:
+        raise ValveLutError(f"--max-effects {args.max_effects}: must be >= 1")
+    res = run_loop(data, model, cfg, mode=args.mode, accuracy=args.accuracy, effect_names=names, loo=args.loo,
+                   workers=args.workers, max_effects=args.max_effects,
+                   model_uncertainty=args.model_uncertainty == "auto", log=log)
+    rep = res.report
+    if smooth_info:
+        rep["lut_smoothing"] = smooth_info
+    filled = getattr(getattr(model, "lut", None), "filled", None)
+    if filled:
+        rep["lut_filled_points"] = [list(map(float, f)) if isinstance(f, (tuple, list)) else f for f in filled]
+    rep["inputs"] = {"measured": _rel(args.measured), "valve": _rel(args.valve or vconfig.REFERENCE_VALVE),
+                     "force_model": "analytic" if getattr(args, "model", "lut") == "analytic" else
+                     _rel(args.lut or vconfig.REFERENCE_LUT), "set": list(args.set),
+                     "options": {k: getattr(args, k) for k in ("mode", "fill", "smooth_lut", "accuracy", "loo",
+                                                               "model_uncertainty", "max_effects", "effects")}}
+    if args.write_valve:
+        head = [f"valve fitted by `valvelut loop --measured {args.measured}`",
+                f"selected effect: {rep['selected']}; {rep['selected_reason'][:200]}"]
+        if rep["selected"]:
+            for k, v in rep["final_params"].items():
+                head.append(f"{k} = {v:.6g} (fitted)")
+        vconfig.write_valve(args.write_valve, res.cfg_final, head)
+        rep["valve_written"] = str(args.write_valve)
+    if args.plots:
+        rep["plots"] = write_plots(res, args.plots)
+    if args.report:
+        write_report(args.report, rep)
+    if args.summary:
+        atomic_write_text(args.summary, markdown_summary(rep))
+    print_summary(rep)
+    return 0
+
+
+def cmd_synth(args) -> int:
+    cfg = vconfig.load(args.valve, args.set)
+    model = load_model(args, cfg)
+    q = [float(v) * LPM for v in args.q_lpm.split(",")] if args.q_lpm else None
+    x_held = None
+    if args.mode == "held-stroke":
+        qq = np.asarray(q) if q is not None else np.linspace(10.0, 65.0, args.n) * LPM
+        if args.x_mm == "auto":  # set on the true valve, so that its pressures stay inside the table
+            x_held = synth.held_strokes(synth.true_config(cfg, args.effect, args.size, args.truth_set), model, qq)
+        else:
+            x_held = np.asarray(parse_floats(args.x_mm, "--x-mm", positive=True)) * 1e-3
+            if x_held.size == 1:
+                x_held = np.full(qq.size, float(x_held[0]))
+            if x_held.size != qq.size:
+                raise ValveLutError(f"--x-mm: {x_held.size} strokes for {qq.size} flows")
+        q = qq
+    time_opts = {k: v for k, v in (("q0_lpm", args.q0_lpm), ("q1_lpm", args.q1_lpm),
+                                   ("t_step", None if args.t_step_ms is None else args.t_step_ms * 1e-3),
+                                   ("t_end", None if args.t_end_ms is None else args.t_end_ms * 1e-3)) if v is not None}
+    data, truth = synth.generate(cfg, model, effect=args.effect, size=args.size, truth_set=args.truth_set,
+                                 mode=args.mode, q=q, n=args.n, branches=args.branches, noise=args.noise,
+                                 seed=args.seed, x_held=x_held, time_opts=time_opts)
+    data.write_csv(args.out)
+    if getattr(model, "clamped", 0):
+        truth["clamped_queries"] = int(model.clamped)
+        print(f"valvelut: warning: {model.clamped} LUT queries clamped to the table edge (--clamp)", file=sys.stderr)
+    print(json.dumps(jsonable(truth)))
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("loop", help="closed loop: compare with measured data, find and add the missing effect")
+    p.add_argument("--measured", required=True,
+                   help="measured CSV (q_lpm,p_bar[,x_mm][,direction][,t_s]; without x_mm p is fitted alone; "
+                        "without direction a loop logged in time order takes its branches from the row order)")
+    p.add_argument("--valve", help="valve definition TOML (default: cases/reference_prv.toml)")
+    p.add_argument("--lut", help="LUT HDF5 (default: luts/reference_prv.h5)")
+    p.add_argument("--model", choices=("lut", "analytic"), default="lut",
+                   help="force model: CFD table (default) or the seed paper's formulas")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)")
+    p.add_argument("--fill", choices=("nearest", "linear"),
+                   help="read a LUT with failed CFD points, filling them along the stroke (reported)")
+    p.add_argument("--smooth-lut", action="store_true",
+                   help="use a weighted smooth surface through the CFD points (polynomial in x, ln dp; degree "
+                        "by leave-one-out over the table) instead of interpolating every point (reported)")
+    p.add_argument("--report", help="write the report JSON here")
+    p.add_argument("--plots", help="write PNG plots into this folder")
+    p.add_argument("--summary", help="write a Markdown summary of the report here")
+    p.add_argument("--mode", choices=("auto", "spring", "held-stroke", "time"), default="auto")
+    p.add_argument("--write-valve", help="write the valve file with the selected effect's fitted parameters")
+    p.add_argument("--effects", help="comma-separated candidate effects (default: the whole library)")
+    p.add_argument("--accuracy", type=float, default=DEFAULT_ACCURACY,
+                   help="relative instrument accuracy of Q, p, x readings (default 0.002)")
+    p.add_argument("--loo", choices=("auto", "on", "off"), default="auto",
+                   help=f"leave-one-out scoring (auto: data sets up to {LOO_MAX} points)")
+    p.add_argument("--model-uncertainty", choices=("auto", "off"), default="auto",
+                   help="add the LUT's own Cd uncertainty (table uncertainty_cd) to the noise level (auto)")
+    p.add_argument("--max-effects", type=int, default=2,
+                   help="effects added at most (a further one only while a significant residual remains; when no "
+                        "single effect explains the data, pairs are fitted jointly)")
+    p.add_argument("--workers", type=int, default=None, help="processes for the candidate fits (default: 1, up to 4 for large data sets)")
+    p.add_argument("--verbose", "-v", action="store_true")
+    p.set_defaults(func=cmd_loop, clamp=False)
+
+    p = subparsers.add_parser("synth", help="synthetic measured data: the model plus one effect plus noise")
+    p.add_argument("--valve")
+    p.add_argument("--lut")
+    p.add_argument("--model", choices=("lut", "analytic"), default="lut")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--effect", help="effect of the library to add (see lumped/effects.py)")
+    p.add_argument("--size", type=float, help="the effect's parameter value (SI, its config key)")
+    p.add_argument("--truth-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="any other parameter change in the 'true' valve (e.g. an effect outside the library)")
+    p.add_argument("--mode", choices=("spring", "held-stroke", "time"), default="spring")
+    p.add_argument("--q-lpm", help="flows [l/min], comma-separated (default: --n points 10..65 l/min)")
+    p.add_argument("--n", type=int, default=50)
+    p.add_argument("--branches", action="store_true", help="up and down branch (a loop)")
+    p.add_argument("--noise", type=float, default=0.002, help="relative noise on Q, p, x (default 0.002)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--x-mm", default="auto",
+                   help="held-stroke mode: the true strokes, mm (one, or one per flow), or 'auto' (default): "
+                        "set so that the pressure rises evenly with the flow across the model's range")
+    p.add_argument("--q0-lpm", type=float, help="time mode: flow before the step, l/min (default 20)")
+    p.add_argument("--q1-lpm", type=float, help="time mode: flow after the step, l/min (default 40)")
+    p.add_argument("--t-step-ms", type=float, help="time mode: time of the step, ms (default 2)")
+    p.add_argument("--t-end-ms", type=float, help="time mode: end of the record, ms (default 10)")
+    p.add_argument("--clamp", action="store_true", help="clamp LUT queries outside the table (counted) instead of refusing")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_synth)

@@ -1,0 +1,58 @@
+"""Mode detection: ``spring``, ``held-stroke`` or ``time`` (see the package doc)."""
+from __future__ import annotations
+
+import numpy as np
+
+from valvelut.errors import ValveLutError
+
+from .. import steady
+from ..forces import adapt
+from ..measured import Measured
+
+
+def detect_mode(data: Measured, cfg: dict, model) -> tuple[str, str]:
+    """(mode, reason): ``time`` / ``held-stroke`` / ``spring`` (see module doc)."""
+    if data.is_time_series:
+        return "time", "the file has a t_s column (time series)"
+    if not data.has_x:
+        return "spring", ("the file has no stroke column (x_mm): a pressure-flow characteristic of the valve on its "
+                          "spring, fitted on p alone")
+    m = adapt(model, cfg)
+    xt = np.maximum(data.x - cfg["sensor"]["stroke_offset"], 0.0)
+    dp = np.maximum(data.p - steady.outlet_pressure(cfg, data.q), 1.0)
+    f = np.asarray(m.force(xt, dp, "quiet"), float)
+    k = cfg["spring"]["stiffness"]
+    fs = cfg["spring"]["preload"] + k * xt
+    spreads = []
+    for b in ("up", "down"):
+        sel = data.directions() == b
+        if np.count_nonzero(sel) >= 2:
+            spreads.append((float(np.ptp(f[sel])), float(k * np.ptp(xt[sel]))))
+    if not spreads:
+        return "spring", "a single point: assumed to float on the spring"
+    df = max(s[0] for s in spreads)
+    ds = max(s[1] for s in spreads)
+    tol = 3.0 * ds + 0.05 * float(np.mean(fs))
+    if df > tol:
+        return "held-stroke", (f"the fluid force implied by the measured strokes and pressures changes by {df:.1f} N "
+                               f"over the data, the spring force only by {ds:.1f} N (k = {k:g} N/m): no spring "
+                               f"equilibrium, the stroke was held (orifice mode: p from Q and x, no spring)")
+    return "spring", (f"the fluid force implied by the data changes by {df:.1f} N, the spring force by {ds:.1f} N: "
+                      f"consistent with a spring equilibrium")
+
+
+def resolve_mode(data: Measured, cfg: dict, model, mode: str) -> tuple[str, str]:
+    """(mode, reason) for the ``--mode`` given: detected for ``auto``, else checked against the data."""
+    if data.n < 2:
+        raise ValveLutError(f"{data.source}: {data.n} data row(s); the closed loop needs at least 2 (and more to tell "
+                            f"an effect from noise)")
+    if mode == "auto":
+        return detect_mode(data, cfg, model)
+    if mode == "time" and not data.is_time_series:
+        raise ValveLutError(f"{data.source}: --mode time needs a t_s column")
+    if mode != "time" and data.is_time_series:
+        raise ValveLutError(f"{data.source}: the file has a t_s column (a time series); use --mode time or auto")
+    if mode == "held-stroke" and not data.has_x:
+        raise ValveLutError(f"{data.source}: --mode held-stroke needs the stroke column x_mm (the stroke is the "
+                            f"input of an orifice point)")
+    return mode, "given by --mode"

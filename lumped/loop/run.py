@@ -1,0 +1,200 @@
+"""``run_loop``: the closed loop as a pipeline of named steps (see the package doc)."""
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import effects as fx
+from ..forces import clamping
+from ..measured import Measured
+from . import explain
+from .baseline import Baseline, evaluate_baseline
+from .candidates import candidate_round
+from .fit import param_intervals, param_values
+from .mode import resolve_mode
+from .problem import Problem
+from .reference import flow_area_check, free_orifice_of
+from .report import HELD_STROKE_NOTE, core_report, per_point
+from .scoring import chi2_sf, error_summary, norm_rms, within_noise
+from .select import Selection, select
+from .stepresponse import identify_dynamics, static_levels, step_features
+from .thresholds import DEFAULT_ACCURACY
+
+
+@dataclass
+class LoopOptions:
+    """The options of one run (``run_loop``'s keywords)."""
+
+    mode: str = "auto"
+    accuracy: float = DEFAULT_ACCURACY
+    effect_names: list | None = None
+    loo: str = "auto"
+    workers: int | None = None
+    time_opts: dict | None = None
+    max_effects: int = 2
+    model_uncertainty: bool = True
+
+
+@dataclass
+class LoopResult:
+    """What a run gives: the report and what the plots and the valve file need."""
+
+    report: dict
+    prob: Problem
+    cfg0: dict
+    cfg_final: dict
+    pred0: tuple  # declared model (p, x) at the data
+    pred1: tuple  # final model
+    rows: list  # the first round's candidates, best first (with their fits under "_fit")
+
+
+@dataclass
+class FinalModel:
+    """The selected model (or the declared one) evaluated afresh at the data."""
+
+    cfg: dict
+    p: np.ndarray
+    x: np.ndarray
+    ep: np.ndarray
+    ex: np.ndarray
+    chi2: float
+    clamped: int
+    norm_rms: float
+    chi2_p: float
+    unexplained: bool
+
+
+def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: float = DEFAULT_ACCURACY,
+             effect_names=None, loo: str = "auto", workers: int | None = None, time_opts: dict | None = None,
+             max_effects: int = 2, model_uncertainty: bool = True, log=None) -> LoopResult:
+    """The whole loop; returns the report and the objects needed for plots/valve file.
+
+    The fits may wander outside the CFD table, so the model clamps (and counts) while the loop runs;
+    its ``clamp`` setting is restored afterwards (a caller that then makes data with it still gets
+    an error outside the table, not a silent clamp)."""
+    opts = LoopOptions(mode, accuracy, effect_names, loo, workers, time_opts, max_effects, model_uncertainty)
+    with clamping(model, True):  # the final evaluation reports the clamps
+        return run_steps(data, model, cfg0, opts, log or (lambda msg: None))
+
+
+def run_steps(data: Measured, model, cfg0: dict, opts: LoopOptions, log) -> LoopResult:
+    """Mode, baseline, candidates, selection, final model, explanation, report."""
+    t0 = time.perf_counter()
+    prob, mode_reason = set_up(data, model, cfg0, opts, log)
+    base = evaluate_baseline(prob, cfg0, opts.loo, log)
+    cands, excluded = fx.candidates(prob.mode, data.has_branches, opts.effect_names, has_x=data.has_x)
+    rows = candidate_round(prob, cands, cfg0, base, opts.workers)
+    sel = select(prob, rows, cands, cfg0, base, opts.max_effects)
+    fin = evaluate_final(prob, cfg0, sel, base)
+    reason = explain.selected_reason(prob, rows, sel, base, cfg0, fin.unexplained)
+    report = core_report(prob, mode_reason, base, rows, sel, fin, excluded, reason)
+    add_held_stroke_checks(report, prob, cfg0, base)
+    add_final_details(report, prob, cfg0, base, sel, fin)
+    if prob.mode == "time":
+        add_time_series(report, prob, cfg0, base, sel, fin)
+    add_discriminating_points(report, prob, rows, sel, fin)
+    if prob.model_uncertainty and "model_cd_pct" in base.noise and not sel.selected:
+        check_against_instruments(report, data, model, cfg0, opts, prob.mode)
+    report["seconds"] = time.perf_counter() - t0
+    return LoopResult(report, prob, cfg0, fin.cfg, (base.p, base.x), (fin.p, fin.x), rows)
+
+
+def set_up(data: Measured, model, cfg0: dict, opts: LoopOptions, log) -> tuple[Problem, str]:
+    """(the problem, why this mode)."""
+    mode, mode_reason = resolve_mode(data, cfg0, model, opts.mode)
+    log(f"mode: {mode} ({mode_reason})")
+    prob = Problem(data=data, model=model, mode=mode, cfg0=cfg0, accuracy=opts.accuracy,
+                   time_opts=opts.time_opts or {}, model_uncertainty=opts.model_uncertainty)
+    return prob, mode_reason
+
+
+def evaluate_final(prob: Problem, cfg0: dict, sel: Selection, base: Baseline) -> FinalModel:
+    """The final model at the data, evaluated afresh so that its clamped table queries are counted."""
+    model = prob.model
+    cfg_final = sel.final_fit.cfg if sel.final_fit else cfg0
+    if hasattr(model, "clamped"):
+        model.clamped = 0
+    prob.clear_cache()
+    p1, x1 = prob.predict(cfg_final)
+    clamped = int(getattr(model, "clamped", 0))
+    ep1, ex1 = prob.rel_errors(p1, x1)
+    r1 = prob.residuals(cfg_final)
+    chi2_1 = float(r1 @ r1)
+    dof1 = base.n_res - (sel.final_fit.k if sel.final_fit else 0)
+    return FinalModel(cfg_final, p1, x1, ep1, ex1, chi2_1, clamped, norm_rms(chi2_1, dof1), chi2_sf(chi2_1, dof1),
+                      not within_noise(chi2_1, dof1, base.noise_var))
+
+
+def add_held_stroke_checks(report: dict, prob: Problem, cfg0: dict, base: Baseline) -> None:
+    """Held stroke: the flow-area line and the free-orifice reference (what the data alone allow)."""
+    if prob.mode != "held-stroke":
+        return
+    data = prob.data
+    if data.n >= 2:
+        report["flow_area_check"] = flow_area_check(data, cfg0)
+        report["free_orifice"] = free_orifice_of(data, cfg0, base.use_loo)
+    report["mode_note"] = HELD_STROKE_NOTE
+
+
+def add_final_details(report: dict, prob: Problem, cfg0: dict, base: Baseline, sel: Selection,
+                      fin: FinalModel) -> None:
+    """Leave-one-out errors, the per-point table, the fitted parameters and their intervals."""
+    use_loo, final_fit = base.use_loo, sel.final_fit
+    if use_loo:
+        report["final_loo"] = (error_summary(sel.chain_loo["ep"], sel.chain_loo["ex"]) if final_fit
+                               else error_summary(fin.ep, fin.ex))
+    report["per_point"] = per_point(prob, base.ep, base.ex, fin.ep, fin.ex, base.p, base.x, fin.p, fin.x,
+                                    sel.chain_loo if (use_loo and final_fit) else None)
+    if final_fit:
+        report["final_params"] = param_values(sel.chain, cfg0, final_fit.u, prob.ctx)
+        report["final_params_uncertainty"] = param_intervals(prob, final_fit, cfg0)
+        report["selected_reason"] = explain.open_interval_note(report["selected_reason"],
+                                                               report["final_params_uncertainty"])
+
+
+def add_time_series(report: dict, prob: Problem, cfg0: dict, base: Baseline, sel: Selection,
+                    fin: FinalModel) -> None:
+    """Step response: capacity and damping identified, step features, steady levels."""
+    chain, final_fit = sel.chain, sel.final_fit
+    u_sel = {e.name: u for e, u in zip(chain, np.split(final_fit.u, np.cumsum([len(c.params) for c in chain])[:-1]))} \
+        if final_fit else {}
+    st = [np.zeros(2), np.array([float(u_sel.get("entrained_air", [0.0])[0]), float(u_sel.get("damping", [0.0])[0])])]
+    report["dynamics_identified"] = identify_dynamics(prob, cfg0, base.noise_var, starts=st)
+    tf0 = step_features(prob, base.p, base.x)
+    report["step_features"] = {"measured": tf0["measured"], "declared_model": tf0["model"],
+                               "final_model": step_features(prob, fin.p, fin.x)["model"]}
+    lv = static_levels(prob, fin.ep, fin.ex)
+    report["static_levels"] = lv
+    if lv["significant"] and fin.unexplained:
+        report["selected_reason"] = explain.static_levels_note(report["selected_reason"], lv)
+
+
+def add_discriminating_points(report: dict, prob: Problem, rows: list, sel: Selection, fin: FinalModel) -> None:
+    """Where a further measurement would tell the single selected effect from the runners-up the data
+    cannot rule out."""
+    if not (sel.selected and sel.pair is None and len(sel.chain) == 1):
+        return
+    named = sel.ambiguous + [a["effect"] for a in sel.also]
+    alts = [r for r in rows[1:] if r["effect"] in named]
+    if not alts:
+        return
+    report["discriminating_points"] = explain.discriminating_points(prob, fin.cfg, [(r["effect"], r["_fit"].cfg)
+                                                                                  for r in alts])
+    report["selected_reason"] = explain.discriminating_note(report["selected_reason"],
+                                                            report["discriminating_points"], prob.mode)
+
+
+def check_against_instruments(report: dict, data: Measured, model, cfg0: dict, opts: LoopOptions, mode: str) -> None:
+    """Nothing selected with the CFD table's own uncertainty in the noise level: what the same data
+    say against the instruments alone (the table taken as exact; a second run of the loop in the
+    mode found), so that an effect the table's uncertainty hides is named, not lost."""
+    sub_opts = dataclasses.replace(opts, mode=mode, model_uncertainty=False)
+    sr = run_loop(data, model, cfg0, **dataclasses.asdict(sub_opts)).report
+    report["against_instruments_only"] = {
+        "selected": sr["selected"], "selected_effects": sr["selected_effects"], "unexplained": sr["unexplained"],
+        "final": sr["final"], "final_params": sr.get("final_params"), "noise_p_pct": sr["noise"]["p_pct"],
+        "noise_x_pct": sr["noise"]["x_pct"]}
+    report["selected_reason"] = explain.instruments_only_note(report["selected_reason"], report["noise"], sr)
