@@ -8,7 +8,7 @@ the instrument accuracy of seed b).
 
 Modes: ``spring`` (the poppet on its spring; optional up and down branches), ``held-stroke`` (seed
 a's bench: the stroke is set by a screw, rising with the flow from ``x_lo`` to ``x_hi``), ``time``
-(a flow step, sampled in time).
+(a flow step, sampled in time).  :func:`held_strokes`: the strokes a held-stroke bench would set.
 """
 from __future__ import annotations
 

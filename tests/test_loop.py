@@ -6,7 +6,6 @@ scale error, a flow-meter gain error) are reported as unexplained. Static data w
 branches, and held-stroke (orifice) data. Time series: tests/test_loop_time.py.
 """
 import json
-import math
 
 import numpy as np
 import pytest

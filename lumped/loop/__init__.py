@@ -44,7 +44,7 @@ Modules, in the order of the pipeline (:func:`run.run_loop`, re-exported here):
 - ``fit``         least squares, the one finite-difference Jacobian, signatures, parameter intervals
 - ``scoring``     AICc / BIC, leave-one-out, error summaries, ``within_noise``
 - ``candidates``  the first round (every effect alone, process pool for large data sets)
-- ``select``      single / pair / greedy selection, ambiguous_with, also_consistent (``Selection``)
+- ``selection``   single / pair / greedy selection, ambiguous_with, also_consistent (``Selection``)
 - ``stepresponse`` step features, steady levels, capacity and damping of a time series
 - ``reference``   held stroke: flow-area line, free orifice (the data alone)
 - ``explain``     the reason in prose, discriminating points; ``labels`` formatting helpers

@@ -13,7 +13,7 @@ from .baseline import Baseline
 from .labels import fmt_ms, pct, size_label
 from .problem import Problem
 from .scoring import norm_rms, within_noise
-from .select import Selection
+from .selection import Selection
 from .stepresponse import step_features
 from .thresholds import AMBIGUOUS, EXPLAINED_MIN, SELECT_MARGIN
 

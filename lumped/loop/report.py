@@ -10,7 +10,7 @@ from ..measured import BAR, LPM, MM, atomic_write_text
 from . import thresholds
 from .baseline import Baseline
 from .scoring import error_summary, norm_rms
-from .select import Selection
+from .selection import Selection
 
 HELD_STROKE_NOTE = ("held-stroke (orifice) mode: the stroke is imposed, p is predicted from the measured Q and x "
                     "through the model's orifice relation, and the model stroke is the one that passes the "

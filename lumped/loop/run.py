@@ -19,7 +19,7 @@ from .problem import Problem
 from .reference import flow_area_check, free_orifice_of
 from .report import HELD_STROKE_NOTE, core_report, per_point
 from .scoring import chi2_sf, error_summary, norm_rms, within_noise
-from .select import Selection, select
+from .selection import Selection, select
 from .stepresponse import identify_dynamics, static_levels, step_features
 from .thresholds import DEFAULT_ACCURACY
 
