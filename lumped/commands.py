@@ -35,6 +35,7 @@ from pathlib import Path
 
 from valvelut import config
 from valvelut.errors import ValveLutError
+from valvelut.valve import check_same_geometry
 from valvelut.io import atomic_write
 
 from .steady import BAR, LPM, MM  # noqa: E402  (one place for the CLI units)
@@ -70,15 +71,8 @@ def load_model(args, cfg: dict):
         raise ValveLutError(f"{path}: LUT file not found (use --lut FILE or --model analytic)")
     lut = lutfile.read(path)
     model = LutForceModel(lut, clamp=bool(getattr(args, "clamp", False)))
-    _check_geometry(cfg, lut.valve, path)
+    check_same_geometry(cfg, lut.valve, path)
     return model
-
-
-def _check_geometry(cfg: dict, valve: dict, path) -> None:
-    for key, val in cfg["geometry"].items():
-        ref = valve.get("geometry", {}).get(key)
-        if isinstance(val, float) and isinstance(ref, (int, float)) and abs(val - ref) > 1e-9 * max(abs(ref), 1e-12):
-            raise ValveLutError(f"{path}: LUT computed for geometry.{key}={ref:g}, the valve has {val:g}")
 
 
 def _rows_to_csv(rows: list[dict]) -> str:

@@ -162,7 +162,7 @@ def test_every_lazy_handler_names_a_function_that_exists():
 
 
 def test_loop_option_defaults_are_the_loops_own():
-    from valvelut.lumped import loop
+    from valvelut.lumped.loop import thresholds as loop
 
     assert cli_args.DEFAULT_ACCURACY == loop.DEFAULT_ACCURACY
     assert cli_args.LOO_MAX == loop.LOO_MAX

@@ -216,4 +216,4 @@ def closed_loop(measured: PathLike, valve: ValveDefinition | None = None, lut: L
     data = read_csv(measured)
     res = loop.run_loop(data, force_model(valve, lut), valve.config, mode=mode,
                         effect_names=list(effects) if effects else None, workers=workers)
-    return LoopResult(report=res["report"], valve=ValveDefinition(res["cfg_final"]))
+    return LoopResult(report=res.report, valve=ValveDefinition(res.cfg_final))

@@ -12,7 +12,7 @@ implementation is imported when that command runs.  The commands:
 - here: ``config``, ``cfd ...`` (the steps the Snakefile runs: geometry, mesh,
   solve, post, lut) and ``run`` (the whole workflow through Snakemake);
 - ``simulate``, ``transient``, ``stability`` (``valvelut.lumped.commands``) and ``loop``, ``synth``
-  (``valvelut.lumped.loop``): options in ``valvelut.cli_args``, handlers imported on dispatch;
+  (``valvelut.lumped.loop.cli``): options in ``valvelut.cli_args``, handlers imported on dispatch;
 - ``valvelut.pipeline.lut_cli``: ``inspect``, ``export``, ``fields``;
 - ``valvelut.pipeline.study_cli``: ``study`` (mesh study, flow models, 3-D check); both modules
   are light (their handlers import the pipeline when they run) and offer ``register(subparsers)``.

@@ -11,10 +11,10 @@ from __future__ import annotations
 import importlib
 
 LUMPED = "valvelut.lumped.commands"
-LOOP = "valvelut.lumped.loop"
+LOOP = "valvelut.lumped.loop.cli"
 
-# defaults shown in the loop's options; the same values as valvelut.lumped.loop.DEFAULT_ACCURACY and
-# LOO_MAX (tests/test_errors.py checks), written here so that the parser does not import the loop
+# defaults shown in the loop's options; the same values as valvelut.lumped.loop.thresholds.DEFAULT_ACCURACY
+# and LOO_MAX (tests/test_errors.py checks), written here so that the parser does not import the loop
 DEFAULT_ACCURACY = 0.002
 LOO_MAX = 12
 
