@@ -12,20 +12,18 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from valvelut import config, lutfile, paths
+from valvelut.lumped import synth
+from valvelut.lumped.loop import run_loop
+from valvelut.lumped.loop.plots import write_plots
+from valvelut.lumped.loop.report import write_report
+from valvelut.lumped.measured import read_csv
 
-from valvelut.lumped import synth  # noqa: E402
-from valvelut.lumped.loop import run_loop  # noqa: E402
-from valvelut.lumped.loop.plots import write_plots  # noqa: E402
-from valvelut.lumped.loop.report import write_report  # noqa: E402
-from valvelut.lumped.measured import read_csv  # noqa: E402
-from valvelut import config  # noqa: E402
-from valvelut import lutfile
+SEED_CSV = (paths.checkout_root() or Path.cwd()) / "data" / "prv_static_dalla_vedova.csv"
 
 
 def model_for(cfg):
@@ -69,7 +67,7 @@ def main(argv=None):
         data, _ = synth.generate(cfg, model, n=50, **kw)
         datasets.append((name, data))
     datasets.append(("seed table 3 (4 pts, held-stroke, leave-one-out)",
-                     read_csv("/work/shared/data/prv_static_dalla_vedova.csv")))
+                     read_csv(SEED_CSV)))
     # a step response (401 samples over 10 ms, 0.2 l upstream): transient fits, not part of the 10 s target
     cfg_t = config.apply_overrides(cfg, {"hydraulics.volume": 2e-4})
     data_t, _ = synth.generate(cfg_t, model, "entrained_air", 3e8, mode="time")

@@ -6,7 +6,7 @@ the seat diameter d that matches the data's flow area and the stroke x0 at which
 Cd is assumed to depend on d only weakly (through the Reynolds number), so one iteration
 (CFD at a guessed d -> fit -> CFD at the fitted d) suffices.
 
-    python scripts/calibrate_seat.py [--lut luts/reference_prv.h5] [--measured ../shared/data/...csv]
+    python scripts/calibrate_seat.py [--lut luts/reference_prv.h5] [--measured data/...csv]
 """
 import argparse
 from pathlib import Path

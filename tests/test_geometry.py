@@ -9,18 +9,10 @@ from hypothesis import strategies as st
 import valvelut.config as vc
 from valvelut.pipeline import geometry
 from valvelut.errors import ValveLutError
-
+from conftest import TEST_GEOMETRY
 
 # Fixed test geometry (the reference valve's dimensions may change; these tests check formulas).
-TEST_GEOMETRY = {"geometry.seat_diameter": 16e-3, "geometry.poppet_diameter": 22e-3,
-                 "geometry.chamber_diameter": 32e-3, "geometry.inlet_length": 16e-3,
-                 "geometry.chamber_length": 20e-3, "geometry.cone_half_angle_deg": 45.0,
-                 "geometry.stem_diameter": 0.0}
-
-
-@pytest.fixture(scope="module")
-def cfg():
-    return vc.load(overrides=TEST_GEOMETRY)
+pytestmark = pytest.mark.valve("test-geometry")
 
 
 def _analytic_fluid_volume(cfg, x):

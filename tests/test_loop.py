@@ -16,17 +16,12 @@ from valvelut.lumped.loop import run_loop, thresholds
 from valvelut.lumped.loop.report import jsonable
 from valvelut import config
 
+pytestmark = pytest.mark.valve("test-valve")
+
 NOISE = 0.002
 
 
 # a fixed test valve (independent of the reference valve's evolving choices)
-TEST_VALVE = {"geometry": {"seat_diameter": 16e-3, "poppet_diameter": 22e-3, "chamber_diameter": 32e-3},
-              "spring": {"stiffness": 9150.0, "preload": 150.0}}
-
-
-@pytest.fixture(scope="module")
-def cfg():
-    return config.resolve(TEST_VALVE, "test valve")
 
 
 @pytest.fixture(scope="module")

@@ -8,8 +8,9 @@ import pytest
 from valvelut import config
 from valvelut.cli import main
 from valvelut import lutfile
+from conftest import SEED_DATA
 
-SEED = "/work/shared/data/prv_static_dalla_vedova.csv"
+SEED = str(SEED_DATA / "prv_static_dalla_vedova.csv")
 
 
 def run(*args):

@@ -4,8 +4,9 @@ import pytest
 
 from valvelut.lumped.measured import parse_csv, read_csv
 from valvelut.errors import ValveLutError
+from conftest import SEED_DATA
 
-SEED = "/work/shared/data/prv_static_dalla_vedova.csv"
+SEED = str(SEED_DATA / "prv_static_dalla_vedova.csv")
 
 
 def test_seed_table_reads_in_si_units():

@@ -13,15 +13,12 @@ from valvelut.lumped.loop import run_loop
 from valvelut.lumped.loop.report import jsonable
 from valvelut.lumped.loop.summary import markdown_summary
 from valvelut.lumped.measured import Measured, parse_csv
-from valvelut import config
+
+pytestmark = pytest.mark.valve("test-valve")
 
 NOISE = 0.002
 
 
-@pytest.fixture(scope="module")
-def cfg():  # the test valve of test_loop.py
-    return config.resolve({"geometry": {"seat_diameter": 16e-3, "poppet_diameter": 22e-3, "chamber_diameter": 32e-3},
-                           "spring": {"stiffness": 9150.0, "preload": 150.0}}, "test valve")
 
 
 @pytest.fixture(scope="module")

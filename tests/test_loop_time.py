@@ -13,13 +13,10 @@ from valvelut.lumped.timeseries import flow_input
 from valvelut.lumped.measured import parse_csv
 from valvelut import config
 
+pytestmark = pytest.mark.valve("test-valve", {"hydraulics.volume": 2e-4})
 
 
-@pytest.fixture(scope="module")
-def cfg():
-    raw = {"geometry": {"seat_diameter": 16e-3, "poppet_diameter": 22e-3, "chamber_diameter": 32e-3},
-           "spring": {"stiffness": 9150.0, "preload": 150.0}, "hydraulics": {"volume": 2e-4}}
-    return config.resolve(raw, "test valve")
+
 
 
 @pytest.fixture(scope="module")

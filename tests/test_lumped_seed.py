@@ -8,15 +8,15 @@ for the spring-loaded characteristic and for the held-stroke orifice points of t
 reference geometry (d = 16 mm, preload 150 N) is a stand-in for the paper's unpublished Fig. 4.
 """
 import csv
-from pathlib import Path
 
 import pytest
 
 from valvelut.lumped import steady
 from valvelut.lumped.forces import AnalyticForceModel
 from valvelut import config
+from conftest import SEED_DATA
 
-DATA = Path("/work/shared/data/prv_static_dalla_vedova.csv")
+DATA = SEED_DATA / "prv_static_dalla_vedova.csv"
 LPM = steady.LPM
 
 

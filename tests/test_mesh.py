@@ -10,8 +10,11 @@ import pytest
 import valvelut.config as vc
 from valvelut.pipeline import foam, geometry, mesh
 from valvelut.errors import CaseFailedError, ValveLutError
+from conftest import TEST_GEOMETRY
 
-pytestmark = pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")
+pytestmark = [pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed"),
+              # fixed test geometry (the reference valve's dimensions may change; these tests check formulas)
+              pytest.mark.valve("test-geometry", {"mesh.refinement": 1.0})]
 
 CONTRACT_KEYS = {"cells", "cells_across_gap", "max_non_orthogonality", "max_skewness", "max_aspect_ratio",
                  "check_mesh_ok", "wedge_angle_deg", "stroke", "gap"}
@@ -57,18 +60,6 @@ def face_area_vector(p):
 
 
 # ------------------------------------------------------------ fixtures
-
-# Fixed test geometry (the reference valve's dimensions may change; these tests check formulas).
-TEST_GEOMETRY = {"geometry.seat_diameter": 16e-3, "geometry.poppet_diameter": 22e-3,
-                 "geometry.chamber_diameter": 32e-3, "geometry.inlet_length": 16e-3,
-                 "geometry.chamber_length": 20e-3, "geometry.cone_half_angle_deg": 45.0,
-                 "geometry.stem_diameter": 0.0, "mesh.refinement": 1.0}
-
-
-@pytest.fixture(scope="module")
-def cfg():
-    return vc.load(overrides=TEST_GEOMETRY)
-
 
 @pytest.fixture(scope="module")
 def built(cfg, tmp_path_factory):

@@ -9,11 +9,6 @@ from valvelut.pipeline.geometry import profile
 from valvelut.valve import Valve, wedge_scale
 
 
-@pytest.fixture
-def cfg():
-    return config.load()
-
-
 def test_reference_valve_areas(cfg):
     """d = 21.3 mm, no stem: A_seat = pi/4 d^2 = 3.5633e-4 m2; A(1 mm) = pi d x = 6.6916e-5 m2."""
     v = Valve.from_config(cfg)
