@@ -105,8 +105,9 @@ def test_config_schema_declares_every_key_with_description_and_default():
 
 
 def test_every_rule_declares_threads_and_resources(tmp_path):
-    """threads in the Snakefile, and mem_mb and runtime as the scheduler sees them, on every rule."""
-    text = (ROOT / "Snakefile").read_text()
+    """threads in the Snakefile (workflow/Snakefile, workflow/rules/*.smk), and mem_mb and runtime as the scheduler sees them, on every rule."""
+    text = "\n".join(f.read_text() for f in [ROOT / "workflow" / "Snakefile",
+                                              *sorted((ROOT / "workflow" / "rules").glob("*.smk"))])
     rules = dict(re.findall(r"^rule (\w+):\n((?:(?:    .*)?\n)+?)(?=^\S|\Z)", text, re.M))
     rules.pop("all")
     assert set(rules) == {"geometry", "mesh", "solve", "post", "lut", "characteristic", "plots"}
