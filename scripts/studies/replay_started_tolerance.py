@@ -2,13 +2,13 @@
 the started cases (docs/cfd_fidelity.md section 6): where each case would have stopped, and how far
 its means of flow and force would be from those it reported.
 
-    .venv/bin/python reports/cfd_fidelity/scripts/replay_started_tolerance.py SWEEP_DIR 1.5e-3 [2e-3 ...]
+    .venv/bin/python scripts/studies/replay_started_tolerance.py SWEEP_DIR 1.5e-3 [2e-3 ...]
 
 SWEEP_DIR: a cfd-<hash> folder of the workflow (x*/dp*/ cases with postProcessing/).
 """
+import argparse
 import glob
 import json
-import sys
 
 from valvelut.pipeline import solve, study
 from valvelut import config
@@ -39,4 +39,8 @@ def main(sweep: str, tolerances: list[float]) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], [float(v) for v in sys.argv[2:]])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("sweep", help="a cfd-<hash> folder of the workflow")
+    ap.add_argument("tolerances", nargs="+", type=float, help="sem tolerances of the started cases")
+    args = ap.parse_args()
+    main(args.sweep, args.tolerances)

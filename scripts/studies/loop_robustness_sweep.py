@@ -7,7 +7,9 @@ noise to large), makes synthetic data with the reference valve and its CFD table
 (``valvelut.lumped.loop.run_loop``, what ``valvelut loop`` does) and records what it selected, the size it
 recovered and the error left.
 
-    .venv/bin/python reports/loop_robustness/sweep.py --trials 120 --seed 1 --out reports/loop_robustness/sweep.json
+    .venv/bin/python scripts/studies/loop_robustness_sweep.py --trials 120 --seed 1 --out reports/loop_robustness/sweep.json
+
+(run from the repository, or give it with --root: --out and --keep are relative to it)
 
 A trial counts as *found* when the loop selects the effect put in (alone or in a pair), *not_visible*
 when it selects nothing and the declared model already fits the data within the noise (normalised
@@ -26,15 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
-
-from valvelut.lumped import effects as fx  # noqa: E402
-from valvelut.lumped import loop, synth  # noqa: E402
-from valvelut.lumped.forces import clamping  # noqa: E402
-from valvelut.lumped.measured import LPM  # noqa: E402
-from valvelut import config as vconfig  # noqa: E402
-from valvelut.errors import ValveLutError  # noqa: E402
+from valvelut.lumped import effects as fx
+from valvelut.lumped import loop, synth
+from valvelut.lumped.forces import clamping
+from valvelut.lumped.measured import LPM
+from valvelut import config as vconfig
+from valvelut.errors import ValveLutError
 
 
 def draw_size(rng, effect: str, cfg: dict) -> float:
@@ -177,7 +176,7 @@ def summary_md(recs: list, seed: int, no_stroke: bool = False) -> str:
     """Markdown: outcomes per data kind, size recovery of the found effects, the failures listed."""
     kinds = ["spring", "loop", "held-stroke", "time"]
     used = [o for o in OUTCOMES if any(r["outcome"] == o for r in recs)]
-    lines = [f"Randomised sweep, seed {seed}, {len(recs)} trials (`reports/loop_robustness/sweep.py`"
+    lines = [f"Randomised sweep, seed {seed}, {len(recs)} trials (`scripts/studies/loop_robustness_sweep.py`"
              + (", `--no-stroke`: no x column" if no_stroke else "") + ").", "",
              "Outcomes as in the script's docstring and README.md.", "",
              "| data | trials | " + " | ".join(used) + " |", "|---|---|" + "---|" * len(used)]
@@ -222,8 +221,9 @@ def main(argv=None) -> int:
     ap.add_argument("--lut", default=None)
     ap.add_argument("--model", choices=("lut", "analytic"), default="lut",
                     help="force model of both the data and the loop (as valvelut synth/loop --model)")
-    ap.add_argument("--out", default=str(Path(__file__).with_name("sweep.json")))
-    ap.add_argument("--keep", help="write each trial's data CSV to this folder (valvelut loop --measured DIR/trialNNN.csv)")
+    ap.add_argument("--root", default=".", help="the repository (default: the working directory)")
+    ap.add_argument("--out", default="reports/loop_robustness/sweep.json", help="relative to ROOT")
+    ap.add_argument("--keep", help="write each trial's data CSV to this folder, relative to ROOT (valvelut loop --measured DIR/trialNNN.csv)")
     ap.add_argument("--no-stroke", action="store_true",
                     help="drop the stroke column: p-Q data of a bench without a stroke sensor (spring, loop, time)")
     ap.add_argument("--only", help="comma-separated trial numbers to run the loop on (the others are drawn, not run)")
@@ -240,14 +240,14 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(a.seed)
     recs = []
     only = {int(v) for v in a.only.split(",")} if a.only else None
-    keep = Path(a.keep) if a.keep else None
+    keep = Path(a.root) / a.keep if a.keep else None
     for i in range(a.trials):
         r = trial(rng, cfg, model, i, keep, only, no_stroke=a.no_stroke)
         if r is None:
             continue
         recs.append(r)
         print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}), flush=True)
-    out = Path(a.out)
+    out = Path(a.root) / a.out
     tmp = out.with_suffix(".tmp")
     tmp.write_text(json.dumps({"seed": a.seed, "trials": recs}, indent=1, default=float))
     tmp.replace(out)

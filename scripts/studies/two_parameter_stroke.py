@@ -5,7 +5,7 @@ in-sample and leaving one point out.  What they show: neither brings the point a
 +10 % in p) in line, so no smooth two-parameter stroke or outlet law on this table reaches the 1 %
 leave-one-out goal.
 
-    .venv/bin/python reports/loop_dalla_vedova/scripts/two_parameter_stroke.py [MEASURED.csv]
+    .venv/bin/python scripts/studies/two_parameter_stroke.py [MEASURED.csv]
 """
 import copy
 import sys
@@ -21,8 +21,9 @@ from valvelut import config
 cfg = config.load()
 model = LutForceModel(plut.read(config.REFERENCE_LUT))
 model.clamp = True
-data = measured.read_csv(sys.argv[1] if len(sys.argv) > 1 else
-                         config.REPO_ROOT.parent / "shared" / "data" / "prv_static_dalla_vedova.csv")
+# the measured data: the first argument, default ../shared/data/prv_static_dalla_vedova.csv relative
+# to the working directory (the repository)
+data = measured.read_csv(sys.argv[1] if len(sys.argv) > 1 else "../shared/data/prv_static_dalla_vedova.csv")
 prob = loop.Problem(data=data, model=model, mode="held-stroke", cfg0=cfg)
 ALL = np.arange(data.n)
 

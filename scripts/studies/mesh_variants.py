@@ -4,21 +4,28 @@ refinement-2.83 mesh solved from rest is within 0.25 % of it.  Here one family o
 time is refined on the refinement-2 mesh, each case solved from rest, to see which one carries the
 error.  Run from the repository root:
 
-    .venv/bin/python reports/cfd_fidelity/scripts/mesh_variants.py VARIANT STROKE_MM DP_BAR
+    .venv/bin/python scripts/studies/mesh_variants.py VARIANT STROKE_MM DP_BAR [--root .]
 
 VARIANT: base | gap (cells across the gap x sqrt 2) | along (along-flow counts of blocks 1-3 x sqrt 2)
 | aspect (gap cells half as long along the flow) | chamber (chamber counts x sqrt 2).
-Result: results/study/mesh_variants/<variant>_<stroke>_<dp>/result.json and a line on stdout.
+Result: ROOT/results/study/mesh_variants/<variant>_<stroke>_<dp>/result.json and a line on stdout.
 """
+import argparse
 import json
 import math
-import sys
 from pathlib import Path
 
 import valvelut.config as vc
 from valvelut.pipeline import mesh, study
 
-variant, x_mm, dp_bar = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+VARIANTS = ("base", "gap", "along", "aspect", "chamber")
+ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+ap.add_argument("variant", choices=VARIANTS)
+ap.add_argument("stroke_mm", type=float)
+ap.add_argument("dp_bar", type=float)
+ap.add_argument("--root", default=".", help="the repository (default: the working directory)")
+args = ap.parse_args()
+variant, x_mm, dp_bar = args.variant, args.stroke_mm, args.dp_bar
 over = {}
 s2 = math.sqrt(2.0)
 cfg0 = vc.load()
@@ -37,7 +44,7 @@ elif variant != "base":
 # of one variant is never taken for another's
 over["solver.initial_fields"] = "rest"
 cfg = vc.apply_overrides(cfg0, over)
-root = Path("results/study/mesh_variants") / f"{variant}_{x_mm:g}_{dp_bar:g}"
+root = Path(args.root) / "results" / "study" / "mesh_variants" / f"{variant}_{x_mm:g}_{dp_bar:g}"
 pt = study.run_point(cfg, x_mm * 1e-3, dp_bar * 1e5, root, reuse=False)
 keep = {k: pt.get(k) for k in ("stroke", "pressure_drop", "status", "iterations", "cd", "force_axial", "sem_cd",
                                "sem_force", "cpu_time", "cells")}

@@ -7,7 +7,7 @@ on the half-refined mesh, then the table's mesh started from it, stopped by the 
 wall time of the mesh step (blockMesh + checkMesh, whose logs give no CPU time; an upper bound); the
 result is written as JSON beside the 3-D records.
 
-    .venv/bin/python reports/cfd_fidelity/scripts/wedge_cold.py --stroke-index 7 --dp-index 4 \
+    .venv/bin/python scripts/studies/wedge_cold.py --stroke-index 7 --dp-index 4 \
         --root results/study/wedge_cold --out reports/cfd_fidelity/wedge_cold_0.85_15.json
 """
 from __future__ import annotations
@@ -21,18 +21,16 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[3]
-sys.path.insert(0, str(ROOT))
-
-from valvelut.pipeline.study import cpu_time  # noqa: E402
+from valvelut import config
+from valvelut.pipeline.study import cpu_time
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--valve", default=str(ROOT / "cases" / "reference_prv.toml"))
+    ap.add_argument("--valve", default=str(config.REFERENCE_VALVE))
     ap.add_argument("--stroke-index", type=int, required=True)
     ap.add_argument("--dp-index", type=int, required=True)
-    ap.add_argument("--root", default=str(ROOT / "results" / "study" / "wedge_cold"))
+    ap.add_argument("--root", default="results/study/wedge_cold", help="case folder (relative to the working directory)")
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
     root = Path(a.root)
