@@ -23,16 +23,13 @@ from __future__ import annotations
 import argparse
 import concurrent.futures as cf
 import statistics
-import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from valvelut.pipeline import study  # noqa: E402
-from valvelut import config  # noqa: E402
-from valvelut.io import write_json  # noqa: E402
+from valvelut import config, paths
+from valvelut.io import write_json
+from valvelut.pipeline import study
+from valvelut.pipeline.plan import plan
 
 
 def _steal() -> tuple[int, int]:
@@ -49,16 +46,16 @@ def _one(args: tuple) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--config", default=str(ROOT / "cases" / "reference_prv.toml"))
+    ap.add_argument("--config", default=str(paths.reference_valve()))
     ap.add_argument("--cases", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--iterations", type=int, default=300)
-    ap.add_argument("--root", default=str(ROOT / "results" / "bench_parallel"))
+    ap.add_argument("--root", default=str((paths.checkout_root() or Path.cwd()) / "results" / "bench_parallel"))
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
-    base = config.load(a.config)
-    strokes = base["sweep"]["strokes"]
-    dp = max(base["sweep"]["pressure_drops"])
+    sweep = plan(config.load(a.config))  # the valve's sweep: its strokes, its largest pressure drop
+    strokes = sweep.strokes
+    dp = max(sweep.pressure_drops)
     picks = [strokes[round(k * (len(strokes) - 1) / max(a.cases - 1, 1))] for k in range(a.cases)]
     fixed = {"solver.max_iterations": a.iterations, "solver.min_iterations": a.iterations,
              "solver.coarse_start": 0, "solver.stop_rule": "window"}

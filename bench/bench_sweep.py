@@ -28,12 +28,10 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from valvelut.pipeline import study  # noqa: E402
-from valvelut import config  # noqa: E402
-from valvelut.io import write_json  # noqa: E402
+from valvelut import config, paths
+from valvelut.io import write_json
+from valvelut.pipeline import foam, study
+from valvelut.pipeline.plan import plan, tag
 
 
 def _rule_seconds(tsv: Path) -> float:
@@ -46,33 +44,34 @@ def _rule_seconds(tsv: Path) -> float:
 
 
 def collect(work: Path, cfg: dict) -> list[dict]:
-    """One row per case of the finished workflow folder."""
-    cfd = work / "results" / cfg["valve"]["name"] / f"cfd-{config.cfd_hash(cfg)}"
+    """One row per case of the finished workflow folder (the cases and folders of the sweep plan)."""
+    sweep = plan(cfg)
+    cfd = work / sweep.cfd
     rows = []
-    for i, x in enumerate(cfg["sweep"]["strokes"]):
-        for j, dp in enumerate(cfg["sweep"]["pressure_drops"]):
-            d = cfd / f"x{i:02d}" / f"dp{j:02d}"
-            row = {"stroke": x, "pressure_drop": dp, "case": str(d.relative_to(work))}
-            try:
-                case = json.loads((d / "case.json").read_text())
-                solved = json.loads((d / "solve.json").read_text())
-                pt = json.loads((d / "point.json").read_text())
-            except (OSError, ValueError) as exc:
-                row.update(status="missing", reason=str(exc))
-                rows.append(row)
-                continue
-            # a coarse-mesh start (solver.coarse_start) ran its own solver in CASE/coarse/case
-            coarse_cpu = study.cpu_time(d / "coarse" / "case") if (d / "coarse" / "case").is_dir() else 0.0
-            row.update(cells=case.get("cells"), turbulence=case.get("turbulence"),
-                       start=case.get("initial_fields", {}).get("kind", "rest"),
-                       status=solved.get("status"), iterations=solved.get("iterations"),
-                       attempts=len(solved.get("attempts", [])) or 1,
-                       cpu_time=study.cpu_time(d) + coarse_cpu, coarse_cpu_time=coarse_cpu,
-                       coarse_iterations=(solved.get("start", {}).get("coarse") or {}).get("iterations"),
-                       solve_rule_s=_rule_seconds(cfd / "benchmarks" / f"solve_x{i:02d}_dp{j:02d}.tsv"),
-                       cd=pt.get("cd"), force_axial=pt.get("force_axial"),
-                       cavitation=study.cavitation(cfg, pt["p_min"])[1] if pt.get("p_min") is not None else None)
+    for c in sweep.cases:
+        i, j, x, dp = c.ix, c.jp, c.stroke, c.pressure_drop
+        d = work / sweep.case_dir(i, j)
+        row = {"stroke": x, "pressure_drop": dp, "case": str(d.relative_to(work))}
+        try:
+            case = json.loads((d / "case.json").read_text())
+            solved = json.loads((d / "solve.json").read_text())
+            pt = json.loads((d / "point.json").read_text())
+        except (OSError, ValueError) as exc:
+            row.update(status="missing", reason=str(exc))
             rows.append(row)
+            continue
+        # a coarse-mesh start (solver.coarse_start) ran its own solver in CASE/coarse/case
+        coarse_cpu = study.cpu_time(d / "coarse" / "case") if (d / "coarse" / "case").is_dir() else 0.0
+        row.update(cells=case.get("cells"), turbulence=case.get("turbulence"),
+                   start=case.get("initial_fields", {}).get("kind", "rest"),
+                   status=solved.get("status"), iterations=solved.get("iterations"),
+                   attempts=len(solved.get("attempts", [])) or 1,
+                   cpu_time=study.cpu_time(d) + coarse_cpu, coarse_cpu_time=coarse_cpu,
+                   coarse_iterations=(solved.get("start", {}).get("coarse") or {}).get("iterations"),
+                   solve_rule_s=_rule_seconds(cfd / "benchmarks" / f"solve_x{tag(i)}_dp{tag(j)}.tsv"),
+                   cd=pt.get("cd"), force_axial=pt.get("force_axial"),
+                   cavitation=study.cavitation(cfg, pt["p_min"])[1] if pt.get("p_min") is not None else None)
+        rows.append(row)
     return rows
 
 
@@ -106,7 +105,7 @@ def main(argv=None) -> int:
     ap.add_argument("--valve", default=str(config.REFERENCE_VALVE))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--cores", type=int, default=2)
-    ap.add_argument("--work", default=str(ROOT / "results" / "bench_sweep"))
+    ap.add_argument("--work", default=str((paths.checkout_root() or Path.cwd()) / "results" / "bench_sweep"))
     ap.add_argument("--lut", default=None, help="LUT path (default WORK/<name>.h5)")
     ap.add_argument("--json", default=None, help="write the per-case table and totals as JSON")
     args = ap.parse_args(argv)
@@ -119,15 +118,14 @@ def main(argv=None) -> int:
     valve = work / "valve.toml"
     config.write_valve(valve, cfg, [f"bench/bench_sweep.py: {args.valve} with {args.set or 'no overrides'}"])
     lut = Path(args.lut).resolve() if args.lut else work / f"{cfg['valve']['name']}.h5"
-    nx, nd = len(cfg["sweep"]["strokes"]), len(cfg["sweep"]["pressure_drops"])
+    sweep = plan(cfg)
+    nx, nd = sweep.nx, sweep.np
     print(f"bench_sweep: {nx} strokes x {nd} pressure drops = {nx * nd} cases, refinement "
           f"{cfg['mesh']['refinement']:.4g}, chamber_scale {cfg['mesh']['chamber_scale']:g}, "
           f"{cfg['solver']['turbulence']}, initial fields {cfg['solver']['initial_fields']}, "
           f"--cores {args.cores}; load average at the start {os.getloadavg()[0]:.1f}", flush=True)
     cmd = [sys.executable, "-m", "valvelut.cli", "run", "--valve", str(valve), "--lut", str(lut),
            "--directory", str(work), "--cores", str(args.cores), "--", "--quiet", "rules"]
-    from valvelut.pipeline import foam
-
     env = foam.foam_env()
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"  # the rules call `valvelut`
     t0, ticks0 = time.time(), cpu_ticks()
