@@ -4,7 +4,7 @@
 #   snakemake --profile profiles/slurm
 #   snakemake --profile profiles/slurm --config valve=cases/my_valve.toml
 #
-# Every rule declares threads, mem_mb and runtime (minutes) in the Snakefile; the plugin turns
+# Every rule declares threads, mem_mb and runtime (minutes) in the workflow rules (workflow/rules/*.smk); the plugin turns
 # them into sbatch --cpus-per-task, --mem and --time. Override one rule here or on the command line:
 #   set-resources: {solve: {runtime: 120}}   or   --set-resources solve:runtime=120
 # SLURM logs: .snakemake/slurm_logs/<rule>/<wildcards>/<slurm job id>.log (kept for failed jobs);
