@@ -5,10 +5,11 @@ in-sample and leaving one point out.  What they show: neither brings the point a
 +10 % in p) in line, so no smooth two-parameter stroke or outlet law on this table reaches the 1 %
 leave-one-out goal.
 
-    .venv/bin/python reports/loop_dalla_vedova/scripts/two_parameter_stroke.py [MEASURED.csv]
+    .venv/bin/python scripts/studies/two_parameter_stroke.py [MEASURED.csv]
 """
 import copy
 import sys
+from pathlib import Path
 
 import numpy as np
 from scipy.optimize import minimize
@@ -16,14 +17,14 @@ from scipy.optimize import minimize
 from valvelut.lumped import measured, steady
 from valvelut.lumped.loop.problem import Problem
 from valvelut.lumped.forces import LutForceModel
-from valvelut import config
-from valvelut import lutfile
+from valvelut import config, lutfile, paths
 
 cfg = config.load()
 model = LutForceModel(lutfile.read(config.REFERENCE_LUT))
 model.clamp = True
+# the measured data: the first argument, default the project's copy of the seed table (data/)
 data = measured.read_csv(sys.argv[1] if len(sys.argv) > 1 else
-                         config.REPO_ROOT.parent / "shared" / "data" / "prv_static_dalla_vedova.csv")
+                         (paths.checkout_root() or Path.cwd()) / "data" / "prv_static_dalla_vedova.csv")
 prob = Problem(data=data, model=model, mode="held-stroke", cfg0=cfg)
 ALL = np.arange(data.n)
 
