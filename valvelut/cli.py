@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -150,61 +149,16 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def _other_snakemake_running(workdir: Path) -> bool:
-    """True if a snakemake process (not this one) works in ``workdir``: then its lock is real."""
-    for proc in Path("/proc").glob("[0-9]*"):
-        if int(proc.name) == os.getpid():
-            continue
-        try:
-            argv = [a.decode(errors="replace") for a in (proc / "cmdline").read_bytes().split(b"\0") if a]
-            cwd = os.readlink(proc / "cwd")
-        except OSError:
-            continue
-        is_snakemake = any(Path(a).name == "snakemake" for a in argv) or "snakemake" in argv[1:3]
-        if is_snakemake and "--unlock" not in argv and (cwd == str(workdir) or str(workdir) in argv):
-            return True
-    return False
-
-
 def cmd_run(args) -> int:
-    """Run the whole workflow (geometry -> LUT -> characteristic) through Snakemake.
+    """Run the whole workflow (geometry -> LUT -> characteristic) through Snakemake
+    (:func:`valvelut.pipeline.workflow.run_workflow`: resumable after a crash or ``kill -9``)."""
+    from valvelut.pipeline.workflow import run_workflow
 
-    Resumable: after a crash or ``kill -9`` the next run removes the stale lock (when no other
-    snakemake works in the folder), reruns incomplete jobs and keeps finished cases.
-    """
     root = paths.checkout_root() or Path.cwd()
     workdir = Path(args.directory).resolve() if args.directory else root
     valve = Path(args.valve).resolve() if args.valve else config.REFERENCE_VALVE
-    cfg = config.load(valve)  # validate before starting, with the studies the LUT step will use
-    if any(cfg["uncertainty"][k] for k in config.UNCERTAINTY_FILES):
-        from valvelut.pipeline import study
-
-        study.uncertainty_studies(cfg)
-    base = [sys.executable, "-m", "snakemake", "--snakefile", str(paths.snakefile()), "--directory", str(workdir)]
-    if not args.dry_run and (workdir / ".snakemake" / "locks").is_dir() and any((workdir / ".snakemake" / "locks").iterdir()):
-        if _other_snakemake_running(workdir):
-            raise ValveLutError(f"{workdir}: another snakemake run is working in this folder")
-        subprocess.run(base + ["--unlock", "--config", f"valve={valve}"], capture_output=True, cwd=workdir)
-    cmd = base + ["--cores", str(args.cores), "--rerun-incomplete"]
-    extra = list(args.snakemake_args)
-    conf = [f"valve={valve}"] + ([f"lut={Path(args.lut).resolve()}"] if args.lut else [])
-    if "--config" in extra:  # merge with the user's --config values
-        i = extra.index("--config")
-        j = i + 1
-        while j < len(extra) and not extra[j].startswith("-"):
-            j += 1
-        conf += extra[i + 1:j]
-        del extra[i:j]
-    cmd += ["--config", *conf]
-    if args.dry_run:
-        cmd.append("-n")
-    cmd += extra
-    # the rules' shell lines call `valvelut ...`: the environment this one runs from comes first on
-    # PATH, so `.venv/bin/valvelut run` works without activating the environment
-    env = dict(os.environ)
-    bindir = str(Path(sys.executable).parent)
-    env["PATH"] = bindir + os.pathsep + env.get("PATH", "")
-    return subprocess.call(cmd, cwd=workdir, env=env)
+    return run_workflow(valve, workdir, cores=args.cores, lut=Path(args.lut) if args.lut else None,
+                        dry_run=args.dry_run, extra=args.snakemake_args)
 
 
 def _add_valve(p):
