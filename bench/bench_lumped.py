@@ -23,7 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from valvelut.lumped import dynamics, forces, inputs, steady  # noqa: E402
+from valvelut.lumped import forces, inputs, steady, transient  # noqa: E402
 from valvelut import config  # noqa: E402
 
 LPM = steady.LPM
@@ -71,7 +71,7 @@ def bench_transient():
 
     def run(rtol, **kw):
         atol = [1e-9 * rtol / 1e-6 * 1e-3, 1e-7 * rtol / 1e-6, 1.0 * rtol / 1e-6]
-        return dynamics.simulate(cfg, m, 0.1, q_in=cmd, rtol=rtol, atol=atol, **kw)
+        return transient.simulate(cfg, m, 0.1, q_in=cmd, rtol=rtol, atol=atol, **kw)
 
     print("2. transient 0.1 s: steps 30->60 l/min, ramp to 0 (closes on the seat, e = 0.3), step to 20 l/min;"
           " FS 3 N, FD 2 N")

@@ -14,7 +14,7 @@ uses the seed paper's formulas (``forces.*`` keys) instead of a LUT.
 ``valvelut transient [--valve/--lut/--model/--set] --input constant|step|ramp|sweep
 (--q-lpm A[,B[,C]] | --p-bar A[,B[,C]]) [--t-start S] [--t-ramp S] [--t-end S] [--dt-out S]
 [--out FILE.csv|FILE.h5] [--plot FILE.png] [--loop-plot FILE.png]``: hybrid transient
-(``valvelut.lumped.dynamics.simulate``); sweep = up-down hysteresis test nominal -> high -> low -> nominal.
+(``valvelut.lumped.transient.simulate``); sweep = up-down hysteresis test nominal -> high -> low -> nominal.
 Columns t_s, x_mm (sensor), x_true_mm, v_m_s, p_bar, p_out_bar, q_in_lpm, q_out_lpm, q_seat_lpm,
 q_leak_lpm, mode (0 stick, 1 slide, 2 rest on seat, 3 rest at max stroke).  A one-line summary
 (events, final state, clamped LUT queries, wall time) goes to stderr.  ``--clamp`` lets a LUT
@@ -29,16 +29,22 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
+import sys
 from pathlib import Path
 
-from valvelut import config
+import h5py
+import numpy as np
+
+from valvelut import config, lutfile
 from valvelut.errors import ValveLutError
 from valvelut.io import atomic_write
 
-from .steady import BAR, LPM, MM  # noqa: E402  (one place for the CLI units)
-from valvelut import lutfile
+from . import inputs, plots, stability, steady, transient
+from .forces import AnalyticForceModel, LutForceModel
+from .steady import BAR, LPM, MM  # one place for the CLI units
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
@@ -61,8 +67,6 @@ def parse_floats(text: str, name: str, positive: bool = False) -> list[float]:
 
 def load_model(args, cfg: dict):
     """Force model for the command: LUT (default reference LUT) or the analytic seed model."""
-    from .forces import AnalyticForceModel, LutForceModel
-
     if getattr(args, "model", "lut") == "analytic":
         return AnalyticForceModel(cfg)
     path = Path(args.lut) if args.lut else config.REFERENCE_LUT
@@ -76,7 +80,7 @@ def load_model(args, cfg: dict):
 
 def _check_geometry(cfg: dict, valve: dict, path) -> None:
     for key, val in cfg["geometry"].items():
-        ref = valve.get("geometry", {}).get(key)
+        ref = valve["geometry"][key]  # both resolved by the same schema
         if isinstance(val, float) and isinstance(ref, (int, float)) and abs(val - ref) > 1e-9 * max(abs(ref), 1e-12):
             raise ValveLutError(f"{path}: LUT computed for geometry.{key}={ref:g}, the valve has {val:g}")
 
@@ -101,16 +105,12 @@ def _rows_to_csv(rows: list[dict]) -> str:
 
 
 def _report_clamps(model) -> None:
-    import sys
-
     n = getattr(model, "clamped", 0)
     if n:
         print(f"valvelut: warning: {n} LUT queries clamped to the table edge", file=sys.stderr)
 
 
 def cmd_simulate(args) -> int:
-    from . import steady
-
     cfg = config.load(args.valve, args.set)
     q = parse_floats(args.q_lpm, "--q-lpm", positive=True)
     model = load_model(args, cfg)
@@ -133,8 +133,6 @@ BAND_COVERAGE = 2.0  # the LUT stores standard uncertainties; the band is +-2u (
 def _with_band(args, cfg: dict, rows: list[dict], q) -> list[dict]:
     """Rows with p_band_bar, x_band_mm: the half-widths of the ~95 % band (+-2u of the LUT's per-point
     uncertainty_cd / uncertainty_force: iterative and, when the LUT carries a mesh study, the GCI)."""
-    from . import steady
-
     if getattr(args, "model", "lut") == "analytic":
         raise ValveLutError("--band needs a LUT (its per-point uncertainty); the analytic model has none")
 
@@ -172,8 +170,6 @@ def register(subparsers) -> None:
 # ------------------------------------------------------------------ transient
 
 def _signal(kind: str, values: list[float], scale: float, t_start: float, t_ramp: float, auto_hi=None):
-    from . import inputs
-
     v = [a * scale for a in values]
     need = {"constant": 1, "step": 2, "ramp": 2, "sweep": 3}[kind]
     if kind == "sweep" and len(v) == 1 and auto_hi is not None:
@@ -191,15 +187,9 @@ def _signal(kind: str, values: list[float], scale: float, t_start: float, t_ramp
 
 def write_transient(tr, path: str | Path, attrs: dict | None = None) -> None:
     """CSV (columns of Transient.columns()) or HDF5 (.h5/.hdf5: one dataset per column with units)."""
-    import json
-
-    import numpy as np
-
     path = Path(path)
     cols = tr.columns()
     if path.suffix.lower() in (".h5", ".hdf5"):
-        import h5py
-
         units = {"t_s": "s", "x_mm": "mm", "x_true_mm": "mm", "v_m_s": "m s-1", "p_bar": "bar", "p_out_bar": "bar",
                  "q_in_lpm": "l min-1", "q_out_lpm": "l min-1", "q_seat_lpm": "l min-1", "q_leak_lpm": "l min-1",
                  "mode": "1"}
@@ -231,8 +221,6 @@ def write_transient(tr, path: str | Path, attrs: dict | None = None) -> None:
 
 
 def cmd_transient(args) -> int:
-    from . import dynamics, plots
-
     cfg = config.load(args.valve, args.set)
     if (args.q_lpm is None) == (args.p_bar is None):
         raise ValveLutError("transient: give exactly one of --q-lpm (inlet flow) or --p-bar (inlet pressure)")
@@ -244,9 +232,7 @@ def cmd_transient(args) -> int:
         raise ValveLutError(f"--t-start must be >= 0, got {args.t_start:g}")
     model = load_model(args, cfg)
     if args.q_lpm is not None:
-        from .steady import saturation_flow
-
-        auto = 1.1 * saturation_flow(cfg, model, "up") if args.input == "sweep" else None
+        auto = 1.1 * steady.saturation_flow(cfg, model, "up") if args.input == "sweep" else None
         sig = _signal(args.input, parse_floats(args.q_lpm, "--q-lpm"), LPM, args.t_start, args.t_ramp, auto)
         kw = {"q_in": sig}
     else:
@@ -255,12 +241,10 @@ def cmd_transient(args) -> int:
     t_end = args.t_end
     if t_end is None:
         t_end = sig.times[-1] if args.input == "sweep" else 0.1
-    tr = dynamics.simulate(cfg, model, t_end, rtol=args.rtol, dt_out=args.dt_out, **kw)
+    tr = transient.simulate(cfg, model, t_end, rtol=args.rtol, dt_out=args.dt_out, **kw)
     kinds = {}
     for e in tr.events:
         kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
-    import sys
-
     print(f"transient {t_end:g} s: x_end={tr.x_sensor[-1] * 1e3:.5g} mm p_end={tr.p[-1] / 1e5:.5g} bar "
           f"events={kinds or 'none'} clamped={tr.clamped} wall={tr.wall:.3f}s", file=sys.stderr)
     if args.out:
@@ -282,10 +266,6 @@ def cmd_transient(args) -> int:
 # ------------------------------------------------------------------ stability
 
 def cmd_stability(args) -> int:
-    import json
-
-    from . import plots, stability
-
     cfg = config.load(args.valve, args.set)
     for name, val in (("--t-end", args.t_end), ("--t-ramp", args.t_ramp), ("--map-q-lpm", args.map_q_lpm)):
         if not (math.isfinite(val) and val > 0):

@@ -1,6 +1,7 @@
 """Force models of the poppet: the CFD look-up table or the seed paper's formulas.
 
-Public API (stable; used by ``valvelut.lumped.steady``, ``valvelut.lumped.dynamics``, ``valvelut.lumped.loop``)::
+Public API (stable; used by ``valvelut.lumped.steady``, ``.hydraulics``, ``.pseudo``, ``.transient``,
+``valvelut.lumped.loop``)::
 
     model.flow(x, dp)            -> Q  [m3/s]  flow through the seat (no leak, no bypass)
     model.force(x, dp)           -> F  [N]     net axial fluid force on the poppet, + opens,
@@ -13,7 +14,7 @@ Public API (stable; used by ``valvelut.lumped.steady``, ``valvelut.lumped.dynami
     model.clamp (bool), model.clamped (int: number of clamped query points so far)
     model.seat_area [m2], model.seat_diameter [m], model.density [kg/m3], model.viscosity [m2/s]
     model.with_fluid(density=None, viscosity=None) -> a copy for another oil (see below)
-    adapt(model, cfg)            -> the model for the fluid of ``cfg`` (steady/dynamics call it)
+    adapt(model, cfg)            -> the model for the fluid of ``cfg`` (steady, pseudo, transient call it)
 
 All functions are vectorised (numpy broadcasting); x [m] >= 0, dp [Pa] = p_in - p_out.
 ``flow`` is odd in dp (reverse flow for dp < 0) and uses a regularised square root

@@ -6,7 +6,7 @@
 
 h is the active force (everything but friction and stop reactions) [N], v the velocity [m/s],
 FS the static and FD the dynamic friction force [N].  The hybrid simulator
-(``valvelut.lumped.dynamics.simulate``) uses :func:`stays` to decide, at v = 0, whether the poppet
+(``valvelut.lumped.transient.simulate``) uses :func:`stays` to decide, at v = 0, whether the poppet
 sticks (or stays at a stop), and :func:`breakaway_sign` for the direction it slides off; the
 thrust-regulator paper's eq. (19) is the same logic.
 

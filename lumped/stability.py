@@ -31,14 +31,14 @@ import numpy as np
 
 from valvelut import config as vconfig
 
-from . import dynamics, inputs, steady
+from . import inputs, steady, transient
 from .forces import adapt
 
 
 def linearise(cfg: dict, model, q: float, direction: str = "up") -> dict:
     model = adapt(model, cfg)
     pt = steady.solve(cfg, model, q, direction)
-    sysm = dynamics._System(cfg, model, inputs.Constant(q), None)
+    sysm = transient.System(cfg, model, inputs.Constant(q), None)
     fun = sysm.rhs(1.0 if direction == "up" else -1.0)
     y0 = np.array([pt.x, 0.0, pt.p])
     h = np.array([1e-7 * max(pt.x, 1e-5), 1e-6, 1e-7 * max(abs(pt.p), 1e4)])
@@ -107,7 +107,7 @@ def stability_map(cfg: dict, model, q: float, frictions, dampings, t_end: float 
         for c in dampings:
             cf = vconfig.apply_overrides(cfg, {"friction.static": float(f), "friction.dynamic": float(f),
                                                "damping.viscous": float(c)})
-            tr = dynamics.simulate(cf, model, t_end, q_in=_pulse(q), rtol=rtol, max_events=20000)
+            tr = transient.simulate(cf, model, t_end, q_in=_pulse(q), rtol=rtol, max_events=20000)
             row.append(classify(tr, 0.6 * t_end))
         classes.append(row)
     lin = [linearise(vconfig.apply_overrides(cfg, {"damping.viscous": float(c)}), model, q) for c in dampings]
@@ -141,7 +141,7 @@ def loop_widths(cfg: dict, model, q_nom: float, frictions, damping: float, q_hi:
     for f in frictions:
         cf = vconfig.apply_overrides(cfg, {"friction.static": float(f), "friction.dynamic": float(f),
                                            "damping.viscous": float(damping)})
-        tr = dynamics.simulate(cf, model, cmd.times[-1], q_in=cmd, rtol=rtol, max_events=200000)
+        tr = transient.simulate(cf, model, cmd.times[-1], q_in=cmd, rtol=rtol, max_events=200000)
         w, xa = loop_width(tr, cmd)
         pm = float(np.interp(xa, np.sort(tr.x), tr.p[np.argsort(tr.x)]))
         a_eff = float(adapt(model, cf).area_effective(xa, pm - cf["outlet"]["pressure"]))

@@ -6,9 +6,8 @@ Public API (stable)::
     characteristic(cfg, model, q_array, direction="up", method="direct", **opts) -> Characteristic
     orifice_pressure(cfg, model, q, x) -> p      (held stroke, no spring; vectorised)
     saturation_flow(cfg, model, direction="up") -> q at which x reaches poppet.stroke_max
-    outflow(cfg, model, x, dp) -> Q_out          (seat + seat leak + laminar bypass)
-    leak_flow(cfg, dp) -> Q_leak + Q_bypass
-    outlet_pressure(cfg, q_out) -> p_out
+    outflow, leak_flow, outlet_pressure, dp_for_flow   (from ``valvelut.lumped.hydraulics``)
+    SteadyPoint, branch_friction                       (from ``valvelut.lumped.balance``)
 
 Units: q [m3/s] inlet flow, x [m] true stroke, p [Pa gauge] inlet pressure, dp = p - p_out [Pa].
 
@@ -23,7 +22,8 @@ Equations (steady, all the inlet flow leaves through the valve, Q_out = q):
   pushes down), s = -1 for ``"down"``.  So the up branch with friction F is the frictionless
   branch with the preload raised by F.  The sliding friction friction.dynamic is used: it is
   the force on a poppet that creeps along the branch (friction.static only matters for stick-slip
-  in transients, see ``valvelut.lumped.dynamics``).
+  in transients, see ``valvelut.lumped.transient``).  The spring law and the branch friction are
+  those of ``valvelut.lumped.balance``.
 * stops: if the balance cannot be met in [poppet.stroke_min, poppet.stroke_max] the point is
   ``closed`` (at stroke_min, the seat carries the rest) or ``saturated`` (at stroke_max).
 
@@ -32,7 +32,7 @@ gap Reynolds number), so ``--set fluid.viscosity=...`` acts here.
 
 ``method="direct"``: nested root finding (flow equation for dp at a given x, then the force
 balance for x with Brent's method, tolerance ~1e-12 relative).  ``method="pseudo-dynamic"``:
-the seed paper's scheme (``valvelut.lumped.dynamics.pseudo_dynamic``: fixed-step integration of the
+the seed paper's scheme (``valvelut.lumped.pseudo.pseudo_dynamic``: fixed-step integration of the
 dynamic equations with the branch friction as a constant force, damping only used to converge).
 
 :class:`SteadyPoint` fields: ``q, x (true stroke), x_sensor (= x + sensor.stroke_offset), p, dp,
@@ -49,28 +49,20 @@ from scipy.optimize import brentq
 
 from valvelut.errors import ValveLutError
 
-from .forces import DP_REG, adapt, sqrt_reg
+from .balance import Poppet, SteadyPoint, branch_friction
+from .forces import DP_REG, LutForceModel, adapt
+from .hydraulics import LPM, MM, Hydraulics, dp_for_flow, leak_flow, outflow, outlet_pressure
+from .pseudo import pseudo_dynamic
 
-LPM = 1.0 / 60000.0  # m3/s per l/min
 BAR = 1.0e5
-MM = 1.0e-3
+
+# the steady API keeps offering the hydraulic functions and the point type it returns
+__all__ = ["BAR", "LPM", "MM", "DIRECTIONS", "METHODS", "SteadyPoint", "Characteristic", "solve", "characteristic",
+           "characteristic_band", "orifice_pressure", "saturation_flow", "outflow", "leak_flow", "outlet_pressure",
+           "dp_for_flow", "branch_friction"]
 
 DIRECTIONS = ("up", "down")
 METHODS = ("direct", "pseudo-dynamic")
-
-
-@dataclass
-class SteadyPoint:
-    q: float  # m3/s inlet flow
-    x: float  # m true stroke
-    p: float  # Pa gauge inlet pressure
-    dp: float  # Pa, p - p_out
-    status: str  # open | closed | saturated
-    p_out: float = 0.0  # Pa gauge outlet pressure (incl. back pressure)
-    x_sensor: float = 0.0  # m, reported stroke = x + sensor.stroke_offset
-    direction: str = "up"
-    method: str = "direct"
-    residual: float = 0.0  # N
 
 
 @dataclass
@@ -96,66 +88,7 @@ class Characteristic:
                  "method": pt.method, "status": pt.status} for pt in self.points]
 
 
-# ------------------------------------------------------------------ hydraulics
-
-def outlet_pressure(cfg: dict, q_out):
-    """Outlet gauge pressure [Pa] = outlet.pressure + line_resistance * q_out^2."""
-    o = cfg["outlet"]
-    q_out = np.asarray(q_out, dtype=float)
-    return o["pressure"] + o["line_resistance"] * q_out * np.abs(q_out)
-
-
-def leak_flow(cfg: dict, dp):
-    """Seat leak (orifice law on hydraulics.leakage_area) + laminar bypass K dp [m3/s]."""
-    h = cfg["hydraulics"]
-    c = h["leak_discharge_coefficient"] * h["leakage_area"] * math.sqrt(2.0 / cfg["fluid"]["density"])
-    return c * sqrt_reg(dp) + h["leak_coefficient"] * np.asarray(dp, dtype=float)
-
-
-def outflow(cfg: dict, model, x, dp, clamp=None):
-    """Total flow leaving the inlet volume through the valve [m3/s] at stroke x and drop dp."""
-    return model.flow(x, dp, clamp) + leak_flow(cfg, dp)
-
-
-def dp_for_flow(cfg: dict, model, x: float, q: float, clamp="quiet") -> float:
-    """Pressure drop [Pa] that pushes total outflow q through the valve held at stroke x."""
-    if q <= 0:
-        return 0.0
-    h = cfg["hydraulics"]
-    if x <= 0 and h["leakage_area"] <= 0 and h["leak_coefficient"] <= 0:
-        return math.inf
-
-    cl = h["leak_discharge_coefficient"] * h["leakage_area"] * math.sqrt(2.0 / cfg["fluid"]["density"])
-    kb = h["leak_coefficient"]
-    qf1 = model.qf1
-
-    def resid(u):
-        dp = u * u
-        return qf1(x, dp, clamp)[0] + cl * dp / (dp * dp + DP_REG * DP_REG) ** 0.25 + kb * dp - q
-
-    # fixed-point start (exact for a pure orifice with constant Cd), then secant on u = sqrt(dp)
-    u0 = 1.0e3
-    r0 = resid(u0)
-    u1 = u0 * q / (r0 + q) if r0 + q > 0 else u0 * 10.0
-    for _ in range(60):
-        r1 = resid(u1)
-        if abs(r1) <= 1e-13 * q:
-            return u1 * u1
-        if r1 == r0:
-            break
-        u2 = u1 - r1 * (u1 - u0) / (r1 - r0)
-        if not (u2 > 0 and math.isfinite(u2)):
-            u2 = 0.5 * u1 if r1 > 0 else 2.0 * u1
-        u0, r0, u1 = u1, r1, u2
-    # fallback: bracket and Brent
-    hi = 1.0e3
-    while resid(hi) < 0:
-        hi *= 4.0
-        if hi > 1e12:
-            raise ValveLutError(f"no pressure drop pushes {q / LPM:g} l/min through stroke {x / MM:g} mm")
-    u = brentq(resid, 0.0, hi, xtol=1e-14, rtol=1e-14)
-    return u * u
-
+# ------------------------------------------------------------------ held stroke
 
 def orifice_pressure(cfg: dict, model, q, x):
     """Inlet gauge pressure [Pa] for inlet flow q [m3/s] at a held stroke x [m] (no spring).
@@ -165,14 +98,14 @@ def orifice_pressure(cfg: dict, model, q, x):
     model = adapt(model, cfg)
     q_arr, x_arr = np.broadcast_arrays(np.asarray(q, dtype=float), np.asarray(x, dtype=float))
     out = np.empty(q_arr.shape)
-    o = cfg["outlet"]
+    hy = Hydraulics(cfg)
     for i, (qi, xi) in enumerate(zip(q_arr.ravel(), x_arr.ravel())):
         if xi < 0:
             raise ValveLutError(f"stroke {xi / MM:g} mm is negative")
         dp = dp_for_flow(cfg, model, float(xi), float(qi))
         if xi > 0 and 0 < dp < math.inf:
             model.coeffs1(float(xi), dp)  # strict check of the final query (OutOfTableError / counted clamp)
-        out.ravel()[i] = o["pressure"] + o["line_resistance"] * qi * abs(qi) + dp
+        out.ravel()[i] = hy.back_pressure(qi) + dp
     return float(out) if out.ndim == 0 else out
 
 
@@ -187,50 +120,43 @@ def _check(q, direction, method):
         raise ValveLutError(f"flow {q / LPM:g} l/min must be >= 0")
 
 
-def branch_friction(cfg: dict, direction: str) -> float:
-    """Friction force on the branch [N], + pushes closed (up branch)."""
-    return (1.0 if direction == "up" else -1.0) * cfg["friction"]["dynamic"]
-
-
 def solve(cfg: dict, model, q: float, direction: str = "up", method: str = "direct", **opts) -> SteadyPoint:
     """Steady point at inlet flow q [m3/s] (see module doc). ``opts`` go to the pseudo-dynamic scheme."""
     q = float(q)
     _check(q, direction, method)
     model = adapt(model, cfg)
     if method == "pseudo-dynamic":
-        from .dynamics import pseudo_dynamic
-
         return pseudo_dynamic(cfg, model, q, direction=direction, **opts)
     return _solve_direct(cfg, model, q, direction)
 
 
 def _solve_direct(cfg, model, q, direction) -> SteadyPoint:
-    sp, pop = cfg["spring"], cfg["poppet"]
-    f0, k = sp["preload"], sp["stiffness"]
+    pop = Poppet.from_config(cfg)
+    spring = pop.spring
     fr = branch_friction(cfg, direction)
-    x_lo, x_hi = pop["stroke_min"], pop["stroke_max"]
-    p_out = cfg["outlet"]["pressure"] + cfg["outlet"]["line_resistance"] * q * q
-    off = cfg["sensor"]["stroke_offset"]
+    x_lo, x_hi = pop.stroke_min, pop.stroke_max
+    hy = Hydraulics(cfg)
+    p_out = hy.back_pressure(q)  # all the inlet flow leaves through the valve
 
     def g(x):
         dp = dp_for_flow(cfg, model, x, q)
         if not math.isfinite(dp):
             return math.inf
-        return model.qf1(x, dp, "quiet")[1] - (f0 + k * x) - fr
+        return model.qf1(x, dp, "quiet")[1] - spring(x) - fr
 
     def point(x, status, res=None, dp=None):
         if dp is None:
             dp = dp_for_flow(cfg, model, x, q)
         if res is None:
-            res = model.qf1(x, dp, "quiet")[1] - (f0 + k * x) - fr if status == "open" else 0.0
+            res = model.qf1(x, dp, "quiet")[1] - spring(x) - fr if status == "open" else 0.0
         if q > 0 and math.isfinite(dp):
             model.coeffs1(x, dp)  # strict query at the answer: OutOfTableError or a counted clamp
-        return SteadyPoint(q=q, x=x, p=p_out + dp, dp=dp, status=status, p_out=p_out, x_sensor=x + off,
+        return SteadyPoint(q=q, x=x, p=p_out + dp, dp=dp, status=status, p_out=p_out, x_sensor=pop.sensor(x),
                            direction=direction, method="direct", residual=res)
 
     if q == 0:
         return point(x_lo, "closed")
-    xn = _newton(cfg, model, q, f0, k, fr, x_lo, x_hi)
+    xn = _newton(hy, pop, model, q, fr)
     if xn is not None:
         return point(xn[0], "open", dp=xn[1])
     g_lo = g(x_lo)
@@ -243,20 +169,20 @@ def _solve_direct(cfg, model, q, direction) -> SteadyPoint:
     return point(x, "open")
 
 
-def _newton(cfg, model, q, f0, k, fr, x_lo, x_hi):
+def _newton(hy: Hydraulics, pop: Poppet, model, q, fr):
     """2-D Newton on (x, u = sqrt(dp)) for the open valve; None if it does not converge inside
     the stroke limits (the caller then brackets with Brent's method, which also finds stops)."""
-    h = cfg["hydraulics"]
-    cl = h["leak_discharge_coefficient"] * h["leakage_area"] * math.sqrt(2.0 / cfg["fluid"]["density"])
-    kb = h["leak_coefficient"]
+    cl, kb = hy.cleak, hy.kbyp
+    x_lo, x_hi = pop.stroke_min, pop.stroke_max
     qf1 = model.qf1
-    fscale = f0 + k * x_hi + abs(fr) + 1e-9
+    spring = pop.spring
+    fscale = spring(x_hi) + abs(fr) + 1e-9
 
     def res(x, u):
         dp = u * u
         qs, f = qf1(x, dp, "quiet")
         return (qs + cl * dp / (dp * dp + DP_REG * DP_REG) ** 0.25 + kb * dp) / q - 1.0, \
-            (f - f0 - k * x - fr) / fscale
+            (pop.active(f, x, 0.0) - fr) / fscale
 
     # start: constant-coefficient estimate at mid stroke
     x = 0.5 * (x_lo + x_hi)
@@ -264,7 +190,7 @@ def _newton(cfg, model, q, f0, k, fr, x_lo, x_hi):
         return None
     for _ in range(3):
         cd, cf = model.coeffs1(x, 1e6, "quiet")
-        dp = max((f0 + k * x + fr) / (max(cf, 1e-3) * model.seat_area), 1.0)
+        dp = max((spring(x) + fr) / (max(cf, 1e-3) * model.seat_area), 1.0)
         qs1 = qf1(1.0, dp, "quiet")[0] / cd if cd > 0 else 0.0
         if qs1 <= 0:
             return None
@@ -307,8 +233,9 @@ def _newton(cfg, model, q, f0, k, fr, x_lo, x_hi):
 def saturation_flow(cfg: dict, model, direction: str = "up") -> float:
     """Inlet flow [m3/s] at which the valve reaches poppet.stroke_max on the given branch."""
     model = adapt(model, cfg)
-    sp, x = cfg["spring"], cfg["poppet"]["stroke_max"]
-    target = sp["preload"] + sp["stiffness"] * x + branch_friction(cfg, direction)
+    pop = Poppet.from_config(cfg)
+    x = pop.stroke_max
+    target = pop.spring(x) + branch_friction(cfg, direction)
 
     def g(dp):
         return model.qf1(x, dp, "quiet")[1] - target
@@ -338,8 +265,6 @@ def characteristic_band(cfg: dict, stroke, dp, cd, force, u_cd, u_force, q_array
     and force tables perturbed by +-u (relative, per point: scalars or grids on (stroke, dp)) in the four
     sign combinations; returns the nominal q, p, x (true stroke), x_sensor and the largest deviations
     ``p_band``, ``x_band`` [Pa, m] (the band half-widths for that u)."""
-    from .forces import LutForceModel
-
     base = cfg_of_lut or cfg
     cd, force = np.asarray(cd, dtype=float), np.asarray(force, dtype=float)
     u_cd = np.nan_to_num(np.broadcast_to(np.asarray(u_cd, dtype=float), cd.shape))

@@ -12,7 +12,7 @@ ramp, and one transient settling on one steady point.  Here:
   within its stops, and no impact creates kinetic energy (|v_after| <= e |v_before|).  Flows go
   down to 0.2 l/min, not to 0: a drop to exactly zero flow with e = 0 (e.g. 81 -> 0 l/min,
   c = 20.5 N s/m) makes the event-driven integrator chatter on the seat (Zeno: 20,000 seat
-  events in 6 ms, ValveLutError "the poppet chatters"), a limitation of lumped/dynamics.py;
+  events in 6 ms, ValveLutError "the poppet chatters"), a limitation of lumped/transient.py;
 - the steady solve agrees with a long transient for random flows, spring, preload and damping.
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ import pytest
 from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
-from valvelut.lumped import dynamics, forces, friction, inputs, steady
+from valvelut.lumped import forces, friction, inputs, steady, transient
 from valvelut.lumped.forces import AnalyticForceModel, LutForceModel
 from valvelut import config
 from valvelut.valve import Valve
@@ -51,7 +51,7 @@ def test_stuck_poppet_does_not_move_inside_the_friction_band(x0, fs, ratio, leve
     p_eq = (f0 + k * x) / a  # active force h = p a - f0 - k x = 0 here
     times = np.linspace(0.0, 0.01, len(levels))
     p_in = inputs.PiecewiseLinear(times, [p_eq + lv * fs / a for lv in levels])  # |h| <= 0.95 FS
-    tr = dynamics.simulate(cfg, m, 0.01, p_in=p_in, x0=x, v0=0.0, rtol=1e-9)
+    tr = transient.simulate(cfg, m, 0.01, p_in=p_in, x0=x, v0=0.0, rtol=1e-9)
     assert np.all(tr.x == x) and np.all(tr.v == 0.0)
     assert np.all(tr.mode == friction.STICK)
     assert not [e for e in tr.events if e["kind"] in ("breakaway", "release_lo", "release_hi")]
@@ -70,7 +70,7 @@ def test_stuck_poppet_breaks_away_only_when_the_band_is_left(x0, fs, over, t_cro
     # h rises linearly from 0 and reaches FS (sign +-) at t_cross, over * FS at t_end
     p_in = inputs.Ramp(0.0, t_end, p_eq, p_eq + sign * over * fs / a * 1.0)
     t_fs = t_end / over  # time where |h| = FS
-    tr = dynamics.simulate(cfg, m, t_end, p_in=p_in, x0=x, v0=0.0, rtol=1e-9)
+    tr = transient.simulate(cfg, m, t_end, p_in=p_in, x0=x, v0=0.0, rtol=1e-9)
     br = [e for e in tr.events if e["kind"] == "breakaway"]
     assert br, tr.events[:5]
     assert br[0]["t"] == pytest.approx(t_fs, rel=1e-5)
@@ -95,7 +95,7 @@ def test_flow_driven_stroke_within_stops_and_impacts_lose_energy(flows, e, c, fs
         times += [times[-1] + 4e-3, times[-1] + 4.2e-3]
         values += [values[-1], q * LPM]
     q_in = inputs.PiecewiseLinear(times, values)
-    tr = dynamics.simulate(cfg, m, times[-1] + 4e-3, q_in=q_in, max_events=5000)
+    tr = transient.simulate(cfg, m, times[-1] + 4e-3, q_in=q_in, max_events=5000)
     assert np.all(tr.x >= xlo) and np.all(tr.x <= xhi)
     assert np.all(np.isfinite(tr.p)) and np.all(np.isfinite(tr.v))
     mass = cfg["poppet"]["mass"]
@@ -123,7 +123,7 @@ def test_steady_solve_agrees_with_a_long_transient(q0, q1, k, f0, c):
     kk, mass = cfg["spring"]["stiffness"], cfg["poppet"]["mass"]
     tau = max(c / kk, 2 * mass / c)
     t_end = 1e-3 + 25 * tau
-    tr = dynamics.simulate(cfg, m, t_end, q_in=inputs.Step(1e-3, q0 * LPM, q1 * LPM), rtol=1e-8)
+    tr = transient.simulate(cfg, m, t_end, q_in=inputs.Step(1e-3, q0 * LPM, q1 * LPM), rtol=1e-8)
     assert target.status == "open"
     assert tr.x[-1] == pytest.approx(target.x, rel=1e-4, abs=1e-9)
     assert tr.p[-1] == pytest.approx(target.p, rel=1e-4)

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from valvelut.lumped import dynamics, forces, friction, inputs, steady
+from valvelut.lumped import forces, friction, hydraulics, inputs, steady, transient
 from valvelut.lumped.forces import AnalyticForceModel, LutForceModel
 from valvelut import config
 from valvelut.valve import Valve
@@ -47,7 +47,7 @@ def test_coulomb_mass_spring_vs_analytic(fs, fd):
     xeq, x0 = 0.5e-3, 0.3e-3
     p = (f0 + k * xeq) / a
     ref, x_final = coulomb_reference(x0, xeq, fs, fd, k, mass)
-    tr = dynamics.simulate(cfg, m, 0.05, p_in=p, x0=x0, rtol=1e-10, atol=[1e-13, 1e-10, 1.0])
+    tr = transient.simulate(cfg, m, 0.05, p_in=p, x0=x0, rtol=1e-10, atol=[1e-13, 1e-10, 1.0])
     stops = [e for e in tr.events if e["kind"] in ("reverse", "stick")]
     assert tr.events[0]["kind"] == "breakaway" and tr.events[0]["t"] == 0.0
     assert len(stops) == len(ref) and stops[-1]["kind"] == "stick"
@@ -67,7 +67,7 @@ def test_breakaway_time_under_ramp():
     x0 = 0.4e-3
     p_eq = (f0 + k * x0) / a
     rate = 1e7  # Pa/s
-    tr = dynamics.simulate(cfg, m, 0.02, p_in=inputs.Ramp(0.0, 0.02, p_eq, p_eq + rate * 0.02), x0=x0, rtol=1e-9)
+    tr = transient.simulate(cfg, m, 0.02, p_in=inputs.Ramp(0.0, 0.02, p_eq, p_eq + rate * 0.02), x0=x0, rtol=1e-9)
     br = [e for e in tr.events if e["kind"] == "breakaway"][0]
     assert br["t"] == pytest.approx(fs / (a * rate), rel=1e-6)
     assert np.all(tr.x[tr.t <= br["t"]] == x0)
@@ -76,7 +76,7 @@ def test_breakaway_time_under_ramp():
 def test_impact_restitution_and_rest_at_seat():
     cfg = config.load(overrides={"poppet.restitution": 0.5, "damping.viscous": 0.0})
     m = pressure_only_model(cfg)
-    tr = dynamics.simulate(cfg, m, 0.05, p_in=0.0, x0=0.5e-3, v0=0.0, rtol=1e-9)
+    tr = transient.simulate(cfg, m, 0.05, p_in=0.0, x0=0.5e-3, v0=0.0, rtol=1e-9)
     imp = [e for e in tr.events if e["kind"] == "impact_lo"]
     assert len(imp) >= 3
     for e in imp:
@@ -99,7 +99,7 @@ def test_no_energy_created_and_x_within_limits(e, v0, x0, fs, ratio, peq):
     xmax = cfg["poppet"]["stroke_max"]
     xeq = peq * xmax  # equilibrium may lie beyond a stop
     p = (f0 + k * xeq) / a
-    tr = dynamics.simulate(cfg, m, 0.01, p_in=p, x0=x0 * xmax, v0=v0, rtol=1e-9, max_events=2000)
+    tr = transient.simulate(cfg, m, 0.01, p_in=p, x0=x0 * xmax, v0=v0, rtol=1e-9, max_events=2000)
     assert np.all(tr.x >= 0.0) and np.all(tr.x <= xmax)
     energy = 0.5 * mass * tr.v ** 2 + 0.5 * k * (tr.x - xeq) ** 2
     e0 = energy[0]
@@ -132,8 +132,8 @@ def test_frictionless_poppet_keeps_its_velocity_across_input_breakpoints(v0):
     cfg = config.load()
     m = AnalyticForceModel(cfg)
     q = inputs.Ramp(0.002, 0.002025, 15 * LPM, 30 * LPM)
-    ref = dynamics.simulate(cfg, m, 0.004, q_in=q, dt_out=5e-6, method="DOP853", rtol=1e-10, max_step=2e-6)
-    tr = dynamics.simulate(cfg, m, 0.004, q_in=q, v0=v0, dt_out=5e-6, rtol=1e-6, max_step=2.5e-4)
+    ref = transient.simulate(cfg, m, 0.004, q_in=q, dt_out=5e-6, method="DOP853", rtol=1e-10, max_step=2e-6)
+    tr = transient.simulate(cfg, m, 0.004, q_in=q, v0=v0, dt_out=5e-6, rtol=1e-6, max_step=2.5e-4)
     assert np.max(np.abs(tr.p / ref.p - 1)) < 1e-3
     assert np.max(np.abs(tr.x - ref.x)) < 1e-3 * cfg["poppet"]["stroke_max"]
     i = int(np.searchsorted(tr.t, 0.002025))
@@ -143,7 +143,7 @@ def test_frictionless_poppet_keeps_its_velocity_across_input_breakpoints(v0):
 def test_transient_settles_on_steady_point():
     cfg = config.load()
     m = AnalyticForceModel(cfg)
-    tr = dynamics.simulate(cfg, m, 0.03, q_in=inputs.Step(0.005, 20 * LPM, 40 * LPM), dt_out=2e-6)
+    tr = transient.simulate(cfg, m, 0.03, q_in=inputs.Step(0.005, 20 * LPM, 40 * LPM), dt_out=2e-6)
     st_ = steady.solve(cfg, m, 40 * LPM)
     assert tr.x[-1] == pytest.approx(st_.x, rel=1e-4) and tr.p[-1] == pytest.approx(st_.p, rel=1e-4)
     # flow conservation in the capacity: integral of (Q_in - Q_out - A v) = C (p_end - p_0)
@@ -161,7 +161,7 @@ def test_hysteresis_width_is_2F_over_Aeff():
     cfg = config.load(overrides={"friction.static": F, "friction.dynamic": F, "damping.viscous": 5.0})
     m = AnalyticForceModel(cfg)
     cmd = inputs.updown(30 * LPM, 70 * LPM, 5 * LPM, t_ramp=2.0)
-    tr = dynamics.simulate(cfg, m, cmd.times[-1], q_in=cmd, rtol=1e-8)
+    tr = transient.simulate(cfg, m, cmd.times[-1], q_in=cmd, rtol=1e-8)
     for xq in (0.1e-3, 0.3e-3, 0.6e-3):
         w, _ = stability.loop_width(tr, cmd, xq)
         pm = np.interp(xq, np.sort(tr.x), tr.p[np.argsort(tr.x)])
@@ -179,16 +179,16 @@ def test_hysteresis_width_is_2F_over_Aeff():
 
 def test_bulk_modulus_with_air():
     cfg = config.load(overrides={"fluid.air_fraction": 0.01})
-    b_lo = float(dynamics.bulk_modulus(cfg, 0.0))
-    b_hi = float(dynamics.bulk_modulus(cfg, 100e5))
+    b_lo = float(hydraulics.bulk_modulus(cfg, 0.0))
+    b_hi = float(hydraulics.bulk_modulus(cfg, 100e5))
     assert b_lo < 0.01 * cfg["fluid"]["bulk_modulus"] < b_hi < cfg["fluid"]["bulk_modulus"]
-    assert float(dynamics.bulk_modulus(config.load(), 5e5)) == cfg["fluid"]["bulk_modulus"]
+    assert float(hydraulics.bulk_modulus(config.load(), 5e5)) == cfg["fluid"]["bulk_modulus"]
 
 
 def test_outlet_back_pressure_in_transient():
     cfg = config.load(overrides={"outlet.line_resistance": 2e11})
     m = AnalyticForceModel(cfg)
-    tr = dynamics.simulate(cfg, m, 0.02, q_in=30 * LPM)
+    tr = transient.simulate(cfg, m, 0.02, q_in=30 * LPM)
     st_ = steady.solve(cfg, m, 30 * LPM)
     assert tr.p_out[-1] == pytest.approx(st_.p_out, rel=1e-6)
     assert tr.p[-1] == pytest.approx(st_.p, rel=1e-6)
@@ -201,20 +201,20 @@ def test_air_lowers_stiffness_slower_pressure_rise():
     m = AnalyticForceModel(base)
     q = 20 * LPM
     for cfg in (base, airy):
-        c = dynamics._Hyd(cfg).cap(2e5)
+        c = hydraulics.Hydraulics(cfg).cap(2e5)
         t_end = 0.2 * c * 1e5 / q  # well below the cracking pressure
-        tr = dynamics.simulate(cfg, m, t_end, q_in=q, x0=0.0, p0=2e5, dt_out=t_end / 50)
+        tr = transient.simulate(cfg, m, t_end, q_in=q, x0=0.0, p0=2e5, dt_out=t_end / 50)
         assert tr.x[-1] == 0.0 and tr.mode[-1] == friction.REST_LO
         rate = (tr.p[1] - tr.p[0]) / (tr.t[1] - tr.t[0])
         assert rate == pytest.approx(q / c, rel=0.02)  # dp/dt = Q / C(p), leak negligible
-    assert dynamics._Hyd(airy).cap(2e5) > 20 * dynamics._Hyd(base).cap(2e5)
+    assert hydraulics.Hydraulics(airy).cap(2e5) > 20 * hydraulics.Hydraulics(base).cap(2e5)
 
 
 def test_outlet_pressure_signal():
     """A step of the outlet (tank) pressure raises the inlet pressure by the same amount in steady state."""
     cfg = config.load()
     m = AnalyticForceModel(cfg)
-    tr = dynamics.simulate(cfg, m, 0.03, q_in=30 * LPM, p_out=inputs.Step(0.005, 0.0, 2e5))
+    tr = transient.simulate(cfg, m, 0.03, q_in=30 * LPM, p_out=inputs.Step(0.005, 0.0, 2e5))
     st0 = steady.solve(cfg, m, 30 * LPM)
     st1 = steady.solve(config.apply_overrides(cfg, {"outlet.pressure": 2e5}), m, 30 * LPM)
     assert tr.p_out[-1] == pytest.approx(2e5) and tr.p_out[0] == 0.0

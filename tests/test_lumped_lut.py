@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from valvelut.lumped import dynamics, forces, inputs, steady
+from valvelut.lumped import forces, inputs, steady, transient
 from valvelut.lumped.forces import AnalyticForceModel, LutForceModel
 from valvelut import config
 from valvelut import lutfile
@@ -61,13 +61,13 @@ def test_lut_transient_counts_clamps(lut_path):
     cfg = config.load()
     lm = LutForceModel(lutfile.read(lut_path), clamp=True)
     # a step to a low flow: the pressure drop leaves the table (4..15 bar) while the valve closes
-    tr = dynamics.simulate(cfg, lm, 0.02, q_in=inputs.Step(0.005, 30 * LPM, 0.5 * LPM))
+    tr = transient.simulate(cfg, lm, 0.02, q_in=inputs.Step(0.005, 30 * LPM, 0.5 * LPM))
     assert tr.clamped > 0
     strict = LutForceModel(lutfile.read(lut_path))
     from valvelut.errors import OutOfTableError
 
     with pytest.raises(OutOfTableError):
-        dynamics.simulate(cfg, strict, 0.02, q_in=inputs.Step(0.005, 30 * LPM, 0.5 * LPM))
+        transient.simulate(cfg, strict, 0.02, q_in=inputs.Step(0.005, 30 * LPM, 0.5 * LPM))
 
 
 def test_clamps_of_a_model_for_another_oil_are_counted_on_the_model(lut_path):
