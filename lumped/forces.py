@@ -13,6 +13,7 @@ Public API (stable; used by ``valvelut.lumped.steady``, ``.hydraulics``, ``.pseu
     model.x_range, model.dp_range     tabulated ranges (tuples, m and Pa)
     model.clamp (bool), model.clamped (int: number of clamped query points so far)
     model.seat_area [m2], model.seat_diameter [m], model.density [kg/m3], model.viscosity [m2/s]
+    model.geometry               the valve.Valve of the flow path (seat area, A(x) = pi d x)
     model.with_fluid(density=None, viscosity=None) -> a copy for another oil (see below)
     adapt(model, cfg)            -> the model for the fluid of ``cfg`` (steady, pseudo, transient call it)
 
@@ -129,6 +130,7 @@ class _Base:
 
     seat_area: float
     seat_diameter: float
+    geometry: Valve  # the flow path: seat area, Cd reference area A(x) = pi d x
     density: float
     viscosity: float
     clamp: bool = False
@@ -145,6 +147,8 @@ class _Base:
         """Seat flow Q [m3/s] at stroke x [m] and pressure drop dp [Pa] (odd in dp)."""
         x = np.asarray(x, dtype=float)
         cd, _ = self.coefficients(x, dp, clamp)
+        # Cd A(x) sqrt(2/rho) sqrt_reg(dp) with A(x) = pi d x (Valve.reference_area), multiplied out in the
+        # order the results were made with (through reference_area the last bits of every result change)
         return cd * math.pi * self.seat_diameter * x * math.sqrt(2.0 / self.density) * sqrt_reg(dp)
 
     def force(self, x, dp, clamp=None):
@@ -319,8 +323,9 @@ class LutForceModel(_Base):
         if method not in ("cubic", "linear"):
             raise ValveLutError(f"LUT interpolation method {method!r} is not cubic or linear")
         self.valve = cfg_of_lut
-        self.seat_diameter = float(cfg_of_lut["geometry"]["seat_diameter"])
-        self.seat_area = Valve.from_config(cfg_of_lut).seat_area
+        self.geometry = Valve.from_config(cfg_of_lut)
+        self.seat_diameter = self.geometry.seat_diameter
+        self.seat_area = self.geometry.seat_area
         self.density = self.density_lut = float(cfg_of_lut["fluid"]["density"])
         self.viscosity = self.viscosity_lut = float(cfg_of_lut["fluid"]["viscosity"])
         cf = force / (ps[None, :] * self.seat_area)
@@ -430,8 +435,9 @@ class AnalyticForceModel(_Base):
         self.sin_beta = math.sin(math.radians(cfg["geometry"]["cone_half_angle_deg"]))
         self.switch_stroke = float(fc["switch_stroke"] if switch_stroke is None else switch_stroke)
         self.seed_eq5 = bool(seed_eq5)
-        self.seat_diameter = float(cfg["geometry"]["seat_diameter"])
-        self.seat_area = Valve.from_config(cfg).seat_area
+        self.geometry = Valve.from_config(cfg)
+        self.seat_diameter = self.geometry.seat_diameter
+        self.seat_area = self.geometry.seat_area
         self.density = float(cfg["fluid"]["density"])
         self.viscosity = float(cfg["fluid"]["viscosity"])
         self.x_range = (0.0, math.inf)
@@ -469,7 +475,7 @@ class AnalyticForceModel(_Base):
         if np.any(x < 0):
             raise OutOfTableError(f"stroke {float(np.min(x)) * 1e3:.6g} mm is below the seat (0 mm)")
         cd = np.full(x.shape, self.cd)
-        area = math.pi * self.seat_diameter * x
+        area = self.geometry.reference_area(x)
         ct = np.cos(self.theta(x))
         dpa = np.abs(dp)
         small = 2.0 * self.cd * dpa * ct * area  # eq. (4)
