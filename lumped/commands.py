@@ -74,15 +74,19 @@ def load_model(args, cfg: dict):
         raise ValveLutError(f"{path}: LUT file not found (use --lut FILE or --model analytic)")
     lut = lutfile.read(path)
     model = LutForceModel(lut, clamp=bool(getattr(args, "clamp", False)))
-    _check_geometry(cfg, lut.valve, path)
+    check_geometry(cfg, lut.valve, path)
     return model
 
 
-def _check_geometry(cfg: dict, valve: dict, path) -> None:
+def check_geometry(cfg: dict, valve: dict, path) -> None:
+    """One-line error if the valve's geometry is not the one the LUT at ``path`` was computed for."""
     for key, val in cfg["geometry"].items():
         ref = valve["geometry"][key]  # both resolved by the same schema
         if isinstance(val, float) and isinstance(ref, (int, float)) and abs(val - ref) > 1e-9 * max(abs(ref), 1e-12):
             raise ValveLutError(f"{path}: LUT computed for geometry.{key}={ref:g}, the valve has {val:g}")
+
+
+_check_geometry = check_geometry  # old name, still used by valvelut.lumped.loop (to be pointed at check_geometry)
 
 
 def _add_common(p, lut=True):

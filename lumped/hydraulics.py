@@ -9,7 +9,7 @@ Public API (stable)::
     bulk_modulus(cfg, p) -> B_eff [Pa]           oil + isothermal entrained air
     leak_constant(cfg) -> Cd_l A_l sqrt(2/rho)   [m3/s / Pa^0.5]
     Hydraulics(cfg)                              scalar fast paths of the transient simulator:
-        .back_pressure(q_out) [Pa], .leak(dp) [m3/s], .cap(p) = V / B_eff(p) [m3/Pa], .p0, .r, .kbyp, .cleak, .vol
+        .back_pressure(q_out) [Pa], .leak(dp), .seat_leak(dp) [m3/s], .cap(p) = V / B_eff(p) [m3/Pa], .p0, .r, .kbyp, .cleak, .vol
 
 Units: x [m], dp = p - p_out [Pa], p [Pa gauge], flows [m3/s].  The seat leak is the orifice law
 on hydraulics.leakage_area with hydraulics.leak_discharge_coefficient (so that x = 0 is defined)
@@ -56,21 +56,23 @@ def outflow(cfg: dict, model, x, dp, clamp=None):
     return model.flow(x, dp, clamp) + leak_flow(cfg, dp)
 
 
-def dp_for_flow(cfg: dict, model, x: float, q: float, clamp="quiet") -> float:
-    """Pressure drop [Pa] that pushes total outflow q through the valve held at stroke x."""
+def dp_for_flow(cfg: dict, model, x: float, q: float, clamp="quiet", hy: "Hydraulics | None" = None) -> float:
+    """Pressure drop [Pa] that pushes total outflow q through the valve held at stroke x.
+
+    ``hy``: the :class:`Hydraulics` of ``cfg`` if the caller has it (saves building it per call)."""
     if q <= 0:
         return 0.0
     h = cfg["hydraulics"]
     if x <= 0 and h["leakage_area"] <= 0 and h["leak_coefficient"] <= 0:
         return math.inf
 
-    cl = leak_constant(cfg)
-    kb = h["leak_coefficient"]
+    hy = Hydraulics(cfg) if hy is None else hy
+    seat_leak, kb = hy.seat_leak, hy.kbyp
     qf1 = model.qf1
 
     def resid(u):
         dp = u * u
-        return qf1(x, dp, clamp)[0] + cl * dp / (dp * dp + DP_REG * DP_REG) ** 0.25 + kb * dp - q
+        return qf1(x, dp, clamp)[0] + seat_leak(dp) + kb * dp - q
 
     # fixed-point start (exact for a pure orifice with constant Cd), then secant on u = sqrt(dp)
     u0 = 1.0e3
@@ -135,9 +137,15 @@ class Hydraulics:
         """Outlet gauge pressure [Pa] at outflow q_out (scalar form of :func:`outlet_pressure`)."""
         return self.p0 + self.r * q_out * abs(q_out)
 
+    def seat_leak(self, dp: float) -> float:
+        """Seat leak alone [m3/s] at drop dp [Pa] (scalar; the steady solver's rounding)."""
+        return self.cleak * dp / (dp * dp + DP_REG * DP_REG) ** 0.25
+
     def leak(self, dp: float) -> float:
-        """Seat leak + bypass [m3/s] at drop dp [Pa] (scalar form of :func:`leak_flow`)."""
-        return self.cleak * dp / math.sqrt(math.sqrt(dp * dp + 100.0)) + self.kbyp * dp
+        """Seat leak + bypass [m3/s] at drop dp [Pa] (scalar form of :func:`leak_flow`, the transient's
+        rounding: sqrt(sqrt()) instead of the power 1/4 of :meth:`seat_leak`, kept so that no result
+        changes in its last bit)."""
+        return self.cleak * dp / math.sqrt(math.sqrt(dp * dp + DP_REG * DP_REG)) + self.kbyp * dp
 
     def cap(self, p: float) -> float:
         """Hydraulic capacity V / B_eff [m3/Pa] (scalar form of :func:`bulk_modulus`)."""

@@ -50,7 +50,7 @@ from scipy.optimize import brentq
 from valvelut.errors import ValveLutError
 
 from .balance import Poppet, SteadyPoint, branch_friction
-from .forces import DP_REG, LutForceModel, adapt
+from .forces import LutForceModel, adapt
 from .hydraulics import LPM, MM, Hydraulics, dp_for_flow, leak_flow, outflow, outlet_pressure
 from .pseudo import pseudo_dynamic
 
@@ -102,7 +102,7 @@ def orifice_pressure(cfg: dict, model, q, x):
     for i, (qi, xi) in enumerate(zip(q_arr.ravel(), x_arr.ravel())):
         if xi < 0:
             raise ValveLutError(f"stroke {xi / MM:g} mm is negative")
-        dp = dp_for_flow(cfg, model, float(xi), float(qi))
+        dp = dp_for_flow(cfg, model, float(xi), float(qi), hy=hy)
         if xi > 0 and 0 < dp < math.inf:
             model.coeffs1(float(xi), dp)  # strict check of the final query (OutOfTableError / counted clamp)
         out.ravel()[i] = hy.back_pressure(qi) + dp
@@ -139,14 +139,14 @@ def _solve_direct(cfg, model, q, direction) -> SteadyPoint:
     p_out = hy.back_pressure(q)  # all the inlet flow leaves through the valve
 
     def g(x):
-        dp = dp_for_flow(cfg, model, x, q)
+        dp = dp_for_flow(cfg, model, x, q, hy=hy)
         if not math.isfinite(dp):
             return math.inf
         return model.qf1(x, dp, "quiet")[1] - spring(x) - fr
 
     def point(x, status, res=None, dp=None):
         if dp is None:
-            dp = dp_for_flow(cfg, model, x, q)
+            dp = dp_for_flow(cfg, model, x, q, hy=hy)
         if res is None:
             res = model.qf1(x, dp, "quiet")[1] - spring(x) - fr if status == "open" else 0.0
         if q > 0 and math.isfinite(dp):
@@ -172,7 +172,7 @@ def _solve_direct(cfg, model, q, direction) -> SteadyPoint:
 def _newton(hy: Hydraulics, pop: Poppet, model, q, fr):
     """2-D Newton on (x, u = sqrt(dp)) for the open valve; None if it does not converge inside
     the stroke limits (the caller then brackets with Brent's method, which also finds stops)."""
-    cl, kb = hy.cleak, hy.kbyp
+    seat_leak, kb = hy.seat_leak, hy.kbyp
     x_lo, x_hi = pop.stroke_min, pop.stroke_max
     qf1 = model.qf1
     spring = pop.spring
@@ -181,7 +181,7 @@ def _newton(hy: Hydraulics, pop: Poppet, model, q, fr):
     def res(x, u):
         dp = u * u
         qs, f = qf1(x, dp, "quiet")
-        return (qs + cl * dp / (dp * dp + DP_REG * DP_REG) ** 0.25 + kb * dp) / q - 1.0, \
+        return (qs + seat_leak(dp) + kb * dp) / q - 1.0, \
             (pop.active(f, x, 0.0) - fr) / fscale
 
     # start: constant-coefficient estimate at mid stroke
