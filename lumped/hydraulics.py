@@ -9,7 +9,8 @@ Public API (stable)::
     bulk_modulus(cfg, p) -> B_eff [Pa]           oil + isothermal entrained air
     leak_constant(cfg) -> Cd_l A_l sqrt(2/rho)   [m3/s / Pa^0.5]
     Hydraulics(cfg)                              scalar fast paths of the transient simulator:
-        .back_pressure(q_out) [Pa], .leak(dp), .seat_leak(dp) [m3/s], .cap(p) = V / B_eff(p) [m3/Pa], .p0, .r, .kbyp, .cleak, .vol
+        .back_pressure(q_out) [Pa], .leak(dp), .seat_leak(dp) [m3/s], .cap(p) = V / B_eff(p) [m3/Pa],
+        .p0, .r, .kbyp, .cleak, .vol
 
 Units: x [m], dp = p - p_out [Pa], p [Pa gauge], flows [m3/s].  The seat leak is the orifice law
 on hydraulics.leakage_area with hydraulics.leak_discharge_coefficient (so that x = 0 is defined)

@@ -430,8 +430,8 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
     resistance back pressure is added on top).
     Initial state: ``x0`` [m], ``v0`` [m/s], ``p0`` [Pa]; missing values from the steady point
     at the initial input.  Segments between events are integrated with ``solve_ivp`` (``method``,
-    default LSODA, which switches to BDF where the capacity makes the system stiff) with terminal events for stop (v = 0),
-    impacts at the stroke limits and breakaway/release (|h| = FS).  At an impact
+    default LSODA, which switches to BDF where the capacity makes the system stiff) with terminal
+    events for stop (v = 0), impacts at the stroke limits and breakaway/release (|h| = FS).  At an impact
     v -> -restitution v; below ``v_rest`` [m/s] the poppet rests on the stop (v = 0 exactly).
     ``dt_out``: uniform output samples (else the solver's steps).  LUT queries of the accepted
     trajectory outside the table raise OutOfTableError unless the model clamps (then counted

@@ -245,3 +245,54 @@ def test_transient_and_stability_commands(tmp_path, capsys):
 
     d = json.loads(js.read_text())
     assert d["points"][0]["critical_damping"] > 0 and d["points"][1]["stable"]
+
+
+def test_poppet_force_laws_come_from_the_resolved_config():
+    """The spring and mass laws have one home (lumped.balance.Poppet), fed by the resolved config."""
+    from valvelut.lumped.balance import Poppet
+
+    cfg = config.load(overrides={"spring.preload": 120.0, "spring.stiffness": 9000.0, "poppet.mass": 0.02,
+                                 "damping.viscous": 3.0})
+    pop = Poppet.from_config(cfg)
+    assert pop.spring(1e-3) == 120.0 + 9000.0 * 1e-3
+    assert pop.active(200.0, 1e-3, 0.5) == 200.0 - 120.0 - 9.0 - 1.5
+    assert pop.acceleration(200.0, 1e-3, 0.5, 2.0) == pytest.approx((200.0 - 120.0 - 9.0 - 1.5 - 2.0) / 0.02)
+    assert pop.true_stroke(pop.sensor(4e-4)) == pytest.approx(4e-4)
+    # the steady balance is met with that spring law
+    m = AnalyticForceModel(cfg)
+    pt = steady.solve(cfg, m, 20 * LPM)
+    assert pt.status == "open"
+    assert float(m.force(pt.x, pt.dp)) == pytest.approx(pop.spring(pt.x), rel=1e-9)
+
+
+def test_lumped_core_imports_are_acyclic():
+    """balance / hydraulics / pseudo / steady / transient / stability / commands: no import cycle."""
+    import ast
+    from pathlib import Path
+
+    import valvelut.lumped as pkg
+
+    core = ("balance", "commands", "dynamics", "forces", "friction", "hydraulics", "inputs", "plots", "pseudo",
+            "stability", "steady", "transient")
+    root = Path(pkg.__file__).parent
+    deps = {}
+    for name in core:
+        tree = ast.parse((root / f"{name}.py").read_text())
+        deps[name] = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.level == 1:
+                mods = [node.module.split(".")[0]] if node.module else [a.name for a in node.names]
+                deps[name].update(m for m in mods if m in core)
+    state = {}
+
+    def visit(n, path):
+        assert state.get(n) != "open", f"import cycle: {' -> '.join(path + [n])}"
+        if state.get(n) == "done":
+            return
+        state[n] = "open"
+        for d in sorted(deps[n]):
+            visit(d, path + [n])
+        state[n] = "done"
+
+    for n in core:
+        visit(n, [])
