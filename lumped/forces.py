@@ -342,14 +342,17 @@ class LutForceModel(_Base):
         self.method = method
         return self
 
-    def _dp_scale(self) -> float:
+    def dp_scale(self) -> float:
+        """Factor dp' / dp of the equivalent pressure drop the table is read at (module doc)."""
         return (self.density_lut / self.density) * (self.viscosity_lut / self.viscosity) ** 2
+
+    _dp_scale = dp_scale  # old name, still used by valvelut.lumped.loop (to be pointed at dp_scale)
 
     def coeffs1(self, x: float, dp: float, clamp=None) -> tuple[float, float]:
         """Scalar fast path of :meth:`coefficients` (same checks, clamping and counting)."""
         clamp = self.clamp if clamp is None else clamp
         dpa = dp if dp >= 0 else -dp
-        dpl = dpa * self._dp_scale()
+        dpl = dpa * self.dp_scale()
         x0, x1 = self.x_range
         p0, p1 = self.dp_range
         lo = 0.0 if self.seat_extension else x0
@@ -376,7 +379,7 @@ class LutForceModel(_Base):
         x = np.asarray(x, dtype=float)
         dpa = np.abs(np.asarray(dp, dtype=float))
         x, dpa = np.broadcast_arrays(x, dpa)
-        dpl = dpa * self._dp_scale()
+        dpl = dpa * self.dp_scale()
         x0, x1 = self.x_range
         p0, p1 = self.dp_range
         lo = 0.0 if self.seat_extension else x0
@@ -391,7 +394,7 @@ class LutForceModel(_Base):
                 if bad_x.ravel()[i]:
                     raise OutOfTableError(f"LUT query: stroke {xi * 1e3:.6g} mm outside the table range "
                                           f"{lo * 1e3:g}..{x1 * 1e3:g} mm")
-                extra = "" if abs(self._dp_scale() - 1) < 1e-12 else \
+                extra = "" if abs(self.dp_scale() - 1) < 1e-12 else \
                     f" (equivalent dp at the LUT's viscosity/density, actual dp {dpa.ravel()[i] / 1e5:.6g} bar)"
                 raise OutOfTableError(f"LUT query: pressure drop {pi_ / 1e5:.6g} bar{extra} outside the table "
                                       f"range {p0 / 1e5:g}..{p1 / 1e5:g} bar at stroke {xi * 1e3:.6g} mm")
