@@ -3,7 +3,7 @@
 An effect is *not* a correction term: it is a named set of **declared model parameters**
 (``valvelut.config.SCHEMA`` keys) with bounds, a prior, the modes in which the data can identify
 it, and the residual signature it produces. Applying an effect means writing those parameters
-into the valve config; the model itself (``valvelut.lumped.steady`` / ``valvelut.lumped.dynamics``, owned by the
+into the valve config; the model itself (``valvelut.lumped.steady`` / ``valvelut.lumped.transient``, owned by the
 lumped-model code) honours them. So a fitted effect is a real part of the model: the valve file
 written by ``valvelut loop --write-valve`` carries it, and ``valvelut simulate`` uses it.
 
@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from valvelut import config as vconfig
+from valvelut.errors import ConfigError
 
 MODES = ("spring", "held-stroke", "time")
 
@@ -270,8 +271,7 @@ def candidates(mode: str, has_branches: bool, names=None, has_x: bool = True) ->
     ok, excluded = [], []
     for n in names:
         if n not in LIBRARY:
-            from valvelut.errors import ValveLutError
-            raise ValveLutError(f"--effects: unknown effect {n!r} (known: {', '.join(LIBRARY)})")
+            raise ConfigError(f"--effects: unknown effect {n!r} (known: {', '.join(LIBRARY)})")
         e = LIBRARY[n]
         good, why = e.identifiable(mode, has_branches)
         if good and not has_x and n in STROKE_ONLY:

@@ -1,6 +1,7 @@
 """Force models of the poppet: the CFD look-up table or the seed paper's formulas.
 
-Public API (stable; used by ``valvelut.lumped.steady``, ``valvelut.lumped.dynamics``, ``valvelut.lumped.loop``)::
+Public API (stable; used by ``valvelut.lumped.steady``, ``.hydraulics``, ``.pseudo``, ``.transient``,
+``valvelut.lumped.loop``)::
 
     model.flow(x, dp)            -> Q  [m3/s]  flow through the seat (no leak, no bypass)
     model.force(x, dp)           -> F  [N]     net axial fluid force on the poppet, + opens,
@@ -12,8 +13,9 @@ Public API (stable; used by ``valvelut.lumped.steady``, ``valvelut.lumped.dynami
     model.x_range, model.dp_range     tabulated ranges (tuples, m and Pa)
     model.clamp (bool), model.clamped (int: number of clamped query points so far)
     model.seat_area [m2], model.seat_diameter [m], model.density [kg/m3], model.viscosity [m2/s]
+    model.geometry               the valve.Valve of the flow path (seat area, A(x) = pi d x)
     model.with_fluid(density=None, viscosity=None) -> a copy for another oil (see below)
-    adapt(model, cfg)            -> the model for the fluid of ``cfg`` (steady/dynamics call it)
+    adapt(model, cfg)            -> the model for the fluid of ``cfg`` (steady, pseudo, transient call it)
 
 All functions are vectorised (numpy broadcasting); x [m] >= 0, dp [Pa] = p_in - p_out.
 ``flow`` is odd in dp (reverse flow for dp < 0) and uses a regularised square root
@@ -128,6 +130,7 @@ class _Base:
 
     seat_area: float
     seat_diameter: float
+    geometry: Valve  # the flow path: seat area, Cd reference area A(x) = pi d x
     density: float
     viscosity: float
     clamp: bool = False
@@ -144,6 +147,8 @@ class _Base:
         """Seat flow Q [m3/s] at stroke x [m] and pressure drop dp [Pa] (odd in dp)."""
         x = np.asarray(x, dtype=float)
         cd, _ = self.coefficients(x, dp, clamp)
+        # Cd A(x) sqrt(2/rho) sqrt_reg(dp) with A(x) = pi d x (Valve.reference_area), multiplied out in the
+        # order the results were made with (through reference_area the last bits of every result change)
         return cd * math.pi * self.seat_diameter * x * math.sqrt(2.0 / self.density) * sqrt_reg(dp)
 
     def force(self, x, dp, clamp=None):
@@ -318,8 +323,9 @@ class LutForceModel(_Base):
         if method not in ("cubic", "linear"):
             raise ValveLutError(f"LUT interpolation method {method!r} is not cubic or linear")
         self.valve = cfg_of_lut
-        self.seat_diameter = float(cfg_of_lut["geometry"]["seat_diameter"])
-        self.seat_area = Valve.from_config(cfg_of_lut).seat_area
+        self.geometry = Valve.from_config(cfg_of_lut)
+        self.seat_diameter = self.geometry.seat_diameter
+        self.seat_area = self.geometry.seat_area
         self.density = self.density_lut = float(cfg_of_lut["fluid"]["density"])
         self.viscosity = self.viscosity_lut = float(cfg_of_lut["fluid"]["viscosity"])
         cf = force / (ps[None, :] * self.seat_area)
@@ -336,14 +342,17 @@ class LutForceModel(_Base):
         self.method = method
         return self
 
-    def _dp_scale(self) -> float:
+    def dp_scale(self) -> float:
+        """Factor dp' / dp of the equivalent pressure drop the table is read at (module doc)."""
         return (self.density_lut / self.density) * (self.viscosity_lut / self.viscosity) ** 2
+
+    _dp_scale = dp_scale  # old name, still used by valvelut.lumped.loop (to be pointed at dp_scale)
 
     def coeffs1(self, x: float, dp: float, clamp=None) -> tuple[float, float]:
         """Scalar fast path of :meth:`coefficients` (same checks, clamping and counting)."""
         clamp = self.clamp if clamp is None else clamp
         dpa = dp if dp >= 0 else -dp
-        dpl = dpa * self._dp_scale()
+        dpl = dpa * self.dp_scale()
         x0, x1 = self.x_range
         p0, p1 = self.dp_range
         lo = 0.0 if self.seat_extension else x0
@@ -370,7 +379,7 @@ class LutForceModel(_Base):
         x = np.asarray(x, dtype=float)
         dpa = np.abs(np.asarray(dp, dtype=float))
         x, dpa = np.broadcast_arrays(x, dpa)
-        dpl = dpa * self._dp_scale()
+        dpl = dpa * self.dp_scale()
         x0, x1 = self.x_range
         p0, p1 = self.dp_range
         lo = 0.0 if self.seat_extension else x0
@@ -385,7 +394,7 @@ class LutForceModel(_Base):
                 if bad_x.ravel()[i]:
                     raise OutOfTableError(f"LUT query: stroke {xi * 1e3:.6g} mm outside the table range "
                                           f"{lo * 1e3:g}..{x1 * 1e3:g} mm")
-                extra = "" if abs(self._dp_scale() - 1) < 1e-12 else \
+                extra = "" if abs(self.dp_scale() - 1) < 1e-12 else \
                     f" (equivalent dp at the LUT's viscosity/density, actual dp {dpa.ravel()[i] / 1e5:.6g} bar)"
                 raise OutOfTableError(f"LUT query: pressure drop {pi_ / 1e5:.6g} bar{extra} outside the table "
                                       f"range {p0 / 1e5:g}..{p1 / 1e5:g} bar at stroke {xi * 1e3:.6g} mm")
@@ -429,8 +438,9 @@ class AnalyticForceModel(_Base):
         self.sin_beta = math.sin(math.radians(cfg["geometry"]["cone_half_angle_deg"]))
         self.switch_stroke = float(fc["switch_stroke"] if switch_stroke is None else switch_stroke)
         self.seed_eq5 = bool(seed_eq5)
-        self.seat_diameter = float(cfg["geometry"]["seat_diameter"])
-        self.seat_area = Valve.from_config(cfg).seat_area
+        self.geometry = Valve.from_config(cfg)
+        self.seat_diameter = self.geometry.seat_diameter
+        self.seat_area = self.geometry.seat_area
         self.density = float(cfg["fluid"]["density"])
         self.viscosity = float(cfg["fluid"]["viscosity"])
         self.x_range = (0.0, math.inf)
@@ -468,7 +478,7 @@ class AnalyticForceModel(_Base):
         if np.any(x < 0):
             raise OutOfTableError(f"stroke {float(np.min(x)) * 1e3:.6g} mm is below the seat (0 mm)")
         cd = np.full(x.shape, self.cd)
-        area = math.pi * self.seat_diameter * x
+        area = self.geometry.reference_area(x)
         ct = np.cos(self.theta(x))
         dpa = np.abs(dp)
         small = 2.0 * self.cd * dpa * ct * area  # eq. (4)

@@ -137,7 +137,7 @@ def held_strokes(cfg: dict, model, q) -> np.ndarray:
     if rng and all(math.isfinite(v) and v > 0 for v in rng):
         # the table is read at the pressure drop of equal Reynolds number for this valve's oil
         adapted = forces.adapt(model, cfg)
-        f = adapted._dp_scale() if hasattr(adapted, "_dp_scale") else 1.0
+        f = adapted.dp_scale() if hasattr(adapted, "dp_scale") else 1.0
         lo, hi = rng[0] * 1.3 / f + p_out, rng[1] * 0.85 / f + p_out
         x_lo, x_hi = model.x_range
     else:

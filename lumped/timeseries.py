@@ -13,7 +13,7 @@ import numpy as np
 
 from valvelut.errors import ValveLutError
 
-from . import dynamics
+from . import transient
 from .inputs import PiecewiseLinear
 from .measured import LPM, Measured
 
@@ -71,7 +71,7 @@ def flow_input(data: Measured):
 def simulate_time(cfg: dict, model, data: Measured, **opts):
     """Model p(t) [Pa] and reported x(t) [m] at the measured times for the measured inlet flow history.
 
-    Runs the hybrid transient simulator (``valvelut.lumped.dynamics.simulate``) from the steady state at the
+    Runs the hybrid transient simulator (``valvelut.lumped.transient.simulate``) from the steady state at the
     first flow reading, with uniform output at the smallest sampling interval, interpolated onto the
     measured times.
     """
@@ -85,7 +85,7 @@ def simulate_time(cfg: dict, model, data: Measured, **opts):
     # 0.24 % (2e-5 with the dense output, against DOP853 at rtol 1e-10)
     kw = {"method": "LSODA", "rtol": 1e-5, "max_step": 10.0 * dt, "dt_out": dt}
     kw.update(opts)
-    tr = dynamics.simulate(cfg, model, float(t[-1]), q_in=qin, t0=float(t[0]), **kw)
+    tr = transient.simulate(cfg, model, float(t[-1]), q_in=qin, t0=float(t[0]), **kw)
     p = np.interp(t, tr.t, tr.p)
     x = np.interp(t, tr.t, tr.x_sensor)
     return p, x

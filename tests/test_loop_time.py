@@ -1,13 +1,13 @@
 """Closed loop on a step response (time series): hydraulic capacity (entrained air) and damping.
 
 Synthetic bench: 0.2 l of oil upstream of the valve, flow step 20 -> 40 l/min at 2 ms, 401 samples
-over 10 ms, 0.2 % noise on every reading; the transient simulator of valvelut.lumped.dynamics produces both
+over 10 ms, 0.2 % noise on every reading; the transient simulator of valvelut.lumped.transient produces both
 the data (with the undeclared effect) and the model predictions.
 """
 import numpy as np
 import pytest
 
-from valvelut.lumped import dynamics, synth  # noqa: F401  (dynamics: the transient simulator)
+from valvelut.lumped import synth
 from valvelut.lumped.loop import run_loop
 from valvelut.lumped.timeseries import flow_input
 from valvelut.lumped.measured import parse_csv

@@ -19,7 +19,7 @@ use.  Everything is SI (m, Pa gauge, m3/s, N, s) unless a name says otherwise (`
     res = vl.closed_loop("bench.csv", valve, lut)         # res.report: the loop's JSON report
 
 The objects returned are the library's own (:class:`valvelut.lumped.steady.Characteristic`,
-:class:`valvelut.lumped.dynamics.Transient`), documented there.
+:class:`valvelut.lumped.transient.Transient`), documented there.
 """
 from __future__ import annotations
 
@@ -35,8 +35,9 @@ import numpy as np
 from . import config as _config
 from . import lutfile
 from .errors import OutOfTableError, ValveLutError
-from .lumped import dynamics, forces, steady
+from .lumped import forces, steady
 from .lumped.inputs import Constant, PiecewiseLinear, Ramp, Step
+from .lumped.transient import Transient, simulate
 from .valve import Valve, check_same_geometry
 
 __all__ = ["LookupTable", "ValveDefinition", "open_lut", "load_valve", "force_model", "characteristic",
@@ -188,11 +189,11 @@ def characteristic(valve: ValveDefinition, lut: LookupTable | str | None = None,
 
 
 def transient(valve: ValveDefinition, lut: LookupTable | str | None = None, q_in=None, p_in=None,
-              t_end: float = 0.02, **options) -> dynamics.Transient:
+              t_end: float = 0.02, **options) -> Transient:
     """Hybrid transient (stick/slip, stops, capacity) driven by ``q_in(t)`` [m3/s] or ``p_in(t)`` [Pa];
     input signals: :class:`Step`, :class:`Ramp`, :class:`Constant`, :class:`PiecewiseLinear`.
-    ``options`` go to :func:`valvelut.lumped.dynamics.simulate` (``dt_out``, ``rtol``, ...)."""
-    return dynamics.simulate(valve.config, force_model(valve, lut), t_end, q_in=q_in, p_in=p_in, **options)
+    ``options`` go to :func:`valvelut.lumped.transient.simulate` (``dt_out``, ``rtol``, ...)."""
+    return simulate(valve.config, force_model(valve, lut), t_end, q_in=q_in, p_in=p_in, **options)
 
 
 @dataclass

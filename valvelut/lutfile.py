@@ -36,6 +36,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from valvelut.config import resolve
 from valvelut.errors import ConfigError, DataFileError, ValveLutError
 
 LUT_FORMAT_VERSION = 1  # written as the file attribute lut_format_version
@@ -383,7 +384,6 @@ def _read(path: Path) -> Lut:
                 attrs[key] = json.loads(attrs[key])
             except json.JSONDecodeError as exc:
                 raise DataFileError(f"{path}: file attribute {key} is not valid JSON ({exc})") from None
-    from valvelut.config import resolve
     try:
         valve = resolve(attrs["valve"], f"{path} (attribute valve)")
     except ValveLutError as exc:

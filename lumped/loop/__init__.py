@@ -6,7 +6,7 @@
 and ``valvelut synth`` (synthetic data); see docs/closed_loop.md.
 
 Every prediction is made by the lumped model (``valvelut.lumped.steady.characteristic`` /
-``orifice_pressure``, ``valvelut.lumped.dynamics.simulate``); the loop has no force balance or orifice law
+``orifice_pressure``, ``valvelut.lumped.transient.simulate``); the loop has no force balance or orifice law
 of its own: an effect is a change of declared config parameters (:mod:`valvelut.lumped.effects`).
 
 1. **Mode**: ``spring`` (the poppet floats on its spring: p and x from the measured Q),

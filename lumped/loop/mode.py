@@ -5,7 +5,7 @@ import numpy as np
 
 from valvelut.errors import ValveLutError
 
-from .. import steady
+from .. import hydraulics
 from ..forces import adapt
 from ..measured import Measured
 
@@ -19,7 +19,7 @@ def detect_mode(data: Measured, cfg: dict, model) -> tuple[str, str]:
                           "spring, fitted on p alone")
     m = adapt(model, cfg)
     xt = np.maximum(data.x - cfg["sensor"]["stroke_offset"], 0.0)
-    dp = np.maximum(data.p - steady.outlet_pressure(cfg, data.q), 1.0)
+    dp = np.maximum(data.p - hydraulics.outlet_pressure(cfg, data.q), 1.0)
     f = np.asarray(m.force(xt, dp, "quiet"), float)
     k = cfg["spring"]["stiffness"]
     fs = cfg["spring"]["preload"] + k * xt

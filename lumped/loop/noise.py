@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from .. import steady
+from .. import hydraulics, steady
 from ..measured import Measured
 from ..timeseries import flow_input, simulate_time
 from .problem import Problem
@@ -222,5 +222,5 @@ def model_uncertainty(prob: Problem, cfg: dict):
     d = prob.data
     x_rep = d.x if d.has_x else prob.predict(cfg)[1]  # no stroke reading: where the model puts the poppet
     xt = np.clip(np.nan_to_num(x_rep - cfg["sensor"]["stroke_offset"], nan=xs[0]), xs[0], xs[-1])
-    dp = np.clip(d.p - np.asarray(steady.outlet_pressure(cfg, d.q), float), ps[0], ps[-1])
+    dp = np.clip(d.p - np.asarray(hydraulics.outlet_pressure(cfg, d.q), float), ps[0], ps[-1])
     return RegularGridInterpolator((xs, ps), u)(np.column_stack([xt, dp]))

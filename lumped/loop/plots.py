@@ -8,7 +8,7 @@ import numpy as np
 from valvelut.errors import ValveLutError
 from valvelut.io import atomic_path
 
-from .. import steady
+from .. import hydraulics, steady
 from ..forces import clamping
 from ..measured import BAR, LPM, MM
 from .problem import Problem
@@ -169,7 +169,7 @@ def _plot_flow_area(result: LoopResult, outdir: Path, plt) -> str:
     rho = result.cfg0["fluid"]["density"]
 
     def area(cfg, p):
-        dp = np.maximum(p - np.asarray(steady.outlet_pressure(cfg, d.q), float), 1.0)
+        dp = np.maximum(p - np.asarray(hydraulics.outlet_pressure(cfg, d.q), float), 1.0)
         return d.q / np.sqrt(2 * dp / rho) * 1e6  # mm2
 
     a_meas = area(result.cfg0, d.p)

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import effects as fx
+from .. import effects as fx, hydraulics
 from .. import steady
 from ..measured import Measured
 from ..timeseries import flow_input, simulate_time
@@ -92,7 +92,7 @@ class Problem:
 
     def _invert_stroke(self, cfg, q, p_meas, x0) -> np.ndarray:
         """True stroke at which the held-stroke model passes q at the measured p (secant in 1/sqrt(dp))."""
-        pout = np.asarray(steady.outlet_pressure(cfg, q), float)
+        pout = np.asarray(hydraulics.outlet_pressure(cfg, q), float)
         impossible = p_meas - pout <= 1e-3 * p_meas  # the outlet alone is above the measured inlet pressure
         dpm = np.maximum(p_meas - pout, 1.0)
         x = np.maximum(np.asarray(x0, float), 1e-7)

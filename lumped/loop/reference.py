@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import steady
+from .. import hydraulics
 from ..measured import Measured
 
 
@@ -68,7 +68,7 @@ def free_orifice_reference(q: np.ndarray, p: np.ndarray, x: np.ndarray, p_out: n
 def flow_area_check(data: Measured, cfg0: dict) -> dict:
     """Where a straight line through the measured flow area Q/sqrt(2 dp/rho) against the reported
     stroke crosses zero (the stroke at which the flow starts)."""
-    a_meas = data.q / np.sqrt(2 * np.maximum(data.p - np.asarray(steady.outlet_pressure(cfg0, data.q), float), 1.0)
+    a_meas = data.q / np.sqrt(2 * np.maximum(data.p - np.asarray(hydraulics.outlet_pressure(cfg0, data.q), float), 1.0)
                               / cfg0["fluid"]["density"])
     c1, c0 = np.polyfit(data.x, a_meas, 1)
     return {"zero_flow_stroke_mm": float(-c0 / c1 * 1e3) if c1 else None,
@@ -79,5 +79,5 @@ def flow_area_check(data: Measured, cfg0: dict) -> dict:
 def free_orifice_of(data: Measured, cfg0: dict, loo: bool) -> dict:
     """:func:`free_orifice_reference` for the measured data (outlet pressure of the declared valve)."""
     return free_orifice_reference(data.q, data.p, data.x,
-                                  np.asarray(steady.outlet_pressure(cfg0, data.q), float) * np.ones(data.n),
+                                  np.asarray(hydraulics.outlet_pressure(cfg0, data.q), float) * np.ones(data.n),
                                   cfg0["fluid"]["density"], loo=loo)
