@@ -6,6 +6,7 @@ import numpy as np
 from valvelut.errors import ValveLutError
 
 from .. import hydraulics
+from ..balance import Poppet
 from ..forces import adapt
 from ..measured import Measured
 
@@ -18,11 +19,12 @@ def detect_mode(data: Measured, cfg: dict, model) -> tuple[str, str]:
         return "spring", ("the file has no stroke column (x_mm): a pressure-flow characteristic of the valve on its "
                           "spring, fitted on p alone")
     m = adapt(model, cfg)
-    xt = np.maximum(data.x - cfg["sensor"]["stroke_offset"], 0.0)
+    pop = Poppet.from_config(cfg)
+    xt = np.maximum(pop.true_stroke(data.x), 0.0)
     dp = np.maximum(data.p - hydraulics.outlet_pressure(cfg, data.q), 1.0)
     f = np.asarray(m.force(xt, dp, "quiet"), float)
-    k = cfg["spring"]["stiffness"]
-    fs = cfg["spring"]["preload"] + k * xt
+    k = pop.stiffness
+    fs = pop.spring(xt)
     spreads = []
     for b in ("up", "down"):
         sel = data.directions() == b

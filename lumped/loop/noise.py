@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from .. import hydraulics, steady
+from ..balance import Poppet
 from ..measured import Measured
 from ..timeseries import flow_input, simulate_time
 from .problem import Problem
@@ -55,8 +56,7 @@ def instrument_noise(prob: Problem, cfg: dict, p0: np.ndarray, x0: np.ndarray):
     data = prob.data
     h = H_SENS
     if prob.mode == "held-stroke":
-        off = cfg["sensor"]["stroke_offset"]
-        xt = np.maximum(data.x - off, 1e-9)
+        xt = np.maximum(Poppet.from_config(cfg).true_stroke(data.x), 1e-9)
         pq = np.atleast_1d(steady.orifice_pressure(cfg, prob.model, data.q * (1 + h), xt))
         px = np.atleast_1d(steady.orifice_pressure(cfg, prob.model, data.q, xt * (1 + h)))
         s_pq = (pq / p0 - 1) / h
@@ -221,6 +221,6 @@ def model_uncertainty(prob: Problem, cfg: dict):
     xs, ps = np.asarray(lut.axes["stroke"], float), np.asarray(lut.axes["pressure_drop"], float)
     d = prob.data
     x_rep = d.x if d.has_x else prob.predict(cfg)[1]  # no stroke reading: where the model puts the poppet
-    xt = np.clip(np.nan_to_num(x_rep - cfg["sensor"]["stroke_offset"], nan=xs[0]), xs[0], xs[-1])
+    xt = np.clip(np.nan_to_num(Poppet.from_config(cfg).true_stroke(x_rep), nan=xs[0]), xs[0], xs[-1])
     dp = np.clip(d.p - np.asarray(hydraulics.outlet_pressure(cfg, d.q), float), ps[0], ps[-1])
     return RegularGridInterpolator((xs, ps), u)(np.column_stack([xt, dp]))

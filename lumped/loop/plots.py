@@ -9,6 +9,7 @@ from valvelut.errors import ValveLutError
 from valvelut.io import atomic_path
 
 from .. import hydraulics, steady
+from ..balance import Poppet
 from ..forces import clamping
 from ..measured import BAR, LPM, MM
 from .problem import Problem
@@ -231,8 +232,8 @@ def _curves(prob: Problem, cfg0, cfg1) -> dict:
                 else:
                     order = s[np.argsort(d.q[s])]
                     xs = np.interp(qq, d.q[order], d.x[order])
-                    off = cfg["sensor"]["stroke_offset"]
-                    pp = np.atleast_1d(steady.orifice_pressure(cfg, prob.model, qq, np.maximum(xs - off, 0)))
+                    xt = np.maximum(Poppet.from_config(cfg).true_stroke(xs), 0)
+                    pp = np.atleast_1d(steady.orifice_pressure(cfg, prob.model, qq, xt))
                     out[(key, b)] = (qq, pp, xs)
             except ValveLutError:
                 pass

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import effects as fx, hydraulics
+from ..balance import Poppet
 from .. import steady
 from ..measured import Measured
 from ..timeseries import flow_input, simulate_time
@@ -74,10 +75,10 @@ class Problem:
         if self.mode == "time":
             return self._predict_time(cfg, idx)
         if self.mode == "held-stroke":
-            off = cfg["sensor"]["stroke_offset"]
-            xt = np.maximum(self.data.x[idx] - off, 0.0)
+            pop = Poppet.from_config(cfg)
+            xt = np.maximum(pop.true_stroke(self.data.x[idx]), 0.0)
             p = np.atleast_1d(steady.orifice_pressure(cfg, self.model, q, xt))
-            x = self._invert_stroke(cfg, q, self.data.p[idx], xt) + off if want_x else np.full(len(idx), np.nan)
+            x = pop.sensor(self._invert_stroke(cfg, q, self.data.p[idx], xt)) if want_x else np.full(len(idx), np.nan)
             return p, x
         p = np.empty(len(idx))
         x = np.empty(len(idx))
