@@ -39,8 +39,8 @@ import h5py
 import numpy as np
 
 from valvelut import config, lutfile
-from valvelut.errors import ValveLutError
-from valvelut.valve import check_same_geometry
+from valvelut.errors import DataFileError, ValveLutError
+from valvelut.tables import FileTables
 from valvelut.io import atomic_write
 
 from . import inputs, plots, stability, steady, transient
@@ -67,16 +67,22 @@ def parse_floats(text: str, name: str, positive: bool = False) -> list[float]:
 
 
 def load_model(args, cfg: dict):
-    """Force model for the command: LUT (default reference LUT) or the analytic seed model."""
+    """Force model for the command: the CFD table of the valve, or the analytic seed model.
+
+    The table comes from ``args.tables`` (a :class:`valvelut.tables.TableProvider` the command line
+    injects: ``--lut auto`` computes a missing table with the workflow), else from the file ``--lut``
+    (default: the reference LUT), refused when it was computed for another geometry.  ``args.fill``
+    (nearest / linear) fills failed CFD points along the stroke."""
     if getattr(args, "model", "lut") == "analytic":
         return AnalyticForceModel(cfg)
-    path = Path(args.lut) if args.lut else config.REFERENCE_LUT
-    if not path.is_file():
-        raise ValveLutError(f"{path}: LUT file not found (use --lut FILE or --model analytic)")
-    lut = lutfile.read(path)
-    model = LutForceModel(lut, clamp=bool(getattr(args, "clamp", False)))
-    check_same_geometry(cfg, lut.valve, path)
-    return model
+    tables = getattr(args, "tables", None)
+    if tables is None:
+        path = Path(args.lut) if args.lut else config.REFERENCE_LUT
+        if not path.is_file():
+            raise DataFileError(f"{path}: LUT file not found (use --lut FILE or --model analytic)")
+        tables = FileTables(path)
+    lut = tables.table_for(cfg, fill=getattr(args, "fill", None))
+    return LutForceModel(lut, clamp=bool(getattr(args, "clamp", False)))
 
 
 def _rows_to_csv(rows: list[dict]) -> str:

@@ -31,9 +31,19 @@ class WorkflowTables:
         """Where the table of ``cfg`` is kept: ``luts/<valve name>-<cfd hash>.h5`` under the work folder."""
         return self.workdir / "luts" / f"{cfg['valve']['name']}-{config.cfd_hash(cfg)}.h5"
 
-    def table_for(self, cfg: dict, fill: str | None = None) -> lutfile.Lut:
+    def existing(self, cfg: dict) -> Path | None:
+        """A table already made for ``cfg``'s CFD sections: ``luts/<name>.h5`` (what ``valvelut run``
+        writes) when its cfd hash is ``cfg``'s, else :meth:`path_for` when it exists."""
+        default = self.workdir / "luts" / f"{cfg['valve']['name']}.h5"
+        if default.is_file() and lutfile.file_attribute(default, "cfd_hash") == config.cfd_hash(cfg):
+            return default
         out = self.path_for(cfg)
-        if not out.is_file():
+        return out if out.is_file() else None
+
+    def table_for(self, cfg: dict, fill: str | None = None) -> lutfile.Lut:
+        found = self.existing(cfg)
+        out = found or self.path_for(cfg)
+        if found is None:
             self.workdir.mkdir(parents=True, exist_ok=True)
             valve = self.workdir / "results" / cfg["valve"]["name"] / f"valve-{config.cfd_hash(cfg)}.toml"
             valve.parent.mkdir(parents=True, exist_ok=True)

@@ -59,3 +59,30 @@ def test_workflow_tables_compute_a_missing_table_with_the_workflow(tmp_path):
     mtime = lut.path.stat().st_mtime_ns
     shutil.rmtree(tmp_path / "work" / "results" / "tiny")  # the cases are not needed to reuse the table
     assert prov.table_for(cfg).path.stat().st_mtime_ns == mtime
+
+
+def test_workflow_tables_take_the_table_valvelut_run_wrote_when_its_cfd_hash_matches(tmp_path, monkeypatch):
+    """luts/<name>.h5, what `valvelut run` writes, is the valve's table while its cfd hash is the
+    valve's: the committed reference LUT serves the reference valve without a run."""
+    cfg = config.load()
+    (tmp_path / "luts").mkdir()
+    shutil.copy(config.REFERENCE_LUT, tmp_path / "luts" / "reference_prv.h5")
+    monkeypatch.setattr(ptables, "run_workflow", lambda *a, **k: (_ for _ in ()).throw(AssertionError("ran")))
+    prov = ptables.WorkflowTables(tmp_path)
+    assert prov.existing(cfg) == tmp_path / "luts" / "reference_prv.h5"
+    assert prov.table_for(cfg).path == tmp_path / "luts" / "reference_prv.h5"
+    finer = config.apply_overrides(cfg, {"mesh.refinement": 2 * cfg["mesh"]["refinement"]})  # another CFD
+    assert prov.existing(finer) is None
+
+
+def test_the_command_line_injects_the_provider_for_lut_auto(capsys):
+    """`--lut auto` on the reference valve: the workflow's table is the committed one (same cfd hash),
+    so the characteristic is the one of the default `--lut`, and nothing runs."""
+    from valvelut.cli import main
+
+    assert main(["simulate", "--q-lpm", "10,30"]) == 0
+    default = capsys.readouterr().out
+    assert main(["simulate", "--q-lpm", "10,30", "--lut", "auto"]) == 0
+    assert capsys.readouterr().out == default
+    assert main(["simulate", "--q-lpm", "10", "--set", "geometry.seat_diameter=0.02"]) == 2
+    assert "--lut auto to compute it" in capsys.readouterr().err

@@ -226,10 +226,22 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def inject_tables(args) -> None:
+    """The table provider of a lumped command (``args.tables``): with ``--lut auto`` the workflow computes
+    the valve's table when it has none (:class:`valvelut.pipeline.tables.WorkflowTables`, in the checkout
+    or the working folder); else the command reads the ``--lut`` file."""
+    if getattr(args, "lut", None) == "auto":
+        from valvelut.pipeline.tables import WorkflowTables
+
+        args.tables = WorkflowTables(paths.checkout_root() or Path.cwd(),
+                                     log=lambda msg: print(f"valvelut: {msg}", file=sys.stderr))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     try:
+        inject_tables(args)
         return int(args.func(args) or 0)
     except ValveLutError as exc:  # one line; 2 for what the user caused, 3 for a failed computation
         print(f"valvelut: error: {exc}", file=sys.stderr)

@@ -12,6 +12,8 @@ import importlib
 
 LUMPED = "valvelut.lumped.commands"
 LOOP = "valvelut.lumped.loop.cli"
+LUT_HELP = ("LUT HDF5 (default: luts/reference_prv.h5); auto: the table the workflow computed for this valve's "
+            "flow path, computed now (OpenFOAM) when there is none")
 
 # defaults shown in the loop's options; the same values as valvelut.lumped.loop.thresholds.DEFAULT_ACCURACY
 # and LOO_MAX (tests/test_errors.py checks), written here so that the parser does not import the loop
@@ -43,7 +45,7 @@ def floats_arg(name: str):
 def add_common(p, lut=True):
     p.add_argument("--valve", help="valve definition TOML (default: cases/reference_prv.toml)")
     if lut:
-        p.add_argument("--lut", help="LUT HDF5 (default: luts/reference_prv.h5)")
+        p.add_argument("--lut", help=LUT_HELP)
         p.add_argument("--model", choices=("lut", "analytic"), default="lut",
                        help="force model: CFD table (default) or the seed paper's formulas")
         p.add_argument("--clamp", action="store_true", help="clamp queries outside the LUT (counted, reported)")
@@ -109,7 +111,7 @@ def register_loop(subparsers) -> None:
                    help="measured CSV (q_lpm,p_bar[,x_mm][,direction][,t_s]; without x_mm p is fitted alone; "
                         "without direction a loop logged in time order takes its branches from the row order)")
     p.add_argument("--valve", help="valve definition TOML (default: cases/reference_prv.toml)")
-    p.add_argument("--lut", help="LUT HDF5 (default: luts/reference_prv.h5)")
+    p.add_argument("--lut", help=LUT_HELP)
     p.add_argument("--model", choices=("lut", "analytic"), default="lut",
                    help="force model: CFD table (default) or the seed paper's formulas")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)")

@@ -282,6 +282,17 @@ def format_points(pts: Iterable[tuple[float, float]], limit: int = 8) -> str:
     return text + (f" and {len(pts) - limit} more" if len(pts) > limit else "")
 
 
+def file_attribute(path: str | Path, name: str) -> str | None:
+    """One file attribute of a LUT (e.g. ``cfd_hash``) without reading its tables; None when absent or
+    the file is not readable HDF5."""
+    try:
+        with h5py.File(path, "r") as f:
+            v = f.attrs.get(name)
+    except OSError:
+        return None
+    return None if v is None else str(_attr(v))
+
+
 def check_format_version(path: str | Path, version: Any) -> int:
     """The file's LUT format version (1 when the attribute is absent); a version this code cannot
     read is a one-line error that says how to upgrade."""

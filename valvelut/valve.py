@@ -133,4 +133,5 @@ def check_same_geometry(cfg: dict, cfg_of_lut: dict, path) -> None:
     for key, val in cfg["geometry"].items():
         ref = cfg_of_lut.get("geometry", {}).get(key)
         if isinstance(val, float) and isinstance(ref, (int, float)) and abs(val - ref) > 1e-9 * max(abs(ref), 1e-12):
-            raise DataFileError(f"{path}: LUT computed for geometry.{key}={ref:g}, the valve has {val:g}")
+            raise DataFileError(f"{path}: LUT computed for geometry.{key}={ref:g}, the valve has {val:g} "
+                                f"(give the valve's own table: --lut FILE, or --lut auto to compute it)")

@@ -1,36 +1,23 @@
 """The force model of ``valvelut loop``: the LUT (optionally with failed points filled, or smoothed)
 or the analytic seed model.
 
-:func:`read_lut` is the loop's one place that reads a LUT file.
+The table itself comes through :func:`valvelut.lumped.commands.load_model` (one place for every command).
 """
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 
-from valvelut import config as vconfig
-from valvelut import lutfile
 from valvelut.errors import ValveLutError
-from valvelut.valve import check_same_geometry
 
 from .. import commands
 from ..forces import LutForceModel
 
 
-def read_lut(path, fill: str | None):
-    """The LUT at ``path``, failed points filled along the stroke with ``fill`` (nearest / linear)."""
-    return lutfile.read(path, fill=fill)
-
-
 def load_model(args, cfg: dict):
-    """The force model of ``valvelut.lumped.commands.load_model``; with ``--fill`` a LUT with failed CFD
-    points is read with those points filled along the stroke (listed in the report)."""
-    if getattr(args, "fill", None) and getattr(args, "model", "lut") == "lut":
-        path = Path(args.lut) if args.lut else vconfig.REFERENCE_LUT
-        lut = read_lut(path, args.fill)
-        check_same_geometry(cfg, lut.valve, path)
-        return LutForceModel(lut)
+    """The force model of ``valvelut.lumped.commands.load_model`` (the table the command line's provider
+    gives, or ``--lut FILE``); with ``--fill`` a LUT with failed CFD points is read with those points
+    filled along the stroke (listed in the report)."""
     return commands.load_model(args, cfg)
 
 
