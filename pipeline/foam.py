@@ -68,7 +68,7 @@ def run(app: str, case: str | Path, args: list[str] | None = None, log: str | Pa
     with open(log, "w") as fh:
         proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=foam_env(), timeout=timeout)
     if check and proc.returncode != 0:
-        tail = _last_error(log)
+        tail = last_error(log)
         raise CaseFailedError(f"{app} failed on {case} (exit {proc.returncode}): {tail}; see {log}")
     return proc
 
@@ -104,7 +104,7 @@ def close_popen(proc: subprocess.Popen) -> None:
         fh.close()
 
 
-def _last_error(log: Path) -> str:
+def last_error(log: Path) -> str:
     try:
         text = Path(log).read_text(errors="replace")
     except OSError:

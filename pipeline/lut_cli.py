@@ -61,9 +61,10 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     else:
         print(lutexport.summary(table))
     if getattr(args, "plot", None):
+        from valvelut.lumped.forces import AnalyticForceModel  # the seed formulas drawn next to the table
         from valvelut.pipeline import plots
 
-        written = plots.plot_lut(table, args.plot)
+        written = plots.plot_lut(table, args.plot, formula=AnalyticForceModel)
         print(f"wrote {len(written)} plots to {args.plot}: {', '.join(p.name for p in written)}", file=sys.stderr)
     return 0
 

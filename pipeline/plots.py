@@ -1,6 +1,6 @@
 """Plots of a LUT for ``valvelut inspect LUT --plot DIR`` (PNG, matplotlib with the Agg backend).
 
-``plot_lut(lut, out_dir) -> list[Path]`` writes four figures (names in :data:`FIGURES`):
+``plot_lut(lut, out_dir, formula) -> list[Path]`` writes four figures (names in :data:`FIGURES`):
 
 - ``cd.png``: discharge coefficient (referred to A(x) = pi d x) against stroke, one line per
   pressure drop, with the analytic model's constant Cd (``forces.discharge_coefficient``).
@@ -9,7 +9,8 @@
   force dp A_seat; right, the flow force dp A_seat - F against stroke with the seed formulas:
   eq. (4) 2 Cd dp cos(theta) A(x) at the seed's constant Cd and jet angle, and the momentum form
   rho Q^2 cos(theta) / (Cd A(x)) with the CFD flow Q (same Cd and theta).  Both formulas come from
-  :class:`valvelut.lumped.forces.AnalyticForceModel` (no formula is repeated here): eq. (4) is its
+  the seed model the caller passes as ``formula`` (``valvelut inspect`` passes
+  :class:`valvelut.lumped.forces.AnalyticForceModel`; no formula is repeated here): eq. (4) is its
   small-stroke branch (``switch_stroke`` = inf), the momentum form its large-stroke branch
   (``switch_stroke`` = 0) evaluated at the pressure drop whose eq. (1) flow is the CFD flow.
 - ``jet_angle.png``: the flux-weighted jet angle against stroke per pressure drop, with the 69 deg
@@ -30,13 +31,17 @@ from pathlib import Path
 import numpy as np
 
 from valvelut.errors import ValveLutError
+from valvelut.io import atomic_path
+from valvelut.lutfile import STATUS_CODES, STATUS_NAMES, UNCERTAINTY_TERMS, uncertainty_budget
+from valvelut.valve import Valve
 
 FIGURES = ("cd.png", "force.png", "jet_angle.png", "uncertainty.png")
 VON_MISES_DEG = 69.0
 DPI = 110
 
 
-def _mpl():
+def pyplot():
+    """matplotlib.pyplot with the Agg backend (imported on first use)."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -46,7 +51,7 @@ def _mpl():
 
 
 def _colours(n: int):
-    plt = _mpl()
+    plt = pyplot()
     cmap = plt.get_cmap("viridis")
     return [cmap(0.1 + 0.75 * k / max(n - 1, 1)) for k in range(n)]
 
@@ -70,7 +75,6 @@ def _failed_legend(ax, lut) -> None:
 
 
 def _title(lut) -> str:
-    from valvelut.lutfile import STATUS_NAMES
 
     name = lut.attrs.get("valve_name") or lut.valve.get("valve", {}).get("name", "valve")
     text = f"{name}: {int(lut.converged.sum())}/{lut.converged.size} points usable"
@@ -86,18 +90,11 @@ def _title(lut) -> str:
 def save_figure(fig, path: str | Path) -> Path:
     """Write ``fig`` to ``path`` (PNG, atomically: never a half-written file) and close it."""
     path = Path(path)
-    from valvelut.io import atomic_path
 
     with atomic_path(path) as tmp:  # temp file + os.replace: never a half-written PNG
         fig.savefig(tmp, dpi=DPI)
-    _mpl().close(fig)
+    pyplot().close(fig)
     return path
-
-
-def _analytic(cfg: dict, **kw):
-    from valvelut.lumped.forces import AnalyticForceModel
-
-    return AnalyticForceModel(cfg, **kw)
 
 
 def _seed_theta_label(model) -> str:
@@ -106,18 +103,21 @@ def _seed_theta_label(model) -> str:
     return f"{math.degrees(model.jet_angle):.0f}°"
 
 
-def seed_curves(cfg: dict, x: np.ndarray, dp: float, q_cfd: np.ndarray | None = None) -> dict[str, np.ndarray]:
+def seed_curves(cfg: dict, x: np.ndarray, dp: float, q_cfd: np.ndarray | None = None, *,
+                formula) -> dict[str, np.ndarray]:
     """Seed-formula values at strokes ``x`` [m] and pressure drop ``dp`` [Pa] (constant Cd, theta).
+    ``formula(cfg, **kw)``: the seed model (the caller passes
+    ``valvelut.lumped.forces.AnalyticForceModel``; ``switch_stroke`` picks its branch).
 
     Returns ``force`` (eq. (3) with eq. (4)) [N], ``flow_force_eq4`` [N] and, with the CFD flow
     ``q_cfd`` [m3/s] at those strokes, ``flow_force_momentum`` = rho Q_cfd^2 cos(theta)/(Cd A(x)) [N].
     """
     x = np.asarray(x, dtype=float)
-    eq4 = _analytic(cfg, switch_stroke=math.inf)  # small-stroke branch everywhere: eq. (4)
+    eq4 = formula(cfg, switch_stroke=math.inf)  # small-stroke branch everywhere: eq. (4)
     out = {"force": np.asarray(eq4.force(x, dp), dtype=float),
            "flow_force_eq4": np.asarray(eq4.flow_force(x, dp), dtype=float)}
     if q_cfd is not None:
-        mom = _analytic(cfg, switch_stroke=0.0)  # large-stroke branch everywhere: momentum form
+        mom = formula(cfg, switch_stroke=0.0)  # large-stroke branch everywhere: momentum form
         q_model = np.asarray(mom.flow(x, dp), dtype=float)
         with np.errstate(divide="ignore", invalid="ignore"):
             # the momentum form in the model uses its eq. (1) flow: evaluate it at the pressure drop
@@ -132,7 +132,7 @@ def seed_curves(cfg: dict, x: np.ndarray, dp: float, q_cfd: np.ndarray | None = 
 
 
 def plot_cd(lut, path: Path) -> Path:
-    plt = _mpl()
+    plt = pyplot()
     x_mm = lut.stroke * 1e3
     ok = _ok(lut)
     cols = _colours(lut.shape[1])
@@ -154,8 +154,10 @@ def plot_cd(lut, path: Path) -> Path:
     return save_figure(fig, path)
 
 
-def plot_force(lut, path: Path) -> Path:
-    plt = _mpl()
+def plot_force(lut, path: Path, formula=None) -> Path:
+    """Axial force and flow force against stroke, with the seed formulas of ``formula`` (see
+    :func:`seed_curves`; None: the CFD values only)."""
+    plt = pyplot()
     from matplotlib.lines import Line2D
 
     cfg = lut.valve
@@ -165,23 +167,25 @@ def plot_force(lut, path: Path) -> Path:
     cols = _colours(lut.shape[1])
     xf = np.linspace(0.0, x[-1] * 1.05, 120)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 6.2), constrained_layout=True)
-    a_seat = _analytic(cfg).seat_area
-    theta_lbl = _seed_theta_label(_analytic(cfg))
+    a_seat = Valve.from_config(cfg).seat_area
+    theta_lbl = _seed_theta_label(formula(cfg)) if formula is not None else ""
     cd_seed = float(cfg["forces"]["discharge_coefficient"])
     for j, dp in enumerate(lut.pressure_drop):
         c = cols[j]
         fa = np.where(ok[:, j], lut.tables["force_axial"][:, j], np.nan)
         ff = np.where(ok[:, j], lut.tables["flow_force"][:, j], np.nan)
         q = np.where(ok[:, j], lut.tables["flow_rate"][:, j], np.nan)
-        fine = seed_curves(cfg, xf, dp)
-        at_pts = seed_curves(cfg, x, dp, q_cfd=q)
         a1.plot(x_mm, fa, "o-", color=c)
-        a1.plot(xf * 1e3, fine["force"], "--", color=c, lw=1.2)
+        if formula is not None:
+            fine = seed_curves(cfg, xf, dp, formula=formula)
+            a1.plot(xf * 1e3, fine["force"], "--", color=c, lw=1.2)
         a1.plot([0.0], [dp * a_seat], "s", color=c, ms=5, mfc="none")
         _mark_failed(a1, x_mm, ~ok[:, j], c)
         a2.plot(x_mm, ff, "o-", color=c)
-        a2.plot(xf * 1e3, fine["flow_force_eq4"], "--", color=c, lw=1.2)
-        a2.plot(x_mm, at_pts["flow_force_momentum"], ":", marker="^", ms=4, color=c, lw=1.5)
+        if formula is not None:
+            at_pts = seed_curves(cfg, x, dp, q_cfd=q, formula=formula)
+            a2.plot(xf * 1e3, fine["flow_force_eq4"], "--", color=c, lw=1.2)
+            a2.plot(x_mm, at_pts["flow_force_momentum"], ":", marker="^", ms=4, color=c, lw=1.5)
         _mark_failed(a2, x_mm, ~ok[:, j], c)
     dp_handles = [Line2D([], [], color=cols[j], lw=3, label=f"Δp = {dp / 1e5:.4g} bar")
                   for j, dp in enumerate(lut.pressure_drop)]
@@ -191,6 +195,8 @@ def plot_force(lut, path: Path) -> Path:
     src2 = [Line2D([], [], color="0.2", marker="o", label="CFD: Δp·A_seat − F"),
             Line2D([], [], color="0.2", ls="--", label=f"seed eq. (4) 2·Cd·Δp·cosθ·A(x)"),
             Line2D([], [], color="0.2", ls=":", marker="^", ms=4, label="momentum form ρQ²cosθ/(Cd·A), CFD Q")]
+    if formula is None:  # no seed curves drawn: no seed entries
+        del src1[1], src2[1:]
     if (~lut.converged).any():
         src1.append(Line2D([], [], color="0.3", marker="x", ls="none", mew=2, label="failed/missing"))
     for a, src in ((a1, src1), (a2, src2)):
@@ -199,7 +205,8 @@ def plot_force(lut, path: Path) -> Path:
     a1.set_ylabel("axial fluid force on the poppet F [N]  (+ opens)")
     a1.set_title("axial force", fontsize=10)
     a2.set_ylabel("flow force F_flow = Δp·A_seat − F [N]")
-    a2.set_title(f"flow force (seed: Cd = {cd_seed:g}, θ = {theta_lbl}, A(x) = π d x)", fontsize=10)
+    a2.set_title(f"flow force (seed: Cd = {cd_seed:g}, θ = {theta_lbl}, A(x) = π d x)" if formula is not None
+                 else "flow force", fontsize=10)
     ff_all = lut.tables["flow_force"][ok]
     ff_min = float(np.nanmin(ff_all)) if np.isfinite(ff_all).any() else 0.0
     a1.set_ylim(bottom=0)
@@ -216,8 +223,10 @@ def plot_force(lut, path: Path) -> Path:
     return save_figure(fig, path)
 
 
-def plot_jet_angle(lut, path: Path) -> Path:
-    plt = _mpl()
+def plot_jet_angle(lut, path: Path, formula=None) -> Path:
+    """Jet angle against stroke, with the von Mises fit of ``formula`` (the seed model, see
+    :func:`seed_curves`; None: without the fit)."""
+    plt = pyplot()
     cfg = lut.valve
     x_mm = lut.stroke * 1e3
     ok = _ok(lut)
@@ -229,9 +238,10 @@ def plot_jet_angle(lut, path: Path) -> Path:
         _mark_failed(ax, x_mm, ~ok[:, j], cols[j])
     ax.axhline(VON_MISES_DEG, color="tab:red", ls="--", lw=1.2, label="von Mises 69° (sharp edge, large opening)")
     xf = np.linspace(0.0, lut.stroke[-1] * 1.05, 120)
-    vm = _analytic(cfg, jet_angle_deg="von_mises")
-    ax.plot(xf * 1e3, np.degrees(vm.theta(xf)), ":", color="tab:red", lw=1.5,
-            label=f"von Mises fit (Simscape), clearance {vm.clearance * 1e6:g} µm")
+    if formula is not None:
+        vm = formula(cfg, jet_angle_deg="von_mises")
+        ax.plot(xf * 1e3, np.degrees(vm.theta(xf)), ":", color="tab:red", lw=1.5,
+                label=f"von Mises fit (Simscape), clearance {vm.clearance * 1e6:g} µm")
     beta = float(cfg["geometry"]["cone_half_angle_deg"])
     ax.axhline(beta, color="0.5", ls="-.", lw=1, label=f"cone half angle β = {beta:g}°")
     _failed_legend(ax, lut)
@@ -249,11 +259,10 @@ def plot_jet_angle(lut, path: Path) -> Path:
 
 
 def plot_uncertainty(lut, path: Path) -> Path:
-    plt = _mpl()
+    plt = pyplot()
     from matplotlib.colors import BoundaryNorm, ListedColormap
     from matplotlib.patches import Patch
 
-    from valvelut.lutfile import STATUS_CODES
 
     ns, nd = lut.shape
     x_mm = lut.stroke * 1e3
@@ -315,7 +324,6 @@ def plot_uncertainty(lut, path: Path) -> Path:
 def _plot_budget(lut, ax_cd, ax_force, ax_note) -> None:
     """The uncertainty budget (valvelut.pipeline.lut.uncertainty_budget) against stroke: each term's median over
     the pressure drops of the converged points, and the total's."""
-    from valvelut.lutfile import UNCERTAINTY_TERMS, uncertainty_budget
 
     x_mm = lut.stroke * 1e3
     handles: dict[str, object] = {}
@@ -349,11 +357,13 @@ def _plot_budget(lut, ax_cd, ax_force, ax_note) -> None:
                      transform=ax_note.transAxes)
 
 
-def plot_lut(lut, out_dir: str | Path) -> list[Path]:
-    """Write the figures of :data:`FIGURES` for ``lut`` (from ``valvelut.pipeline.lut.read``) into ``out_dir``."""
+def plot_lut(lut, out_dir: str | Path, formula=None) -> list[Path]:
+    """Write the figures of :data:`FIGURES` for ``lut`` (from ``valvelut.lutfile.read``) into ``out_dir``;
+    ``formula``: the seed model drawn next to the table (:func:`seed_curves`; ``valvelut inspect --plot``
+    passes ``valvelut.lumped.forces.AnalyticForceModel``), None for the table alone."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise ValveLutError(f"--plot {out_dir}: exists and is not a folder")
     out_dir.mkdir(parents=True, exist_ok=True)
-    return [plot_cd(lut, out_dir / "cd.png"), plot_force(lut, out_dir / "force.png"),
-            plot_jet_angle(lut, out_dir / "jet_angle.png"), plot_uncertainty(lut, out_dir / "uncertainty.png")]
+    return [plot_cd(lut, out_dir / "cd.png"), plot_force(lut, out_dir / "force.png", formula),
+            plot_jet_angle(lut, out_dir / "jet_angle.png", formula), plot_uncertainty(lut, out_dir / "uncertainty.png")]

@@ -33,6 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from valvelut.errors import ValveLutError
+from valvelut.lutfile import atomic_file
+from valvelut.pipeline.plots import pyplot
 
 FIELDS = ("p", "U")
 FIELD_META = {
@@ -243,8 +245,6 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
     """
     import pyvista
 
-    from valvelut.pipeline.lut import _atomic
-    from valvelut.pipeline.plots import _mpl
 
     if field == "wall":
         return render_wall(case_dir, out, time)
@@ -279,7 +279,7 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
     # streamline seeds: in the bore for the whole domain, mid-gap for the zoom
     seeds = ((0.5 * rs, -0.5 * g["inlet_length"] * 1e3), (rs - 0.5 * h * math.cos(beta), 0.5 * h * math.sin(beta)))
 
-    plt = _mpl()
+    plt = pyplot()
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import Normalize
 
@@ -343,7 +343,7 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
         tmp.write_bytes(data)
 
     try:
-        return _atomic(out, writer)
+        return atomic_file(out, writer)
     finally:
         plt.close(fig)
 
@@ -388,8 +388,6 @@ def wall_profile(case_dir: str | Path, time: float | None = None) -> dict:
 
 def render_wall(case_dir: str | Path, out: str | Path, time: float | None = None) -> Path:
     """Line plot of the pressure along the poppet wall (``valvelut fields --field wall``)."""
-    from valvelut.pipeline.lut import _atomic
-    from valvelut.pipeline.plots import _mpl
 
     out = Path(out)
     if out.suffix.lower() != ".png":
@@ -400,7 +398,7 @@ def render_wall(case_dir: str | Path, out: str | Path, time: float | None = None
     w = wall_profile(case_dir, time)
     info = w["info"]
     g = info["geometry"]
-    plt = _mpl()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 5.0), layout="constrained")
     ax.plot(w["s"], w["p"], "-", color="tab:blue", lw=1.8, label="CFD, poppet wall (mid-plane face centres)")
     dp = info.get("pressure_drop")
@@ -433,6 +431,6 @@ def render_wall(case_dir: str | Path, out: str | Path, time: float | None = None
             fig.savefig(fh, format="png", dpi=DPI)
 
     try:
-        return _atomic(out, writer)
+        return atomic_file(out, writer)
     finally:
         plt.close(fig)

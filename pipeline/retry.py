@@ -1,7 +1,7 @@
 """A failed CFD point gets one more try with safer numerics, then stays failed (the LUT masks it).
 
-``run_with_retry(cfg, case_dir)`` runs :func:`valvelut.pipeline.solve.run` on a case made by
-:func:`valvelut.pipeline.solve.setup`.  When the status is ``failed`` (diverged, crashed, never settled) it
+``run_with_retry(cfg, case_dir)`` runs :func:`valvelut.pipeline.runner.run` on a case made by
+:func:`valvelut.pipeline.case.setup`.  When the status is ``failed`` (diverged, crashed, never settled) it
 re-creates the case from its own mesh (``case.json`` gives the pressure drop; ``setup`` copies
 ``constant/polyMesh`` and ``mesh.json`` into the case, so the case is its own mesh folder unless
 ``case.json`` names a ``mesh_dir`` that still exists) with :func:`safer_overrides` applied to
@@ -28,6 +28,8 @@ from typing import Callable
 from valvelut import config
 from valvelut.errors import ValveLutError
 from valvelut.io import atomic_write
+from valvelut.pipeline.case import setup
+from valvelut.pipeline.runner import run
 
 SETTING_KEYS = ("relax_U", "relax_p", "relax_turbulence", "ramp_iterations", "max_iterations")
 
@@ -69,8 +71,6 @@ def run_with_retry(cfg: dict, case_dir: str | Path, first: dict | None = None,
     ``first``: overrides for the first attempt only (tests use it to force a failure).  Returns the
     final solve dict (also written to ``case_dir/solve.json``) with ``attempts`` and ``retried``.
     """
-    from valvelut.pipeline import solve
-
     case_dir = Path(case_dir)
     case_file = case_dir / "case.json"
     if not case_file.is_file():
@@ -80,15 +80,15 @@ def run_with_retry(cfg: dict, case_dir: str | Path, first: dict | None = None,
     attempts = []
     cfg1 = config.apply_overrides(cfg, first, "retry: first attempt") if first else cfg
     if first:  # the first attempt's settings must be in the case files too
-        solve.setup(cfg1, _mesh_dir(case_dir, case), float(case["pressure_drop"]), case_dir)
-    info = solve.run(cfg1, case_dir)
+        setup(cfg1, _mesh_dir(case_dir, case), float(case["pressure_drop"]), case_dir)
+    info = run(cfg1, case_dir)
     attempts.append(_record(info, cfg1, base))
     if info.get("status") == "failed":
         if log:
             log(f"retry {case_dir}: attempt 1 failed ({info.get('reason', '')}); retrying with safer settings")
         cfg2 = config.apply_overrides(cfg1, safer_overrides(cfg1), "retry: safer settings")
-        solve.setup(cfg2, _mesh_dir(case_dir, case), float(case["pressure_drop"]), case_dir)
-        info = solve.run(cfg2, case_dir)
+        setup(cfg2, _mesh_dir(case_dir, case), float(case["pressure_drop"]), case_dir)
+        info = run(cfg2, case_dir)
         attempts.append(_record(info, cfg2, base))
     info = dict(info)
     info["attempts"] = attempts

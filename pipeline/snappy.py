@@ -32,6 +32,7 @@ import json
 import math
 import re
 import shutil
+import time
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,7 @@ import numpy as np
 from valvelut.errors import CaseFailedError
 
 from . import foam
+from .casedir import read_boundary
 from .geometry import profile
 from .mesh import CONTROL_DICT, FV_SCHEMES, FV_SOLUTION, parse_check_mesh
 
@@ -402,8 +404,6 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
                     snappy_dict(cfg, stroke, gap_level, surface_level,
                                 feature_level if feature_level is not None else gap_level, layers=layers,
                                 body=body, eccentricity=eccentricity, location=location))
-    import time
-
     t0 = time.time()
     foam.run("blockMesh", case)
     foam.run("surfaceFeatureExtract", case)
@@ -444,8 +444,6 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
 def _check_domain(case: Path, info: dict) -> None:
     """CaseFailedError (one line) when snappyHexMesh kept only part of the fluid: a gap resolved by too few
     cells closes, and the region on the far side of it (the inlet bore) is cut away with its patch."""
-    from .solve import read_boundary
-
     patches = read_boundary(case)
     lost = [n for n in PATCH_TYPES if patches.get(n, {}).get("nFaces", 0) == 0]
     if not info["volume_expected"] and not lost:  # imported surfaces that are not closed: no volume to hold it to

@@ -1,7 +1,7 @@
 """How a case starts: from the solution it is chained to, or, cold, from a coarse-mesh solution.
 
 A case of the sweep starts from the previous pressure drop's solution (``--init-from``, scaled:
-:func:`valvelut.pipeline.solve.initialise_from`) where the workflow chains it.  A case with nothing to start
+:func:`valvelut.pipeline.initial.initialise_from`) where the workflow chains it.  A case with nothing to start
 from (the first pressure drop of a stroke) starts from rest and pays for the whole transient: on the
 reference valve 650-2,150 iterations against about 200 for a chained one.  With
 ``solver.coarse_start`` = f > 0 that transient is run on the same stroke's mesh at ``mesh.refinement
@@ -19,6 +19,8 @@ from typing import Callable
 from valvelut import config
 from valvelut.errors import CaseFailedError, ValveLutError
 from valvelut.io import atomic_write
+from valvelut.pipeline import mesh, retry
+from valvelut.pipeline.case import setup
 
 COARSE = "coarse"
 
@@ -39,10 +41,8 @@ def solve_case(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path,
     is not usable, and ``solver.coarse_start`` > 0, the coarse-mesh start runs first.  Returns the
     solve dict (``solve.json``) with ``start``: the case's ``initial_fields`` and, for a coarse start,
     the coarse case's cells, status, iterations and wall time."""
-    from valvelut.pipeline import mesh, retry, solve
-
     mesh_dir, case_dir = Path(mesh_dir), Path(case_dir)
-    case = solve.setup(cfg, mesh_dir, dp, case_dir, init_from=init_from)
+    case = setup(cfg, mesh_dir, dp, case_dir, init_from=init_from)
     coarse_info = None
     if case["initial_fields"]["kind"] == "rest" and float(cfg["solver"]["coarse_start"]) > 0:
         ccfg = coarse_config(cfg)
@@ -54,7 +54,7 @@ def solve_case(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path,
             if log:
                 log(f"start {case_dir.name}: no coarse-mesh start ({exc}); from rest")
         else:
-            solve.setup(ccfg, root / "mesh", dp, root / "case")
+            setup(ccfg, root / "mesh", dp, root / "case")
             if log:
                 log(f"start {case_dir.name}: coarse-mesh start on {minfo['cells']} cells "
                     f"(refinement {ccfg['mesh']['refinement']:g})")
@@ -62,7 +62,7 @@ def solve_case(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path,
             coarse_info = {"cells": minfo["cells"], "refinement": ccfg["mesh"]["refinement"],
                            "status": cinfo.get("status"), "iterations": cinfo.get("iterations"),
                            "wall_time": cinfo.get("wall_time")}
-            case = solve.setup(cfg, mesh_dir, dp, case_dir, init_from=root / "case")
+            case = setup(cfg, mesh_dir, dp, case_dir, init_from=root / "case")
             if log:
                 log(f"start {case_dir.name}: initial fields {case['initial_fields']['kind']} from the coarse "
                     f"case ({coarse_info['status']}, {coarse_info['iterations']} iterations)")

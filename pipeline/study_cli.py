@@ -197,7 +197,7 @@ def cmd_lsq(args) -> int:
                 study.check_family(data, cfg, str(src))
             except ValveLutError:
                 raise
-            except study._MALFORMED as exc:
+            except study.MALFORMED as exc:
                 raise ValveLutError(f"{src}: malformed mesh study ({type(exc).__name__}: {exc})") from None
         refinement = float(cfg["mesh"]["refinement"])
     recs = study.multi_mesh_uncertainty(studies, refinement, [str(f) for f in args.studies])

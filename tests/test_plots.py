@@ -12,6 +12,7 @@ import pytest
 
 from valvelut.pipeline import lut as L
 from valvelut.pipeline import plots
+from valvelut.lumped.forces import AnalyticForceModel
 from valvelut import config
 from valvelut.errors import ValveLutError
 from valvelut import lutfile
@@ -93,20 +94,18 @@ def test_plot_dir_is_a_file(holey, tmp_path):
 def test_seed_curves_branches_join_and_momentum_form(cfg):
     """Without CFD flow data the momentum form of the model equals eq. (4) (branches join); with a flow
     k times the model's eq. (1) flow it is k^2 times larger (rho Q^2 cos(theta) / (Cd A))."""
-    from valvelut.lumped.forces import AnalyticForceModel
-
     x = np.array([0.1e-3, 0.4e-3, 0.85e-3])
     dp = 12e5
     q1 = AnalyticForceModel(cfg).flow(x, dp)
-    c = plots.seed_curves(cfg, x, dp, q_cfd=q1)
+    c = plots.seed_curves(cfg, x, dp, q_cfd=q1, formula=AnalyticForceModel)
     np.testing.assert_allclose(c["flow_force_momentum"], c["flow_force_eq4"], rtol=1e-6)
-    c2 = plots.seed_curves(cfg, x, dp, q_cfd=1.2 * q1)
+    c2 = plots.seed_curves(cfg, x, dp, q_cfd=1.2 * q1, formula=AnalyticForceModel)
     np.testing.assert_allclose(c2["flow_force_momentum"], 1.44 * c["flow_force_eq4"], rtol=1e-6)
     a_seat = math.pi * cfg["geometry"]["seat_diameter"] ** 2 / 4
     np.testing.assert_allclose(c["force"], dp * a_seat - c["flow_force_eq4"], rtol=1e-12)
     # eq. (4) is linear in x and dp, zero at the closed seat
-    assert plots.seed_curves(cfg, np.array([0.0]), dp)["flow_force_eq4"][0] == 0.0
-    nan = plots.seed_curves(cfg, x, dp, q_cfd=np.array([np.nan, q1[1], q1[2]]))["flow_force_momentum"]
+    assert plots.seed_curves(cfg, np.array([0.0]), dp, formula=AnalyticForceModel)["flow_force_eq4"][0] == 0.0
+    nan = plots.seed_curves(cfg, x, dp, q_cfd=np.array([np.nan, q1[1], q1[2]]), formula=AnalyticForceModel)["flow_force_momentum"]
     assert np.isnan(nan[0]) and np.isfinite(nan[1:]).all()
 
 
@@ -135,7 +134,7 @@ def test_cli_inspect_plot(holey, tmp_path, capsys):
 def test_plot_reference_lut(tmp_path):
     """The two busiest figures on the real table (all four: test_cli_inspect_plot, docs/figures)."""
     lut = lutfile.read(REFERENCE_LUT, allow_holes=True)
-    check_png(plots.plot_force(lut, tmp_path / "force.png"))
+    check_png(plots.plot_force(lut, tmp_path / "force.png", AnalyticForceModel))
     check_png(plots.plot_uncertainty(lut, tmp_path / "uncertainty.png"))
 
 
@@ -144,9 +143,9 @@ def test_small_and_all_failed_tables(tmp_path):
     cfg = config.apply_overrides(config.load(), {"sweep.strokes": [0.2e-3, 0.6e-3], "sweep.pressure_drops": [9e5]})
     L.write(tmp_path / "s.h5", synth_points(cfg, failed=[(0, 0)]), cfg, EXTRA)
     lut = lutfile.read(tmp_path / "s.h5", allow_holes=True)
-    check_png(plots.plot_force(lut, tmp_path / "f.png"))
+    check_png(plots.plot_force(lut, tmp_path / "f.png", AnalyticForceModel))
     check_png(plots.plot_uncertainty(lut, tmp_path / "u.png"), min_size=(600, 300))
     L.write(tmp_path / "n.h5", synth_points(cfg, failed=[(0, 0), (1, 0)]), cfg, EXTRA)
     lut = lutfile.read(tmp_path / "n.h5", allow_holes=True)
-    for p in (plots.plot_cd(lut, tmp_path / "c.png"), plots.plot_jet_angle(lut, tmp_path / "j.png")):
+    for p in (plots.plot_cd(lut, tmp_path / "c.png"), plots.plot_jet_angle(lut, tmp_path / "j.png", AnalyticForceModel)):
         assert p.read_bytes()[:8] == PNG_MAGIC

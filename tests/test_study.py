@@ -13,6 +13,7 @@ import valvelut.paths
 from valvelut.pipeline import study
 from valvelut.errors import ValveLutError
 from valvelut import lutfile
+from valvelut.lumped.steady import characteristic_band
 
 
 def _seq(p, hs, phi0=1.0, c=0.3):
@@ -328,10 +329,10 @@ def test_prediction_band_grows_with_uncertainty():
     cd = np.full((8, 6), 0.55)
     force = 0.95 * dps[None, :] * a_seat * np.ones((8, 1))
     q = np.array([20.0, 40.0]) / 6e4
-    b0 = study.prediction_band(cfg, xs, dps, cd, force, 0.0, 0.0, q)
+    b0 = characteristic_band(cfg, xs, dps, cd, force, 0.0, 0.0, q)
     assert np.all(b0["p_band"] == 0)
-    b1 = study.prediction_band(cfg, xs, dps, cd, force, 0.01, 0.01, q)
-    b2 = study.prediction_band(cfg, xs, dps, cd, force, 0.02, 0.02, q)
+    b1 = characteristic_band(cfg, xs, dps, cd, force, 0.01, 0.01, q)
+    b2 = characteristic_band(cfg, xs, dps, cd, force, 0.02, 0.02, q)
     assert np.all(b1["p_band"] > 0) and np.all(b2["p_band"] > 1.5 * b1["p_band"])
     # force dominates the pressure: ~ u_force * p
     assert np.all(b1["p_band"] < 0.03 * b1["p"])
