@@ -4,7 +4,6 @@ of the viscosity axis (:func:`re_collapse`) and the Cd-Re figure.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +11,7 @@ import numpy as np
 from valvelut import config as vconfig
 from valvelut.valve import Valve
 from valvelut.pipeline.case import choose_turbulence
-from valvelut.pipeline.plots import save_figure
+from valvelut.pipeline.plots import pyplot, save_figure
 from valvelut.pipeline.studyrun import RESULTS, run_point, slim, point_tag, with_overrides, write_json
 
 
@@ -107,17 +106,12 @@ def re_collapse(cfg: dict, stroke: float = 0.4e-3, dp: float = 6e5, factors=(0.5
     return res
 
 
-def plot_cd_re(points: list[dict], path: str | Path, models: dict | None = None,
-               seat_diameter: float | None = None) -> Path:
+def plot_cd_re(points: list[dict], path: str | Path, models: dict | None = None, cfg: dict | None = None) -> Path:
     """Cd and the force coefficient F/(dp A_seat) against the gap Reynolds number, one line per stroke
-    (the table's points), with the laminar / kOmegaSST comparison points when given."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    d = seat_diameter or vconfig.load()["geometry"]["seat_diameter"]
-    a_seat = math.pi * d ** 2 / 4
+    (the table's points), with the laminar / kOmegaSST comparison points when given; A_seat of the
+    valve ``cfg`` (default: the reference valve)."""
+    plt = pyplot()
+    a_seat = Valve.from_config(cfg or vconfig.load()).seat_area
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     xs = sorted({p["stroke"] for p in points})
     for x in xs:

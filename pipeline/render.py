@@ -34,6 +34,7 @@ import numpy as np
 
 from valvelut.errors import ValveLutError
 from valvelut.lutfile import atomic_file
+from valvelut.valve import Valve
 from valvelut.pipeline.plots import pyplot
 
 FIELDS = ("p", "U")
@@ -150,12 +151,15 @@ def streamlines(poly, extent, start, spacing: float):
     return lines
 
 
+def _gap(info: dict) -> tuple[float, float, float]:
+    """(seat radius [mm], gap [mm], cone half angle [rad]) of a case (``case.json``)."""
+    valve = Valve.from_config(info)
+    return valve.seat_radius * 1e3, float(info.get("gap") or valve.gap(info["stroke"])) * 1e3, valve.cone_half_angle
+
+
 def gap_window(info: dict, zoom_mm: float | None = None) -> tuple[float, float, float, float]:
     """(r_min, r_max, z_min, z_max) [mm] of the zoom window around the gap S-G (right half)."""
-    g = info["geometry"]
-    beta = math.radians(g["cone_half_angle_deg"])
-    rs = g["seat_diameter"] / 2 * 1e3
-    h = float(info.get("gap") or info["stroke"] * math.sin(beta)) * 1e3
+    rs, h, beta = _gap(info)
     cr, cz = rs - 0.5 * h * math.cos(beta), 0.5 * h * math.sin(beta)
     w = float(zoom_mm) if zoom_mm else max(5.0 * h, 1.0)
     if w <= 0:
@@ -245,7 +249,6 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
     """
     import pyvista
 
-
     if field == "wall":
         return render_wall(case_dir, out, time)
     if field is not None and field not in FIELDS:
@@ -272,12 +275,10 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
         raise ValveLutError(f"{case_dir}: zoom window r {zoom[0]:.3g}..{zoom[1]:.3g} mm, "
                             f"z {zoom[2]:.3g}..{zoom[3]:.3g} mm holds no mesh point")
 
-    g = info["geometry"]
-    rs = g["seat_diameter"] / 2 * 1e3
-    beta = math.radians(g["cone_half_angle_deg"])
-    h = float(info.get("gap") or info["stroke"] * math.sin(beta)) * 1e3
+    rs, h, beta = _gap(info)
     # streamline seeds: in the bore for the whole domain, mid-gap for the zoom
-    seeds = ((0.5 * rs, -0.5 * g["inlet_length"] * 1e3), (rs - 0.5 * h * math.cos(beta), 0.5 * h * math.sin(beta)))
+    seeds = ((0.5 * rs, -0.5 * info["geometry"]["inlet_length"] * 1e3),
+             (rs - 0.5 * h * math.cos(beta), 0.5 * h * math.sin(beta)))
 
     plt = pyplot()
     from matplotlib.cm import ScalarMappable
@@ -321,31 +322,32 @@ def render(case_dir: str | Path, out: str | Path, field: str | None = None, time
                 r0, r1, z0, z1 = zoom
                 ax.plot([r0, r1, r1, r0, r0], [z0, z0, z1, z1, z0], color="lime", lw=1.2)
     fig.suptitle(_title(info, t, _valve_name(case_dir, info)), fontsize=11)
-
-    def writer(tmp: Path) -> None:
-        # busy fields make big PNGs: lower the resolution step by step, a 256-colour palette last
-        dpi = DPI
-        for _ in range(2):  # the size goes with the pixel count: one resave at the scaled resolution
-            buf = io.BytesIO()
-            fig.savefig(buf, format="png", dpi=dpi)
-            data = buf.getvalue()
-            if len(data) <= MAX_PNG_BYTES:
-                break
-            dpi = max(60.0, dpi * math.sqrt(MAX_PNG_BYTES / len(data)) * 0.92)
-        else:
-            from PIL import Image
-
-            img = Image.open(io.BytesIO(data)).convert("RGB")
-            img = img.quantize(colors=256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
-            buf = io.BytesIO()
-            img.save(buf, format="PNG", optimize=True)
-            data = buf.getvalue()
-        tmp.write_bytes(data)
-
     try:
-        return atomic_file(out, writer)
+        return atomic_file(out, lambda tmp: tmp.write_bytes(_png_bytes(fig)))
     finally:
         plt.close(fig)
+
+
+def _png_bytes(fig) -> bytes:
+    """The figure as PNG; busy fields make big PNGs: the resolution is lowered step by step, a
+    256-colour palette last, to stay near ``MAX_PNG_BYTES``."""
+    dpi = DPI
+    for _ in range(2):  # the size goes with the pixel count: one resave at the scaled resolution
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=dpi)
+        data = buf.getvalue()
+        if len(data) <= MAX_PNG_BYTES:
+            break
+        dpi = max(60.0, dpi * math.sqrt(MAX_PNG_BYTES / len(data)) * 0.92)
+    else:
+        from PIL import Image
+
+        img = Image.open(io.BytesIO(data)).convert("RGB")
+        img = img.quantize(colors=256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+        buf = io.BytesIO()
+        img.save(buf, format="PNG", optimize=True)
+        data = buf.getvalue()
+    return data
 
 
 def wall_profile(case_dir: str | Path, time: float | None = None) -> dict:
@@ -397,7 +399,7 @@ def render_wall(case_dir: str | Path, out: str | Path, time: float | None = None
         raise ValveLutError(f"--out {out}: folder {folder} does not exist")
     w = wall_profile(case_dir, time)
     info = w["info"]
-    g = info["geometry"]
+    valve = Valve.from_config(info)
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 5.0), layout="constrained")
     ax.plot(w["s"], w["p"], "-", color="tab:blue", lw=1.8, label="CFD, poppet wall (mid-plane face centres)")
@@ -407,10 +409,10 @@ def render_wall(case_dir: str | Path, out: str | Path, time: float | None = None
         ax.axhline(p_out + dp / 1e5, color="tab:red", ls="--", lw=1, label=f"inlet {p_out + dp / 1e5:.4g} bar")
     ax.axhline(p_out, color="0.3", ls=":", lw=1, label=f"outlet {p_out:.4g} bar")
     # the gap: the point of the cone nearest the seat edge S
-    rs = g["seat_diameter"] / 2 * 1e3
+    rs = valve.seat_radius * 1e3
     k = int(np.argmin(np.hypot(w["r"] - rs, w["z"])))
     ax.axvline(w["s"][k], color="tab:green", lw=1, label=f"gap (nearest to the seat edge), s = {w['s'][k]:.3g} mm")
-    rp = g["poppet_diameter"] / 2 * 1e3
+    rp = valve.poppet_radius * 1e3
     kb = int(np.argmin(np.abs(w["r"] - rp) + 1e3 * (w["r"] < rp - 1e-6)))
     ax.axvline(w["s"][kb], color="0.5", lw=1, ls="-.", label="cone base / poppet rim")
     ax.set_xlabel("arc length along the poppet from the cone tip s [mm]")

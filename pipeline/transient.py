@@ -16,7 +16,7 @@ from valvelut.pipeline import post
 from valvelut.pipeline.case import check_transient, make_transient, setup
 from valvelut.pipeline.family import family_diff, gci_family
 from valvelut.pipeline.monitor import CaseReader
-from valvelut.pipeline.plots import save_figure
+from valvelut.pipeline.plots import pyplot, save_figure
 from valvelut.pipeline.runner import run_transient
 from valvelut.pipeline.studyrun import (KEEP, RESULTS, cavitation, map_cases, run_point, slim, point_tag, with_overrides,
                                         write_json)
@@ -134,11 +134,7 @@ def merge_transient_studies(studies: list[dict], sources: list[str] | None = Non
 def plot_transient(data: dict, root: str | Path, path: str | Path) -> Path:
     """Flow and axial force of each transient point against time (the cases under ``root``), with
     the averaged part, its time mean and the steady models' values."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     recs = data["points"]
     fig, ax = plt.subplots(2, len(recs), figsize=(5.5 * len(recs), 6), squeeze=False)
     for j, r in enumerate(recs):
