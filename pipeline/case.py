@@ -59,7 +59,7 @@ def setup(cfg: dict, mesh_dir: str | Path, dp: float, case_dir: str | Path,
     """Write a ready-to-run simpleFoam case for pressure drop ``dp`` [Pa] on the mesh in ``mesh_dir``.
 
     ``init_from``: a finished case on the same mesh at another pressure drop (the previous one of the
-    sweep); its solution, scaled to ``dp`` (:func:`initialise_from`), is the initial field and the
+    sweep); its solution, scaled to ``dp`` (:func:`valvelut.pipeline.initial.initialise_from`), is the initial field and the
     inlet pressure is not ramped.  A source that failed or has no solution gives a cold start (from
     rest, with the ramp); ``case.json`` says which (``initial_fields``).
 
@@ -234,7 +234,7 @@ def write_control_dict(cfg: dict, case_dir: str | Path, stop_at: str = "endTime"
     steps keeping the last ``keep`` solutions (purgeWrite; the running-mean monitor uses that to end
     on the solution of the iteration its rule stopped at, whenever the solver saw the stop).
     ``write_format`` "binary" for those checkpoints (the monitor converts the one it keeps back to
-    ASCII, :func:`to_ascii`): ASCII checkpoints every 10 iterations cost 6-8 % of the solver time."""
+    ASCII, :func:`valvelut.pipeline.initial.to_ascii`): ASCII checkpoints every 10 iterations cost 6-8 % of the solver time."""
     n = int(cfg["solver"]["max_iterations"])
     if write_format not in ("ascii", "binary"):
         raise ValveLutError(f"write_format must be ascii or binary, got {write_format!r}")

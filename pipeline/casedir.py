@@ -29,7 +29,6 @@ def read_boundary(case_dir: str | Path) -> dict[str, dict]:
 
 
 def mesh_info(mesh_dir: Path) -> dict:
-
     return read_json(Path(mesh_dir) / "mesh.json", "mesh description (valvelut.pipeline.mesh.build writes it)")
 
 

@@ -22,7 +22,6 @@ GCI_FAMILY_IGNORE = {"sweep": None, "mesh": ("refinement",),
 
 def gci_family(cfg: dict) -> dict:
     """The part of a valve's CFD spec that a mesh study's GCI holds for (see ``GCI_FAMILY_IGNORE``)."""
-
     spec = json.loads(json.dumps(vconfig.cfd_spec(cfg), default=float))
     for sec, keys in GCI_FAMILY_IGNORE.items():
         if keys is None:

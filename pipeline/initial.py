@@ -183,14 +183,12 @@ def initialise_from(source_case: str | Path, case_dir: str | Path, dp_source: fl
 def init_from_solution(source_case: str | Path, case_dir: str | Path, dp_source: float, dp_new: float,
                        p_out_kinematic: float = 0.0) -> list[str]:
     """:func:`valvelut.pipeline.initial.initialise_from` (kept under this name for the study scripts)."""
-
     return initialise_from(source_case, case_dir, dp_source, dp_new, p_out_kinematic)
 
 
 def map_fields(source_case: str | Path, case_dir: str | Path) -> None:
     """Initial fields from a finished neighbouring case (another stroke: same block topology and
     patches) with ``mapFields -consistent`` from its latest time into ``case_dir``'s 0/."""
-
     src = Path(source_case)
     if not solution_times(src):
         raise ValveLutError(f"{src}: no solution to map from")

@@ -76,7 +76,7 @@ def mesh_study(cfg: dict, points=MESH_STUDY_POINTS, refinements=REFINEMENTS, out
 
 
 def merge_mesh_studies(studies: list[dict], sources: list[str] | None = None) -> dict:
-    """One mesh study from several of the same valve and mesh family (:func:`check_family` on each
+    """One mesh study from several of the same valve and mesh family (:func:`valvelut.pipeline.family.check_family` on each
     other): at every (stroke, dp) the record whose finest mesh has the most cells (a fourth, finer
     triplet run at some points supersedes the first study there); the others are kept."""
     if not studies:
@@ -95,7 +95,7 @@ def merge_mesh_studies(studies: list[dict], sources: list[str] | None = None) ->
 
 
 def multi_mesh_uncertainty(studies: list[dict], refinement: float, sources: list[str] | None = None) -> list[dict]:
-    """:func:`lsq_uncertainty` of Cd and force at every (stroke, dp) that mesh studies of one valve and mesh
+    """:func:`valvelut.pipeline.gci.lsq_uncertainty` of Cd and force at every (stroke, dp) that mesh studies of one valve and mesh
     family (checked against each other, as :func:`merge_mesh_studies` does) hold on four or more meshes
     together, evaluated on the mesh of ``refinement`` (which must be one of them).  A mesh run twice (two
     studies) counts once, with the run of the first study given."""

@@ -65,7 +65,6 @@ def model_rule_check(data: dict, re_turbulent: float = RE_TURBULENT_RECOMMENDED)
     """For each laminar/SST comparison point: did laminar settle (stopped by the mean rule), and
     which model does the rule pick with ``re_turbulent``?  The rule is right where it picks laminar
     exactly at the points where laminar settled."""
-
     cfg = vconfig.apply_overrides(vconfig.load(), {"solver.turbulence": "auto", "solver.re_turbulent": re_turbulent})
     out = []
     for r in data["points"]:
@@ -84,7 +83,6 @@ def re_collapse(cfg: dict, stroke: float = 0.4e-3, dp: float = 6e5, factors=(0.5
     the same gap Reynolds number, so Cd and the force coefficient F / (dp A_seat) must agree (the
     incompressible solution depends on Re and the geometry only; the turbulence model's inlet values
     scale the same way).  Runs the points and reports the spread of Cd and of the force coefficient."""
-
     root = Path(root) if root else RESULTS / "re_collapse"
     nu0 = cfg["fluid"]["viscosity"]
     a_seat = Valve.from_config(cfg).seat_area

@@ -194,10 +194,10 @@ class MonitorEnd:
 def monitor(proc, case_dir: str | Path, reader: "CaseReader", decide, timeout: float = 0.0) -> MonitorEnd:
     """Poll a running solver (``proc`` from :func:`valvelut.pipeline.foam.popen`) until it exits: every
     ``POLL`` s read its .dat files and call ``decide(series)``, which returns None (go on), "stop"
-    (ask it to write its fields and stop: ``stopAt writeNow``) or a failing :class:`Verdict`
+    (ask it to write its fields and stop: ``stopAt writeNow``) or a failing :class:`valvelut.pipeline.stoprules.Verdict`
     (terminate it).  A stop not honoured within ``STOP_GRACE`` s is enforced by terminating;
     ``timeout`` > 0 s of wall clock asks for the stop as well.  The one polling loop of both stop
-    rules (:func:`run_window`, :func:`valvelut.pipeline.runner.run_case`)."""
+    rules (:func:`valvelut.pipeline.runner.run_window`, :func:`valvelut.pipeline.runner.run_case`)."""
     end = MonitorEnd()
     t0 = time.time()
     asked = None

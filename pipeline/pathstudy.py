@@ -39,7 +39,6 @@ def path_study(cfg: dict, lut_path: str | Path, points=None, root: str | Path | 
     reference valve) the value a table holds depends on the path to it; that difference is not in the
     iterative or mesh uncertainty.  ``path_cd`` / ``path_force`` = table / from rest - 1.  The LUT of
     ``lut_path`` must be of ``cfg``'s CFD spec (same cfd hash).  Default points: :func:`path_points`."""
-
     table = lutfile.read(lut_path, allow_holes=True)
     want = vconfig.cfd_hash(cfg)
     if table.attrs.get("cfd_hash") != want:

@@ -75,7 +75,6 @@ def _failed_legend(ax, lut) -> None:
 
 
 def _title(lut) -> str:
-
     name = lut.attrs.get("valve_name") or lut.valve.get("valve", {}).get("name", "valve")
     text = f"{name}: {int(lut.converged.sum())}/{lut.converged.size} points usable"
     status = lut.tables.get("status")
@@ -324,7 +323,6 @@ def plot_uncertainty(lut, path: Path) -> Path:
 def _plot_budget(lut, ax_cd, ax_force, ax_note) -> None:
     """The uncertainty budget (valvelut.pipeline.lut.uncertainty_budget) against stroke: each term's median over
     the pressure drops of the converged points, and the total's."""
-
     x_mm = lut.stroke * 1e3
     handles: dict[str, object] = {}
     for ax, q, title in ((ax_cd, "cd", "budget of the Cd uncertainty"), (ax_force, "force", "budget of the force uncertainty")):

@@ -390,7 +390,6 @@ def wall_profile(case_dir: str | Path, time: float | None = None) -> dict:
 
 def render_wall(case_dir: str | Path, out: str | Path, time: float | None = None) -> Path:
     """Line plot of the pressure along the poppet wall (``valvelut fields --field wall``)."""
-
     out = Path(out)
     if out.suffix.lower() != ".png":
         raise ValveLutError(f"--out {out}: expected a .png file")

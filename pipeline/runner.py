@@ -170,7 +170,7 @@ CHECK = 10  # iterations between the checkpoints of the running-mean rule (and t
 
 
 def window_record(w: dict, st: dict, tau_unit: float = 1.0) -> dict:
-    """solve.json entries of an averaged window ``w`` with its :func:`series_stats` ``st``: max-min
+    """solve.json entries of an averaged window ``w`` with its :func:`valvelut.pipeline.stats.series_stats` ``st``: max-min
     spreads, relative standard errors and autocorrelation times (in ``tau_unit`` per sample)."""
     sp = window_spreads(w, len(w["iteration"]))
     out = {f"spread_{k}": sp[k] for k in ("flow", "dp", "force", "cd")}
@@ -182,7 +182,7 @@ def window_record(w: dict, st: dict, tau_unit: float = 1.0) -> dict:
 
 class _MeanRule:
     """The running-mean rule as the monitor's ``decide``: divergence checks of the window rule on every
-    poll, the mean rule (:func:`judge_mean_drift`) at fixed checkpoints (every ``CHECK`` iterations) on
+    poll, the mean rule (:func:`valvelut.pipeline.stoprules.judge_mean_drift`) at fixed checkpoints (every ``CHECK`` iterations) on
     the series truncated there, so that the result does not depend on when the monitor happened to
     poll (a rerun of a killed sweep reproduces the table)."""
 
@@ -219,7 +219,7 @@ class _MeanRule:
 
 def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> dict:
     """Run simpleFoam on a case made by :func:`valvelut.pipeline.case.setup` and stop it on the running-mean
-    rule (:func:`judge_mean_drift`); divergence checks are the window rule's.  Writes ``solve.json`` in
+    rule (:func:`valvelut.pipeline.stoprules.judge_mean_drift`); divergence checks are the window rule's.  Writes ``solve.json`` in
     the window rule's format (so :func:`valvelut.pipeline.post.point` reads it): ``means`` over the stationary
     part, ``spread_*`` its max-min, plus ``sem_*`` (relative standard errors), ``tau_*`` and
     ``start`` (first iteration averaged).  Status: ``converged`` when the mean rule stopped it (or the
@@ -304,11 +304,10 @@ def _mean_result(cfg: dict, s: dict, lim: MeanLimits, status: str, reason: str, 
 
 def run_transient(cfg: dict, case_dir: str | Path, timeout: float | None = None) -> dict:
     """Run pimpleFoam on a case made by :func:`valvelut.pipeline.case.make_transient` to its end time and write
-    ``solve.json`` in valvelut.pipeline.solve's format from the time means (:func:`time_mean_stats`), so
+    ``solve.json`` in valvelut.pipeline.solve's format from the time means (:func:`valvelut.pipeline.stats.time_mean_stats`), so
     :func:`valvelut.pipeline.post.point` reads it as it reads a steady case.  Status ``averaged`` when the
     relative standard errors of flow, dp and force are below solver.max_spread / 10, else ``failed``
     (as is a crash, a non-finite value or a flow imbalance of the means >= 5 %)."""
-
     case_dir = Path(case_dir)
     case = json.loads((case_dir / "case.json").read_text())
     if "transient" not in case:

@@ -38,7 +38,6 @@ def compare_3d(cfg: dict, stroke: float, dp: float, background: float = 1.0e-3, 
     post-processing.  CPU time = wall x MPI ranks.  Half and full bodies also give the lateral force
     on the poppet (``force_lateral``, N, +x = the side the poppet is moved to).  ``surfaces``: the 3-D
     body from CAD surfaces (:func:`valvelut.pipeline.snappy.import_surfaces`) against the valve file's wedge."""
-
     snappy.check_body(cfg, stroke, body, eccentricity)  # before any case runs
 
     root = Path(root) if root else RESULTS / "snappy"

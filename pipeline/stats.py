@@ -157,7 +157,6 @@ def time_mean_stats(s: dict, start_fraction: float = 0.2) -> dict:
     first ``start_fraction`` of the duration (the start from the steady solution) always discarded,
     then the stationary part by MSER-5 and the autocorrelation-corrected standard error of flow, dp,
     force and Cd; plus the drift between the halves of the part averaged, in units of its sem."""
-
     u = uniform_series(s)
     t = u["time"]
     i0 = int(np.searchsorted(t, t[0] + start_fraction * (t[-1] - t[0])))

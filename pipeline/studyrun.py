@@ -63,7 +63,6 @@ def _same_spec(old: dict, key: dict, spec: dict) -> bool:
 
 
 def with_overrides(cfg: dict, overrides: dict) -> dict:
-
     return vconfig.apply_overrides(cfg, overrides)
 
 
@@ -132,9 +131,8 @@ def run_point(cfg: dict, stroke: float, dp: float, root: str | Path, mesh_dir: s
     when ``reuse`` and the config hash is unchanged.
 
     ``init_from``: a finished case to start from (no pressure ramp then): with ``init_dp`` (its
-    pressure drop) on the same mesh, its fields scaled to ``dp`` (:func:`init_from_solution`);
+    pressure drop) on the same mesh, its fields scaled to ``dp`` (:func:`valvelut.pipeline.initial.init_from_solution`);
     without, ``mapFields -consistent`` (a neighbouring stroke)."""
-
     root = Path(root)
     key = {"cfd": vconfig.cfd_hash(cfg), "stroke": stroke, "dp": dp, "rule": rule,
            "init": str(init_from) if init_from else None}

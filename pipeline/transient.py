@@ -31,7 +31,6 @@ def transient_point(cfg: dict, stroke: float, dp: float, root: str | Path, durat
     table's, from rest), the steady laminar iteration (its pseudo-time mean) and the time mean of a
     laminar pimpleFoam run of ``duration`` seconds started from the steady solution.  Returns the
     three slim point records and the differences of the steady ones from the time mean."""
-
     root = Path(root)
     log = log or print
     tag = point_tag(stroke, dp)
@@ -83,7 +82,6 @@ def transient_study(cfg: dict, points, duration: float, max_co: float = 1.0, ddt
     """Model-form check of the transitional band: at each (stroke, dp) the valve's steady model and
     the steady laminar iteration against the time mean of a transient laminar run
     (:func:`transient_point`); ``jobs`` points at once."""
-
     check_transient(duration, max_co, ddt)  # before any case runs
     pts = [(float(x), float(dp)) for x, dp in points]
     if not pts:

@@ -22,7 +22,7 @@ from valvelut.pipeline.gci import GciResult, cell_size, gci_for_mesh
 
 def default_gci(data: dict, refinement: float) -> list[dict]:
     """Per study point, the GCI of Cd and force on the mesh of ``refinement`` (one of the study's meshes,
-    else :func:`gci_for_mesh` at its cell size, from the cell count scaling ~ refinement^2)."""
+    else :func:`valvelut.pipeline.gci.gci_for_mesh` at its cell size, from the cell count scaling ~ refinement^2)."""
     out = []
     for r in data["points"]:
         rec = {"stroke": r["stroke"], "pressure_drop": r["pressure_drop"], "gci_default": {}}
@@ -175,7 +175,7 @@ def attach_fine_mesh(points: list[dict], data: dict, refinement: float) -> int:
 
 
 def check_model_study(data: dict, cfg: dict, source: str = "model study") -> None:
-    """ValveLutError unless ``data`` is a transient study (:func:`transient_study`, or merged) of
+    """ValveLutError unless ``data`` is a transient study (:func:`valvelut.pipeline.transient.transient_study`, or merged) of
     ``cfg``'s valve, flow model and table mesh with at least one usable point."""
     if "family" not in data or "points" not in data or not any("transient" in r for r in data["points"]):
         raise ValveLutError(f"{source}: not a transient study (rerun valvelut study transient)")
@@ -211,7 +211,7 @@ def model_form_terms(data: dict) -> list[tuple[float, float, float]]:
 
 def attach_model(points: list[dict], data: dict) -> int:
     """Model-form term of the LUT's per-point uncertainty: at each point the steady model's difference
-    from a transient laminar time mean (:func:`transient_study`), interpolated in log gap Reynolds
+    from a transient laminar time mean (:func:`valvelut.pipeline.transient.transient_study`), interpolated in log gap Reynolds
     number between the studied points and constant beyond them (the band's Re sets it, not the
     stroke: both the jet's unsteadiness and the turbulence model's effect follow Re).  Read as a
     rectangular half-width (the table may be off by up to d either way): u = sqrt(u^2 + d^2 / 3);
@@ -240,7 +240,6 @@ def uncertainty_studies(cfg: dict) -> dict[str, dict]:
     ``model_study``), read and checked against it: {key: data}.  A study of another valve, mesh or
     start setting is a one-line ValveLutError naming the key and the file (``valvelut run`` calls this
     before any case runs, ``valvelut cfd lut`` before it writes)."""
-
     out = {}
     f = float(cfg["mesh"]["refinement"])
     for key in vconfig.UNCERTAINTY_FILES:
