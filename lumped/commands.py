@@ -39,12 +39,11 @@ import h5py
 import numpy as np
 
 from valvelut import config, lutfile
-from valvelut.errors import DataFileError, ValveLutError
-from valvelut.tables import FileTables
+from valvelut.errors import ValveLutError
 from valvelut.io import atomic_write
 
 from . import inputs, plots, stability, steady, transient
-from .forces import AnalyticForceModel, LutForceModel
+from .forces import load_model
 from .steady import BAR, LPM, MM  # one place for the CLI units
 
 
@@ -64,25 +63,6 @@ def parse_floats(text: str, name: str, positive: bool = False) -> list[float]:
         if not math.isfinite(v) or v < 0 or (positive and v == 0):
             raise ValveLutError(f"{name}: values must be finite and {'> 0' if positive else '>= 0'}, got {v:g}")
     return vals
-
-
-def load_model(args, cfg: dict):
-    """Force model for the command: the CFD table of the valve, or the analytic seed model.
-
-    The table comes from ``args.tables`` (a :class:`valvelut.tables.TableProvider` the command line
-    injects: ``--lut auto`` computes a missing table with the workflow), else from the file ``--lut``
-    (default: the reference LUT), refused when it was computed for another geometry.  ``args.fill``
-    (nearest / linear) fills failed CFD points along the stroke."""
-    if getattr(args, "model", "lut") == "analytic":
-        return AnalyticForceModel(cfg)
-    tables = getattr(args, "tables", None)
-    if tables is None:
-        path = Path(args.lut) if args.lut else config.REFERENCE_LUT
-        if not path.is_file():
-            raise DataFileError(f"{path}: LUT file not found (use --lut FILE or --model analytic)")
-        tables = FileTables(path)
-    lut = tables.table_for(cfg, fill=getattr(args, "fill", None))
-    return LutForceModel(lut, clamp=bool(getattr(args, "clamp", False)))
 
 
 def _rows_to_csv(rows: list[dict]) -> str:

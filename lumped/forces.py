@@ -60,11 +60,14 @@ import contextlib
 import copy
 import math
 from bisect import bisect_right
+from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from valvelut.errors import OutOfTableError, ValveLutError
+from valvelut import config as vconfig
+from valvelut.errors import DataFileError, OutOfTableError, ValveLutError
+from valvelut.tables import FileTables
 from valvelut.valve import Valve
 
 DP_REG = 10.0  # Pa, regularisation of sqrt(dp) at dp -> 0
@@ -499,3 +502,22 @@ class AnalyticForceModel(_Base):
     def flow_force(self, x, dp):
         """Flow force F_flow [N] (eqs. 4/5), so that force = dp A_seat - F_flow (eq. 3)."""
         return np.asarray(dp, dtype=float) * self.seat_area - self.force(x, dp)
+
+
+def load_model(args, cfg: dict):
+    """Force model for the command: the CFD table of the valve, or the analytic seed model.
+
+    The table comes from ``args.tables`` (a :class:`valvelut.tables.TableProvider` the command line
+    injects: ``--lut auto`` computes a missing table with the workflow), else from the file ``--lut``
+    (default: the reference LUT), refused when it was computed for another geometry.  ``args.fill``
+    (nearest / linear) fills failed CFD points along the stroke."""
+    if getattr(args, "model", "lut") == "analytic":
+        return AnalyticForceModel(cfg)
+    tables = getattr(args, "tables", None)
+    if tables is None:
+        path = Path(args.lut) if args.lut else vconfig.REFERENCE_LUT
+        if not path.is_file():
+            raise DataFileError(f"{path}: LUT file not found (use --lut FILE or --model analytic)")
+        tables = FileTables(path)
+    lut = tables.table_for(cfg, fill=getattr(args, "fill", None))
+    return LutForceModel(lut, clamp=bool(getattr(args, "clamp", False)))

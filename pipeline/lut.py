@@ -20,10 +20,14 @@ from typing import Any
 
 import numpy as np
 
+import valvelut
 from valvelut import paths
+from valvelut.config import cfd_hash
 from valvelut.errors import DataFileError
 from valvelut.io import json_default as _json_default
 from valvelut.valve import Valve
+
+from . import foam
 from valvelut.lutfile import INT_FILL, LUT_FORMAT_VERSION, STATUS_CODES, TABLES, TURBULENCE_CODES, write_file
 
 def _point_label(p: dict) -> str:
@@ -179,7 +183,6 @@ def git_commit(repo: str | Path | None = None) -> tuple[str, str]:
 
 def _openfoam_version() -> str:
     try:
-        from valvelut.pipeline import foam  # lazy: only for provenance
         return foam.version()
     except Exception:  # noqa: BLE001 - provenance must never break writing
         return "OpenFOAM (version unknown)"
@@ -187,9 +190,6 @@ def _openfoam_version() -> str:
 
 def file_attrs(cfg: dict, extra_attrs: dict | None = None) -> dict[str, str]:
     """The file attributes written by :func:`write` (strings; dicts/lists as JSON)."""
-    import valvelut
-    from valvelut.config import cfd_hash
-
     extra = dict(extra_attrs or {})
     now = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat().replace("+00:00", "Z")
     foam_version = str(extra.pop("openfoam_version", None) or _openfoam_version())

@@ -15,6 +15,8 @@ from pathlib import Path
 from valvelut import config, paths
 from valvelut.errors import ValveLutError
 
+from .uncertainty import uncertainty_studies
+
 
 def other_snakemake_running(workdir: Path) -> bool:
     """True if a snakemake process (not this one) works in ``workdir``: then its lock is real."""
@@ -42,9 +44,7 @@ def run_workflow(valve: Path, workdir: Path, cores: int = 2, lut: Path | None = 
     """
     cfg = config.load(valve)  # validate before starting, with the studies the LUT step will use
     if any(cfg["uncertainty"][k] for k in config.UNCERTAINTY_FILES):
-        from valvelut.pipeline import study
-
-        study.uncertainty_studies(cfg)
+        uncertainty_studies(cfg)
     base = [sys.executable, "-m", "snakemake", "--snakefile", str(paths.snakefile()), "--directory", str(workdir)]
     locks = workdir / ".snakemake" / "locks"
     if not dry_run and locks.is_dir() and any(locks.iterdir()):

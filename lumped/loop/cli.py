@@ -14,7 +14,8 @@ from valvelut.errors import ValveLutError
 from .. import synth
 from ..commands import parse_floats
 from ..measured import LPM, atomic_write_text, read_csv
-from .model import load_model, smoothed_lut_model
+from ..forces import load_model
+from .model import smoothed_lut_model
 from .plots import write_plots
 from .report import jsonable, write_report
 from .run import run_loop

@@ -1,7 +1,7 @@
 """The force model of ``valvelut loop``: the LUT (optionally with failed points filled, or smoothed)
 or the analytic seed model.
 
-The table itself comes through :func:`valvelut.lumped.commands.load_model` (one place for every command).
+The table itself comes through :func:`valvelut.lumped.forces.load_model` (one place for every command).
 """
 from __future__ import annotations
 
@@ -10,15 +10,7 @@ import numpy as np
 
 from valvelut.errors import ValveLutError
 
-from .. import commands
 from ..forces import LutForceModel
-
-
-def load_model(args, cfg: dict):
-    """The force model of ``valvelut.lumped.commands.load_model`` (the table the command line's provider
-    gives, or ``--lut FILE``); with ``--fill`` a LUT with failed CFD points is read with those points
-    filled along the stroke (listed in the report)."""
-    return commands.load_model(args, cfg)
 
 
 def _poly_terms(degree: int):
