@@ -376,24 +376,9 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
     if surfaces is None:
         areas = write_surfaces(cfg, stroke, case, sections, ring_margin, eccentricity)
     else:
-        imported = import_surfaces(surfaces, case, surface_scale)
-        g = cfg["geometry"]
-        size = float(np.max(imported["bounds"][1] - imported["bounds"][0]))
-        ref = max(g["chamber_diameter"], g["inlet_length"] + g["chamber_length"])
-        if not 0.1 < size / ref < 10.0:
-            shutil.rmtree(case / "constant" / "triSurface", ignore_errors=True)
-            raise CaseFailedError(
-                f"{surfaces}: the surfaces span {size * 1e3:.4g} mm at --surface-scale {surface_scale:g} m per unit, "
-                f"the valve file's body {ref * 1e3:.4g} mm: wrong scale (STL in mm: 1e-3, in m: 1)?")
+        imported, location = _imported(cfg, stroke, case, surfaces, surface_scale, sections, ring_margin, body,
+                                       location)
         areas = imported["areas"]
-        if not imported["gapzone"]:
-            write_gap_ring(cfg, stroke, case / "constant" / "triSurface", sections, ring_margin)
-        if location is None:
-            if imported["volume"] is None:
-                raise CaseFailedError(
-                    f"{surfaces}: the surfaces are not closed edge to edge ({imported['open_edges']} open edges), so no point "
-                    "inside them can be found: give the location of a point in the fluid")
-            location = interior_point(imported["mesh"], body)
     text, n_bg = background_dict(cfg, stroke, background, body, None if imported is None else imported["bounds"])
     (case / "system" / "blockMeshDict").write_text(text)
     foam.write_dict(case / "system" / "controlDict", CONTROL_DICT)
@@ -439,6 +424,31 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
     _check_domain(case, out)
     (case / "mesh.json").write_text(json.dumps(out, indent=2) + "\n")
     return out
+
+
+def _imported(cfg: dict, stroke: float, case: Path, surfaces, surface_scale: float, sections: int,
+              ring_margin: float | None, body: str, location):
+    """CAD surfaces for :func:`build`: imported (:func:`import_surfaces`), their scale checked against
+    the valve file's body, the valve's gap ring added unless a gapzone.stl comes with them, and the
+    point ``location`` found inside them when not given.  Returns (imported, location)."""
+    imported = import_surfaces(surfaces, case, surface_scale)
+    g = cfg["geometry"]
+    size = float(np.max(imported["bounds"][1] - imported["bounds"][0]))
+    ref = max(g["chamber_diameter"], g["inlet_length"] + g["chamber_length"])
+    if not 0.1 < size / ref < 10.0:
+        shutil.rmtree(case / "constant" / "triSurface", ignore_errors=True)
+        raise CaseFailedError(
+            f"{surfaces}: the surfaces span {size * 1e3:.4g} mm at --surface-scale {surface_scale:g} m per unit, "
+            f"the valve file's body {ref * 1e3:.4g} mm: wrong scale (STL in mm: 1e-3, in m: 1)?")
+    if not imported["gapzone"]:
+        write_gap_ring(cfg, stroke, case / "constant" / "triSurface", sections, ring_margin)
+    if location is None:
+        if imported["volume"] is None:
+            raise CaseFailedError(
+                f"{surfaces}: the surfaces are not closed edge to edge ({imported['open_edges']} open edges), so no point "
+                "inside them can be found: give the location of a point in the fluid")
+        location = interior_point(imported["mesh"], body)
+    return imported, location
 
 
 def _check_domain(case: Path, info: dict) -> None:
