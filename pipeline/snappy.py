@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from valvelut.errors import CaseFailedError
+from valvelut.errors import CaseFailedError, ConfigError, DataFileError
 
 from . import foam
 from .casedir import read_boundary
@@ -54,23 +54,23 @@ MAX_ECCENTRICITY_GAP = 0.5  # the displaced cone keeps at least half of the conc
 def check_body(cfg: dict, stroke: float, body: str, eccentricity: float) -> None:
     """CaseFailedError (one line) for an unknown body, or an eccentricity the body or the gap cannot hold."""
     if body not in BODIES:
-        raise CaseFailedError(f"snappy: unknown body {body!r} (one of {', '.join(BODIES)})")
+        raise ConfigError(f"snappy: unknown body {body!r} (one of {', '.join(BODIES)})")
     e = float(eccentricity)
     if not math.isfinite(e) or e < 0:
-        raise CaseFailedError(f"snappy: eccentricity {eccentricity!r} m must be finite and >= 0 (the poppet is moved along +x)")
+        raise ConfigError(f"snappy: eccentricity {eccentricity!r} m must be finite and >= 0 (the poppet is moved along +x)")
     if e == 0:
         return
     if body == "quarter":
-        raise CaseFailedError("snappy: an eccentric poppet breaks the quarter body's x = 0 symmetry: use body half or full")
+        raise ConfigError("snappy: an eccentric poppet breaks the quarter body's x = 0 symmetry: use body half or full")
     p = profile(cfg, stroke)
     cos_a = math.cos(math.radians(cfg["geometry"]["cone_half_angle_deg"]))
     if e * cos_a > MAX_ECCENTRICITY_GAP * p.gap:
-        raise CaseFailedError(
+        raise ConfigError(
             f"snappy: eccentricity {e * 1e3:.3g} mm narrows the {p.gap * 1e3:.3g} mm gap at stroke {stroke * 1e3:.3g} mm "
             f"to {(p.gap - e * cos_a) * 1e3:.3g} mm on one side: at most {MAX_ECCENTRICITY_GAP * p.gap / cos_a * 1e3:.3g} mm "
             f"({MAX_ECCENTRICITY_GAP:g} of the gap)")
     if e >= 0.5 * (p.chamber_radius - p.poppet_radius):
-        raise CaseFailedError(f"snappy: eccentricity {e * 1e3:.3g} mm brings the poppet within half the annulus of "
+        raise ConfigError(f"snappy: eccentricity {e * 1e3:.3g} mm brings the poppet within half the annulus of "
                               f"the chamber wall ({(p.chamber_radius - p.poppet_radius) * 1e3:.3g} mm wide)")
 
 
@@ -80,7 +80,7 @@ def patch_profiles(cfg: dict, stroke: float) -> dict[str, list[tuple[float, floa
     p = profile(cfg, stroke)
     P = p.points
     if p.stem_radius > 0:
-        raise CaseFailedError("snappy: a stem (balanced poppet) is not supported by the 3-D path yet")
+        raise ConfigError("snappy: a stem (balanced poppet) is not supported by the 3-D path yet")
     return {
         "inlet": [(0.0, -p.inlet_length), P["A1"]],
         "seat": [P["A1"], P["S"], P["E"]],
@@ -173,12 +173,12 @@ def import_surfaces(src_dir: str | Path, case_dir: Path, scale: float = 1.0) -> 
 
     src = Path(src_dir)
     if not src.is_dir():
-        raise CaseFailedError(f"{src}: surface folder not found")
+        raise DataFileError(f"{src}: surface folder not found")
     if not (math.isfinite(scale) and scale > 0):
-        raise CaseFailedError(f"surface scale {scale!r} must be finite and > 0 (m per STL unit)")
+        raise ConfigError(f"surface scale {scale!r} must be finite and > 0 (m per STL unit)")
     missing = [f"{n}.stl" for n in PATCH_TYPES if not (src / f"{n}.stl").is_file()]
     if missing:
-        raise CaseFailedError(f"{src}: {', '.join(missing)} missing (one STL per patch: {', '.join(PATCH_TYPES)})")
+        raise DataFileError(f"{src}: {', '.join(missing)} missing (one STL per patch: {', '.join(PATCH_TYPES)})")
     tri = case_dir / "constant" / "triSurface"
     parts, areas = {}, {}
     names = [*PATCH_TYPES, *(["gapzone"] if (src / "gapzone.stl").is_file() else [])]
@@ -187,9 +187,9 @@ def import_surfaces(src_dir: str | Path, case_dir: Path, scale: float = 1.0) -> 
         try:
             m = trimesh.load(f, file_type="stl", force="mesh")
         except Exception as e:  # noqa: BLE001 - any parse failure is the file's fault
-            raise CaseFailedError(f"{f}: not a readable STL ({type(e).__name__}: {e})") from None
+            raise DataFileError(f"{f}: not a readable STL ({type(e).__name__}: {e})") from None
         if not len(m.faces) or not np.isfinite(m.vertices).all():
-            raise CaseFailedError(f"{f}: no triangles, or a coordinate that is not a finite number")
+            raise DataFileError(f"{f}: no triangles, or a coordinate that is not a finite number")
         m.apply_scale(scale)
         parts[n] = m
         areas[n] = float(m.area)
@@ -222,7 +222,7 @@ def interior_point(union, body: str = "full", samples: int = 4000, seed: int = 0
     pts = pts[keep]
     inside = pts[np.abs(winding_number(union.vertices, union.faces, pts)) > 0.5]
     if not len(inside):
-        raise CaseFailedError("imported surfaces: no point found inside them (give the location in the fluid)")
+        raise DataFileError("imported surfaces: no point found inside them (give the location in the fluid)")
     # depth: distance to a dense, even sampling of the surface
     area = float(union.area)
     n = 20000
@@ -298,7 +298,7 @@ def location_in_mesh(cfg: dict, stroke: float, body: str = "quarter", eccentrici
     a = math.pi / 4 if body == "quarter" else math.pi / 3
     x, y = r_in * math.cos(a), r_in * math.sin(a)
     if not math.hypot(x - eccentricity, y) > p.poppet_radius:
-        raise CaseFailedError(f"snappy: no point of the chamber found clear of the poppet moved by {eccentricity * 1e3:.3g} mm")
+        raise ConfigError(f"snappy: no point of the chamber found clear of the poppet moved by {eccentricity * 1e3:.3g} mm")
     return x, y, z_in
 
 
@@ -366,7 +366,7 @@ def build(cfg: dict, stroke: float, case_dir: str | Path, background: float = 1.
     the seat diameter Cd is referred to, and its gap ring refines the gap unless a gapzone.stl comes with them."""
     check_body(cfg, stroke, body, eccentricity)
     if surfaces is not None and eccentricity:
-        raise CaseFailedError("snappy: an eccentricity applies to the valve's revolved profile, not to imported surfaces")
+        raise ConfigError("snappy: an eccentricity applies to the valve's revolved profile, not to imported surfaces")
     case = Path(case_dir)
     for sub in ("constant/polyMesh", "constant/extendedFeatureEdgeMesh"):
         if (case / sub).exists():
@@ -437,14 +437,14 @@ def _imported(cfg: dict, stroke: float, case: Path, surfaces, surface_scale: flo
     ref = max(g["chamber_diameter"], g["inlet_length"] + g["chamber_length"])
     if not 0.1 < size / ref < 10.0:
         shutil.rmtree(case / "constant" / "triSurface", ignore_errors=True)
-        raise CaseFailedError(
+        raise ConfigError(
             f"{surfaces}: the surfaces span {size * 1e3:.4g} mm at --surface-scale {surface_scale:g} m per unit, "
             f"the valve file's body {ref * 1e3:.4g} mm: wrong scale (STL in mm: 1e-3, in m: 1)?")
     if not imported["gapzone"]:
         write_gap_ring(cfg, stroke, case / "constant" / "triSurface", sections, ring_margin)
     if location is None:
         if imported["volume"] is None:
-            raise CaseFailedError(
+            raise DataFileError(
                 f"{surfaces}: the surfaces are not closed edge to edge ({imported['open_edges']} open edges), so no point "
                 "inside them can be found: give the location of a point in the fluid")
         location = interior_point(imported["mesh"], body)

@@ -216,30 +216,31 @@ def test_cad_surfaces_are_imported_in_metres_and_a_point_inside_them_is_found(cf
 
 
 def test_cad_surfaces_bad_input_is_a_one_line_error(cfg, tmp_path):
-    from valvelut.errors import CaseFailedError
+    # a user's mistake (a missing or unreadable file, a wrong scale): exit 2, not a failed computation
+    from valvelut.errors import ConfigError, DataFileError
 
     cad = _cad_folder(cfg, tmp_path)
     (cad / "seat.stl").rename(tmp_path / "seat.stl")
-    with pytest.raises(CaseFailedError, match=r"seat\.stl missing \(one STL per patch"):
+    with pytest.raises(DataFileError, match=r"seat\.stl missing \(one STL per patch"):
         snappy.import_surfaces(cad, tmp_path / "c1")
     (cad / "seat.stl").write_text("solid broken\n facet normal 0 0 1\n  outer loop\n   vertex 0 0 nan\n")
-    with pytest.raises(CaseFailedError, match=r"seat\.stl: (not a readable STL|no triangles)"):
+    with pytest.raises(DataFileError, match=r"seat\.stl: (not a readable STL|no triangles)"):
         snappy.import_surfaces(cad, tmp_path / "c2")
     assert not (tmp_path / "c2" / "constant" / "triSurface").exists()  # nothing written from a bad set
-    with pytest.raises(CaseFailedError, match="surface scale"):
+    with pytest.raises(ConfigError, match="surface scale"):
         snappy.import_surfaces(cad, tmp_path / "c3", scale=float("nan"))
-    with pytest.raises(CaseFailedError, match="folder not found"):
+    with pytest.raises(DataFileError, match="folder not found"):
         snappy.import_surfaces(tmp_path / "nowhere", tmp_path / "c4")
     # a surface with a hole: no inside to find without a location, said before anything is meshed
     (tmp_path / "seat.stl").replace(cad / "seat.stl")
     # surfaces in mm read as metres: a thousand times the valve, said before anything is meshed
-    with pytest.raises(CaseFailedError, match=r"wrong scale \(STL in mm: 1e-3, in m: 1\)"):
+    with pytest.raises(ConfigError, match=r"wrong scale \(STL in mm: 1e-3, in m: 1\)"):
         snappy.build(cfg, 0.85e-3, tmp_path / "big", background=2e-3, body="half", surfaces=cad, surface_scale=1.0)
     assert not (tmp_path / "big" / "constant" / "triSurface").exists()
     m = trimesh.load(cad / "outlet.stl")
     m.update_faces(np.arange(len(m.faces)) % 2 == 0)
     m.export(cad / "outlet.stl")
-    with pytest.raises(CaseFailedError, match=r"not closed edge to edge \(\d+ open edges\).*give the location") as e:
+    with pytest.raises(DataFileError, match=r"not closed edge to edge \(\d+ open edges\).*give the location") as e:
         snappy.build(cfg, 0.85e-3, tmp_path / "m", background=2e-3, body="half", surfaces=cad, surface_scale=1e-3)
     assert "\n" not in str(e.value) and not (tmp_path / "m" / "constant" / "polyMesh").exists()
 
