@@ -15,16 +15,12 @@ is a timed unit test.
 from __future__ import annotations
 
 import statistics
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from valvelut.lumped import forces, inputs, steady, transient  # noqa: E402
-from valvelut import config  # noqa: E402
+from valvelut import config
+from valvelut.lumped import forces, inputs, steady, transient
 
 LPM = steady.LPM
 

@@ -16,15 +16,15 @@ from scipy.optimize import least_squares
 
 from valvelut.lumped.forces import LutForceModel
 from valvelut.lumped.measured import read_csv
-from valvelut import lutfile
+from valvelut import config, lutfile, paths
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = paths.checkout_root() or Path.cwd()
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--lut", default=str(ROOT / "luts" / "reference_prv.h5"))
-    ap.add_argument("--measured", default=str(ROOT.parent / "shared" / "data" / "prv_static_dalla_vedova.csv"))
+    ap.add_argument("--lut", default=str(config.REFERENCE_LUT))
+    ap.add_argument("--measured", default=str(ROOT / "data" / "prv_static_dalla_vedova.csv"))
     args = ap.parse_args()
     table = lutfile.read(args.lut)
     model = LutForceModel(table, clamp=True)
