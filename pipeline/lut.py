@@ -152,7 +152,7 @@ def _cavitation(p: dict, cfg: dict, grids: dict, i: int, j: int, label: str) -> 
     pa = _float(p, "p_min_abs", label, required=False)
     if not math.isfinite(pa):
         pm = _float(p, "p_min", label, required=False)
-        pa = pm + cfg["fluid"].get("atmospheric_pressure", 101325.0) if math.isfinite(pm) else math.nan
+        pa = pm + cfg["fluid"]["atmospheric_pressure"] if math.isfinite(pm) else math.nan
     grids["p_min_abs"][i, j] = pa
     grids["cavitation"][i, j] = int(pa < cfg["fluid"]["vapour_pressure"]) if math.isfinite(pa) else -1
 

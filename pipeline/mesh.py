@@ -47,7 +47,7 @@ GAP_CELL_ASPECT = 3.0  # along-flow length of the cells at the gap, in gap-cell 
 def counts(cfg: dict) -> dict:
     f = cfg["mesh"]["refinement"]
     n = {k: max(2, int(round(v * f))) for k, v in BASE_COUNTS.items()}
-    cs = cfg["mesh"].get("chamber_scale", 1.0)
+    cs = cfg["mesh"]["chamber_scale"]
     for k in ("chamber_radial", "chamber_axial"):
         n[k] = max(2, int(round(BASE_COUNTS[k] * f * cs)))
     n["gap"] = max(int(cfg["mesh"]["cells_across_gap"]), int(math.ceil(cfg["mesh"]["cells_across_gap"] * f)))

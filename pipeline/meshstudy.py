@@ -10,6 +10,7 @@ from pathlib import Path
 from valvelut.errors import ValveLutError
 from valvelut.pipeline.family import MALFORMED, check_same_family, gci_family
 from valvelut.pipeline.gci import cell_size, gci, lsq_uncertainty
+from valvelut.pipeline.plan import CHAINED_KINDS
 from valvelut.pipeline.studyrun import RESULTS, map_cases, run_point, slim, point_tag, with_overrides, write_json
 
 
@@ -21,7 +22,7 @@ GCI_QUANTITIES = ("cd", "force_axial", "flow_force")
 def _mesh_study_stroke(task) -> list[dict]:
     """The study points of one stroke, by dp, on every mesh (a worker of :func:`mesh_study`)."""
     cfg, x, dps, refinements, root, log = task
-    chain = cfg["solver"].get("initial_fields") in ("previous_dp", "neighbours")
+    chain = cfg["solver"]["initial_fields"] in CHAINED_KINDS  # chained like the workflow's sweep plan
     previous: dict[float, tuple[Path, float]] = {}
     recs = []
     for dp in dps:

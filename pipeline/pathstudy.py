@@ -11,6 +11,7 @@ from valvelut import config as vconfig
 from valvelut import lutfile
 from valvelut.errors import ValveLutError
 from valvelut.pipeline.family import PATH_START_KEYS, gci_family
+from valvelut.pipeline.plan import plan
 from valvelut.pipeline.studyrun import RESULTS, map_cases, run_point, point_tag, with_overrides, write_json
 
 
@@ -18,8 +19,8 @@ def path_points(cfg: dict, every: bool = False) -> list[tuple[float, float]]:
     """The table points the workflow does not chain along a stroke: the first pressure drop of every
     stroke (they start from rest, from the coarse mesh or from the neighbouring stroke); with
     ``every``, all the table's points (the chained ones too: ``valvelut study path --points all``)."""
-    dps = sorted(float(v) for v in cfg["sweep"]["pressure_drops"])
-    return [(float(x), dp) for x in cfg["sweep"]["strokes"] for dp in (dps if every else dps[:1])]
+    p = plan(cfg)  # the workflow's own sweep plan
+    return p.points() if every else p.first_points()
 
 
 def _path_point(task) -> dict:

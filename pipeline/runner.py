@@ -33,7 +33,7 @@ def run(cfg: dict, case_dir: str | Path) -> dict:
     case_dir = Path(case_dir)
     if not (case_dir / "case.json").is_file() or not (case_dir / "system" / "controlDict").is_file():
         raise ValveLutError(f"{case_dir}: not a case made by valvelut.pipeline.solve.setup (case.json/controlDict missing)")
-    if cfg["solver"].get("stop_rule", "window") == "mean":
+    if cfg["solver"]["stop_rule"] == "mean":
         return run_case(cfg, case_dir)
     return run_window(cfg, case_dir)
 
@@ -97,7 +97,7 @@ def run_window(cfg: dict, case_dir: str | Path) -> dict:
     proc, log, t0 = _launch(cfg, case_dir, nproc)
     verdict = Verdict("continue")
     stop_at = None
-    timeout = float(cfg["solver"].get("timeout", 0.0) or 0.0)
+    timeout = float(cfg["solver"]["timeout"])
 
     def decide(s):
         nonlocal verdict, stop_at
@@ -238,7 +238,7 @@ def run_case(cfg: dict, case_dir: str | Path, lim: MeanLimits | None = None) -> 
     rule = _MeanRule(case_dir, case, lim, Limits.from_cfg(cfg, case))
     reader = CaseReader(case_dir)
     proc, log, t0 = _launch(cfg, case_dir, nproc, **control)
-    timeout = float(cfg["solver"].get("timeout", 0.0) or 0.0)
+    timeout = float(cfg["solver"]["timeout"])
     end = monitor(proc, case_dir, reader, rule, timeout)
     wall = time.time() - t0
     stop_iter = rule.stop_iter
