@@ -1,6 +1,7 @@
 """Both install modes: the editable checkout the set-up script makes, and a wheel built by
 ``pip wheel .`` installed into a fresh virtual environment, used from an empty folder."""
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -52,12 +53,20 @@ def test_the_wheel_ships_the_package_data_and_runs_from_an_empty_folder(wheel_en
     for key in ("valve", "lut", "snake", "template"):
         assert info[key].startswith(venv) and Path(info[key]).exists(), (key, info[key])
     assert (Path(info["template"]) / "system" / "fvSolution").is_file()
+    assert (Path(info["snake"]).parent / "rules" / "cfd.smk").is_file()
+    assert sorted(p.name for p in (Path(info["valve"]).parent / "reference_prv" / "studies").glob("*.json"))
     r = subprocess.run([str(wheel_env / "bin" / "valvelut"), "simulate", "--q-lpm", "10,30"], cwd=tmp_path,
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     rows = r.stdout.strip().splitlines()
     assert rows[0].startswith("q_lpm,p_bar,x_mm") and len(rows) == 3
     assert list(tmp_path.iterdir()) == []  # nothing written into the working folder
+    # the packaged workflow: a dry run of the whole sweep for the reference valve, results here
+    r = subprocess.run([str(wheel_env / "bin" / "valvelut"), "run", "--dry-run", "--directory", str(tmp_path)],
+                       cwd=tmp_path, capture_output=True, text=True, env={**os.environ, "PATH": str(wheel_env / "bin")
+                                                                           + os.pathsep + os.environ.get("PATH", "")})
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert "This was a dry-run" in r.stdout and "rule solve" in r.stdout.replace("localrule", "rule")
 
 
 def test_the_editable_checkout_is_found_from_another_folder(tmp_path):
