@@ -15,6 +15,7 @@ core or the two middle layers (only the top is lazy, so that ``valvelut --help``
 from __future__ import annotations
 
 import ast
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -23,6 +24,10 @@ import pytest
 from valvelut import paths
 
 ROOT = paths.checkout_root()
+if ROOT is not None:  # the one cycle finder, shared with scripts/code_metrics.py
+    sys.path.insert(0, str(ROOT / "scripts"))
+from code_metrics import cycles  # noqa: E402
+
 pytestmark = pytest.mark.skipif(ROOT is None, reason="needs the source checkout")
 
 # folder -> dotted package (the setuptools package-dir of pyproject.toml)
@@ -152,41 +157,14 @@ def _is_parent_package(t: str, m: str) -> bool:
 
 
 def _cycles() -> list[list[str]]:
-    """Strongly connected components with more than one module (Tarjan), over all imports; an import
-    of a package's own ``__init__`` by its submodules is not an edge (Python runs it first anyway)."""
+    """Import cycles (strongly connected components of more than one module), over all imports; an
+    import of a package's own ``__init__`` by its submodules is not an edge (Python runs it first)."""
     edges = defaultdict(set)
     for m, imps in GRAPH.items():
         for t, *_ in imps:
             if not _is_parent_package(t, m):
                 edges[m].add(t)
-    index, low, stack, on, out = {}, {}, [], set(), []
-
-    def visit(v, counter=[0]):
-        index[v] = low[v] = counter[0]
-        counter[0] += 1
-        stack.append(v)
-        on.add(v)
-        for w in edges[v]:
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in on:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            comp = []
-            while True:
-                w = stack.pop()
-                on.discard(w)
-                comp.append(w)
-                if w == v:
-                    break
-            if len(comp) > 1:
-                out.append(sorted(comp))
-
-    for v in list(MODULES):
-        if v not in index:
-            visit(v)
-    return out
+    return cycles(MODULES, edges)
 
 
 def test_the_import_graph_has_no_cycle():
