@@ -26,7 +26,7 @@ if [ ! -f "$STAMP" ] || [ pyproject.toml -nt "$STAMP" ]; then
   echo "[setup] installing the Python environment"
   .venv/bin/python -m pip install -q --upgrade pip >/dev/null 2>&1 || true
   .venv/bin/python -m pip install -q -e ".[test]" 2>&1 | grep -v -E "^WARNING: Location|^$" || true
-  .venv/bin/python -c "import valvelut, numpy, scipy, h5py, trimesh, pyvista, PyFoam, snakemake, matplotlib, gmsh, shapely, ezdxf" 
+  .venv/bin/python -c "import valvelut, numpy, scipy, h5py, trimesh, pyvista, PyFoam, snakemake, matplotlib, gmsh, shapely, ezdxf, pint" 
   touch "$STAMP"
 fi
 export PATH="$ROOT/.venv/bin:$PATH"
