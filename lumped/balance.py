@@ -83,9 +83,10 @@ class SteadyPoint:
     x: float  # m true stroke
     p: float  # Pa gauge inlet pressure
     dp: float  # Pa, p - p_out
-    status: str  # open | closed | saturated
+    status: str  # open | closed | saturated | not_converged | failed
     p_out: float = 0.0  # Pa gauge outlet pressure (incl. back pressure)
     x_sensor: float = 0.0  # m, reported stroke = x + sensor.stroke_offset
     direction: str = "up"
     method: str = "direct"
     residual: float = 0.0  # N
+    reason: str = ""  # why the point is not_converged / failed (empty when it is fine)

@@ -39,8 +39,8 @@ import h5py
 import numpy as np
 
 from valvelut import config, lutfile
-from valvelut.errors import ValveLutError
-from valvelut.io import atomic_write
+from valvelut.errors import CaseFailedError, ValveLutError
+from valvelut.io import atomic_write, check_output_file
 
 from . import forces, inputs, plots, stability, steady, transient
 from .forces import load_model, query_marks
@@ -53,11 +53,23 @@ def atomic_write_text(path: str | Path, text: str) -> None:
 
 
 def parse_floats(text: str, name: str, positive: bool = False) -> list[float]:
-    """Comma-separated finite numbers >= 0 (> 0 with ``positive``); one-line error naming ``name``."""
-    try:
-        vals = [float(t) for t in str(text).split(",") if t.strip()]
-    except ValueError:
-        raise ValveLutError(f"{name}: expected comma-separated numbers, got {text!r}") from None
+    """Comma-separated finite numbers >= 0 (> 0 with ``positive``); one-line error naming ``name``
+    and the bad item (an empty item, as in ``1,,2``, is refused; a trailing comma is allowed)."""
+    if not str(text).strip():
+        raise ValveLutError(f"{name}: no values given")
+    items = [t.strip() for t in str(text).split(",")]
+    if items and not items[-1] and len(items) > 1:
+        items.pop()
+    vals = []
+    for t in items:
+        if not t:
+            raise ValveLutError(f"{name}: empty value in {text!r}; give comma-separated numbers")
+        try:
+            vals.append(float(t))
+        except ValueError:
+            hint = " (give the number only: the option's unit is fixed)" if t[:1].isdigit() or t[:1] in "+-." else ""
+            raise ValveLutError(f"{name}: {t!r} is not a number{hint}; expected comma-separated numbers, "
+                                f"got {text!r}") from None
     if not vals:
         raise ValveLutError(f"{name}: no values given")
     for v in vals:
@@ -82,7 +94,26 @@ def _report_clamps(model) -> None:
               file=sys.stderr)
 
 
+PROBLEMS = ("not_converged", "failed", "truncated")
+
+
+def settle_problems(problems: list[str], keep: bool, what: str) -> None:
+    """One stderr line per problem; then exit 3 (CaseFailedError, nothing written) unless the user passed
+    --keep-partial (``keep``): then a warning, and the caller writes the rows with their status."""
+    if not problems:
+        return
+    for line in problems:
+        print(f"valvelut: {'warning' if keep else 'error'}: {line}", file=sys.stderr)
+    if keep:
+        print(f"valvelut: warning: {len(problems)} {what} not converged or failed, kept with their status and "
+              "reason (--keep-partial)", file=sys.stderr)
+        return
+    raise CaseFailedError(f"{len(problems)} {what} not converged or failed; nothing written (--keep-partial "
+                          "writes them with their status and reason)")
+
+
 def cmd_simulate(args) -> int:
+    check_output_file("--out", args.out, (".csv",))
     cfg = config.load(args.valve, args.set)
     model = load_model(args, cfg)
     if args.q_lpm.strip() == "auto":  # flows whose steady points lie inside the table
@@ -93,6 +124,10 @@ def cmd_simulate(args) -> int:
     rows = ch.rows()
     if args.band:
         rows = _with_band(args, cfg, rows, [v * LPM for v in q])
+    for r, pt in zip(rows, ch.points):  # the last column: why a point is not_converged / failed
+        r["reason"] = pt.reason
+    settle_problems([f"q={pt.q / LPM:g} l/min ({pt.method}): {pt.status}: {pt.reason}" for pt in ch.points
+                     if pt.status in PROBLEMS], args.keep_partial, "point(s)")
     text = _rows_to_csv(rows)
     _report_clamps(model)
     law = sum(1 for r in rows if r.get("source") == "law")
@@ -186,16 +221,47 @@ def write_transient(tr, path: str | Path, attrs: dict | None = None) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
+PLOT_SUFFIXES = (".png", ".pdf", ".svg")  # what matplotlib writes from the name
+T_START, T_RAMP = 0.01, 0.02  # defaults of --t-start, --t-ramp [s]
+
+
+def _check_transient_times(args, sig, t_end: float, t_end_given: bool) -> None:
+    """Refuse time options that contradict each other (one line naming both values); warn about ones that
+    are not used or that cut the signal short."""
+    end = f"--t-end {t_end:g} s" + ("" if t_end_given else " (the default)")
+    uses_start = args.input != "constant"
+    if uses_start and args.t_start >= t_end:
+        raise ValveLutError(f"--t-start {args.t_start:g} s is not before {end}: the {args.input} would never start")
+    if args.dt_out is not None and args.dt_out > t_end:
+        raise ValveLutError(f"--dt-out {args.dt_out:g} s is longer than the run ({end})")
+    unused = [o for o, v, used in (("--t-start", args.t_start_given, uses_start),
+                                   ("--t-ramp", args.t_ramp_given, args.input in ("ramp", "sweep"))) if v and not used]
+    if unused:
+        print(f"valvelut: warning: {', '.join(unused)} not used by --input {args.input}", file=sys.stderr)
+    last = float(sig.times[-1]) if args.input in ("ramp", "sweep") else None
+    if last is not None and last > t_end * (1 + 1e-12):
+        print(f"valvelut: warning: the {args.input} ends at {last:g} s, after {end}: the run stops before it ends",
+              file=sys.stderr)
+
+
 def cmd_transient(args) -> int:
+    check_output_file("--out", args.out, (".csv", ".h5", ".hdf5"))
+    check_output_file("--plot", args.plot, PLOT_SUFFIXES)
+    check_output_file("--loop-plot", args.loop_plot, PLOT_SUFFIXES)
     cfg = config.load(args.valve, args.set)
     if (args.q_lpm is None) == (args.p_bar is None):
         raise ValveLutError("transient: give exactly one of --q-lpm (inlet flow) or --p-bar (inlet pressure)")
+    args.t_start_given, args.t_ramp_given = args.t_start is not None, args.t_ramp is not None
+    args.t_start = T_START if args.t_start is None else args.t_start
+    args.t_ramp = T_RAMP if args.t_ramp is None else args.t_ramp
     for name, val in (("--t-ramp", args.t_ramp), ("--rtol", args.rtol), ("--dt-out", args.dt_out),
                       ("--t-end", args.t_end)):
         if val is not None and not (math.isfinite(val) and val > 0):
             raise ValveLutError(f"{name} must be > 0, got {val:g}")
-    if args.t_start < 0:
+    if not (math.isfinite(args.t_start) and args.t_start >= 0):
         raise ValveLutError(f"--t-start must be >= 0, got {args.t_start:g}")
+    if args.rtol >= 1:
+        raise ValveLutError(f"--rtol must be < 1 (a relative tolerance), got {args.rtol:g}")
     model = load_model(args, cfg)
     if args.q_lpm is not None:
         auto = 1.1 * steady.saturation_flow(cfg, model, "up") if args.input == "sweep" else None
@@ -207,12 +273,17 @@ def cmd_transient(args) -> int:
     t_end = args.t_end
     if t_end is None:
         t_end = sig.times[-1] if args.input == "sweep" else 0.1
-    tr = transient.simulate(cfg, model, t_end, rtol=args.rtol, dt_out=args.dt_out, **kw)
+    _check_transient_times(args, sig, t_end, args.t_end is not None)
+    tr = transient.simulate(cfg, model, t_end, rtol=args.rtol, dt_out=args.dt_out, keep_partial=args.keep_partial,
+                            **kw)
+    settle_problems([tr.reason] if tr.status != "complete" else [], args.keep_partial, "transient(s)")
     kinds = {}
     for e in tr.events:
         kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
     law = int(np.count_nonzero(np.asarray(tr.columns()["source"]) == "law"))
-    print(f"transient {t_end:g} s: x_end={tr.x_sensor[-1] * 1e3:.5g} mm p_end={tr.p[-1] / 1e5:.5g} bar "
+    end = "" if tr.status == "complete" else f" ({tr.status}: last sample t={tr.t[-1]:.6g} s)"
+    # a complete run's last sample is the state at t_end exactly (transient.output_times)
+    print(f"transient {t_end:g} s{end}: x_end={tr.x_sensor[-1] * 1e3:.5g} mm p_end={tr.p[-1] / 1e5:.5g} bar "
           f"events={kinds or 'none'} clamped={tr.clamped} wall={tr.wall:.3f}s", file=sys.stderr)
     if tr.clamped:
         print(f"valvelut: warning: {tr.clamped} LUT queries clamped to the table edge "
@@ -240,14 +311,21 @@ def cmd_transient(args) -> int:
 # ------------------------------------------------------------------ stability
 
 def cmd_stability(args) -> int:
+    check_output_file("--out", args.out, (".json",))
+    check_output_file("--plot", args.plot, PLOT_SUFFIXES)
     cfg = config.load(args.valve, args.set)
     for name, val in (("--t-end", args.t_end), ("--t-ramp", args.t_ramp), ("--map-q-lpm", args.map_q_lpm)):
         if not (math.isfinite(val) and val > 0):
             raise ValveLutError(f"{name} must be > 0, got {val:g}")
     model = load_model(args, cfg)
     out = {"points": []}
-    lines = []
+    lines, problems = [], []
     for q in parse_floats(args.q_lpm, "--q-lpm"):
+        st = steady.solve(cfg, model, q * LPM)  # no linearisation about a point that is not a steady state
+        if st.status in PROBLEMS:
+            problems.append(f"q={q:g} l/min: steady point {st.status}: {st.reason}")
+            out["points"].append({"q_lpm": q, "status": st.status, "reason": st.reason})
+            continue
         lin = stability.linearise(cfg, model, q * LPM)
         cc = stability.critical_damping(cfg, model, q * LPM)
         pt = lin["point"]
@@ -261,6 +339,7 @@ def cmd_stability(args) -> int:
         mark = {"law": " (near-closed law)", "cfd": "", "analytic": ""}[str(src[0])] + (" CLAMPED" if clp[0] else "")
         lines.append(f"q={q:g} l/min p={pt.p / 1e5:.4g} bar x={pt.x_sensor * 1e3:.4g} mm{mark} "
                      f"{'stable' if lin['stable'] else 'UNSTABLE'} eig=[{ev}] c_crit={cc:.4g} N s/m")
+    settle_problems(problems, args.keep_partial, "operating point(s)")
     if args.map or args.loop:
         fr = parse_floats(args.frictions, "--frictions")
         dm = parse_floats(args.dampings, "--dampings")

@@ -11,8 +11,26 @@ integrated with a fixed step (symplectic Euler) from the closed valve until the 
 changing; the damping (and mass) only serve the convergence, the transient has no physical
 meaning.  The branch friction is a constant force +-friction.dynamic
 (:func:`valvelut.lumped.balance.branch_friction`); the stops clamp x and zero v.  It returns a
-SteadyPoint (``method="pseudo-dynamic"``; ``residual`` = last velocity [m/s]; status ``failed``
-if the integration diverged).
+SteadyPoint (``method="pseudo-dynamic"``; ``residual`` = force balance residual [N] at the last
+state, 0 at a stop).
+
+Convergence (a point is only ``open``/``closed``/``saturated`` when it is met):
+
+* settled: either the early stop (|v| < tol and the pressure change per step < 1e-15 relative for
+  1000 steps), or, at t_end, over the last window (the last 5 % of the steps, at least 1000) the
+  stroke amplitude (max - min)/2 <= ``SETTLE_X`` x (stroke_max - stroke_min) and the pressure
+  amplitude <= ``SETTLE_P`` x max(p, 1 bar);
+* balanced: the force residual f - F0 - k x - friction at the last state is within ``SETTLE_F`` x
+  (F0 + k x + |friction|) (open), <= that (closed: the seat carries the rest) or >= minus that
+  (saturated).
+
+Otherwise the status is ``not_converged`` with ``reason`` (e.g. "still oscillating at t_end =
+0.1 s: x amplitude 17.8 um, p amplitude 9.47 bar, residual 335 N (spring 285.1 N); use --method
+direct (the steady answer), or more damping (--set damping.viscous=...)"; through the API a longer
+``t_end`` may also help); a diverged integration (p or x not finite) is ``failed``.  Zero viscous
+damping leaves the poppet and the inlet capacity of the reference valve in a limit cycle at 1-2
+l/min (x 12-48 um, p -1.4..17.5 bar, the same every 10 ms: the flow forces do not damp it): that is
+``not_converged``, the direct method gives the steady answer (8.01 bar).
 """
 from __future__ import annotations
 
@@ -23,6 +41,11 @@ from .balance import Poppet, SteadyPoint, branch_friction
 from .forces import adapt
 from .hydraulics import Hydraulics
 
+SETTLE_X = 1e-6  # stroke amplitude over the last window / stroke range
+SETTLE_P = 1e-6  # pressure amplitude over the last window / max(p, 1 bar)
+SETTLE_F = 1e-6  # force residual / spring force
+REMEDY = "use --method direct (the steady answer), or more damping (--set damping.viscous=...)"
+
 
 def pseudo_dynamic(cfg: dict, model, q: float, direction: str = "up", dt: float = 1e-6, t_end: float = 0.1,
                    damping: float | None = None, tol: float = 1e-9) -> SteadyPoint:
@@ -30,7 +53,8 @@ def pseudo_dynamic(cfg: dict, model, q: float, direction: str = "up", dt: float 
 
     ``damping`` [N s/m] replaces damping.viscous if given (it only affects the convergence).
     Stops early when |v| < tol*1 m/s and the relative pressure change per step < 1e-15 for
-    1000 steps (the seed ran the full 0.1 s; ``tol=0`` forces that).
+    1000 steps (the seed ran the full 0.1 s; ``tol=0`` forces that).  Status ``not_converged``
+    or ``failed`` with a ``reason`` when the convergence criterion (module doc) is not met.
     """
     model = adapt(model, cfg)
     hy = Hydraulics(cfg)
@@ -50,6 +74,9 @@ def pseudo_dynamic(cfg: dict, model, q: float, direction: str = "up", dt: float 
     dref = math.sqrt(2.0 / model.density)
     area_of = model.geometry.reference_area
     status = "failed"
+    w0 = n - max(1000, n // 20)  # first step of the settling window
+    xmin = pmin = math.inf
+    xmax = pmax = -math.inf
     for i in range(n):
         dp = p - p_out
         cd, cf = coeffs(x, dp, "quiet")
@@ -66,22 +93,42 @@ def pseudo_dynamic(cfg: dict, model, q: float, direction: str = "up", dt: float 
             x, v = xlo, 0.0
         elif x >= xhi:
             x, v = xhi, 0.0
-        if not math.isfinite(p):
+        if not (math.isfinite(p) and math.isfinite(x)):
             break
+        if i >= w0:
+            xmin, xmax, pmin, pmax = min(xmin, x), max(xmax, x), min(pmin, p), max(pmax, p)
         if tol > 0 and abs(v) < tol and abs(dpdt * dt) < 1e-15 * max(abs(p), 1.0):
             quiet += 1
             if quiet > 1000:
-                status = None
+                status = "quiet"
                 break
         else:
             quiet = 0
     else:
-        status = None
+        status = "t_end"
     dp = p - p_out
-    if status is None:
-        # strict query at the answer (OutOfTableError or a counted clamp)
-        if q > 0 and x > 0:
-            model.coefficients(x, dp)
-        status = "closed" if x <= xlo else ("saturated" if x >= xhi else "open")
+    res, reason = 0.0, ""
+    if status == "failed":
+        reason = f"integration diverged at t = {(i + 1) * dt:.4g} s (p or x not finite); {REMEDY}"
+    else:
+        f = coeffs(x, dp, "quiet")[1] * dp * area
+        spring = pop.spring(x) + abs(fr)
+        res = f - pop.spring(x) - fr
+        where = "closed" if x <= xlo else ("saturated" if x >= xhi else "open")
+        tol_f = SETTLE_F * spring
+        balanced = {"open": abs(res) <= tol_f, "closed": res <= tol_f, "saturated": res >= -tol_f}[where]
+        ax, ap = (0.0, 0.0) if status == "quiet" else (0.5 * (xmax - xmin), 0.5 * (pmax - pmin))
+        settled = ax <= SETTLE_X * (xhi - xlo) and ap <= SETTLE_P * max(abs(p), 1e5)
+        if settled and balanced:
+            status = where
+            if q > 0 and x > 0:  # strict query at the answer (OutOfTableError or a counted clamp)
+                model.coefficients(x, dp)
+        else:
+            status = "not_converged"
+            what = "still oscillating" if not settled else "not in force balance"
+            reason = (f"{what} at t_end = {n * dt:g} s: x amplitude {ax * 1e6:.3g} um, p amplitude "
+                      f"{ap / 1e5:.3g} bar, residual {res:.3g} N (spring {spring:.4g} N); {REMEDY}")
+        if where != "open" and status != "not_converged":
+            res = 0.0
     return SteadyPoint(q=q, x=x, p=p, dp=dp, status=status, p_out=p_out, x_sensor=pop.sensor(x),
-                       direction=direction, method="pseudo-dynamic", residual=v)
+                       direction=direction, method="pseudo-dynamic", residual=res, reason=reason)

@@ -36,8 +36,11 @@ the seed paper's scheme (``valvelut.lumped.pseudo.pseudo_dynamic``: fixed-step i
 dynamic equations with the branch friction as a constant force, damping only used to converge).
 
 :class:`SteadyPoint` fields: ``q, x (true stroke), x_sensor (= x + sensor.stroke_offset), p, dp,
-p_out, status ("open" | "closed" | "saturated"), direction, method, residual`` (force balance
-residual [N], 0 for stops).
+p_out, status ("open" | "closed" | "saturated" | "not_converged" | "failed"), direction, method,
+residual`` (force balance residual [N], 0 for stops), ``reason`` (why a point is not_converged or
+failed; empty otherwise).  An ``open`` point has |residual| <= SETTLE_F x spring force; a direct
+solve whose residual is larger (Brent's method not converged, a jump of the fluid force) is
+``not_converged``, one without a finite pressure drop ``failed``.
 """
 from __future__ import annotations
 
@@ -55,6 +58,7 @@ from .hydraulics import LPM, MM, Hydraulics, dp_for_flow, leak_flow, outflow, ou
 from .pseudo import pseudo_dynamic
 
 BAR = 1.0e5
+SETTLE_F = 1e-6  # an open point's force residual must be within this fraction of the spring force
 
 # the steady API keeps offering the hydraulic functions and the point type it returns
 __all__ = ["BAR", "LPM", "MM", "DIRECTIONS", "METHODS", "SteadyPoint", "Characteristic", "solve", "characteristic",
@@ -150,15 +154,22 @@ def _solve_direct(cfg, model, q, direction) -> SteadyPoint:
             return math.inf
         return model.qf1(x, dp, "quiet")[1] - spring(x) - fr
 
-    def point(x, status, res=None, dp=None):
+    def point(x, status, res=None, dp=None, reason=""):
         if dp is None:
             dp = dp_for_flow(cfg, model, x, q, hy=hy)
+        if not math.isfinite(dp):
+            status, res = "failed", math.nan
+            reason = reason or f"no finite pressure drop passes {q / LPM:g} l/min at stroke {x / MM:.6g} mm"
         if res is None:
             res = model.qf1(x, dp, "quiet")[1] - spring(x) - fr if status == "open" else 0.0
-        if q > 0 and math.isfinite(dp):
+        if status == "open" and not abs(res) <= SETTLE_F * (spring(x) + abs(fr)):
+            status = "not_converged"
+            reason = reason or (f"force balance residual {res:.3g} N at stroke {x / MM:.6g} mm (spring "
+                                f"{spring(x) + abs(fr):.4g} N): the fluid force jumps there, no root")
+        if q > 0 and math.isfinite(dp) and status not in ("not_converged", "failed"):
             model.coeffs1(x, dp)  # strict query at the answer: OutOfTableError or a counted clamp
         return SteadyPoint(q=q, x=x, p=p_out + dp, dp=dp, status=status, p_out=p_out, x_sensor=pop.sensor(x),
-                           direction=direction, method="direct", residual=res)
+                           direction=direction, method="direct", residual=res, reason=reason)
 
     if q == 0:
         return point(x_lo, "closed")
@@ -171,7 +182,13 @@ def _solve_direct(cfg, model, q, direction) -> SteadyPoint:
     g_hi = g(x_hi)
     if g_hi >= 0:
         return point(x_hi, "saturated")
-    x = brentq(g, x_lo, x_hi, xtol=1e-16, rtol=1e-13, maxiter=200)
+    if not (math.isfinite(g_lo) and math.isfinite(g_hi)):
+        return point(x_lo, "failed", math.nan, math.nan, reason=f"no finite pressure drop passes {q / LPM:g} l/min "
+                     "at the stroke limits")
+    x, r = brentq(g, x_lo, x_hi, xtol=1e-16, rtol=1e-13, maxiter=200, full_output=True, disp=False)
+    if not r.converged:
+        return point(x, "not_converged", reason=f"Brent's method did not converge in {r.iterations} iterations "
+                     f"(last stroke {x / MM:.6g} mm, {r.flag})")
     return point(x, "open")
 
 

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from valvelut.errors import ValveLutError
+from valvelut.errors import CaseFailedError, ValveLutError
 
 from . import friction as fr_
 from . import steady
@@ -86,7 +86,9 @@ class Transient:
     input: str = "q_in"
     source: np.ndarray | None = None  # per row: cfd | law (below the first CFD stroke) | analytic
     clamped_rows: np.ndarray | None = None  # per row: 1 where the state's LUT query was clamped
-    truncated: bool = False  # ended at max_events before t_end (simulate(stop_at_max_events=True))
+    truncated: bool = False  # ended before t_end (max_events, or a failure kept with keep_partial=True)
+    reason: str = ""  # why it ended before t_end (empty when it reached t_end)
+    status: str = "complete"  # complete | truncated (max_events) | failed (integrator failure, event cascade)
 
     def count(self, kind: str) -> int:
         return sum(1 for e in self.events if e["kind"] == kind)
@@ -222,6 +224,8 @@ def _initial(sysm, t0, x0, v0, p0):
         return float(x0), float(v0), float(p)
     if x0 is None or p0 is None:
         st = steady.solve(cfg, model, sysm.q_in(t0))
+        if st.status in ("not_converged", "failed"):
+            raise CaseFailedError(f"transient: no initial steady state at {sysm.q_in(t0) * 6e4:g} l/min ({st.reason})")
         x0 = st.x if x0 is None else x0
         p0 = st.p if p0 is None else p0
     return float(x0), float(v0), float(p0)
@@ -261,7 +265,7 @@ class _Run:
                 self.events.append(_event_record(t0, kind, x, h0))
         self.ts, self.ys, self.modes = [np.array([t0])], [y[:, None].copy()], [np.array([self.mode])]
         self.segments = 0
-        self.t_out = None if dt_out is None else np.arange(t0, t_end + 0.5 * dt_out, dt_out)
+        self.t_out = None if dt_out is None else output_times(t0, t_end, dt_out)
         fs = sysm.fs + 2.0 * sysm.htol  # release threshold: a margin above the stick test (fs_eff)
         # event offsets, far below any physical resolution, so that a segment never starts on a root
         eps_x = 1e-16 * max(xhi, 1e-3)
@@ -299,7 +303,7 @@ class _Run:
             t_seg = next(b for b in bps if b > t + 1e-15 * max(1.0, abs(t))) if any(b > t for b in bps) else t_end
             sol, evs, sol_t, sol_y = self.segment(t_seg, **ivp)
             if sol.status == 1 and len(events) > 20 and events[-20]["t"] >= t - 1e-12 * max(1.0, abs(t)):
-                raise ValveLutError(f"transient: event cascade (Zeno) at t = {t:.9g} s, x = {self.y[0] * 1e3:.6g} mm; "
+                raise CaseFailedError(f"transient: event cascade (Zeno) at t = {t:.9g} s, x = {self.y[0] * 1e3:.6g} mm; "
                                     "last events: " + ", ".join(e["kind"] for e in events[-5:]))
             if sol.status == 1:
                 hit = [i for i, te in enumerate(sol.t_events) if te.size]
@@ -341,7 +345,7 @@ class _Run:
             sol = solve_ivp(fun, (t, t_seg), y, rtol=rtol * 0.1, atol=np.asarray(atol) * 0.1, **kw)
         self.segments += 1
         if sol.status < 0:
-            raise ValveLutError(f"transient: integrator failed at t = {t:.6g} s ({sol.message})")
+            raise CaseFailedError(f"transient: integrator failed at t = {t:.6g} s ({sol.message})")
         sol_t = np.asarray(sol.t, dtype=float)
         sol_y = np.asarray(sol.y, dtype=float).reshape(3, sol_t.size)
         if sol_t.size:
@@ -409,6 +413,15 @@ class _Run:
             self.mode, self.s, _ = _mode_at_rest(self.sysm, t_seg, y)
 
 
+def output_times(t0: float, t_end: float, dt_out: float) -> np.ndarray:
+    """Uniform output times t0, t0 + dt_out, ... that end exactly at t_end (the last interval may be
+    shorter; a sample within 1e-9 dt_out of t_end is t_end itself)."""
+    n = int(math.floor((t_end - t0) / dt_out + 1e-9))
+    t = t0 + dt_out * np.arange(n + 1)
+    t = t[t < t_end - 1e-9 * dt_out]
+    return np.append(t, t_end)
+
+
 def _signals(q_in, p_in, p_out, t0, t_end):
     """Check the inputs and turn numbers into constant signals."""
     if (q_in is None) == (p_in is None):
@@ -427,7 +440,8 @@ def _signals(q_in, p_in, p_out, t0, t_end):
 def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | None = None, v0: float = 0.0,
              p0: float | None = None, t0: float = 0.0, rtol: float = 1e-6, atol=None, method: str = "LSODA",
              max_step: float = np.inf, dt_out: float | None = None, v_rest: float = 1e-5,
-             max_events: int = 200000, p_out=None, stop_at_max_events: bool = False) -> Transient:
+             max_events: int = 200000, p_out=None, stop_at_max_events: bool = False,
+             keep_partial: bool = False) -> Transient:
     """Hybrid transient of the valve from t0 to t_end [s] (see module doc).
 
     Give exactly one input: ``q_in(t)`` [m3/s] (inlet flow into the capacity) or ``p_in(t)``
@@ -458,12 +472,22 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
     if atol is None:
         atol = [1e-9 * (xhi - xlo), 1e-7, 1.0]
     run = _Run(sysm, t0, np.array([x, v, p], dtype=float), t_end, dt_out, v_rest)
-    run.run(bps, t_end, max_events, method=method, rtol=rtol, atol=atol, max_step=max_step)
-    if run.t < t_end and not stop_at_max_events:
-        raise ValveLutError(f"transient: {len(run.events)} events before t = {run.t:.6g} s (max_events={max_events}); "
-                            "the poppet chatters: raise max_events or shorten t_end")
+    status, reason = "complete", ""
+    try:
+        run.run(bps, t_end, max_events, method=method, rtol=rtol, atol=atol, max_step=max_step)
+    except CaseFailedError as exc:
+        if not keep_partial:
+            raise
+        status, reason = "failed", f"{exc}; samples kept up to t = {run.t:.6g} s of {t_end:g} s"
+    if status == "complete" and run.t < t_end:
+        status = "truncated"
+        reason = (f"transient: {len(run.events)} events before t = {run.t:.6g} s of {t_end:g} s (max_events="
+                  f"{max_events}); the poppet chatters: shorten t_end (--t-end) or add damping (damping.viscous)")
+        if not (stop_at_max_events or keep_partial):
+            raise CaseFailedError(reason)
     tr = _result(sysm, run, wall0)
-    tr.truncated = run.t < t_end
+    tr.truncated = status != "complete"
+    tr.status, tr.reason = status, reason
     return tr
 
 

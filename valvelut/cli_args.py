@@ -52,6 +52,12 @@ def add_common(p, lut=True):
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)")
 
 
+def add_keep_partial(p) -> None:
+    p.add_argument("--keep-partial", action="store_true",
+                   help="write results that did not converge or failed (with their status and reason) and exit 0 "
+                        "with a warning, instead of exit 3 and no output")
+
+
 def register_lumped(subparsers) -> None:
     """``simulate``, ``transient``, ``stability`` (moved from valvelut.lumped.commands.register)."""
     p = subparsers.add_parser("simulate", help="steady characteristic of the lumped model (CSV)")
@@ -64,6 +70,7 @@ def register_lumped(subparsers) -> None:
     p.add_argument("--band", action="store_true",
                    help="add p_band_bar, x_band_mm: ~95 %% band (+-2u) from the LUT's per-point uncertainty")
     p.add_argument("--out", help="CSV file (default: stdout)")
+    add_keep_partial(p)
     p.set_defaults(func=lazy(f"{LUMPED}:cmd_simulate"))
     register_dynamic(subparsers)
 
@@ -77,14 +84,15 @@ def register_dynamic(subparsers) -> None:
                         "with one flow: high = 1.1 x the flow that saturates the valve, low = 0)")
     p.add_argument("--q-lpm", help="inlet flow values [l/min] for the signal")
     p.add_argument("--p-bar", help="inlet pressure values [bar gauge] for the signal (instead of --q-lpm)")
-    p.add_argument("--t-start", type=float, default=0.01, help="signal start [s]")
-    p.add_argument("--t-ramp", type=float, default=0.02, help="ramp time / sweep span time [s]")
+    p.add_argument("--t-start", type=float, default=None, help="signal start [s] (default 0.01)")
+    p.add_argument("--t-ramp", type=float, default=None, help="ramp time / sweep span time [s] (default 0.02)")
     p.add_argument("--t-end", type=float, help="end time [s] (default 0.1, or the end of the sweep)")
     p.add_argument("--dt-out", type=float, default=None, help="uniform output step [s] (default: solver steps)")
     p.add_argument("--rtol", type=float, default=1e-6)
     p.add_argument("--out", help="CSV or HDF5 (.h5) output (default: CSV on stdout)")
     p.add_argument("--plot", help="PNG: x, v, p, flows vs time")
     p.add_argument("--loop-plot", help="PNG: p vs Q and x vs p (hysteresis loop of a sweep)")
+    add_keep_partial(p)
     p.set_defaults(func=lazy(f"{LUMPED}:cmd_transient"))
 
     p = subparsers.add_parser("stability", help="eigenvalues at operating points; friction x damping map")
@@ -102,6 +110,7 @@ def register_dynamic(subparsers) -> None:
     p.add_argument("--t-ramp", type=float, default=0.5, help="sweep span time [s]")
     p.add_argument("--out", help="JSON output")
     p.add_argument("--plot", help="PNG map (+ loop widths)")
+    add_keep_partial(p)
     p.set_defaults(func=lazy(f"{LUMPED}:cmd_stability"))
 
 

@@ -9,6 +9,17 @@ Use it for every user-facing output (LUTs, reports, exports, CSV, PNG)::
     atomic_write("out.csv", text)             # str (UTF-8) or bytes
     with atomic_path("fig.png") as tmp:       # tmp keeps the suffix, so savefig picks PNG
         fig.savefig(tmp)
+
+Output options of the commands (``--out``, ``-o``, ``--report``, ``--summary``, ``--plot``, ``--plots``)
+are checked BEFORE any work, with one rule for all of them::
+
+    check_output_file("--out", path, (".csv",))   # a file: not a folder, no trailing slash, known suffix
+    check_output_dir("--plots", path)             # a folder: not an existing file
+
+A file option naming an existing folder or ending with '/' is refused ("--out: x/ is a folder; give a
+file name (.csv)"), as is a suffix the command does not write; missing parent folders are created
+when the file is written; an ancestor that is a file, or a folder without write permission, is
+refused.  Both raise :class:`valvelut.errors.ConfigError` (one line, exit 2) and create nothing.
 """
 from __future__ import annotations
 
@@ -19,7 +30,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from .errors import DataFileError
+from .errors import ConfigError, DataFileError
 
 
 def temp_name(path: str | Path) -> Path:
@@ -42,6 +53,53 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+
+
+def _check_parent(option: str, path: Path) -> None:
+    """The first existing ancestor of ``path`` must be a writable folder."""
+    anc = path.parent if str(path.parent) else Path(".")
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    if anc.exists() and not anc.is_dir():
+        raise ConfigError(f"{option}: {anc} is a file, not a folder, so {path} cannot be written")
+    if anc.exists() and not os.access(anc, os.W_OK | os.X_OK):
+        raise ConfigError(f"{option}: no permission to write in {anc}")
+
+
+def check_output_file(option: str, path: str | Path | None, suffixes: tuple[str, ...] | list[str]) -> Path | None:
+    """Check an output FILE option before any work (see module doc); ``None`` (option not given) passes.
+
+    ``suffixes``: the extensions the command writes (lower case, with the dot: ``(".csv", ".h5")``)."""
+    if path is None:
+        return None
+    text = str(path)
+    want = "/".join(suffixes)
+    if not text.strip():
+        raise ConfigError(f"{option}: empty file name; give a file name ({want})")
+    p = Path(text)
+    if text.endswith(("/", os.sep)) or p.is_dir():
+        raise ConfigError(f"{option}: {text} is a folder; give a file name ({want})")
+    suf = p.suffix.lower()
+    if suf not in suffixes:
+        got = f"extension {p.suffix!r}" if suf else "no extension"
+        raise ConfigError(f"{option}: {text} has {got}; this command writes {', '.join(suffixes)}")
+    _check_parent(option, p)
+    return p
+
+
+def check_output_dir(option: str, path: str | Path | None) -> Path | None:
+    """Check an output FOLDER option before any work (see module doc); ``None`` passes.  The folder
+    (and its parents) may not exist yet: the command creates it when it writes."""
+    if path is None:
+        return None
+    text = str(path)
+    if not text.strip():
+        raise ConfigError(f"{option}: empty folder name")
+    p = Path(text)
+    if p.exists() and not p.is_dir():
+        raise ConfigError(f"{option}: {text} is a file; give a folder (it is created if missing)")
+    _check_parent(option, p / "x")
+    return p
 
 
 def atomic_write(path: str | Path, data: str | bytes, encoding: str = "utf-8") -> Path:
