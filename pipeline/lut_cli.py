@@ -13,6 +13,7 @@ import json
 import sys
 
 from valvelut.errors import ConfigError
+from valvelut.io import check_output_dir, check_output_file
 
 
 def register(subparsers) -> None:
@@ -56,6 +57,7 @@ def register(subparsers) -> None:
 def cmd_inspect(args: argparse.Namespace) -> int:
     from valvelut import lutexport, lutfile  # h5py: only when the command runs
 
+    check_output_dir("--plot", getattr(args, "plot", None))
     table = lutfile.read(args.lut, allow_holes=True)
     if getattr(args, "json", False):
         print(json.dumps(lutexport.summary_dict(table), indent=2, sort_keys=False))
@@ -73,6 +75,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 def cmd_fields(args: argparse.Namespace) -> int:
     from valvelut.pipeline import render
 
+    check_output_file("--out", args.out, (".png",)).parent.mkdir(parents=True, exist_ok=True)
     out = render.render(args.case, args.out, field=args.field, time=args.time, zoom_mm=args.zoom)
     print(f"wrote {out}", file=sys.stderr)
     return 0
@@ -84,11 +87,13 @@ def cmd_export(args: argparse.Namespace) -> int:
     fill = getattr(args, "fill", None)
     if args.format not in ("mat", "csv"):
         raise ConfigError(f"--format {args.format!r}: expected mat or csv")
+    out = check_output_file("-o/--out", args.out, (f".{args.format}",))
     if fill == "none":
         table = lutfile.read(args.lut, allow_holes=True)
     else:
         table = lutfile.read(args.lut, fill=fill)
-    out = lutexport.export(table, args.format, args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)  # missing folders are created, as for every output option
+    out = lutexport.export(table, args.format, out)
     msg = f"wrote {out} ({args.format}, {table.shape[0]} x {table.shape[1]} points"
     if table.filled:
         msg += f", {len(table.filled)} filled ({table.fill})"

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from . import __version__, cli_args, config, paths
 from .errors import ConfigError, ValveLutError
-from .io import read_json, write_json
+from .io import check_output_dir, check_output_file, read_json, write_json
 from .pipeline import lut_cli, study_cli
 
 # ----------------------------------------------------------------- config
@@ -83,10 +83,12 @@ def cmd_valve_geometry(args) -> int:
     ``--plot`` its profile picture."""
     from valvelut.pipeline import profileplot
 
+    check_output_file("--plot", args.plot, (".png",))
     cfg = config.load(args.valve, args.set)
     strokes = [float(s) for s in args.stroke] if args.stroke else list(cfg["sweep"]["strokes"])
     table = profileplot.summary(cfg, strokes)
     if args.plot:
+        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)  # missing folders are created (valvelut/io.py)
         profileplot.plot(cfg, strokes if args.stroke else [strokes[0], strokes[-1]], Path(args.plot))
         table["plot"] = str(args.plot)
     print(json.dumps(table, indent=2))
@@ -170,7 +172,12 @@ def cmd_run(args) -> int:
     from valvelut.pipeline.workflow import run_workflow
 
     root = paths.checkout_root() or Path.cwd()
+    check_output_dir("--directory", args.directory)
+    check_output_file("--lut", args.lut, (".h5", ".hdf5"))
     workdir = Path(args.directory).resolve() if args.directory else root
+    if not workdir.is_dir():  # a new working folder: made here (snakemake runs inside it)
+        workdir.mkdir(parents=True)
+        print(f"valvelut: note: created the working folder {workdir}", file=sys.stderr)
     valve = Path(args.valve).resolve() if args.valve else config.REFERENCE_VALVE
     return run_workflow(valve, workdir, cores=args.cores, lut=Path(args.lut) if args.lut else None,
                         dry_run=args.dry_run, extra=args.snakemake_args)

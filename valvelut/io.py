@@ -15,6 +15,7 @@ are checked BEFORE any work, with one rule for all of them::
 
     check_output_file("--out", path, (".csv",))   # a file: not a folder, no trailing slash, known suffix
     check_output_dir("--plots", path)             # a folder: not an existing file
+    check_outputs(args, {"--report": (".json",)}, ("--plots",))   # several options of one command
 
 A file option naming an existing folder or ending with '/' is refused ("--out: x/ is a folder; give a
 file name (.csv)"), as is a suffix the command does not write; missing parent folders are created
@@ -100,6 +101,19 @@ def check_output_dir(option: str, path: str | Path | None) -> Path | None:
         raise ConfigError(f"{option}: {text} is a file; give a folder (it is created if missing)")
     _check_parent(option, p / "x")
     return p
+
+
+def check_outputs(args, files: dict | None = None, dirs: tuple[str, ...] | list[str] = ()) -> None:
+    """Check a command's output options before any work: ``files`` maps option -> suffixes
+    (:func:`check_output_file`), ``dirs`` lists folder options (:func:`check_output_dir`); the values are
+    read from ``args`` (argparse: ``--write-valve`` -> ``args.write_valve``)."""
+    def value(option):
+        return getattr(args, option.lstrip("-").replace("-", "_"), None)
+
+    for option, suffixes in (files or {}).items():
+        check_output_file(option, value(option), suffixes)
+    for option in dirs:
+        check_output_dir(option, value(option))
 
 
 def atomic_write(path: str | Path, data: str | bytes, encoding: str = "utf-8") -> Path:

@@ -10,6 +10,7 @@ import numpy as np
 from valvelut import config as vconfig
 from valvelut import paths
 from valvelut.errors import ValveLutError
+from valvelut.io import check_outputs
 
 from .. import synth
 from ..commands import parse_floats
@@ -28,6 +29,7 @@ def _rel(path) -> str:
 
 
 def cmd_loop(args) -> int:
+    check_outputs(args, {"--report": (".json",), "--summary": (".md", ".txt"), "--write-valve": (".toml",)}, ("--plots",))
     cfg = vconfig.load(args.valve, args.set)
     data = read_csv(args.measured)
     if not (0 < args.accuracy < 0.5):
@@ -73,6 +75,7 @@ def cmd_loop(args) -> int:
 
 
 def cmd_synth(args) -> int:
+    check_outputs(args, {"--out": (".csv",)})
     cfg = vconfig.load(args.valve, args.set)
     model = load_model(args, cfg)
     q = [float(v) * LPM for v in args.q_lpm.split(",")] if args.q_lpm else None
