@@ -37,6 +37,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from valvelut.errors import ValveLutError
+
 from .balance import Poppet, SteadyPoint, branch_friction
 from .forces import adapt
 from .hydraulics import Hydraulics
@@ -68,7 +70,9 @@ def pseudo_dynamic(cfg: dict, model, q: float, direction: str = "up", dt: float 
     x, v = xlo, 0.0
     p_out = hy.back_pressure(q)  # steady outlet (Q_out -> q); updated below with the actual outflow
     p = p_out
-    n = int(round(t_end / dt))
+    n = int(round(t_end / dt)) if dt > 0 and math.isfinite(t_end / dt) else 0
+    if n < 1000:
+        raise ValveLutError(f"pseudo-dynamic scheme: t_end {t_end:g} s must be at least 1000 steps of dt {dt:g} s")
     quiet = 0
     coeffs = model.coeffs1
     dref = math.sqrt(2.0 / model.density)
@@ -107,28 +111,32 @@ def pseudo_dynamic(cfg: dict, model, q: float, direction: str = "up", dt: float 
     else:
         status = "t_end"
     dp = p - p_out
-    res, reason = 0.0, ""
     if status == "failed":
-        reason = f"integration diverged at t = {(i + 1) * dt:.4g} s (p or x not finite); {REMEDY}"
+        res, reason = 0.0, f"integration diverged at t = {(i + 1) * dt:.4g} s (p or x not finite); {REMEDY}"
     else:
-        f = coeffs(x, dp, "quiet")[1] * dp * area
-        spring = pop.spring(x) + abs(fr)
-        res = f - pop.spring(x) - fr
-        where = "closed" if x <= xlo else ("saturated" if x >= xhi else "open")
-        tol_f = SETTLE_F * spring
-        balanced = {"open": abs(res) <= tol_f, "closed": res <= tol_f, "saturated": res >= -tol_f}[where]
-        ax, ap = (0.0, 0.0) if status == "quiet" else (0.5 * (xmax - xmin), 0.5 * (pmax - pmin))
-        settled = ax <= SETTLE_X * (xhi - xlo) and ap <= SETTLE_P * max(abs(p), 1e5)
-        if settled and balanced:
-            status = where
-            if q > 0 and x > 0:  # strict query at the answer (OutOfTableError or a counted clamp)
-                model.coefficients(x, dp)
-        else:
-            status = "not_converged"
-            what = "still oscillating" if not settled else "not in force balance"
-            reason = (f"{what} at t_end = {n * dt:g} s: x amplitude {ax * 1e6:.3g} um, p amplitude "
-                      f"{ap / 1e5:.3g} bar, residual {res:.3g} N (spring {spring:.4g} N); {REMEDY}")
-        if where != "open" and status != "not_converged":
-            res = 0.0
+        amp = (0.0, 0.0) if status == "quiet" else (0.5 * (xmax - xmin), 0.5 * (pmax - pmin))
+        t = f"t = {(i + 1) * dt:.4g} s" if status == "quiet" else f"t_end = {n * dt:.4g} s"
+        status, res, reason = _verdict(model, pop, fr, q, x, p, dp, amp, t)
     return SteadyPoint(q=q, x=x, p=p, dp=dp, status=status, p_out=p_out, x_sensor=pop.sensor(x),
                        direction=direction, method="pseudo-dynamic", residual=res, reason=reason)
+
+
+def _verdict(model, pop: Poppet, fr: float, q: float, x: float, p: float, dp: float, amp, t: str):
+    """(status, residual [N], reason) of the last state (x, p) at time ``t`` ("t_end = 0.1 s") by the convergence criterion
+    of the module doc; ``amp`` = (x, p) amplitudes over the settling window (0, 0 after the early stop)."""
+    xlo, xhi = pop.stroke_min, pop.stroke_max
+    f = model.coeffs1(x, dp, "quiet")[1] * dp * model.seat_area
+    spring = pop.spring(x) + abs(fr)
+    res = f - pop.spring(x) - fr
+    where = "closed" if x <= xlo else ("saturated" if x >= xhi else "open")
+    tol_f = SETTLE_F * spring
+    balanced = {"open": abs(res) <= tol_f, "closed": res <= tol_f, "saturated": res >= -tol_f}[where]
+    ax, ap = amp
+    settled = ax <= SETTLE_X * (xhi - xlo) and ap <= SETTLE_P * max(abs(p), 1e5)
+    if not (settled and balanced):
+        what = "still oscillating" if not settled else "not in force balance"
+        return "not_converged", res, (f"{what} at {t}: x amplitude {ax * 1e6:.3g} um, p amplitude "
+                                      f"{ap / 1e5:.3g} bar, residual {res:.3g} N (spring {spring:.4g} N); {REMEDY}")
+    if q > 0 and x > 0:  # strict query at the answer (OutOfTableError or a counted clamp)
+        model.coefficients(x, dp)
+    return where, (res if where == "open" else 0.0), ""
