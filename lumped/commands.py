@@ -5,9 +5,10 @@ imports this module when one of them runs.  Handlers raise :class:`valvelut.erro
 for user errors (one line, exit 2) and write output files atomically (temporary file + os.replace).
 
 ``valvelut simulate [--valve FILE] [--lut FILE] --q-lpm 10,20,30 [--direction up|down]
-[--method direct|pseudo-dynamic] [--set KEY=VALUE ...] [--out FILE] [--model lut|analytic]``
-prints/writes CSV with columns ``q_lpm,p_bar,x_mm,x_true_mm,dp_bar,p_out_bar,direction,method,
-status`` (x_mm is the sensor reading x + sensor.stroke_offset, x_true_mm the true stroke).
+[--method direct|pseudo-dynamic] [--set KEY=VALUE ...] [--out FILE.csv] [--model lut|analytic]
+[--keep-partial]`` prints/writes CSV with columns ``q_lpm,p_bar,x_mm,x_true_mm,dp_bar,p_out_bar,direction,
+method,status,source,clamped[,p_band_bar,x_band_mm],reason`` (x_mm is the sensor reading x +
+sensor.stroke_offset, x_true_mm the true stroke; reason is empty for a converged point).
 Without --valve/--lut: cases/reference_prv.toml and luts/reference_prv.h5.  ``--model analytic``
 uses the seed paper's formulas (``forces.*`` keys) instead of a LUT.
 
@@ -24,6 +25,12 @@ clamp (and count) queries outside the table instead of failing.
 [--out FILE.json] [--plot FILE.png]``: eigenvalues of the linearised model and the critical
 damping per operating point; ``--map`` classifies transients (stable / oscillating / chattering)
 over friction x damping at ``--map-q-lpm``; ``--loop`` adds the up-down loop width per friction.
+
+Unconverged results (issue 22): a steady point ``not_converged``/``failed`` (``simulate``, the operating
+points of ``stability``) or a transient that ends before t_end (``truncated``/``failed``) prints one
+line per problem on stderr and exits 3 without writing anything, unless ``--keep-partial``: then the
+rows are written with their status and reason, a warning is printed and the exit status is 0
+(:func:`settle_problems`).  Output options are checked before any work (``valvelut.io.check_output_file``).
 """
 from __future__ import annotations
 

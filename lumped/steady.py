@@ -182,9 +182,6 @@ def _solve_direct(cfg, model, q, direction) -> SteadyPoint:
     g_hi = g(x_hi)
     if g_hi >= 0:
         return point(x_hi, "saturated")
-    if not (math.isfinite(g_lo) and math.isfinite(g_hi)):
-        return point(x_lo, "failed", math.nan, math.nan, reason=f"no finite pressure drop passes {q / LPM:g} l/min "
-                     "at the stroke limits")
     x, r = brentq(g, x_lo, x_hi, xtol=1e-16, rtol=1e-13, maxiter=200, full_output=True, disp=False)
     if not r.converged:
         return point(x, "not_converged", reason=f"Brent's method did not converge in {r.iterations} iterations "

@@ -304,7 +304,7 @@ class _Run:
             sol, evs, sol_t, sol_y = self.segment(t_seg, **ivp)
             if sol.status == 1 and len(events) > 20 and events[-20]["t"] >= t - 1e-12 * max(1.0, abs(t)):
                 raise CaseFailedError(f"transient: event cascade (Zeno) at t = {t:.9g} s, x = {self.y[0] * 1e3:.6g} mm; "
-                                    "last events: " + ", ".join(e["kind"] for e in events[-5:]))
+                                      "last events: " + ", ".join(e["kind"] for e in events[-5:]))
             if sol.status == 1:
                 hit = [i for i, te in enumerate(sol.t_events) if te.size]
                 i = min(hit, key=lambda j: sol.t_events[j][0])
