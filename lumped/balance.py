@@ -7,7 +7,8 @@ Public API (stable)::
     poppet.active(f, x, v)  -> f - F0 - k x - c v [N]   active force h: all but friction and stops
     poppet.acceleration(f, x, v, friction) -> (h - friction) / m [m/s2]   mass law
     poppet.sensor(x), poppet.true_stroke(x_sensor)   reported stroke x + sensor.stroke_offset
-    branch_friction(cfg, direction) -> +-friction.dynamic [N] (+ pushes closed: the up branch)
+    branch_friction(cfg, direction, kind="breakaway") -> +-friction.static [N] (+ pushes closed: the
+                                         up branch; kind="sliding": +-friction.dynamic)
     SteadyPoint                          a steady operating point (``valvelut.lumped.steady``,
                                          ``valvelut.lumped.pseudo``)
 
@@ -18,7 +19,11 @@ f the fluid force of the force model (``valvelut.lumped.forces``, + opens) [N]. 
 
 with F0 = spring.preload, k = spring.stiffness, m = poppet.mass, c = damping.viscous and the
 friction F_fric from ``valvelut.lumped.friction`` (transients) or the constant branch friction
-(steady branches, pseudo-dynamic scheme).  Every value comes from the resolved config
+(steady branches, pseudo-dynamic scheme).  The steady branches are the *breakaway* curves: the
+pressure at which a poppet at rest at stroke x starts to move, so the branch friction is the static
+friction friction.static (+F_s on the up branch, -F_s on the down branch).  A slow flow sweep of the
+transient sticks and slips between these curves (the sawtooth's peaks touch them); with
+friction.static = friction.dynamic the two definitions coincide.  Every value comes from the resolved config
 (``valvelut.config`` fills every default).  The formulas are written once here; the two forms
 f - (F0 + k x) (steady balance) and f - F0 - k x - c v (dynamic active force) are kept as they
 were so that the results do not change in the last bit.
@@ -72,9 +77,20 @@ class Poppet:
         return x_sensor - self.stroke_offset
 
 
-def branch_friction(cfg: dict, direction: str) -> float:
-    """Friction force on the branch [N], + pushes closed (up branch)."""
-    return (1.0 if direction == "up" else -1.0) * cfg["friction"]["dynamic"]
+BRANCH_FRICTION_KINDS = ("breakaway", "sliding")
+
+
+def branch_friction(cfg: dict, direction: str, kind: str = "breakaway") -> float:
+    """Friction force on the steady branch [N], + pushes closed (up branch), - on the down branch.
+
+    ``kind="breakaway"`` (the definition of the steady branches): friction.static, the force a
+    poppet at rest must overcome to start moving.  ``kind="sliding"``: friction.dynamic, the force
+    on a poppet that keeps sliding (no steady caller uses it; kept for analyses of the slip phase).
+    """
+    if kind not in BRANCH_FRICTION_KINDS:
+        raise ValueError(f"branch_friction: kind {kind!r} is not breakaway or sliding")
+    key = "static" if kind == "breakaway" else "dynamic"
+    return (1.0 if direction == "up" else -1.0) * cfg["friction"][key]
 
 
 @dataclass

@@ -9,7 +9,7 @@ written by ``valvelut loop --write-valve`` carries it, and ``valvelut simulate``
 
 | effect | parameters | physics |
 |---|---|---|
-| dry_friction | friction.static = friction.dynamic = F | Coulomb friction of the poppet guide: the force balance differs by +-F between the opening (up) and closing (down) branch, a loop of width 2F/A_eff in p (seed b) |
+| dry_friction | friction.static = friction.dynamic = F | Coulomb friction of the poppet guide: the force balance differs by +-F between the opening (up) and closing (down) branch, a loop of width 2F/A_eff in p (seed b).  The steady branches are breakaway curves (``valvelut.lumped.balance.branch_friction``: +-friction.static); the effect sets static = dynamic, so its one F is both the breakaway and the sliding force |
 | back_pressure | outlet.line_resistance R | the outlet line/tank return is not at 0 bar: p_out = R Q^2 (turbulent line), so the inlet pressure rises with Q^2 |
 | stroke_offset | sensor.stroke_offset s | the stroke sensor (seed a: screw turns x pitch) is not zeroed where flow starts: reported x = true x + s |
 | preload_error | spring.preload F0 | the spring preload (set by a screw) is not the declared one: cracking pressure and the whole characteristic shift |

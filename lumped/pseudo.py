@@ -9,7 +9,7 @@ The equations of the transient model (``valvelut.lumped.transient``: the poppet'
 of ``valvelut.lumped.balance`` and the inlet capacity of ``valvelut.lumped.hydraulics``) are
 integrated with a fixed step (symplectic Euler) from the closed valve until the state stops
 changing; the damping (and mass) only serve the convergence, the transient has no physical
-meaning.  The branch friction is a constant force +-friction.dynamic
+meaning.  The branch friction is a constant force +-friction.static (breakaway)
 (:func:`valvelut.lumped.balance.branch_friction`); the stops clamp x and zero v.  It returns a
 SteadyPoint (``method="pseudo-dynamic"``; ``residual`` = last velocity [m/s]; status ``failed``
 if the integration diverged).

@@ -17,13 +17,17 @@ Equations (steady, all the inlet flow leaves through the valve, Q_out = q):
 * flow: q = model.flow(x, dp) + Cd_l A_l sqrt(2 dp/rho) + K dp, with A_l =
   hydraulics.leakage_area (seat leak, so that x = 0 is defined), Cd_l =
   hydraulics.leak_discharge_coefficient, K = hydraulics.leak_coefficient (laminar bypass);
-* force: model.force(x, dp) = spring.preload + spring.stiffness * x + s * friction.dynamic,
-  s = +1 for ``direction="up"`` (approached from lower flow: the poppet slides open, friction
+* force: model.force(x, dp) = spring.preload + spring.stiffness * x + s * friction.static,
+  s = +1 for ``direction="up"`` (approached from lower flow: the poppet is pushed open, friction
   pushes down), s = -1 for ``"down"``.  So the up branch with friction F is the frictionless
-  branch with the preload raised by F.  The sliding friction friction.dynamic is used: it is
-  the force on a poppet that creeps along the branch (friction.static only matters for stick-slip
-  in transients, see ``valvelut.lumped.transient``).  The spring law and the branch friction are
-  those of ``valvelut.lumped.balance``.
+  branch with the preload raised by F (a loop of width 2F/A_eff in p, seed b).  The branches are
+  the *breakaway* curves: the pressure at which a poppet at rest at stroke x starts to move, so
+  the static friction friction.static is used.  With friction.static > friction.dynamic a slow
+  flow sweep (``valvelut.lumped.transient``) sticks and slips: its p(q) is a sawtooth whose peaks
+  touch the up branch on the way up (and whose troughs touch the down branch on the way down)
+  and lies between the branches otherwise; with friction.static = friction.dynamic it follows
+  the branches.  The spring law and the branch friction are those of ``valvelut.lumped.balance``
+  (``branch_friction``).
 * stops: if the balance cannot be met in [poppet.stroke_min, poppet.stroke_max] the point is
   ``closed`` (at stroke_min, the seat carries the rest) or ``saturated`` (at stroke_max).
 

@@ -136,8 +136,8 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "viscous": Param(50.0, "N s/m", "viscous damping coefficient c", lo=0.0),
     },
     "friction": {
-        "static": Param(0.0, "N", "static (breakaway) dry friction FS", lo=0.0),
-        "dynamic": Param(0.0, "N", "dynamic (sliding) dry friction FD", lo=0.0),
+        "static": Param(0.0, "N", "static (breakaway) dry friction FS; the steady up/down branches use it (breakaway curves)", lo=0.0),
+        "dynamic": Param(0.0, "N", "dynamic (sliding) dry friction FD (transients only; <= friction.static)", lo=0.0),
     },
     "outlet": {
         "pressure": Param(0.0, "Pa (gauge)", "outlet/tank pressure", lo=-1e5),
