@@ -39,10 +39,11 @@ import h5py
 import numpy as np
 
 from valvelut import config, lutfile
+from valvelut import flags as vflags
 from valvelut.errors import ValveLutError
 from valvelut.io import atomic_write
 
-from . import forces, inputs, plots, stability, steady, transient
+from . import forces, inputs, lutflags, plots, stability, steady, transient
 from .forces import load_model, query_marks
 from .tableflows import table_flows
 from .steady import BAR, LPM, MM  # one place for the CLI units
@@ -93,8 +94,12 @@ def cmd_simulate(args) -> int:
     rows = ch.rows()
     if args.band:
         rows = _with_band(args, cfg, rows, [v * LPM for v in q])
+    hits = lutflags.model_flags(model, cfg, ch.x, ch.dp)  # LUT flags (cavitation, ...): a last column + notes
+    rows = lutflags.with_flag_column(rows, hits)
     text = _rows_to_csv(rows)
     _report_clamps(model)
+    for line in vflags.note_lines(hits):
+        print(line, file=sys.stderr)
     law = sum(1 for r in rows if r.get("source") == "law")
     if law:
         print(f"valvelut: note: {law} of {len(rows)} points below the first CFD stroke (near-closed law, column "

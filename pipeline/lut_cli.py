@@ -54,13 +54,15 @@ def register(subparsers) -> None:
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
-    from valvelut import lutexport, lutfile  # h5py: only when the command runs
+    from valvelut import flags, lutexport, lutfile  # h5py: only when the command runs
 
     table = lutfile.read(args.lut, allow_holes=True)
     if getattr(args, "json", False):
-        print(json.dumps(lutexport.summary_dict(table), indent=2, sort_keys=False))
+        print(json.dumps({**lutexport.summary_dict(table), "flags": flags.flag_counts(table)}, indent=2,
+                         sort_keys=False))
     else:
         print(lutexport.summary(table))
+        print("\n".join(flags.table_lines(table)))  # cavitation, averaged, not converged: counts and where
     if getattr(args, "plot", None):
         from valvelut.lumped.forces import AnalyticForceModel  # the seed formulas drawn next to the table
         from valvelut.pipeline import plots

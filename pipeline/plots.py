@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from valvelut import flags
 from valvelut.errors import ConfigError
 from valvelut.io import atomic_path
 from valvelut.lutfile import STATUS_CODES, STATUS_NAMES, UNCERTAINTY_TERMS, uncertainty_budget
@@ -72,6 +73,25 @@ def _mark_failed(ax, x_mm: np.ndarray, bad: np.ndarray, colour) -> None:
 def _failed_legend(ax, lut) -> None:
     if (~lut.converged).any():
         ax.plot([], [], "x", color="0.3", ms=8, mew=2, label="failed/missing (at stroke)")
+
+
+FLAG_MARKERS = {"cavitation": ("o", 11), "averaged": ("s", 12), "not_converged": ("D", 12)}
+
+
+def _mark_flags(ax, lut, x_mm: np.ndarray, y: np.ndarray, ok: np.ndarray) -> list:
+    """Hollow markers around the points of ``y`` (n_stroke, n_dp) where a LUT flag is set
+    (``valvelut.flags``: cavitation, averaged, not converged); returns the legend handles."""
+    from matplotlib.lines import Line2D
+
+    handles = []
+    for name, m in flags.flag_masks(lut).items():
+        mk, ms = FLAG_MARKERS.get(name, ("o", 11))
+        sel = m & ok & np.isfinite(y)
+        i, _ = np.nonzero(sel)
+        ax.plot(x_mm[i], y[sel], mk, ms=ms, mfc="none", mec="0.15", mew=1.3, ls="none", zorder=5)
+        handles.append(Line2D([], [], marker=mk, ms=ms * 0.8, mfc="none", mec="0.15", mew=1.3, ls="none",
+                              label=f"{name} flagged ({int(m.sum())} points)"))
+    return handles
 
 
 def _title(lut) -> str:
@@ -144,11 +164,12 @@ def plot_cd(lut, path: Path) -> Path:
     cd_seed = float(lut.valve["forces"]["discharge_coefficient"])
     ax.axhline(cd_seed, color="0.4", ls="--", lw=1.2, label=f"analytic model Cd = {cd_seed:g}")
     _failed_legend(ax, lut)
+    extra = _mark_flags(ax, lut, x_mm, cd, ok)
     ax.set_xlabel("stroke x [mm]")
     ax.set_ylabel("discharge coefficient Cd [-]  (referred to A(x) = π d x)")
     ax.set_xlim(0, x_mm[-1] * 1.05)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    ax.legend(handles=ax.get_legend_handles_labels()[0] + extra, fontsize=8, loc="best")
     ax.set_title(f"Cd against stroke — {_title(lut)}", fontsize=10)
     return save_figure(fig, path)
 
@@ -198,6 +219,8 @@ def plot_force(lut, path: Path, formula=None) -> Path:
         del src1[1], src2[1:]
     if (~lut.converged).any():
         src1.append(Line2D([], [], color="0.3", marker="x", ls="none", mew=2, label="failed/missing"))
+    src1 += _mark_flags(a1, lut, x_mm, lut.tables["force_axial"], ok)
+    src2 += _mark_flags(a2, lut, x_mm, lut.tables["flow_force"], ok)
     for a, src in ((a1, src1), (a2, src2)):
         a.legend(handles=dp_handles + src, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2,
                  frameon=False)
@@ -244,6 +267,7 @@ def plot_jet_angle(lut, path: Path, formula=None) -> Path:
     beta = float(cfg["geometry"]["cone_half_angle_deg"])
     ax.axhline(beta, color="0.5", ls="-.", lw=1, label=f"cone half angle β = {beta:g}°")
     _failed_legend(ax, lut)
+    extra = _mark_flags(ax, lut, x_mm, th, ok)
     ax.set_xlabel("stroke x [mm]")
     ax.set_ylabel("jet angle to the axis θ [°]")
     ax.set_xlim(0, x_mm[-1] * 1.05)
@@ -252,7 +276,7 @@ def plot_jet_angle(lut, path: Path, formula=None) -> Path:
     hi = max([beta, VON_MISES_DEG] + ([float(vals.max())] if vals.size else []))
     ax.set_ylim(max(0.0, lo - 10), min(90.0, hi + 10))
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    ax.legend(handles=ax.get_legend_handles_labels()[0] + extra, fontsize=8, loc="best")
     ax.set_title(f"Jet angle at the gap exit — {_title(lut)}", fontsize=10)
     return save_figure(fig, path)
 
