@@ -78,7 +78,7 @@ def _failed_legend(ax, lut) -> None:
 FLAG_MARKERS = {"cavitation": ("o", 11), "averaged": ("s", 12), "not_converged": ("D", 12)}
 
 
-def _mark_flags(ax, lut, x_mm: np.ndarray, y: np.ndarray, ok: np.ndarray) -> list:
+def mark_flags(ax, lut, x_mm: np.ndarray, y: np.ndarray, ok: np.ndarray) -> list:
     """Hollow markers around the points of ``y`` (n_stroke, n_dp) where a LUT flag is set
     (``valvelut.flags``: cavitation, averaged, not converged); returns the legend handles."""
     from matplotlib.lines import Line2D
@@ -164,7 +164,7 @@ def plot_cd(lut, path: Path) -> Path:
     cd_seed = float(lut.valve["forces"]["discharge_coefficient"])
     ax.axhline(cd_seed, color="0.4", ls="--", lw=1.2, label=f"analytic model Cd = {cd_seed:g}")
     _failed_legend(ax, lut)
-    extra = _mark_flags(ax, lut, x_mm, cd, ok)
+    extra = mark_flags(ax, lut, x_mm, cd, ok)
     ax.set_xlabel("stroke x [mm]")
     ax.set_ylabel("discharge coefficient Cd [-]  (referred to A(x) = π d x)")
     ax.set_xlim(0, x_mm[-1] * 1.05)
@@ -219,8 +219,8 @@ def plot_force(lut, path: Path, formula=None) -> Path:
         del src1[1], src2[1:]
     if (~lut.converged).any():
         src1.append(Line2D([], [], color="0.3", marker="x", ls="none", mew=2, label="failed/missing"))
-    src1 += _mark_flags(a1, lut, x_mm, lut.tables["force_axial"], ok)
-    src2 += _mark_flags(a2, lut, x_mm, lut.tables["flow_force"], ok)
+    src1 += mark_flags(a1, lut, x_mm, lut.tables["force_axial"], ok)
+    src2 += mark_flags(a2, lut, x_mm, lut.tables["flow_force"], ok)
     for a, src in ((a1, src1), (a2, src2)):
         a.legend(handles=dp_handles + src, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2,
                  frameon=False)
@@ -267,7 +267,7 @@ def plot_jet_angle(lut, path: Path, formula=None) -> Path:
     beta = float(cfg["geometry"]["cone_half_angle_deg"])
     ax.axhline(beta, color="0.5", ls="-.", lw=1, label=f"cone half angle β = {beta:g}°")
     _failed_legend(ax, lut)
-    extra = _mark_flags(ax, lut, x_mm, th, ok)
+    extra = mark_flags(ax, lut, x_mm, th, ok)
     ax.set_xlabel("stroke x [mm]")
     ax.set_ylabel("jet angle to the axis θ [°]")
     ax.set_xlim(0, x_mm[-1] * 1.05)
