@@ -76,11 +76,10 @@ def _rows_to_csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def _report_clamps(model) -> None:
+def _report_clamps(model, where: str = "marked in the output: clamped = 1") -> None:
     n = getattr(model, "clamped", 0)
     if n:
-        print(f"valvelut: warning: {n} LUT queries clamped to the table edge (marked in the output: clamped = 1)",
-              file=sys.stderr)
+        print(f"valvelut: warning: {n} LUT queries clamped to the table edge ({where})", file=sys.stderr)
 
 
 def cmd_simulate(args) -> int:
@@ -201,6 +200,8 @@ def cmd_transient(args) -> int:
             raise ValveLutError(f"{name} must be > 0, got {val:g}")
     if args.t_start < 0:
         raise ValveLutError(f"--t-start must be >= 0, got {args.t_start:g}")
+    if args.max_events < 1:
+        raise ValveLutError(f"--max-events must be >= 1, got {args.max_events}")
     model = load_model(args, cfg)
     if args.q_lpm is not None:
         auto = 1.1 * steady.saturation_flow(cfg, model, "up") if args.input == "sweep" else None
@@ -212,7 +213,7 @@ def cmd_transient(args) -> int:
     t_end = args.t_end
     if t_end is None:
         t_end = sig.times[-1] if args.input == "sweep" else 0.1
-    tr = transient.simulate(cfg, model, t_end, rtol=args.rtol, dt_out=args.dt_out, **kw)
+    tr = transient.simulate(cfg, model, t_end, rtol=args.rtol, dt_out=args.dt_out, max_events=args.max_events, **kw)
     kinds = {}
     for e in tr.events:
         kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
@@ -274,6 +275,9 @@ def cmd_stability(args) -> int:
             out["map"] = res
             lines.append(f"map at q={args.map_q_lpm:g} l/min (rows friction {fr} N, columns damping {dm} N s/m):")
             lines += ["  F=" + f"{f:g}: " + " ".join(f"{c:11s}" for c in row) for f, row in zip(fr, res["classes"])]
+            if any(map(any, res["clamped"])):  # --clamp: say where (rows friction, columns damping)
+                lines.append("  clamped LUT queries per cell: " + "; ".join(
+                    f"F={f:g}: " + " ".join(str(n) for n in row) for f, row in zip(fr, res["clamped"])))
         else:
             res = {"q": args.map_q_lpm * LPM, "friction": fr, "damping": dm, "classes": None}
         if args.loop:
@@ -283,11 +287,13 @@ def cmd_stability(args) -> int:
             res["loop_width"] = lw
             lines.append(f"loop widths at c={args.loop_damping:g} N s/m:")
             lines += [f"  F={f:g} N: width={w / 1e5:.4g} bar (2F/A_eff={p / 1e5:.4g} bar) {c}"
-                      for f, w, p, c in zip(lw["friction"], lw["width_pa"], lw["predicted_pa"], lw["classes"])]
+                      + (f" (clamped {n} LUT queries)" if n else "")
+                      for f, w, p, c, n in zip(lw["friction"], lw["width_pa"], lw["predicted_pa"], lw["classes"],
+                                               lw.get("clamped", [0] * len(lw["friction"])))]
         if args.plot and res.get("classes"):
             plots.stability_map(res, args.plot)
     print("\n".join(lines))
-    _report_clamps(model)
+    _report_clamps(model, "points marked CLAMPED, map cells and loops listed above; JSON: clamped")
     if args.out:
         atomic_write_text(args.out, json.dumps(out, indent=2, default=lambda o: o.__dict__ if hasattr(o, "__dict__")
                                                else str(o)) + "\n")

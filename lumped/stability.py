@@ -15,11 +15,15 @@ Public API (stable)::
         point, disturbed by a 1 ms flow pulse of +20 %, classified on its last 40 %:
         ``chattering`` = the poppet hits the seat, ``oscillating`` = a sustained oscillation
         (stroke range > 1 um with >= 4 reversals) without seat impacts, else ``stable``
-        (settled or stuck).  ``classes[i][j]`` for frictions[i], dampings[j].
+        (settled or stuck).  A cell whose run reaches ``max_events`` (default 20,000) before t_end, or
+        whose events pile up at one instant (``transient.EventCascadeError``), is ``chattering`` too:
+        no cell aborts the map.  ``classes[i][j]`` for frictions[i], dampings[j]; ``clamped[i][j]`` the
+        LUT queries clamped in that cell's run (``--clamp``).
     loop_widths(cfg, model, q_nom, frictions, damping, q_hi, q_lo, t_ramp) -> dict
         the thrust-regulator up-down test for each friction: loop width in inlet pressure at
         equal stroke (mid of the common range) vs the prediction 2 F / A_eff, and the class of
-        the sweep (oscillating if it oscillates anywhere on the sweep).
+        the sweep (oscillating if it oscillates anywhere on the sweep; chattering, with width NaN, if
+        it reaches ``max_events`` or an event cascade).
 
 Finding reproduced (seed b): less friction narrows the loop (width = 2F/A_eff) until, with too
 little friction and damping below ``critical_damping``, the valve oscillates (chatters at low
@@ -100,19 +104,29 @@ def _pulse(q, t0=0.002, width=1e-3, amp=0.2):
     return inputs.PiecewiseLinear([t0, t0, t0 + width, t0 + width], [q, q * (1 + amp), q * (1 + amp), q])
 
 
-def stability_map(cfg: dict, model, q: float, frictions, dampings, t_end: float = 0.04, rtol: float = 1e-6) -> dict:
+def _run_cell(cf, model, t_end, max_events, **kw):
+    """A map/sweep transient that never aborts on chattering: None when events pile up at one instant
+    (``transient.EventCascadeError``), else the Transient (``truncated`` after ``max_events`` events)."""
+    try:
+        return transient.simulate(cf, model, t_end, max_events=max_events, stop_at_max_events=True, **kw)
+    except transient.EventCascadeError:
+        return None
+
+
+def stability_map(cfg: dict, model, q: float, frictions, dampings, t_end: float = 0.04, rtol: float = 1e-6,
+                  max_events: int = 20000) -> dict:
     classes, clamped, law = [], [], []
     for f in frictions:
         row, crow, lrow = [], [], []
         for c in dampings:
             cf = vconfig.apply_overrides(cfg, {"friction.static": float(f), "friction.dynamic": float(f),
                                                "damping.viscous": float(c)})
-            tr = transient.simulate(cf, model, t_end, q_in=_pulse(q), rtol=rtol, max_events=20000,
-                                    stop_at_max_events=True)
-            # 20,000 events before the end: the poppet hits its seat faster than the run resolves
-            row.append("chattering" if tr.truncated else classify(tr, 0.6 * t_end))
-            crow.append(int(tr.clamped))
-            lrow.append(float(np.mean(np.asarray(tr.columns()["source"]) == "law")))
+            tr = _run_cell(cf, model, t_end, max_events, q_in=_pulse(q), rtol=rtol)
+            # max_events before the end, or an event cascade: the poppet hits its seat (or sticks and slips)
+            # faster than the run resolves
+            row.append("chattering" if tr is None or tr.truncated else classify(tr, 0.6 * t_end))
+            crow.append(0 if tr is None else int(tr.clamped))
+            lrow.append(0.0 if tr is None else float(np.mean(np.asarray(tr.columns()["source"]) == "law")))
         classes.append(row)
         clamped.append(crow)
         law.append(lrow)
@@ -141,13 +155,21 @@ def loop_width(tr, cmd, x_at: float | None = None):
 
 
 def loop_widths(cfg: dict, model, q_nom: float, frictions, damping: float, q_hi: float, q_lo: float,
-                t_ramp: float = 1.0, rtol: float = 1e-7) -> dict:
+                t_ramp: float = 1.0, rtol: float = 1e-7, max_events: int = 200000) -> dict:
     cmd = inputs.updown(q_nom, q_hi, q_lo, t_ramp)
     out = {"friction": [], "width_pa": [], "predicted_pa": [], "x_at": [], "classes": [], "damping": float(damping)}
     for f in frictions:
         cf = vconfig.apply_overrides(cfg, {"friction.static": float(f), "friction.dynamic": float(f),
                                            "damping.viscous": float(damping)})
-        tr = transient.simulate(cf, model, cmd.times[-1], q_in=cmd, rtol=rtol, max_events=200000)
+        tr = _run_cell(cf, model, cmd.times[-1], max_events, q_in=cmd, rtol=rtol)
+        if tr is None or tr.truncated:  # chatters: no loop to measure (width NaN)
+            out["friction"].append(float(f))
+            out["width_pa"].append(float("nan"))
+            out["predicted_pa"].append(float("nan"))
+            out["x_at"].append(float("nan"))
+            out["classes"].append("chattering")
+            out.setdefault("clamped", []).append(0 if tr is None else int(tr.clamped))
+            continue
         w, xa = loop_width(tr, cmd)
         pm = float(np.interp(xa, np.sort(tr.x), tr.p[np.argsort(tr.x)]))
         a_eff = float(adapt(model, cf).area_effective(xa, pm - cf["outlet"]["pressure"]))

@@ -54,6 +54,11 @@ from .hydraulics import Hydraulics, leak_flow
 from .inputs import Constant
 
 
+class EventCascadeError(ValveLutError):
+    """Events pile up at one instant (Zeno: a poppet chattering on a stop or in stick-slip faster than the
+    run resolves); ``valvelut.lumped.stability`` classes such a cell as chattering."""
+
+
 @dataclass
 class Transient:
     """Result of :func:`simulate` (arrays over the output samples, SI units).
@@ -299,7 +304,7 @@ class _Run:
             t_seg = next(b for b in bps if b > t + 1e-15 * max(1.0, abs(t))) if any(b > t for b in bps) else t_end
             sol, evs, sol_t, sol_y = self.segment(t_seg, **ivp)
             if sol.status == 1 and len(events) > 20 and events[-20]["t"] >= t - 1e-12 * max(1.0, abs(t)):
-                raise ValveLutError(f"transient: event cascade (Zeno) at t = {t:.9g} s, x = {self.y[0] * 1e3:.6g} mm; "
+                raise EventCascadeError(f"transient: event cascade (Zeno) at t = {t:.9g} s, x = {self.y[0] * 1e3:.6g} mm; "
                                     "last events: " + ", ".join(e["kind"] for e in events[-5:]))
             if sol.status == 1:
                 hit = [i for i, te in enumerate(sol.t_events) if te.size]
@@ -461,7 +466,7 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
     run.run(bps, t_end, max_events, method=method, rtol=rtol, atol=atol, max_step=max_step)
     if run.t < t_end and not stop_at_max_events:
         raise ValveLutError(f"transient: {len(run.events)} events before t = {run.t:.6g} s (max_events={max_events}); "
-                            "the poppet chatters: raise max_events or shorten t_end")
+                            "the poppet chatters: raise --max-events (max_events) or shorten --t-end")
     tr = _result(sysm, run, wall0)
     tr.truncated = run.t < t_end
     return tr

@@ -82,6 +82,8 @@ def register_dynamic(subparsers) -> None:
     p.add_argument("--t-end", type=float, help="end time [s] (default 0.1, or the end of the sweep)")
     p.add_argument("--dt-out", type=float, default=None, help="uniform output step [s] (default: solver steps)")
     p.add_argument("--rtol", type=float, default=1e-6)
+    p.add_argument("--max-events", type=int, default=200000,
+                   help="events (impacts, stick, breakaway) before the run stops with an error (default 200000)")
     p.add_argument("--out", help="CSV or HDF5 (.h5) output (default: CSV on stdout)")
     p.add_argument("--plot", help="PNG: x, v, p, flows vs time")
     p.add_argument("--loop-plot", help="PNG: p vs Q and x vs p (hysteresis loop of a sweep)")
