@@ -12,6 +12,7 @@ Modules (public APIs in their docstrings; no heavy imports at package import):
 - ``valvelut.lumped.friction``  Borello dry-friction logic (eq. 6), mode codes
 - ``valvelut.lumped.inputs``    Constant, Step, Ramp, PiecewiseLinear, updown (input signals of time)
 - ``valvelut.lumped.stability`` linearise, critical_damping, stability_map, loop_widths
+- ``valvelut.lumped.lutflags``  model_flags (LUT flags at the points a result used), with_flag_column
 - ``valvelut.lumped.plots``     PNG plots; ``valvelut.lumped.commands`` the simulate / transient / stability subcommands
 - closed loop (other owner): ``valvelut.lumped.effects``, ``valvelut.lumped.loop``, ``valvelut.lumped.synth``, ``valvelut.lumped.measured``
 """

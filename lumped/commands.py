@@ -7,7 +7,9 @@ for user errors (one line, exit 2) and write output files atomically (temporary 
 ``valvelut simulate [--valve FILE] [--lut FILE] --q-lpm 10,20,30 [--direction up|down]
 [--method direct|pseudo-dynamic] [--set KEY=VALUE ...] [--out FILE] [--model lut|analytic]``
 prints/writes CSV with columns ``q_lpm,p_bar,x_mm,x_true_mm,dp_bar,p_out_bar,direction,method,
-status`` (x_mm is the sensor reading x + sensor.stroke_offset, x_true_mm the true stroke).
+status,source,clamped[,p_band_bar,x_band_mm],flags`` (x_mm is the sensor reading x + sensor.stroke_offset,
+x_true_mm the true stroke; flags: the LUT flags at the table points the row interpolates from,
+``valvelut.lumped.lutflags``, one note per flag on stderr; ``--plot PNG`` marks them).
 Without --valve/--lut: cases/reference_prv.toml and luts/reference_prv.h5.  ``--model analytic``
 uses the seed paper's formulas (``forces.*`` keys) instead of a LUT.
 
@@ -107,6 +109,8 @@ def cmd_simulate(args) -> int:
         atomic_write_text(args.out, text)
     else:
         print(text, end="")
+    if getattr(args, "plot", None):
+        plots.characteristic(rows, args.plot)
     return 0
 
 

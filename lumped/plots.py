@@ -3,6 +3,9 @@
 ``transient(tr, path, title="")``: stroke, velocity, pressures and flows vs time.
 ``loop(tr, path, title="")``: inlet pressure vs inlet flow (hysteresis loop of a sweep).
 ``stability_map(result, path)``: classification map over friction and damping + loop widths.
+``characteristic(rows, path, title="")``: steady p(Q) and x(Q) of ``simulate`` rows (CLI units); points whose
+table cell carries a LUT flag (column ``flags``: cavitation, averaged, not_converged; ``valvelut.flags``)
+get a hollow marker and a legend entry.
 All write atomically (temporary file + os.replace).
 """
 from __future__ import annotations
@@ -133,5 +136,35 @@ def stability_map(res: dict, path) -> None:
         b.set_title(f"hysteresis loop width, c = {lw['damping']:g} N s/m")
         b.legend(fontsize=8)
         b.grid(alpha=0.3)
+    _save(fig, path)
+    plt.close(fig)
+
+
+FLAG_MARKERS = {"cavitation": ("o", 11), "averaged": ("s", 12), "not_converged": ("D", 12)}
+
+
+def flagged_rows(rows: list[dict]) -> dict[str, np.ndarray]:
+    """{flag: bool per row} from the rows' ``flags`` column (``;``-joined names)."""
+    sets = [set(str(r.get("flags", "")).split(";")) - {""} for r in rows]
+    return {name: np.array([name in s for s in sets]) for name in sorted(set().union(*sets))}
+
+
+def characteristic(rows: list[dict], path, title: str = "") -> None:
+    plt = _fig()
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    q = np.array([float(r["q_lpm"]) for r in rows])
+    cols = {"p": np.array([float(r["p_bar"]) for r in rows]), "x": np.array([float(r["x_mm"]) for r in rows])}
+    for a, key, label in ((ax[0], "p", "p_in [bar]"), (ax[1], "x", "x [mm] (sensor)")):
+        a.plot(q, cols[key], "o-", ms=4, lw=1, label="steady point")
+        for name, sel in flagged_rows(rows).items():
+            mk, ms = FLAG_MARKERS.get(name, ("o", 11))
+            a.plot(q[sel], cols[key][sel], mk, ms=ms, mfc="none", mec="0.15", mew=1.3, ls="none",
+                   label=f"{name} in its LUT cell ({int(sel.sum())} of {len(rows)} points)")
+        a.set_xlabel("Q_in [l/min]")
+        a.set_ylabel(label)
+        a.grid(alpha=0.3)
+        a.legend(loc="best", fontsize=7)
+    fig.suptitle(title or f"steady characteristic ({rows[0]['direction']} branch, {rows[0]['method']})" if rows
+                 else "steady characteristic")
     _save(fig, path)
     plt.close(fig)

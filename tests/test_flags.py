@@ -164,3 +164,17 @@ def test_lut_plots_mark_flagged_points(lut, tmp_path):
     plt.close(fig)
     written = plots.plot_lut(lut, tmp_path / "p")
     assert [p.name for p in written] == ["cd.png", "force.png", "jet_angle.png", "uncertainty.png"]
+
+
+def test_simulate_plot_marks_flagged_points(tmp_path):
+    from valvelut.lumped import plots as lplots
+
+    png = tmp_path / "char.png"
+    r = run("simulate", "--q-lpm", "5,10,20,40,60", "--set", "fluid.viscosity=70e-6", "--plot", str(png))
+    assert r.returncode == 0, r.stderr
+    assert png.stat().st_size > 10000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows = list(csv.DictReader(io.StringIO(r.stdout)))
+    sel = lplots.flagged_rows(rows)
+    assert list(sel) == ["cavitation"] and sel["cavitation"].tolist() == [True, True, True, False, False]
+    two = lplots.flagged_rows([{"flags": "cavitation;averaged"}, {"flags": "averaged"}, {"flags": ""}])
+    assert {k: v.tolist() for k, v in two.items()} == {"averaged": [True, True, False], "cavitation": [True, False, False]}

@@ -64,6 +64,7 @@ def register_lumped(subparsers) -> None:
     p.add_argument("--band", action="store_true",
                    help="add p_band_bar, x_band_mm: ~95 %% band (+-2u) from the LUT's per-point uncertainty")
     p.add_argument("--out", help="CSV file (default: stdout)")
+    p.add_argument("--plot", help="PNG: p and x against Q (points on LUT-flagged cells hollow-marked)")
     p.set_defaults(func=lazy(f"{LUMPED}:cmd_simulate"))
     register_dynamic(subparsers)
 
