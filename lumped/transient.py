@@ -304,8 +304,9 @@ class _Run:
             t_seg = next(b for b in bps if b > t + 1e-15 * max(1.0, abs(t))) if any(b > t for b in bps) else t_end
             sol, evs, sol_t, sol_y = self.segment(t_seg, **ivp)
             if sol.status == 1 and len(events) > 20 and events[-20]["t"] >= t - 1e-12 * max(1.0, abs(t)):
-                raise EventCascadeError(f"transient: event cascade (Zeno) at t = {t:.9g} s, x = {self.y[0] * 1e3:.6g} mm; "
-                                    "last events: " + ", ".join(e["kind"] for e in events[-5:]))
+                raise EventCascadeError(f"transient: event cascade (Zeno) at t = {t:.9g} s, "
+                                        f"x = {self.y[0] * 1e3:.6g} mm; last events: "
+                                        + ", ".join(e["kind"] for e in events[-5:]))
             if sol.status == 1:
                 hit = [i for i, te in enumerate(sol.t_events) if te.size]
                 i = min(hit, key=lambda j: sol.t_events[j][0])

@@ -64,7 +64,8 @@ def test_flags_at_counts_flagged_table_points(lut):
         "the vapour pressure: single-phase CFD there, forces may be off)"]
     # the averaged points at 1 mm, 9.69-23.7 bar
     hits = flags.flags_at(lut, [0.9e-3], [15e5])
-    assert set(hits) == {"cavitation", "averaged"} and hits["averaged"].points == [(1e-3, float(ps[3])), (1e-3, float(ps[4]))]
+    assert set(hits) == {"cavitation", "averaged"}
+    assert hits["averaged"].points == [(1e-3, float(ps[3])), (1e-3, float(ps[4]))]
 
 
 def test_not_converged_flag(lut):
@@ -73,7 +74,8 @@ def test_not_converged_flag(lut):
     t = dataclasses.replace(lut, converged=conv, tables={k: v for k, v in lut.tables.items() if k != "cavitation"})
     assert set(flags.flag_masks(t)) == {"averaged", "not_converged"}
     hits = flags.flags_at(t, [0.15e-3, lut.stroke[4]], [1e5, lut.pressure_drop[2]])
-    assert set(hits) == {"not_converged"} and hits["not_converged"].points == [(float(lut.stroke[4]), float(lut.pressure_drop[2]))]
+    assert set(hits) == {"not_converged"}
+    assert hits["not_converged"].points == [(float(lut.stroke[4]), float(lut.pressure_drop[2]))]
     assert list(hits["not_converged"].rows) == [False, True]
     no = dataclasses.replace(lut, tables={k: v for k, v in lut.tables.items() if k not in ("cavitation", "status")})
     assert flags.flags_at(no, [0.3e-3], [5e5]) == {}
@@ -177,4 +179,5 @@ def test_simulate_plot_marks_flagged_points(tmp_path):
     sel = lplots.flagged_rows(rows)
     assert list(sel) == ["cavitation"] and sel["cavitation"].tolist() == [True, True, True, False, False]
     two = lplots.flagged_rows([{"flags": "cavitation;averaged"}, {"flags": "averaged"}, {"flags": ""}])
-    assert {k: v.tolist() for k, v in two.items()} == {"averaged": [True, True, False], "cavitation": [True, False, False]}
+    assert {k: v.tolist() for k, v in two.items()} == {"averaged": [True, True, False],
+                                                       "cavitation": [True, False, False]}

@@ -87,7 +87,8 @@ def _sweep(fs, fd, damping=5.0):
 def _tolerance(cfg, m, tr):
     """The quasi-static bound of the module doc per output sample [Pa], and A_eff at mid sweep."""
     qg = np.linspace(Q1, Q2, 31)
-    slope = max(np.max(np.abs(np.diff(steady.characteristic(cfg, m, qg, d).p))) / (qg[1] - qg[0]) for d in ("up", "down"))
+    slope = max(np.max(np.abs(np.diff(steady.characteristic(cfg, m, qg, d).p))) / (qg[1] - qg[0])
+                for d in ("up", "down"))
     a_eff = _a_eff(cfg, m, 0.5 * (Q1 + Q2))
     tol = 2.0 * (slope * np.abs(tr.q_in - tr.q_out) + cfg["damping"]["viscous"] * np.abs(tr.v) / a_eff)
     return tol + 1e-6 * np.abs(tr.p), a_eff  # + the run's own accuracy (rtol 1e-8, event location)

@@ -20,7 +20,7 @@ import pytest
 
 from valvelut import cli, config, lutfile, paths
 from valvelut.errors import ValveLutError
-from valvelut.lumped import stability, steady, transient
+from valvelut.lumped import inputs, stability, steady, transient
 from valvelut.lumped.forces import LutForceModel
 
 LPM = steady.LPM
@@ -30,6 +30,11 @@ ROOT = paths.checkout_root()
 @pytest.fixture(scope="module")
 def ref():
     return config.load(), LutForceModel(lutfile.read(config.REFERENCE_LUT))
+
+
+def pulse(q):
+    """The map's disturbance (``valvelut.lumped.stability`` doc): a 1 ms flow pulse of +20 % at 2 ms."""
+    return inputs.PiecewiseLinear([0.002, 0.002, 0.003, 0.003], [q, 1.2 * q, 1.2 * q, q])
 
 
 def run(*args):
@@ -58,8 +63,8 @@ def test_map_cell_at_max_events_is_chattering_not_an_error(ref):
     cf = config.apply_overrides(cfg, {"damping.viscous": 0.0})
     with pytest.raises(ValveLutError, match=r"\(max_events=30\); the poppet chatters: raise --max-events "
                                             r"\(max_events\) or shorten --t-end"):
-        transient.simulate(cf, m, 0.03, q_in=stability._pulse(0.3 * LPM), max_events=30)
-    tr = transient.simulate(cf, m, 0.03, q_in=stability._pulse(0.3 * LPM))  # the whole run: 323 events
+        transient.simulate(cf, m, 0.03, q_in=pulse(0.3 * LPM), max_events=30)
+    tr = transient.simulate(cf, m, 0.03, q_in=pulse(0.3 * LPM))  # the whole run: 323 events
     assert tr.count("impact_lo") > 100 and stability.classify(tr, 0.6 * 0.03) == "chattering"
 
 

@@ -75,7 +75,9 @@ def flag_masks(lut) -> dict[str, np.ndarray]:
 def cell_points(lut, x, dp) -> np.ndarray:
     """(n, 4, 2) indices (i stroke, j dp) of the corners of the cell each query (x, dp) lies in (module doc)."""
     xs, ps = np.asarray(lut.stroke, dtype=float), np.asarray(lut.pressure_drop, dtype=float)
-    x, dp = np.broadcast_arrays(np.atleast_1d(np.asarray(x, dtype=float)), np.atleast_1d(np.abs(np.asarray(dp, dtype=float))))
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    dp = np.atleast_1d(np.abs(np.asarray(dp, dtype=float)))
+    x, dp = np.broadcast_arrays(x, dp)
     x, dp = x.ravel(), dp.ravel()
     i = np.clip(np.searchsorted(xs, x, side="right") - 1, 0, xs.size - 2)
     j = np.clip(np.searchsorted(ps, dp, side="right") - 1, 0, ps.size - 2)
