@@ -5,10 +5,12 @@ imports this module when one of them runs.  Handlers raise :class:`valvelut.erro
 for user errors (one line, exit 2) and write output files atomically (temporary file + os.replace).
 
 ``valvelut simulate [--valve FILE] [--lut FILE] --q-lpm 10,20,30 [--direction up|down]
-[--method direct|pseudo-dynamic] [--set KEY=VALUE ...] [--out FILE.csv] [--model lut|analytic]
+[--method direct|pseudo-dynamic] [--set KEY=VALUE ...] [--out FILE.csv] [--plot PNG] [--model lut|analytic]
 [--keep-partial]`` prints/writes CSV with columns ``q_lpm,p_bar,x_mm,x_true_mm,dp_bar,p_out_bar,direction,
-method,status,source,clamped[,p_band_bar,x_band_mm],reason`` (x_mm is the sensor reading x +
-sensor.stroke_offset, x_true_mm the true stroke; reason is empty for a converged point).
+method,status,source,clamped[,p_band_bar,x_band_mm],reason,flags`` (x_mm is the sensor reading x +
+sensor.stroke_offset, x_true_mm the true stroke; reason is empty for a converged point; flags: the LUT flags at
+the table points the row interpolates from, ``valvelut.lumped.lutflags``, one note per flag on stderr;
+``--plot PNG`` marks them).
 Without --valve/--lut: cases/reference_prv.toml and luts/reference_prv.h5.  ``--model analytic``
 uses the seed paper's formulas (``forces.*`` keys) instead of a LUT.
 
@@ -46,10 +48,11 @@ import h5py
 import numpy as np
 
 from valvelut import config, lutfile
+from valvelut import flags as vflags
 from valvelut.errors import CaseFailedError, ValveLutError
 from valvelut.io import atomic_write, check_output_file
 
-from . import forces, inputs, plots, stability, steady, transient
+from . import forces, inputs, lutflags, plots, stability, steady, transient
 from .forces import load_model, query_marks
 from .tableflows import table_flows
 from .steady import BAR, LPM, MM  # one place for the CLI units
@@ -94,11 +97,10 @@ def _rows_to_csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def _report_clamps(model) -> None:
+def _report_clamps(model, where: str = "marked in the output: clamped = 1") -> None:
     n = getattr(model, "clamped", 0)
     if n:
-        print(f"valvelut: warning: {n} LUT queries clamped to the table edge (marked in the output: clamped = 1)",
-              file=sys.stderr)
+        print(f"valvelut: warning: {n} LUT queries clamped to the table edge ({where})", file=sys.stderr)
 
 
 PROBLEMS = ("not_converged", "failed", "truncated")
@@ -135,8 +137,12 @@ def cmd_simulate(args) -> int:
         r["reason"] = pt.reason
     settle_problems([f"q={pt.q / LPM:g} l/min ({pt.method}): {pt.status}: {pt.reason}" for pt in ch.points
                      if pt.status in PROBLEMS], args.keep_partial, "point(s)")
+    hits = lutflags.model_flags(model, cfg, ch.x, ch.dp)  # LUT flags (cavitation, ...): a last column + notes
+    rows = lutflags.with_flag_column(rows, hits)
     text = _rows_to_csv(rows)
     _report_clamps(model)
+    for line in vflags.note_lines(hits):
+        print(line, file=sys.stderr)
     law = sum(1 for r in rows if r.get("source") == "law")
     if law:
         print(f"valvelut: note: {law} of {len(rows)} points below the first CFD stroke (near-closed law, column "
@@ -145,6 +151,8 @@ def cmd_simulate(args) -> int:
         atomic_write_text(args.out, text)
     else:
         print(text, end="")
+    if getattr(args, "plot", None):
+        plots.characteristic(rows, args.plot)
     return 0
 
 
@@ -269,6 +277,8 @@ def cmd_transient(args) -> int:
         raise ValveLutError(f"--t-start must be >= 0, got {args.t_start:g}")
     if args.rtol >= 1:
         raise ValveLutError(f"--rtol must be < 1 (a relative tolerance), got {args.rtol:g}")
+    if args.max_events < 1:
+        raise ValveLutError(f"--max-events must be >= 1, got {args.max_events}")
     model = load_model(args, cfg)
     if args.q_lpm is not None:
         auto = 1.1 * steady.saturation_flow(cfg, model, "up") if args.input == "sweep" else None
@@ -282,7 +292,7 @@ def cmd_transient(args) -> int:
         t_end = sig.times[-1] if args.input == "sweep" else 0.1
     _check_transient_times(args, sig, t_end, args.t_end is not None)
     tr = transient.simulate(cfg, model, t_end, rtol=args.rtol, dt_out=args.dt_out, keep_partial=args.keep_partial,
-                            **kw)
+                            max_events=args.max_events, **kw)
     settle_problems([tr.reason] if tr.status != "complete" else [], args.keep_partial, "transient(s)")
     kinds = {}
     for e in tr.events:
@@ -355,6 +365,9 @@ def cmd_stability(args) -> int:
             out["map"] = res
             lines.append(f"map at q={args.map_q_lpm:g} l/min (rows friction {fr} N, columns damping {dm} N s/m):")
             lines += ["  F=" + f"{f:g}: " + " ".join(f"{c:11s}" for c in row) for f, row in zip(fr, res["classes"])]
+            if any(map(any, res["clamped"])):  # --clamp: say where (rows friction, columns damping)
+                lines.append("  clamped LUT queries per cell: " + "; ".join(
+                    f"F={f:g}: " + " ".join(str(n) for n in row) for f, row in zip(fr, res["clamped"])))
         else:
             res = {"q": args.map_q_lpm * LPM, "friction": fr, "damping": dm, "classes": None}
         if args.loop:
@@ -364,11 +377,13 @@ def cmd_stability(args) -> int:
             res["loop_width"] = lw
             lines.append(f"loop widths at c={args.loop_damping:g} N s/m:")
             lines += [f"  F={f:g} N: width={w / 1e5:.4g} bar (2F/A_eff={p / 1e5:.4g} bar) {c}"
-                      for f, w, p, c in zip(lw["friction"], lw["width_pa"], lw["predicted_pa"], lw["classes"])]
+                      + (f" (clamped {n} LUT queries)" if n else "")
+                      for f, w, p, c, n in zip(lw["friction"], lw["width_pa"], lw["predicted_pa"], lw["classes"],
+                                               lw.get("clamped", [0] * len(lw["friction"])))]
         if args.plot and res.get("classes"):
             plots.stability_map(res, args.plot)
     print("\n".join(lines))
-    _report_clamps(model)
+    _report_clamps(model, "points marked CLAMPED, map cells and loops listed above; JSON: clamped")
     if args.out:
         atomic_write_text(args.out, json.dumps(out, indent=2, default=lambda o: o.__dict__ if hasattr(o, "__dict__")
                                                else str(o)) + "\n")

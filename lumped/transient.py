@@ -54,6 +54,11 @@ from .hydraulics import Hydraulics, leak_flow
 from .inputs import Constant
 
 
+class EventCascadeError(CaseFailedError):
+    """Events pile up at one instant (Zeno: a poppet chattering on a stop or in stick-slip faster than the
+    run resolves); ``valvelut.lumped.stability`` classes such a cell as chattering."""
+
+
 @dataclass
 class Transient:
     """Result of :func:`simulate` (arrays over the output samples, SI units).
@@ -303,8 +308,9 @@ class _Run:
             t_seg = next(b for b in bps if b > t + 1e-15 * max(1.0, abs(t))) if any(b > t for b in bps) else t_end
             sol, evs, sol_t, sol_y = self.segment(t_seg, **ivp)
             if sol.status == 1 and len(events) > 20 and events[-20]["t"] >= t - 1e-12 * max(1.0, abs(t)):
-                raise CaseFailedError(f"transient: event cascade (Zeno) at t = {t:.9g} s, x = {self.y[0] * 1e3:.6g} mm; "
-                                      "last events: " + ", ".join(e["kind"] for e in events[-5:]))
+                raise EventCascadeError(f"transient: event cascade (Zeno) at t = {t:.9g} s, "
+                                        f"x = {self.y[0] * 1e3:.6g} mm; last events: "
+                                        + ", ".join(e["kind"] for e in events[-5:]))
             if sol.status == 1:
                 hit = [i for i, te in enumerate(sol.t_events) if te.size]
                 i = min(hit, key=lambda j: sol.t_events[j][0])
@@ -482,7 +488,7 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
     if status == "complete" and run.t < t_end:
         status = "truncated"
         reason = (f"transient: {len(run.events)} events before t = {run.t:.6g} s of {t_end:g} s (max_events="
-                  f"{max_events}); the poppet chatters: shorten t_end (--t-end) or add damping (damping.viscous)")
+                  f"{max_events}); the poppet chatters: raise --max-events (max_events), shorten --t-end or add damping (damping.viscous)")
         if not (stop_at_max_events or keep_partial):
             raise CaseFailedError(reason)
     tr = _result(sysm, run, wall0)

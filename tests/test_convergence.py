@@ -3,7 +3,6 @@ transients report ``not_converged`` / ``failed`` / ``truncated`` with a reason; 
 (nothing written) unless ``--keep-partial``; ``transient`` reports the state at t_end; its time
 options that contradict each other are refused."""
 import csv
-import functools
 import io
 
 import pytest
@@ -51,9 +50,9 @@ def test_pseudo_dynamic_zero_damping_keep_partial_writes_the_status(capsys, tmp_
     rows = list(csv.DictReader(io.StringIO(out.read_text())))
     assert [r["status"] for r in rows] == ["not_converged", "not_converged"]
     assert all(r["reason"].startswith("still oscillating at t_end = 0.1 s") for r in rows)
-    # the existing columns keep their order; reason is added at the end
+    # the existing columns keep their order; reason and flags are added at the end
     assert list(rows[0]) == ["q_lpm", "p_bar", "x_mm", "x_true_mm", "dp_bar", "p_out_bar", "direction", "method",
-                             "status", "source", "clamped", "reason"]
+                             "status", "source", "clamped", "reason", "flags"]
     assert "valvelut: warning: 2 point(s) not converged or failed, kept with their status and reason" in err
 
 
@@ -190,14 +189,13 @@ def test_transient_max_events_is_a_failed_computation():
 
 
 def test_transient_cli_truncated_exit_3_or_keep_partial(capsys, monkeypatch, tmp_path):
-    monkeypatch.setattr(transient, "simulate", functools.partial(transient.simulate, max_events=2))
     args = ("transient", "--model", "analytic", "--set", "friction.static=2", "--set", "friction.dynamic=2",
-            "--input", "step", "--q-lpm", "10,20", "--t-start", "0.005", "--t-end", "0.03")
+            "--input", "step", "--q-lpm", "10,20", "--t-start", "0.005", "--t-end", "0.03", "--max-events", "2")
     out = tmp_path / "t.csv"
     rc, text, err = run_main(capsys, *args, "--out", str(out))
     assert rc == 3 and not out.exists()
     assert err.strip().splitlines() == ["valvelut: error: transient: 2 events before t = 0.00990282 s of 0.03 s "
-                                        "(max_events=2); the poppet chatters: shorten t_end (--t-end) or add damping "
+                                        "(max_events=2); the poppet chatters: raise --max-events (max_events), shorten --t-end or add damping "
                                         "(damping.viscous)"]
     rc, text, err = run_main(capsys, *args, "--out", str(out), "--keep-partial")
     assert rc == 0
