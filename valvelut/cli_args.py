@@ -137,8 +137,11 @@ def register_loop(subparsers) -> None:
                    help="effects added at most (a further one only while a significant residual remains; when no "
                         "single effect explains the data, pairs are fitted jointly)")
     p.add_argument("--workers", type=int, default=None, help="processes for the candidate fits (default: 1, up to 4 for large data sets)")
+    p.add_argument("--clamp", action="store_true",
+                   help="accept data whose model evaluation reads the LUT outside its range, clamped to its edge "
+                        "(rows listed on stderr, in the report and the plots) instead of refusing them")
     p.add_argument("--verbose", "-v", action="store_true")
-    p.set_defaults(func=lazy(f"{LOOP}:cmd_loop"), clamp=False)
+    p.set_defaults(func=lazy(f"{LOOP}:cmd_loop"))
 
     p = subparsers.add_parser("synth", help="synthetic measured data: the model plus one effect plus noise")
     p.add_argument("--valve")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -11,7 +12,7 @@ from valvelut import config as vconfig
 from valvelut import paths
 from valvelut.errors import ValveLutError
 
-from .. import synth
+from .. import plausible, synth
 from ..commands import parse_floats
 from ..measured import LPM, atomic_write_text, read_csv
 from ..forces import load_model
@@ -27,23 +28,74 @@ def _rel(path) -> str:
     return paths.relative_to_checkout(path)
 
 
+OUTPUTS = (("--report", "report", ".json"), ("--summary", "summary", ".md"), ("--write-valve", "write_valve", ".toml"))
+
+
+def check_outputs(args) -> None:
+    """Every output option usable before any work (plain pathlib; to be swapped for the shared check of
+    valvelut.io): --plots a folder or creatable, the files with their extension, not a folder, in a
+    folder that exists or can be made."""
+    def creatable(path: Path, opt: str) -> None:
+        parent = path.parent
+        while not parent.exists() and parent != parent.parent:
+            parent = parent.parent
+        if not parent.is_dir():
+            raise ValveLutError(f"{opt} {path}: {parent} is a file, not a folder")
+
+    if args.plots:
+        plots = Path(args.plots)
+        if plots.exists() and not plots.is_dir():
+            raise ValveLutError(f"--plots {plots}: exists and is not a folder (give a folder for the PNG files)")
+        creatable(plots, "--plots")
+    for opt, key, ext in OUTPUTS:
+        value = getattr(args, key, None)
+        if not value:
+            continue
+        path = Path(value)
+        if path.suffix.lower() != ext:
+            raise ValveLutError(f"{opt} {path}: expected a {ext} file")
+        if path.is_dir():
+            raise ValveLutError(f"{opt} {path}: is a folder, expected a {ext} file")
+        creatable(path, opt)
+
+
+def print_table_use(rep: dict, clamp: bool) -> None:
+    """stderr: the data points clamped to the table (with --clamp) and the LUT flags they use."""
+    dc = rep.get("data_clamped") or {}
+    n = len(dc.get("points") or [])
+    if dc.get("count") and clamp:
+        rows = ", ".join(str(r) for r in dc["rows"][:8]) + (", ..." if len(dc["rows"]) > 8 else "")
+        print(f"valvelut: warning: {dc['count']} of {n} data points read the LUT outside its range, clamped to its "
+              f"edge (--clamp): line(s) {rows}; marked in the report (data_clamped) and the plots", file=sys.stderr)
+    for f in rep.get("lut_flags") or []:
+        if f["used_flagged"]:
+            print(f"valvelut: note: {plausible.flag_note(f, n)}", file=sys.stderr)
+
+
 def cmd_loop(args) -> int:
+    check_outputs(args)
     cfg = vconfig.load(args.valve, args.set)
     data = read_csv(args.measured)
     if not (0 < args.accuracy < 0.5):
         raise ValveLutError(f"--accuracy {args.accuracy:g}: expected a relative accuracy in (0, 0.5), e.g. 0.002")
+    if args.max_effects < 1:
+        raise ValveLutError(f"--max-effects {args.max_effects}: must be >= 1")
     model = load_model(args, cfg)
+    clamp = bool(getattr(args, "clamp", False))
+    warnings = plausible.check_measured(data, cfg, model, clamp)
+    for w in warnings:
+        print(f"valvelut: warning: {w}", file=sys.stderr)
     smooth_info = None
     if args.smooth_lut:
         model, smooth_info = smoothed_lut_model(model)
     names = [s.strip() for s in args.effects.split(",") if s.strip()] if args.effects else None
     log = (lambda m: print(m, file=sys.stderr)) if args.verbose else None
-    if args.max_effects < 1:
-        raise ValveLutError(f"--max-effects {args.max_effects}: must be >= 1")
     res = run_loop(data, model, cfg, mode=args.mode, accuracy=args.accuracy, effect_names=names, loo=args.loo,
                    workers=args.workers, max_effects=args.max_effects,
-                   model_uncertainty=args.model_uncertainty == "auto", log=log)
+                   model_uncertainty=args.model_uncertainty == "auto", log=log, clamp=clamp)
     rep = res.report
+    rep["plausibility_warnings"] = warnings
+    print_table_use(rep, clamp)
     if smooth_info:
         rep["lut_smoothing"] = smooth_info
     filled = getattr(getattr(model, "lut", None), "filled", None)
@@ -52,8 +104,9 @@ def cmd_loop(args) -> int:
     rep["inputs"] = {"measured": _rel(args.measured), "valve": _rel(args.valve or vconfig.REFERENCE_VALVE),
                      "force_model": "analytic" if getattr(args, "model", "lut") == "analytic" else
                      _rel(args.lut or vconfig.REFERENCE_LUT), "set": list(args.set),
-                     "options": {k: getattr(args, k) for k in ("mode", "fill", "smooth_lut", "accuracy", "loo",
-                                                               "model_uncertainty", "max_effects", "effects")}}
+                     "options": {k: getattr(args, k, None) for k in ("mode", "fill", "smooth_lut", "accuracy", "loo",
+                                                                     "model_uncertainty", "max_effects", "effects",
+                                                                     "clamp")}}
     if args.write_valve:
         head = [f"valve fitted by `valvelut loop --measured {args.measured}`",
                 f"selected effect: {rep['selected']}; {rep['selected_reason'][:200]}"]

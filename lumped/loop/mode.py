@@ -34,13 +34,31 @@ def detect_mode(data: Measured, cfg: dict, model) -> tuple[str, str]:
         return "spring", "a single point: assumed to float on the spring"
     df = max(s[0] for s in spreads)
     ds = max(s[1] for s in spreads)
-    tol = 3.0 * ds + 0.05 * float(np.mean(fs))
+    return classify_forces(df, ds, float(np.mean(fs)), k)
+
+
+def classify_forces(df: float, ds: float, fs_mean: float, k: float) -> tuple[str, str]:
+    """(mode, reason) from the change of the fluid force ``df`` the measured (x, p) imply and of the
+    spring force ``ds`` over the same strokes [N] (largest over the branches).  A held stroke when the
+    fluid force changes far more than the spring's could (> 3 ds + 5 % of the mean spring force, the
+    criterion since the start); otherwise the data are fitted on the spring, and the reason says how
+    the two changes compare: equal within half of ds + 5 % of the mean spring force is a spring
+    equilibrium, anything else is said to be neither (never called consistent)."""
+    tol = 3.0 * ds + 0.05 * fs_mean
     if df > tol:
         return "held-stroke", (f"the fluid force implied by the measured strokes and pressures changes by {df:.1f} N "
                                f"over the data, the spring force only by {ds:.1f} N (k = {k:g} N/m): no spring "
                                f"equilibrium, the stroke was held (orifice mode: p from Q and x, no spring)")
-    return "spring", (f"the fluid force implied by the data changes by {df:.1f} N, the spring force by {ds:.1f} N: "
-                      f"consistent with a spring equilibrium")
+    band = 0.5 * ds + 0.05 * fs_mean
+    head = f"the fluid force implied by the data changes by {df:.1f} N, the spring force by {ds:.1f} N"
+    if abs(df - ds) <= band:
+        return "spring", f"{head}: consistent with a spring equilibrium (equal within {band:.1f} N)"
+    if df < ds:
+        return "spring", (f"{head}: the fluid force changes far less than a spring equilibrium needs (the strokes "
+                          f"change more than the forces allow: check the stroke's unit and zero), nor far more, as a "
+                          f"held stroke would; fitted on the spring")
+    return "spring", (f"{head}: more than a spring equilibrium gives (by {df - ds:.1f} N, band {band:.1f} N), too little "
+                      f"for a held stroke (> {tol:.1f} N); fitted on the spring")
 
 
 def resolve_mode(data: Measured, cfg: dict, model, mode: str) -> tuple[str, str]:

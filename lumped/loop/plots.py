@@ -83,6 +83,7 @@ def plot_residuals(result: LoopResult, outdir: Path, plt, title: str) -> str:
                 ax.plot(xcoord[s], loo[s], "D", mfc="none", color="tab:green", ms=ms + 1,
                         label=f"+ {sel}, leave-one-out{lab}")
         _mark_table_source(ax, rep, xcoord, 100 * e1)
+        mark_data_table(ax, rep, xcoord, 100 * e0)
         order = np.argsort(xcoord)
         ax.fill_between(xcoord[order], -200 * sig[order], 200 * sig[order], color="0.85", label="±2σ noise level")
         ax.axhline(0, color="k", lw=0.6)
@@ -113,6 +114,22 @@ def _mark_table_source(ax, rep: dict, xc, y) -> None:
         ax.plot(xc[cl], y[cl], "kx", ms=9, label=f"final: table clamped ({int(cl.sum())})")
 
 
+def mark_data_table(ax, rep: dict, xc, y) -> None:
+    """Mark the data points whose declared-model evaluation was clamped to the table (``data_clamped``,
+    with --clamp) and those reading a LUT cell with a physics flag (``lut_flags``, e.g. cavitation)."""
+    n = np.size(xc)
+    dc = np.asarray((rep.get("data_clamped") or {}).get("points") or [], dtype=int)
+    if dc.size == n and np.any(dc > 0):
+        s = dc > 0
+        ax.plot(xc[s], y[s], "+", color="k", ms=12, mew=1.5, label=f"data: table clamped ({int(s.sum())})")
+    for f, color in zip(rep.get("lut_flags") or [], ("tab:purple", "tab:orange")):
+        fl = np.asarray(f.get("points_flagged") or [], dtype=int)
+        if fl.size == n and np.any(fl > 0):
+            s = fl > 0
+            ax.plot(xc[s], y[s], "*", color=color, ms=11, mfc="none",
+                    label=f"LUT: {f['flag']} flagged cell ({int(s.sum())}; {f['meaning']})")
+
+
 def plot_characteristic(result: LoopResult, outdir: Path, plt, title: str) -> str:
     """characteristic.png (p and x against Q: data, declared and final model) or timeseries.png."""
     prob = result.prob
@@ -141,6 +158,8 @@ def plot_characteristic(result: LoopResult, outdir: Path, plt, title: str) -> st
                 continue
             lab = f" ({b})" if d.has_branches else ""
             axes[0].plot(d.q[s] / LPM, d.p[s] / BAR, marks[b][0], color="k", mfc="none", label=f"measured{lab}")
+            if b == "up":
+                mark_data_table(axes[0], rep, d.q / LPM, d.p / BAR)
             if d.has_x:
                 axes[1].plot(d.q[s] / LPM, d.x[s] / MM, marks[b][0], color="k", mfc="none")
             for key, color, what in (("base", "tab:red", "declared model"), ("final", "tab:blue", f"+ {sel}")):

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import effects as fx
+from .. import effects as fx, hydraulics, plausible
+from ..balance import Poppet
 from ..forces import adapt, clamping, query_marks
 from ..measured import Measured
 from . import explain
@@ -36,6 +37,7 @@ class LoopOptions:
     time_opts: dict | None = None
     max_effects: int = 2
     model_uncertainty: bool = True
+    clamp: bool | None = None
 
 
 @dataclass
@@ -69,13 +71,18 @@ class FinalModel:
 
 def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: float = DEFAULT_ACCURACY,
              effect_names=None, loo: str = "auto", workers: int | None = None, time_opts: dict | None = None,
-             max_effects: int = 2, model_uncertainty: bool = True, log=None) -> LoopResult:
+             max_effects: int = 2, model_uncertainty: bool = True, log=None, clamp: bool | None = None) -> LoopResult:
     """The whole loop; returns the report and the objects needed for plots/valve file.
+
+    ``clamp`` is the table rule for the data (the command's ``--clamp``): False refuses a measured
+    point whose declared-model evaluation reads the table outside its range (one line naming the row,
+    :func:`valvelut.lumped.plausible.refuse_outside`); True accepts it, clamped, and lists the rows in
+    the report (``data_clamped``); None (callers of the library before the rule) only lists them.
 
     The fits may wander outside the CFD table, so the model clamps (and counts) while the loop runs;
     its ``clamp`` setting is restored afterwards (a caller that then makes data with it still gets
     an error outside the table, not a silent clamp)."""
-    opts = LoopOptions(mode, accuracy, effect_names, loo, workers, time_opts, max_effects, model_uncertainty)
+    opts = LoopOptions(mode, accuracy, effect_names, loo, workers, time_opts, max_effects, model_uncertainty, clamp)
     with clamping(model, True):  # the final evaluation reports the clamps
         return run_steps(data, model, cfg0, opts, log or (lambda msg: None))
 
@@ -84,6 +91,7 @@ def run_steps(data: Measured, model, cfg0: dict, opts: LoopOptions, log) -> Loop
     """Mode, baseline, candidates, selection, final model, explanation, report."""
     t0 = time.perf_counter()
     prob, mode_reason = set_up(data, model, cfg0, opts, log)
+    table = table_use(prob, cfg0, opts.clamp)
     base = evaluate_baseline(prob, cfg0, opts.loo, log)
     cands, excluded = fx.candidates(prob.mode, data.has_branches, opts.effect_names, has_x=data.has_x)
     rows = candidate_round(prob, cands, cfg0, base, opts.workers)
@@ -97,10 +105,39 @@ def run_steps(data: Measured, model, cfg0: dict, opts: LoopOptions, log) -> Loop
         add_time_series(report, prob, cfg0, base, sel, fin)
     add_discriminating_points(report, prob, rows, sel, fin)
     add_query_marks(report, prob, fin)
+    report.update(table)
     if prob.model_uncertainty and "model_cd_pct" in base.noise and not sel.selected:
         check_against_instruments(report, data, model, cfg0, opts, prob.mode)
     report["seconds"] = time.perf_counter() - t0
     return LoopResult(report, prob, cfg0, fin.cfg, (base.p, base.x), (fin.p, fin.x), rows)
+
+
+def operating_points(prob: Problem, cfg0: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(true stroke, pressure drop) at which the declared model reads the table for each measured
+    point: held stroke the measured stroke at the model's pressure, otherwise the model's own
+    stroke and pressure (evaluated with the table clamped quietly; the cache is then cleared)."""
+    with clamping(prob.model, "quiet"):
+        p0, x0 = prob.predict(cfg0)
+    prob.clear_cache()
+    pop = Poppet.from_config(cfg0)
+    x = prob.data.x if prob.mode == "held-stroke" else x0
+    xt = np.maximum(np.nan_to_num(np.asarray(pop.true_stroke(x), float)), 0.0)
+    dp = np.abs(np.nan_to_num(p0 - np.asarray(hydraulics.outlet_pressure(cfg0, prob.data.q), float)))
+    return xt, dp
+
+
+def table_use(prob: Problem, cfg0: dict, clamp: bool | None) -> dict:
+    """The table rule for the data and the LUT's flags at their operating points (report keys
+    ``data_clamped`` and ``lut_flags``); raises without ``clamp`` (see :func:`run_loop`)."""
+    model = adapt(prob.model, cfg0)
+    xt, dp = operating_points(prob, cfg0)
+    rows = prob.data.rows
+    if clamp is False:
+        plausible.refuse_outside(model, xt, dp, rows, prob.data.source)
+    out = plausible.table_rows(model, xt, dp)
+    return {"data_clamped": {"count": int(len(out)), "rows": [int(rows[i]) for i in out],
+                             "points": [int(i in set(out.tolist())) for i in range(prob.data.n)]},
+            "lut_flags": plausible.lut_flags_at(model, list(zip(xt, dp)))}
 
 
 def add_query_marks(report: dict, prob: Problem, fin: FinalModel) -> None:
