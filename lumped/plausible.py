@@ -44,6 +44,7 @@ from .forces import WIDEN_DP, WIDEN_X, adapt, clamping
 BAR, MM, LPM = 1.0e5, 1.0e-3, 1.0 / 60000.0
 STROKE_TOL = 0.2  # of stroke_max: a stroke sensor's zero may read this far past the stops (the seed's is 17 %)
 P_LOW = 0.2  # the largest pressure of an open valve's data is at least this fraction of its cracking pressure
+HINT_LOW = 0.5  # a unit is named only when it puts the largest pressure at or above this fraction of cracking
 P_FREE = 50.0  # no envelope and no table: the largest plausible pressure is this many cracking pressures
 FLOW_MARGIN = 1.5  # a row may pass this many times the fully open orifice flow (leaks, model error)
 RATIO_BAND = (0.2, 5.0)  # measured flow / the model's orifice flow at the measured (x, dp), median over rows
@@ -83,6 +84,10 @@ class Limits:
     @property
     def p_low(self) -> float:
         return P_LOW * self.cracking if self.cracking > 0 else 0.0
+
+    @property
+    def p_hint(self) -> float:
+        return HINT_LOW * self.cracking if self.cracking > 0 else 0.0
 
     def pressure_text(self) -> str:
         parts = [f"the valve cracks at {self.cracking / BAR:.3g} bar"]
@@ -171,17 +176,17 @@ def check_pressures(data, lim: Limits) -> list[str]:
     pmax = float(data.p[k])
     target = lim.max_inlet or (1.5 * lim.cracking if lim.cracking > 0 else None)
     if lim.p_hard and pmax > lim.p_hard:
-        unit = unit_guess("p_bar", pmax / BAR, lim.p_low / BAR, lim.p_hard / BAR, target and target / BAR,
+        unit = unit_guess("p_bar", pmax / BAR, lim.p_hint / BAR, lim.p_hard / BAR, target and target / BAR,
                           bigger=True)
         if unit:
             raise DataFileError(f"{src}: p_bar looks like {unit}: largest {pmax / BAR:.4g} ({lim.pressure_text()})")
         over = np.flatnonzero(data.p > lim.p_hard)
         raise DataFileError(
-            f"{src}: p_bar: {len(over)} row(s) above the highest pressure this valve and its table reach "
-            f"({lim.p_hard / BAR:.4g} bar; {lim.pressure_text()}): {lines(data.rows[over], data.p[over] / BAR, 'bar')}; "
+            f"{src}: p_bar: {len(over)} row(s) above {lim.p_hard / BAR:.4g} bar, the most this valve allows "
+            f"({lim.pressure_text()}): {lines(data.rows[over], data.p[over] / BAR, 'bar')}; "
             f"check the pressure's unit (bar gauge) or widen envelope.max_inlet_pressure and the table")
     if lim.p_low and pmax < lim.p_low and not data.is_time_series:
-        unit = unit_guess("p_bar", pmax / BAR, lim.p_low / BAR, lim.p_hard and lim.p_hard / BAR,
+        unit = unit_guess("p_bar", pmax / BAR, lim.p_hint / BAR, lim.p_hard and lim.p_hard / BAR,
                           target and target / BAR, bigger=False)
         if unit:
             raise DataFileError(f"{src}: p_bar looks like {unit}: largest {pmax / BAR:.4g} ({lim.pressure_text()})")
@@ -241,7 +246,7 @@ def in_range(column: str, values, lim: Limits) -> bool:
     if column == "x_mm":
         return X_LOW * lim.stroke_max <= v - lim.stroke_offset <= lim.stroke_max + lim.stroke_tol
     if column == "p_bar":
-        return v >= lim.p_low and not (lim.p_hard and v > lim.p_hard)
+        return v >= lim.p_hint and not (lim.p_hard and v > lim.p_hard)
     return True
 
 
