@@ -311,7 +311,7 @@ def refuse_outside(model, x, dp, rows, src: str) -> None:
     eq = "" if abs(scale - 1) < 1e-12 else f" (equivalent {float(dp[i]) * scale / BAR:.4g} bar at the table's oil)"
     what = WIDEN_X if (x[i] > x1 * (1 + 1e-12)) else WIDEN_DP
     raise OutOfTableError(
-        f"{src}: line {int(rows[i])}: the model reads the table at stroke {float(x[i]) / MM:.4g} mm, pressure drop "
+        f"{src}: line {int(rows[i])}: the data point reads the table at stroke {float(x[i]) / MM:.4g} mm, pressure drop "
         f"{float(dp[i]) / BAR:.4g} bar{eq}, outside its {x0 / MM:g}..{x1 / MM:g} mm x {p0 / BAR:g}..{p1 / BAR:g} bar "
         f"({len(out)} of {len(rows)} rows); {what} (--clamp: clamped to the table edge, marked in the report)")
 

@@ -223,7 +223,7 @@ def test_table_rule_refuses_a_row_outside_the_table(ref, lut_model):
     with pytest.raises(OutOfTableError) as ei:
         P.refuse_outside(lut_model, x, dp, np.array([2, 3]), "m.csv")
     msg = str(ei.value)
-    assert msg.startswith("m.csv: line 3: the model reads the table at stroke 1.1 mm, pressure drop 12 bar, outside "
+    assert msg.startswith("m.csv: line 3: the data point reads the table at stroke 1.1 mm, pressure drop 12 bar, outside "
                           "its 0.099..1 mm x 0.665..57.8 bar (1 of 2 rows)"), msg
     assert "--clamp" in msg and "--model analytic" in msg
     assert list(P.table_rows(lut_model, x, dp)) == [1]
@@ -240,7 +240,7 @@ def past_the_table(d):
 def test_run_loop_refuses_held_data_past_the_table_without_clamp(ref, lut_model, seed):
     d = past_the_table(seed)
     assert P.check_measured(d, ref, lut_model) == []  # plausible: the table rule refuses it
-    with pytest.raises(OutOfTableError, match=r"m\.csv: line 2: the model reads the table at stroke 1\.1 mm"):
+    with pytest.raises(OutOfTableError, match=r"m\.csv: line 2: the data point reads the table at stroke 1\.1 mm"):
         run_loop(d, lut_model, ref, clamp=False)
 
 
@@ -360,7 +360,7 @@ def test_cli_clamp_lists_the_rows_on_stderr_and_in_the_report(tmp_path, capsys):
     csv = tmp_path / "m.csv"
     csv.write_text(SEED.read_text().replace("13.56,0.748", "13.56,1.1"))
     line = _one_line_error(capsys, ["loop", "--measured", str(csv), "--effects", "stroke_offset"])
-    assert "line 2: the model reads the table at stroke 1.1 mm" in line and "--clamp" in line
+    assert "line 2: the data point reads the table at stroke 1.1 mm" in line and "--clamp" in line
     rep = tmp_path / "r.json"
     assert main(["loop", "--measured", str(csv), "--effects", "stroke_offset", "--clamp", "--report", str(rep)]) == 0
     err = capsys.readouterr().err

@@ -75,7 +75,7 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     """The whole loop; returns the report and the objects needed for plots/valve file.
 
     ``clamp`` is the table rule for the data (the command's ``--clamp``): False refuses a measured
-    point whose declared-model evaluation reads the table outside its range (one line naming the row,
+    point whose operating point (:func:`operating_points`) lies outside the table (one line naming the row,
     :func:`valvelut.lumped.plausible.refuse_outside`); True accepts it, clamped, and lists the rows in
     the report (``data_clamped``); None (callers of the library before the rule) only lists them.
 
@@ -113,22 +113,26 @@ def run_steps(data: Measured, model, cfg0: dict, opts: LoopOptions, log) -> Loop
 
 
 def operating_points(prob: Problem, cfg0: dict) -> tuple[np.ndarray, np.ndarray]:
-    """(true stroke, pressure drop) at which the declared model reads the table for each measured
-    point: held stroke the measured stroke at the model's pressure, otherwise the model's own
-    stroke and pressure (evaluated with the table clamped quietly; the cache is then cleared)."""
-    with clamping(prob.model, "quiet"):
-        p0, x0 = prob.predict(cfg0)
-    prob.clear_cache()
-    pop = Poppet.from_config(cfg0)
-    x = prob.data.x if prob.mode == "held-stroke" else x0
-    xt = np.maximum(np.nan_to_num(np.asarray(pop.true_stroke(x), float)), 0.0)
-    dp = np.abs(np.nan_to_num(p0 - np.asarray(hydraulics.outlet_pressure(cfg0, prob.data.q), float)))
+    """(true stroke, pressure drop) of each measured point, where the table is read at it: the measured
+    stroke less the declared sensor offset (without a stroke column the declared model's stroke at the
+    measured flow, the table clamped quietly) and the measured inlet less the declared outlet pressure."""
+    d = prob.data
+    if d.has_x:
+        x = d.x
+    else:
+        with clamping(prob.model, "quiet"):
+            x = prob.predict(cfg0)[1]
+        prob.clear_cache()
+    xt = np.maximum(np.nan_to_num(np.asarray(Poppet.from_config(cfg0).true_stroke(x), float)), 0.0)
+    dp = np.maximum(d.p - np.asarray(hydraulics.outlet_pressure(cfg0, d.q), float), 0.0)
     return xt, dp
 
 
 def table_use(prob: Problem, cfg0: dict, clamp: bool | None) -> dict:
     """The table rule for the data and the LUT's flags at their operating points (report keys
-    ``data_clamped`` and ``lut_flags``); raises without ``clamp`` (see :func:`run_loop`)."""
+    ``data_clamped`` and ``lut_flags``); raises without ``clamp`` (see :func:`run_loop`).  The rule is
+    on the data: where the declared or a fitted model reads the table beyond its edge away from the
+    data, that is the fit's (``final_point_clamped``, ``final_clamped_queries``)."""
     model = adapt(prob.model, cfg0)
     xt, dp = operating_points(prob, cfg0)
     rows = prob.data.rows
