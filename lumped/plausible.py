@@ -193,9 +193,11 @@ def check_pressures(data, lim: Limits) -> list[str]:
     warn = []
     if lim.p_envelope and pmax > lim.p_envelope:
         over = np.flatnonzero(data.p > lim.p_envelope)
+        how = ("the table covers them" if lim.p_table and pmax <= lim.p_table else
+               "clamped where the table ends (--clamp)" if lim.p_table else "by the analytic model")
         warn.append(f"{src}: p_bar: {len(over)} row(s) above the envelope's max inlet pressure "
                     f"{lim.max_inlet / BAR:.4g} bar x margin = {lim.p_envelope / BAR:.4g} bar, largest "
-                    f"{pmax / BAR:.4g} bar (line {data.rows[k]}); computed, the table covers them")
+                    f"{pmax / BAR:.4g} bar (line {data.rows[k]}); computed, {how}")
     return warn
 
 

@@ -206,6 +206,10 @@ def test_pressures_beyond_the_envelope_not_explained_by_a_unit(ref, seed):
     assert "p_bar: 3 row(s) above 20.8 bar, the most this valve allows (the valve cracks at 8 bar, max inlet 16 bar)" \
            in msg, msg
     assert "lines 2 (30 bar), 3 (26.75 bar), 4 (22.61 bar)" in msg and "looks like" not in msg
+    # with --clamp the pressures are bounded by 50 x cracking only: computed, with a warning
+    (warn,) = P.check_measured(scaled(seed, p=30 / 13.56), ref, forces.AnalyticForceModel(ref), clamp=True)
+    assert "p_bar: 3 row(s) above the envelope's max inlet pressure 16 bar x margin = 20.8 bar, largest 30 bar " \
+           "(line 2); computed, by the analytic model" in warn
 
 
 def test_unit_guess_prefers_the_unit_nearest_the_working_pressure():

@@ -73,6 +73,7 @@ def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
         L += [f"**Data:** {note}.", ""]
     if rep.get("mode_note"):
         L += [rep["mode_note"], ""]
+    L += _md_table_use(rep)
     fa = rep.get("flow_area_check")
     if fa and fa.get("zero_flow_stroke_mm") is not None:
         L += [f"**Flow-area check:** {fa['explanation']}: zero flow at x = {fa['zero_flow_stroke_mm']:.3f} mm "
@@ -93,6 +94,22 @@ def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
     if rep.get("plots"):
         L += ["", "Plots: " + ", ".join(f"[{Path(p).name}]({Path(p).name})" for p in rep["plots"])]
     return "\n".join(L) + "\n"
+
+
+def _md_table_use(rep: dict) -> list[str]:
+    """Plausibility warnings, data points clamped to the table (--clamp), LUT flags at the data."""
+    L = []
+    for w in rep.get("plausibility_warnings") or []:
+        L += [f"**Warning:** {w}.", ""]
+    dc = rep.get("data_clamped") or {}
+    if dc.get("count"):
+        L += [f"**Table:** {dc['count']} data point(s) outside the LUT's range, clamped to its edge (--clamp): "
+              f"line(s) {', '.join(str(r) for r in dc['rows'])}.", ""]
+    for fl in rep.get("lut_flags") or []:
+        if fl.get("used_flagged"):
+            L += [f"**LUT flag:** {fl['flag']} at {fl['used_flagged']} of the {fl['used']} table points the data "
+                  f"read ({sum(fl['points_flagged'])} of {len(fl['points_flagged'])} points; {fl['meaning']}).", ""]
+    return L
 
 
 def _f(v, d=2):
