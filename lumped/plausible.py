@@ -315,7 +315,7 @@ def refuse_outside(model, x, dp, rows, src: str) -> None:
     raise OutOfTableError(
         f"{src}: line {int(rows[i])}: the data point reads the table at stroke {float(x[i]) / MM:.4g} mm, pressure drop "
         f"{float(dp[i]) / BAR:.4g} bar{eq}, outside its {x0 / MM:g}..{x1 / MM:g} mm x {p0 / BAR:g}..{p1 / BAR:g} bar "
-        f"({len(out)} of {len(rows)} rows); {what} (--clamp: clamped to the table edge, marked in the report)")
+        f"({len(out)} of {len(rows)} rows); {what} (which takes the table's edge there and marks the rows)")
 
 
 def lut_flags_at(model, points) -> list[dict]:
