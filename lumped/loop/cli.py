@@ -12,10 +12,10 @@ from valvelut import paths
 from valvelut.errors import ValveLutError
 from valvelut.io import check_outputs
 
-from .. import synth
+from .. import plausible, synth
 from ..commands import parse_floats
-from ..measured import LPM, atomic_write_text, read_csv
 from ..forces import load_model
+from ..measured import LPM, atomic_write_text, read_csv
 from .model import smoothed_lut_model
 from .plots import write_plots
 from .report import jsonable, write_report
@@ -28,24 +28,51 @@ def _rel(path) -> str:
     return paths.relative_to_checkout(path)
 
 
+LOOP_FILES = {"--report": (".json",), "--summary": (".md", ".txt"), "--write-valve": (".toml",)}
+
+
+def check_loop_outputs(args) -> None:
+    """Every output option of ``loop`` usable before any work (valvelut.io's one rule)."""
+    check_outputs(args, LOOP_FILES, ("--plots",))
+
+
+def print_table_use(rep: dict, clamp: bool) -> None:
+    """stderr: the data points clamped to the table (with --clamp) and the LUT flags they use."""
+    dc = rep.get("data_clamped") or {}
+    n = len(dc.get("points") or [])
+    if dc.get("count") and clamp:
+        rows = ", ".join(str(r) for r in dc["rows"][:8]) + (", ..." if len(dc["rows"]) > 8 else "")
+        print(f"valvelut: warning: {dc['count']} of {n} data points read the LUT outside its range, clamped to its "
+              f"edge (--clamp): line(s) {rows}; marked in the report (data_clamped) and the plots", file=sys.stderr)
+    for f in rep.get("lut_flags") or []:
+        if f["used_flagged"]:
+            print(f"valvelut: note: {plausible.flag_note(f, n)}", file=sys.stderr)
+
+
 def cmd_loop(args) -> int:
-    check_outputs(args, {"--report": (".json",), "--summary": (".md", ".txt"), "--write-valve": (".toml",)}, ("--plots",))
+    check_loop_outputs(args)
     cfg = vconfig.load(args.valve, args.set)
     data = read_csv(args.measured)
     if not (0 < args.accuracy < 0.5):
         raise ValveLutError(f"--accuracy {args.accuracy:g}: expected a relative accuracy in (0, 0.5), e.g. 0.002")
+    if args.max_effects < 1:
+        raise ValveLutError(f"--max-effects {args.max_effects}: must be >= 1")
     model = load_model(args, cfg)
+    clamp = bool(getattr(args, "clamp", False))
+    warnings = plausible.check_measured(data, cfg, model, clamp)
+    for w in warnings:
+        print(f"valvelut: warning: {w}", file=sys.stderr)
     smooth_info = None
     if args.smooth_lut:
         model, smooth_info = smoothed_lut_model(model)
     names = [s.strip() for s in args.effects.split(",") if s.strip()] if args.effects else None
     log = (lambda m: print(m, file=sys.stderr)) if args.verbose else None
-    if args.max_effects < 1:
-        raise ValveLutError(f"--max-effects {args.max_effects}: must be >= 1")
     res = run_loop(data, model, cfg, mode=args.mode, accuracy=args.accuracy, effect_names=names, loo=args.loo,
                    workers=args.workers, max_effects=args.max_effects,
-                   model_uncertainty=args.model_uncertainty == "auto", log=log)
+                   model_uncertainty=args.model_uncertainty == "auto", log=log, clamp=clamp)
     rep = res.report
+    rep["plausibility_warnings"] = warnings
+    print_table_use(rep, clamp)
     if smooth_info:
         rep["lut_smoothing"] = smooth_info
     filled = getattr(getattr(model, "lut", None), "filled", None)
@@ -54,8 +81,9 @@ def cmd_loop(args) -> int:
     rep["inputs"] = {"measured": _rel(args.measured), "valve": _rel(args.valve or vconfig.REFERENCE_VALVE),
                      "force_model": "analytic" if getattr(args, "model", "lut") == "analytic" else
                      _rel(args.lut or vconfig.REFERENCE_LUT), "set": list(args.set),
-                     "options": {k: getattr(args, k) for k in ("mode", "fill", "smooth_lut", "accuracy", "loo",
-                                                               "model_uncertainty", "max_effects", "effects")}}
+                     "options": {k: getattr(args, k, None) for k in ("mode", "fill", "smooth_lut", "accuracy", "loo",
+                                                                     "model_uncertainty", "max_effects", "effects",
+                                                                     "clamp")}}
     if args.write_valve:
         head = [f"valve fitted by `valvelut loop --measured {args.measured}`",
                 f"selected effect: {rep['selected']}; {rep['selected_reason'][:200]}"]
