@@ -17,6 +17,7 @@ import sys
 
 from valvelut import envelope
 from valvelut.errors import OutOfTableError
+from valvelut.valve import REBUILD
 
 
 def covered_viscosities(cfg: dict, model) -> tuple[float, float, float, float] | None:
@@ -51,9 +52,9 @@ def check_fluid(cfg: dict, model, clamp: bool = False) -> None:
     p0, p1 = model.dp_range
     msg = (f"fluid.viscosity {nu:g} m2/s ({nu * 1e6:.4g} cSt) is outside the oils this table covers over the "
            f"envelope's {p_lo / 1e5:.3g}..{p_hi / 1e5:.3g} bar: {lo * 1e6:.3g}..{hi * 1e6:.3g} cSt (table "
-           f"{p0 / 1e5:g}..{p1 / 1e5:g} bar at {model.viscosity_lut * 1e6:.4g} cSt); re-run the sweep with "
-           f"envelope.viscosity_min/viscosity_max covering it (sweep.pressure_drops = []), or use --model analytic, "
-           f"or --clamp")
+           f"{p0 / 1e5:g}..{p1 / 1e5:g} bar at {model.viscosity_lut * 1e6:.4g} cSt); widen "
+           f"envelope.viscosity_min/viscosity_max in the valve file to cover it (with sweep.pressure_drops = [] the "
+           f"drops are derived from them) and {REBUILD} (or --lut auto); or use --model analytic, or --clamp")
     if not clamp:
         raise OutOfTableError(msg)
     print(f"valvelut: warning: {msg}", file=sys.stderr)

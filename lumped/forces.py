@@ -94,9 +94,9 @@ from .coverage import check_fluid
 from .nearclosed import MERRITT_DELTA, U_LAW, near_closed  # noqa: F401 - MERRITT_DELTA, U_LAW: part of this API
 
 DP_REG = 10.0  # Pa, regularisation of sqrt(dp) at dp -> 0
-WIDEN_X = ("re-run the sweep with strokes up to poppet.stroke_max (sweep.strokes = [] derives them from [envelope]), "
+WIDEN_X = ("re-run the sweep (`valvelut run --valve FILE --lut NEW.h5`, OpenFOAM) with strokes up to poppet.stroke_max (sweep.strokes = [] derives them from [envelope]), "
            "or use --model analytic, or --clamp")
-WIDEN_DP = ("re-run the sweep with a wider dp range (envelope.max_inlet_pressure, min_open_pressure, "
+WIDEN_DP = ("re-run the sweep (`valvelut run --valve FILE --lut NEW.h5`, OpenFOAM) with a wider dp range (envelope.max_inlet_pressure, min_open_pressure, "
             "viscosity_min/max with sweep.pressure_drops = [], or list sweep.pressure_drops), or use --model analytic, "
             "or --clamp")
 

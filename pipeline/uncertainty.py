@@ -240,6 +240,7 @@ def uncertainty_studies(cfg: dict) -> dict[str, dict]:
     ``model_study``), read and checked against it: {key: data}.  A study of another valve, mesh or
     start setting is a one-line DataFileError naming the key and the file (``valvelut run`` calls this
     before any case runs, ``valvelut cfd lut`` before it writes)."""
+    vconfig.check_study_files(cfg)  # a missing one: which, and what to do
     out = {}
     f = float(cfg["mesh"]["refinement"])
     for key in vconfig.UNCERTAINTY_FILES:

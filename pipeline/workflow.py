@@ -43,6 +43,7 @@ def run_workflow(valve: Path, workdir: Path, cores: int = 2, lut: Path | None = 
     further snakemake arguments (a ``--config`` among them is merged with the valve's).
     """
     cfg = config.load(valve)  # validate before starting, with the studies the LUT step will use
+    config.check_study_files(cfg, valve)
     if any(cfg["uncertainty"][k] for k in config.UNCERTAINTY_FILES):
         uncertainty_studies(cfg)
     base = [sys.executable, "-m", "snakemake", "--snakefile", str(paths.snakefile()), "--directory", str(workdir)]

@@ -527,9 +527,10 @@ def test_valve_naming_a_missing_mesh_study_is_a_one_line_error(tmp_path):
     cfg = valvelut.config.load()
     cfg["uncertainty"]["mesh_study"] = "nowhere/ms.json"
     valve = tmp_path / "v.toml"
-    valve.write_text(valvelut.config.valve_toml(cfg, ["test"]))  # write_valve would refuse it
+    valve.write_text(valvelut.config.valve_toml(cfg, ["test"]))
+    loaded = valvelut.config.load(valve)  # the lumped side needs no study: the file loads (issue 22)
     with pytest.raises(ValveLutError, match=r"uncertainty\.mesh_study: .*nowhere/ms\.json not found") as e:
-        valvelut.config.load(valve)
+        valvelut.config.check_study_files(loaded, valve)  # building a LUT does: refused, in one line
     assert "\n" not in str(e.value)
 
 

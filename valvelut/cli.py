@@ -35,7 +35,7 @@ from .pipeline import lut_cli, study_cli
 def cmd_config(args) -> int:
     cfg = config.load(args.valve, args.set)
     if args.schema:
-        print(json.dumps(config.describe(), indent=2))
+        print(config.schema_table() if args.table else json.dumps(config.describe(), indent=2))
     else:
         print(json.dumps(cfg, indent=2))
     return 0
@@ -141,6 +141,7 @@ def cmd_lut(args) -> int:
     from valvelut.pipeline import lut
 
     cfg = config.load(args.valve, args.set)
+    config.check_study_files(cfg, args.valve or config.REFERENCE_VALVE)  # the studies the table's terms come from
     points = [read_json(p) for p in args.points]
     if any(cfg["uncertainty"][k] for k in config.UNCERTAINTY_FILES):
         # the mesh GCI, start path, finer mesh and model form the valve's studies give: valvelut.pipeline.study
@@ -178,7 +179,8 @@ def cmd_run(args) -> int:
 
 def _add_valve(p):
     p.add_argument("--valve", help="valve definition TOML (default: cases/reference_prv.toml)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a parameter: SI, or with a unit (outlet.pressure=2bar, fluid.viscosity=46cSt)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -188,7 +190,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("config", help="print the fully resolved valve parameters as JSON")
     _add_valve(p)
-    p.add_argument("--schema", action="store_true", help="print every parameter with default, unit and meaning")
+    p.add_argument("--schema", action="store_true", help="print every parameter with default, unit, bounds and "
+                                                         "meaning (JSON)")
+    p.add_argument("--table", action="store_true", help="with --schema: as a text table")
     p.set_defaults(func=cmd_config)
 
     p = sub.add_parser("geometry", help="the valve's geometry family, contact line, seat and flow areas, jet angle "

@@ -49,7 +49,8 @@ def add_common(p, lut=True):
         p.add_argument("--model", choices=("lut", "analytic"), default="lut",
                        help="force model: CFD table (default) or the seed paper's formulas")
         p.add_argument("--clamp", action="store_true", help="clamp queries outside the LUT (counted, reported)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a parameter: SI, or with a unit (outlet.pressure=2bar, fluid.viscosity=46cSt)")
 
 
 def register_lumped(subparsers) -> None:
@@ -115,7 +116,8 @@ def register_loop(subparsers) -> None:
     p.add_argument("--lut", help=LUT_HELP)
     p.add_argument("--model", choices=("lut", "analytic"), default="lut",
                    help="force model: CFD table (default) or the seed paper's formulas")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a parameter: SI, or with a unit (outlet.pressure=2bar, fluid.viscosity=46cSt)")
     p.add_argument("--fill", choices=("nearest", "linear"),
                    help="read a LUT with failed CFD points, filling them along the stroke (reported)")
     p.add_argument("--smooth-lut", action="store_true",

@@ -15,15 +15,16 @@ import copy
 import hashlib
 import json
 import math
-import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import contourfile, envelope, paths
+from . import contourfile, envelope, paths, studyfiles, units
 from .errors import ConfigError
 from .io import atomic_write
+from .studyfiles import UNCERTAINTY_FILES  # noqa: F401 - part of this API
+from .studyfiles import check as check_study_files  # noqa: F401 - part of this API
 from .valve import Valve
 
 REFERENCE_VALVE = paths.reference_valve()
@@ -465,12 +466,9 @@ def load(path: str | Path | None = None, overrides: list[str] | dict | None = No
         raise ConfigError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
     if overrides:
         cfg = apply_overrides(cfg, overrides, f"{path} with --set")
-    for key in UNCERTAINTY_FILES:
-        study = cfg["uncertainty"][key]
-        if study and not Path(study).is_absolute():  # files named in a valve file are relative to it
-            cfg["uncertainty"][key] = str((path.parent / study).resolve())
-        if study and not Path(cfg["uncertainty"][key]).is_file():
-            raise ConfigError(f"{path}: uncertainty.{key}: {cfg['uncertainty'][key]} not found")
+    for h in units.implausible(raw, SCHEMA):  # a bare number that looks like another unit: warned
+        units.warn(f"{path}: {h} (valve files are SI)")
+    studyfiles.resolve(cfg, path)  # checked only where a LUT is built (studyfiles.check)
     return cfg
 
 
@@ -489,10 +487,14 @@ def read_contour_files(raw: dict, path: Path) -> None:
         g[key] = contourfile.read(path.parent / str(name), str(unit), f"{path}: geometry.{key}_file")
 
 
-UNCERTAINTY_FILES = ("mesh_study", "path_study", "fine_mesh_study", "model_study")  # study files a valve file names, relative to it
-
-
 def parse_set(item: str) -> tuple[str, str, Any]:
+    """(section, key, value) of a ``--set KEY=VALUE`` item; a number may carry a unit (``2bar``,
+    ``46cSt``: valvelut.units), converted to the key's SI unit; a bare number is SI."""
+    return _parse_set(item)[:3]
+
+
+def _parse_set(item: str) -> tuple[str, str, Any, list]:
+    """:func:`parse_set` and the bare numbers of the item (those given without a unit)."""
     if "=" not in item:
         raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. spring.stiffness=9150")
     key, _, text = item.partition("=")
@@ -502,13 +504,23 @@ def parse_set(item: str) -> tuple[str, str, Any]:
         raise ConfigError(f"--set: unknown key {key!r}")
     p = SCHEMA[section][name]
     text = text.strip()
+    bare: list = []
     if p.kind in (S, C):
         value: Any = text
     elif p.kind in (L, LA):
-        try:
-            value = [float(t) for t in text.strip("[]").split(",") if t.strip() or section != "sweep"]
-        except ValueError:
-            raise ConfigError(f"--set {key}: expected comma-separated numbers, got {text!r}") from None
+        value = []
+        for t in text.strip("[]").split(","):
+            if not t.strip() and section == "sweep":
+                continue
+            if not t.strip():
+                raise ConfigError(f"--set {key}: expected comma-separated numbers (SI [{p.unit}], or each with a "
+                                  f"unit such as {units.example(p.unit)}), got {text!r}")
+            try:
+                v, is_bare = units.parse_value(key, t, p.unit)
+            except ConfigError as exc:
+                raise ConfigError(f"{exc} (item of {text!r})") from None
+            value.append(v)
+            bare += [v] if is_bare else []
     elif p.kind == P:
         try:
             value = json.loads(text)
@@ -519,15 +531,17 @@ def parse_set(item: str) -> tuple[str, str, Any]:
             raise ConfigError(f"--set {key}: expected true or false, got {text!r}")
         value = text.lower() == "true"
     else:
-        try:
-            value = float(text)
-        except ValueError:
-            raise ConfigError(f"--set {key}: expected a number, got {text!r}") from None
-    return section, name, value
+        value, is_bare = units.parse_value(key, text, p.unit)
+        bare = [value] if is_bare else []
+    return section, name, value, bare
 
 
 def apply_overrides(cfg: dict, overrides: list[str] | dict, source: str = "--set") -> dict:
-    """Return a new resolved config with ``KEY=VALUE`` strings (or a {"a.b": v} dict) applied."""
+    """Return a new resolved config with ``KEY=VALUE`` strings (or a {"a.b": v} dict) applied.
+
+    A bare number of a string item far outside its key's usual range (valvelut.units.hint) gives a
+    warning naming the unit it looks like, or, when the config is refused, that hint in the error."""
+    hints: list[str] = []
     if isinstance(overrides, dict):
         items = []
         for key, value in overrides.items():
@@ -536,13 +550,32 @@ def apply_overrides(cfg: dict, overrides: list[str] | dict, source: str = "--set
                 raise ConfigError(f"--set: unknown key {key!r}")
             items.append((section, name, value))
     else:
-        items = [parse_set(s) for s in overrides]
+        parsed = [_parse_set(s) for s in overrides]
+        items = [it[:3] for it in parsed]
+        hints = [h for it in parsed if (h := _bare_hint(*it))]
     raw = copy.deepcopy(cfg)
     for name in envelope.derived_lists(cfg):  # a derived sweep list is derived again from the new values
         raw["sweep"][name] = []
     for section, name, value in items:
         raw[section][name] = value
-    return resolve(raw, source)
+    try:
+        out = resolve(raw, source)
+    except ConfigError as exc:
+        raise ConfigError("; ".join([str(exc), *hints])) from None
+    for h in hints:
+        units.warn(h)
+    return out
+
+
+def _bare_hint(section: str, name: str, value: Any, bare: list) -> str | None:
+    """"outlet.pressure = 2 Pa: did you mean 2 bar? ..." for the first bare number of a ``--set`` item far
+    outside the key's usual range, else None."""
+    key, p = f"{section}.{name}", SCHEMA[section][name]
+    for v in bare:
+        cand = units.likely_unit(key, v, p.unit)
+        if cand:
+            return f"{units.hint(key, v, p.unit)} (a bare --set value is SI; give the unit: --set {key}={v:g}{cand})"
+    return None
 
 
 def cfd_spec(cfg: dict) -> dict:
@@ -580,12 +613,43 @@ def cfd_hash(cfg: dict) -> str:
 
 
 def describe() -> list[dict]:
-    """Schema as rows (for docs and `valvelut config --schema`)."""
+    """Schema as rows (for docs and `valvelut config --schema`): key, default, unit, doc, and the bounds
+    :func:`resolve` enforces (``lo``/``hi``, None = none; ``lo_open``: strictly greater, for the keys that
+    must be > 0; ``bounds`` as text, each element of a list), ``kind``, ``choices``, the geometry families
+    a key belongs to (``kinds``) and the ``typical`` range outside which a bare ``--set`` value is warned
+    about (valvelut.units)."""
     return [
-        {"key": f"{s}.{k}", "default": p.default, "unit": p.unit, "doc": p.doc}
+        {"key": f"{s}.{k}", "default": p.default, "unit": p.unit, "doc": p.doc, "kind": p.kind,
+         "lo": 0.0 if p.positive and p.lo is None else p.lo, "lo_open": p.positive and (p.lo is None or p.lo <= 0),
+         "hi": p.hi, "hi_open": False, "bounds": bounds_text(p), "choices": list(p.choices), "kinds": list(p.kinds),
+         "typical": list(units.typical(f"{s}.{k}", p.unit) or []) or None}
         for s, params in SCHEMA.items()
         for k, p in params.items()
     ]
+
+
+def bounds_text(p: Param) -> str:
+    """The bounds :func:`resolve` enforces on a value of ``p``, as text: "> 0", ">= -100000", "[0, 0.5]",
+    "(0, 1]", "one of: ..."; "" when there are none."""
+    if p.kind == C:
+        return "one of: " + ", ".join(repr(c) for c in p.choices)
+    lo_open = p.positive and (p.lo is None or p.lo <= 0)
+    lo = 0.0 if lo_open else p.lo
+    if lo is None and p.hi is None:
+        return ""
+    if p.hi is None:
+        return f"{'>' if lo_open else '>='} {lo:g}"
+    if lo is None:
+        return f"<= {p.hi:g}"
+    return f"{'(' if lo_open else '['}{lo:g}, {p.hi:g}]"
+
+
+def schema_table() -> str:
+    """The schema as a text table (`valvelut config --schema --table`): key, unit, bounds, default, doc."""
+    rows = [(r["key"], r["unit"] or "", r["bounds"], json.dumps(r["default"]), r["doc"]) for r in describe()]
+    head = ("key", "unit", "bounds", "default", "meaning")
+    widths = [max(len(x[i]) for x in [head, *rows]) for i in range(4)]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r[:4], widths)) + "  " + r[4] for r in [head, *rows])
 
 
 def _toml_value(v) -> str:
@@ -613,11 +677,6 @@ def valve_toml(cfg: dict, header: list[str]) -> str:
 
 def write_valve(path, cfg: dict, header: list[str]) -> None:
     """Write ``cfg`` as a valve file that loads back to the same values (checked before writing)."""
-    cfg = copy.deepcopy(cfg)
-    for key in UNCERTAINTY_FILES:
-        study = cfg.get("uncertainty", {}).get(key)
-        if study and Path(study).is_absolute():  # files named in a valve file are relative to it
-            cfg["uncertainty"][key] = os.path.relpath(study, Path(path).resolve().parent)
-    text = valve_toml(cfg, header)
+    text = valve_toml(studyfiles.relative(cfg, path), header)  # study files named relative to the file
     resolve(tomllib.loads(text), str(path))
     atomic_write(path, text)

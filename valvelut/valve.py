@@ -624,10 +624,16 @@ def _arr(v: Any) -> Any:
     return np.asarray(v, dtype=float)
 
 
+# how to get the table of a valve (messages: a table of another geometry, an oil or a query outside the table)
+REBUILD = ("build the valve's own table: `valvelut run --valve FILE --lut NEW.h5` (OpenFOAM; "
+           "hours) and pass --lut NEW.h5")
+
+
 def check_same_geometry(cfg: dict, cfg_of_lut: dict, path) -> None:
     """Refuse a table computed for another geometry than the valve's (one line naming the key)."""
     for key, val in cfg["geometry"].items():
         ref = cfg_of_lut.get("geometry", {}).get(key)
         if isinstance(val, float) and isinstance(ref, (int, float)) and abs(val - ref) > 1e-9 * max(abs(ref), 1e-12):
-            raise DataFileError(f"{path}: LUT computed for geometry.{key}={ref:g}, the valve has {val:g} "
-                                f"(give the valve's own table: --lut FILE, or --lut auto to compute it)")
+            raise DataFileError(f"{path}: LUT computed for geometry.{key}={ref:g}, the valve has {val:g}; "
+                                f"{REBUILD}, or --lut auto to compute it; or --model analytic for the paper's "
+                                f"formulas")
