@@ -55,7 +55,7 @@ TYPICAL_BY_KEY = {
     "fluid.vapour_pressure": (1e-3, 1e6),
     "fluid.atmospheric_pressure": (5e4, 2e5),
     **{k: (1e-6, 0.05) for k in ("poppet.stroke_min", "poppet.stroke_max", "sweep.strokes", "forces.switch_stroke")},
-    **{k: (1e-8, 1e-2) for k in ("geometry.nose_clearance", "forces.clearance", "sensor.stroke_offset",
+    **{k: (1e-8, 1e-3) for k in ("geometry.nose_clearance", "forces.clearance", "sensor.stroke_offset",
                                  "envelope.min_cell_size")},
 }
 # the engineering units tried, in this order, for a bare value out of range

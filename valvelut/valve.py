@@ -625,7 +625,7 @@ def _arr(v: Any) -> Any:
 
 
 # how to get the table of a valve (messages: a table of another geometry, an oil or a query outside the table)
-REBUILD = ("build the valve's own table: `valvelut run --valve FILE --lut NEW.h5` (OpenFOAM; "
+REBUILD = ("build the valve's own table: `valvelut run --valve FILE --lut NEW.h5` (OpenFOAM: minutes to "
            "hours) and pass --lut NEW.h5")
 
 
