@@ -138,6 +138,8 @@ def parse_value(key: str, text: str, unit: str) -> tuple[float, bool]:
     except pint.DimensionalityError:
         raise ConfigError(f"--set {key}={text}: {given} is {_article(quantity_name(q.dimensionality))}, {key} is "
                           f"{_article(quantity_name(ureg.Quantity(1.0, target).dimensionality))} [{unit}]") from None
+    except Exception:  # e.g. an offset unit in a product (degC/s)
+        raise ConfigError(f"--set {key}={text}: cannot convert {given!r} to [{unit}]") from None
     return value, False
 
 
