@@ -23,6 +23,7 @@ dependencies:
   - trimesh>=4.0
   - shapely>=2.0
   - ezdxf>=1.1
+  - pint>=0.23
   - pyvista>=0.43
   - snakemake-minimal>=8.0
   - pygments
