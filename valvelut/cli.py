@@ -35,10 +35,19 @@ from .pipeline import lut_cli, study_cli
 def cmd_config(args) -> int:
     cfg = config.load(args.valve, args.set)
     if args.schema:
-        print(config.schema_table() if args.table else json.dumps(config.describe(), indent=2))
+        print(schema_table(config.describe()) if args.table else json.dumps(config.describe(), indent=2))
     else:
         print(json.dumps(cfg, indent=2))
     return 0
+
+
+def schema_table(rows: list[dict]) -> str:
+    """`valvelut config --schema --table`: the rows of config.describe() as text: key, unit, bounds,
+    default, meaning."""
+    cells = [(r["key"], r["unit"] or "", r["bounds"], json.dumps(r["default"]), r["doc"]) for r in rows]
+    head = ("key", "unit", "bounds", "default", "meaning")
+    widths = [max(len(c[i]) for c in [head, *cells]) for i in range(4)]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r[:4], widths)) + "  " + r[4] for r in [head, *cells])
 
 
 # ----------------------------------------------------------------- cfd steps

@@ -644,14 +644,6 @@ def bounds_text(p: Param) -> str:
     return f"{'(' if lo_open else '['}{lo:g}, {p.hi:g}]"
 
 
-def schema_table() -> str:
-    """The schema as a text table (`valvelut config --schema --table`): key, unit, bounds, default, doc."""
-    rows = [(r["key"], r["unit"] or "", r["bounds"], json.dumps(r["default"]), r["doc"]) for r in describe()]
-    head = ("key", "unit", "bounds", "default", "meaning")
-    widths = [max(len(x[i]) for x in [head, *rows]) for i in range(4)]
-    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r[:4], widths)) + "  " + r[4] for r in [head, *rows])
-
-
 def _toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
