@@ -44,10 +44,14 @@ def test_a_copied_valve_file_simulates_the_same_numbers(copied, capsys):
     assert float(row["p_bar"]) == pytest.approx(8.2967, abs=5e-4) and row["status"] == "open"
 
 
-@pytest.mark.parametrize("argv", [["geometry"], ["cfd", "sweep"]])
+@pytest.mark.parametrize("argv", [["geometry"], ["cfd", "sweep"], ["stability", "--q-lpm", "20"],
+                                  ["transient", "--input", "constant", "--q-lpm", "20", "--t-end", "0.005"]])
 def test_a_copied_valve_file_works_for_the_other_light_commands(copied, capsys, argv):
+    assert main(argv) == 0
+    original = capsys.readouterr().out
     assert main([*argv, "--valve", str(copied)]) == 0
-    assert "not found" not in capsys.readouterr().err
+    cap = capsys.readouterr()
+    assert "not found" not in cap.err and cap.out == original and cap.out
 
 
 def test_building_a_lut_from_the_copy_names_the_missing_study_and_what_to_do(copied, tmp_path, capsys):
