@@ -11,9 +11,13 @@ from valvelut import config, lutfile
 from valvelut.lumped.forces import LutForceModel
 
 DERIVED_HASH = config.cfd_hash(config.load(overrides=["sweep.strokes=", "sweep.pressure_drops="]))
-pytestmark = pytest.mark.skipif(
-    not config.REFERENCE_LUT.is_file() or lutfile.file_attribute(config.REFERENCE_LUT, "cfd_hash") != DERIVED_HASH,
-    reason="the committed LUT is not yet the envelope's table (cfd hash b214825409b5: docs/reference_valve.md)")
+
+
+def test_committed_lut_is_the_envelopes_table():
+    """The committed LUT is the envelope's table (cfd hash b214825409b5: docs/reference_valve.md); the
+    tests below are about that table."""
+    assert config.REFERENCE_LUT.is_file(), f"{config.REFERENCE_LUT}: the committed reference LUT is missing"
+    assert lutfile.file_attribute(config.REFERENCE_LUT, "cfd_hash") == DERIVED_HASH == "b214825409b5"
 
 VG32_60C, VG46_30C = 15.2e-6, 75.3e-6  # m2/s, docs/reference_valve.md (ISO 3448 + ASTM D341)
 

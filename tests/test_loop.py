@@ -276,8 +276,7 @@ def test_an_effect_the_tables_uncertainty_hides_is_named_against_the_instruments
     from valvelut.lumped import commands
 
     ref = config.load()
-    if not Path(config.REFERENCE_LUT).is_file():
-        pytest.skip("reference LUT not built")
+    assert Path(config.REFERENCE_LUT).is_file(), f"{config.REFERENCE_LUT}: the committed reference LUT is missing"
     m = commands.load_model(SimpleNamespace(model="lut", lut=str(config.REFERENCE_LUT), clamp=False), ref)
     q = np.linspace(10.0, 65.0, 40) * steady.LPM
     data, _ = synth.generate(ref, m, "back_pressure", 3e10, mode="held-stroke", q=q, noise=NOISE,

@@ -130,14 +130,12 @@ def test_loop_on_a_lut_file_with_holes(tmp_path, capsys):
     assert sm["degree_loo_chi2_per_point"][str(sm["degree"])] == min(sm["degree_loo_chi2_per_point"].values())
 
 
-@pytest.mark.skipif(not config.REFERENCE_LUT.is_file(), reason="reference LUT not built")
 def test_seed_table_with_the_reference_lut(tmp_path):
     """The committed reference run (reports/loop_dalla_vedova): held stroke; the stroke offset is the
     effect the data point to (selected, or the best partial candidate when the table leaves a residual
     it cannot explain - then the report says unexplained, never a confident wrong answer)."""
-    valve = lutfile.read(config.REFERENCE_LUT, allow_holes=True).valve
-    if valve["geometry"] != config.load()["geometry"]:
-        pytest.skip("the reference LUT was computed for another geometry than cases/reference_prv.toml (being rebuilt)")
+    valve = lutfile.read(config.REFERENCE_LUT, allow_holes=True).valve  # the committed table: it must be there
+    assert valve["geometry"] == config.load()["geometry"], "the committed reference LUT is of another geometry"
     rep_path = tmp_path / "rep.json"
     assert main(["loop", "--measured", SEED, "--fill", "linear", "--report", str(rep_path)]) == 0
     rep = json.loads(rep_path.read_text())

@@ -69,8 +69,7 @@ def test_reference_valve_step_response_noise_only_and_damping():
 
     ref = config.load()
     lut = Path(config.REFERENCE_LUT)
-    if not lut.is_file():
-        pytest.skip("reference LUT not built")
+    assert lut.is_file(), f"{lut}: the committed reference LUT is missing"
 
     from types import SimpleNamespace
 

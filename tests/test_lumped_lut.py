@@ -41,10 +41,7 @@ def lut_path(tmp_path_factory):
     cfg = config.load(overrides=OLD_SWEEP)
     m = AnalyticForceModel(cfg)
     path = tmp_path_factory.mktemp("lut") / "analytic.h5"
-    try:
-        lutmod.write(path, analytic_points(cfg, m), cfg)
-    except Exception as exc:  # the LUT writer's point schema may have moved on
-        pytest.skip(f"valvelut.pipeline.lut.write refused synthetic points: {exc}")
+    lutmod.write(path, analytic_points(cfg, m), cfg)  # a refused point schema fails every test of the module
     return path
 
 
@@ -118,9 +115,9 @@ def test_simulate_cli_with_lut(lut_path, tmp_path, capsys):
     assert rc == 0, err
 
 
-@pytest.mark.skipif(not config.REFERENCE_LUT.is_file(), reason="reference LUT not produced yet")
 def test_reference_lut_characteristic():
-    """When luts/reference_prv.h5 exists: the default simulate path, direct = pseudo-dynamic."""
+    """The committed luts/reference_prv.h5: the default simulate path, direct = pseudo-dynamic."""
+    assert config.REFERENCE_LUT.is_file(), f"{config.REFERENCE_LUT}: the committed reference LUT is missing"
     cfg = config.load(overrides=OLD_SWEEP)
     lm = LutForceModel(lutfile.read(config.REFERENCE_LUT), clamp=True)
     for q in (30.0, 49.6):

@@ -214,8 +214,8 @@ def test_round_trip_property(tmp_path, values, ns, nd):
 # ----------------------------------------------------------------------------- xarray / CF
 
 def test_xarray_opens_with_units(lut_file, holey_file):
-    xr = pytest.importorskip("xarray")
-    pytest.importorskip("h5netcdf")
+    import xarray as xr
+    import h5netcdf  # noqa: F401 - the engine xarray opens the LUT with
     with xr.open_dataset(lut_file, engine="h5netcdf") as ds:
         assert ds.sizes["stroke"] == 6 and ds.sizes["pressure_drop"] == 4
         assert "stroke" in ds.coords and "pressure_drop" in ds.coords
@@ -543,7 +543,7 @@ def test_export_csv_with_holes(holey_file, tmp_path):
 
 
 def test_export_mat(holey_file, tmp_path):
-    sio = pytest.importorskip("scipy.io")
+    import scipy.io as sio
     lut = lutfile.read(holey_file, fill="linear")
     out = lutexport.export(lut, "mat", tmp_path / "t.mat")
     m = sio.loadmat(out, squeeze_me=True, struct_as_record=False)
@@ -629,10 +629,6 @@ def test_cli_export_needs_format(lut_file, tmp_path):
 
 def test_through_valvelut_cli(holey_file, tmp_path, capsys):
     from valvelut import cli
-    try:
-        cli.build_parser()
-    except ImportError as exc:  # another module of the CLI still being written
-        pytest.skip(f"valvelut.cli not importable yet: {exc}")
     assert cli.main(["inspect", str(holey_file)]) == 0
     assert "22/24 converged" in capsys.readouterr().out
     assert cli.main(["export", str(holey_file), "--format", "csv", "-o", str(tmp_path / "o.csv")]) == 2
@@ -656,8 +652,8 @@ def test_numpy_values_in_cfg_and_points(tmp_path, cfg):
 
 def test_xarray_matches_read_everywhere(holey_file):
     """Every table opens in xarray on the LUT's coordinates with the values, units and flags of read()."""
-    xr = pytest.importorskip("xarray")
-    pytest.importorskip("h5netcdf")
+    import xarray as xr
+    import h5netcdf  # noqa: F401 - the engine xarray opens the LUT with
     lut = lutfile.read(holey_file, allow_holes=True)
     with xr.open_dataset(holey_file, engine="h5netcdf") as ds:
         np.testing.assert_array_equal(ds["stroke"].values, lut.stroke)
@@ -689,7 +685,7 @@ def test_xarray_matches_read_everywhere(holey_file):
 
 def test_export_mat_companion_structs(lut_file, tmp_path):
     """The .mat has one units and one long_names entry per variable, status codes and provenance."""
-    sio = pytest.importorskip("scipy.io")
+    import scipy.io as sio
     lut = lutfile.read(lut_file)
     m = sio.loadmat(lutexport.export(lut, "mat", tmp_path / "t.mat"), squeeze_me=True, struct_as_record=False)
     variables = [k for k in m if not k.startswith("__") and k not in ("units", "long_names", "status_codes",
@@ -708,9 +704,8 @@ def test_export_mat_companion_structs(lut_file, tmp_path):
 REFERENCE_LUT = REPO / "luts" / "reference_prv.h5"
 
 
-@pytest.mark.skipif(not REFERENCE_LUT.is_file(), reason="luts/reference_prv.h5 not produced yet")
 def test_reference_lut_inspect_xarray_export(tmp_path):
-    xr = pytest.importorskip("xarray")
+    import xarray as xr
     lut = lutfile.read(REFERENCE_LUT, allow_holes=True)
     text = lutexport.summary(lut)
     assert "reference_prv" in text and "OpenFOAM" in text
@@ -721,7 +716,6 @@ def test_reference_lut_inspect_xarray_export(tmp_path):
     lutexport.export(lut, "mat", tmp_path / "ref.mat")
 
 
-@pytest.mark.skipif(not REFERENCE_LUT.is_file(), reason="luts/reference_prv.h5 not produced yet")
 def test_reference_lut_uncertainty_is_its_budget_and_covers_the_finer_mesh():
     """The committed table's uncertainty is the quadrature sum of its terms (iterative, mesh, imbalance,
     start path, model form: valvelut.pipeline.lut.uncertainty_budget), and where the valve's finer mesh was run

@@ -130,7 +130,6 @@ def test_cli_inspect_plot(holey, tmp_path, capsys):
     assert capsys.readouterr().err.count("\n") == 1
 
 
-@pytest.mark.skipif(not REFERENCE_LUT.is_file(), reason="luts/reference_prv.h5 not produced yet")
 def test_plot_reference_lut(tmp_path):
     """The two busiest figures on the real table (all four: test_cli_inspect_plot, docs/figures)."""
     lut = lutfile.read(REFERENCE_LUT, allow_holes=True)

@@ -14,7 +14,7 @@ from valvelut.pipeline import foam
 from valvelut.errors import ValveLutError
 
 pytestmark = [pytest.mark.cfd, pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")]
-pytest.importorskip("pyvista")
+import pyvista  # noqa: F401,E402 - a dependency: a missing one fails, not skips
 from valvelut.pipeline import render  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
@@ -81,7 +81,11 @@ def test_section_in_mm_mirrored_gauge_bar(case):
     assert np.median(p[:n][inlet]) == pytest.approx(DP / 1e5, rel=0.02)
     outlet = pts[:n, 1] > 0.999 * g["chamber_length"] * 1e3
     assert abs(np.median(p[:n][outlet])) < 0.02 * DP / 1e5
-    assert np.all(np.asarray(poly.point_data["U_mag"]) >= 0)
+    u = np.asarray(poly.point_data["U_mag"])
+    np.testing.assert_array_equal(u[:n], u[n:])  # mirrored like p
+    # |U| of the full vector: at least the in-plane speed, and a flow runs (the jet through the gap)
+    u_rz = np.linalg.norm(np.asarray(poly.point_data["U_rz"]), axis=1)
+    assert np.all(u >= u_rz * (1 - 1e-9)) and u.max() > 1.0
 
 
 def test_gap_window_holds_the_gap(case):

@@ -12,7 +12,7 @@ import pytest
 import valvelut.config
 from valvelut.pipeline import foam, geometry, snappy
 
-trimesh = pytest.importorskip("trimesh")
+import trimesh  # noqa: E402 - a dependency: a missing one fails, not skips
 
 
 @pytest.fixture(scope="module")

@@ -369,8 +369,7 @@ def test_turbulence_rule_matches_where_laminar_settles():
     import json
 
     path = study.REPORT_DIR / "models.json"
-    if not path.is_file():
-        pytest.skip("no model study results")
+    assert path.is_file(), f"{path}: the committed laminar/SST comparison is missing"
     rows = study.model_rule_check(json.loads(path.read_text()))
     assert len(rows) >= 4
     for r in rows:
@@ -394,8 +393,7 @@ def test_turbulence_rule_thresholds():
 def test_lut_carries_cavitation_and_mesh_uncertainty(tmp_path):
     from valvelut.pipeline import lut
 
-    if "cavitation" not in lutfile.TABLES:
-        pytest.skip("LUT without the cavitation table")
+    assert "cavitation" in lutfile.TABLES
     cfg = valvelut.config.apply_overrides(valvelut.config.load(), {"sweep.strokes": [0.1e-3, 0.5e-3],
                                                                     "sweep.pressure_drops": [6e5, 12e5]})
     pts = []
