@@ -3,7 +3,7 @@ nothing with the workflow itself, and print the wall time and the per-case times
 
     .venv/bin/python bench/bench_sweep.py                                  # reference valve, 2 cores
     .venv/bin/python bench/bench_sweep.py --set solver.initial_fields=rest # every case from rest
-    .venv/bin/python bench/bench_sweep.py --set mesh.refinement=1.4142135623730951 --lut /tmp/b.h5
+    .venv/bin/python bench/bench_sweep.py --set mesh.refinement=1.4142135623730951 --lut b.h5
 
 It writes the valve (with the ``--set`` overrides) into a fresh work folder (default
 ``results/bench_sweep``, removed first: no mesh, no case, nothing cached), runs ``valvelut run

@@ -1,4 +1,4 @@
-"""``valvelut inspect LUT [--json] [--plot DIR]``, ``valvelut export LUT --format mat|csv -o FILE`` and
+"""``valvelut inspect LUT [--json] [--plot DIR] [--compare OLD]``, ``valvelut export LUT --format mat|csv -o FILE`` and
 ``valvelut fields CASE_DIR --out PNG [--field p|U|wall]`` (pictures of one CFD case, :mod:`valvelut.pipeline.render`).
 
 ``valvelut/cli.py`` calls :func:`register` with its argparse sub-parsers object; each
@@ -25,6 +25,9 @@ def register(subparsers) -> None:
                                                 "force.png (axial and flow force vs stroke with the seed formulas), "
                                                 "jet_angle.png (with the 69 deg von Mises line), uncertainty.png "
                                                 "(status and uncertainty maps, failed points marked)")
+    p.add_argument("--compare", metavar="OLD", help="instead of the summary, how LUT differs from the LUT file OLD: "
+                                                   "axes, largest relative difference of cd and force_axial over "
+                                                   "the common grid, cfd hash, git commit and dirty flag")
     p.set_defaults(func=cmd_inspect)
 
     p = subparsers.add_parser("export", help="export a LUT as CSV (long form) or MAT (Simulink n-D Lookup Table)",
@@ -57,7 +60,12 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     from valvelut import lutexport, lutfile  # h5py: only when the command runs
 
     table = lutfile.read(args.lut, allow_holes=True)
-    if getattr(args, "json", False):
+    if getattr(args, "compare", None):
+        from valvelut import lutcompare
+
+        diff = lutcompare.compare(table, lutfile.read(args.compare, allow_holes=True))
+        print(json.dumps(diff, indent=2) if getattr(args, "json", False) else lutcompare.text(diff))
+    elif getattr(args, "json", False):
         print(json.dumps(lutexport.summary_dict(table), indent=2, sort_keys=False))
     else:
         print(lutexport.summary(table))

@@ -72,7 +72,9 @@ class Plan:
         return f"{self.stroke_dir(ix)}/dp{tag(jp)}"
 
     def default_lut(self) -> str:
-        return f"luts/{self.name}.h5"
+        """``results/<name>/<name>.h5``: where the workflow writes the LUT unless told otherwise (untracked:
+        a run never touches the committed ``luts/<name>.h5``; ``valvelut inspect NEW --compare OLD``)."""
+        return f"{self.results}/{self.name}.h5"
 
     # ---------------------------------------------------------------------- the sweep
     @property

@@ -1,8 +1,9 @@
 """The table provider that computes tables on demand: the workflow run for the valve asked about.
 
 :class:`WorkflowTables` implements :class:`valvelut.tables.TableProvider` for the lumped side:
-``table_for(cfg)`` returns the table of ``cfg``'s flow path from ``luts/<name>-<cfd hash>.h5``
-under its working folder when it was made before, else it writes ``cfg`` as a valve file, runs
+``table_for(cfg)`` returns the table of ``cfg``'s flow path from its working folder when it was made
+before (the committed ``luts/<name>.h5``, the workflow's ``results/<name>/<name>.h5`` or an on-demand
+``luts/<name>-<cfd hash>.h5``), else it writes ``cfg`` as a valve file, runs
 the Snakemake workflow for it (:func:`valvelut.pipeline.workflow.run_workflow`: geometry, meshes,
 the OpenFOAM sweep, post-processing, the LUT) and reads the table it wrote.  Only the sections
 the CFD depends on (fluid, geometry, sweep, mesh, solver: the cfd hash) decide whether a table can
@@ -32,11 +33,13 @@ class WorkflowTables:
         return self.workdir / "luts" / f"{cfg['valve']['name']}-{config.cfd_hash(cfg)}.h5"
 
     def existing(self, cfg: dict) -> Path | None:
-        """A table already made for ``cfg``'s CFD sections: ``luts/<name>.h5`` (what ``valvelut run``
-        writes) when its cfd hash is ``cfg``'s, else :meth:`path_for` when it exists."""
-        default = self.workdir / "luts" / f"{cfg['valve']['name']}.h5"
-        if default.is_file() and lutfile.file_attribute(default, "cfd_hash") == config.cfd_hash(cfg):
-            return default
+        """A table already made for ``cfg``'s CFD sections: the committed ``luts/<name>.h5``, else
+        ``results/<name>/<name>.h5`` (what ``valvelut run`` writes), when its cfd hash is ``cfg``'s, else
+        :meth:`path_for` when it exists."""
+        name = cfg["valve"]["name"]
+        for default in (self.workdir / "luts" / f"{name}.h5", self.workdir / "results" / name / f"{name}.h5"):
+            if default.is_file() and lutfile.file_attribute(default, "cfd_hash") == config.cfd_hash(cfg):
+                return default
         out = self.path_for(cfg)
         return out if out.is_file() else None
 

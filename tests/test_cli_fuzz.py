@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-
 from test_fuzz import csv_documents, set_items, toml_documents, values
+
 from valvelut import cli, config
 
 CHEAP = settings(max_examples=60, deadline=None, derandomize=True,

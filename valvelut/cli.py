@@ -200,7 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run the whole workflow (Snakemake) for a valve")
     p.add_argument("--valve")
-    p.add_argument("--lut", help="where to write the LUT (default luts/<name>.h5)")
+    p.add_argument("--lut", help="where to write the LUT (default results/<name>/<name>.h5; the "
+                                           "committed luts/<name>.h5 is never written)")
     p.add_argument("--cores", type=int, default=2)
     p.add_argument("--directory", help="working directory for results (default: the repository)")
     p.add_argument("-n", "--dry-run", action="store_true")

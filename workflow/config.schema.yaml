@@ -14,7 +14,7 @@ properties:
     default: cases/reference_prv.toml
   lut:
     type: [string, "null"]
-    description: where the LUT (HDF5) is written; empty (or lut= on the command line) = luts/<valve name>.h5
+    description: where the LUT (HDF5) is written; empty (or lut= on the command line) = results/<valve name>/<valve name>.h5 (the committed luts/<valve name>.h5 is never written)
     default: ""
   q_lpm:
     type: array

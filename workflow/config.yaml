@@ -3,7 +3,7 @@
 # an unknown key or a wrong type is an error.
 # valve: the valve definition (TOML, validated by valvelut.config)
 valve: cases/reference_prv.toml
-# lut: where the LUT is written; empty = luts/<valve name>.h5
+# lut: where the LUT is written; empty = results/<valve name>/<valve name>.h5 (never the committed luts/)
 lut: ""
 # q_lpm: flows [l/min] of the steady characteristic printed at the end; [auto]: four flows whose
 # steady points lie inside the valve's table (valvelut simulate --q-lpm auto), for any valve
