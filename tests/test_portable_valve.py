@@ -10,6 +10,11 @@ from valvelut.cli import main
 from valvelut.errors import DataFileError
 
 
+def _no_warning(err: str) -> bool:
+    """stderr holds only notes (the LUT's cavitation note, ...): no warning, no error."""
+    return all(ln.startswith("valvelut: note: ") for ln in err.strip().splitlines())
+
+
 @pytest.fixture
 def copied(tmp_path):
     """cases/reference_prv.toml copied alone into a fresh folder (its studies stay behind)."""
@@ -39,7 +44,7 @@ def test_a_copied_valve_file_simulates_the_same_numbers(copied, capsys):
     original = capsys.readouterr().out
     assert main(["simulate", "--valve", str(copied), "--q-lpm", "20"]) == 0
     cap = capsys.readouterr()
-    assert cap.err == "" and cap.out == original
+    assert _no_warning(cap.err) and cap.out == original
     row = dict(zip(*[line.split(",") for line in cap.out.strip().splitlines()]))
     assert float(row["p_bar"]) == pytest.approx(8.2967, abs=5e-4) and row["status"] == "open"
 

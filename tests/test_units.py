@@ -14,6 +14,11 @@ from valvelut.errors import ConfigError
 CASES = sorted(paths.cases_dir().glob("*.toml"))
 
 
+def _no_warning(err: str) -> bool:
+    """stderr holds only notes (the LUT's cavitation note, ...): no warning, no error."""
+    return all(ln.startswith("valvelut: note: ") for ln in err.strip().splitlines())
+
+
 def _set(item: str):
     """The resolved value of one --set item on the reference valve."""
     section, name, _ = config.parse_set(item)
@@ -136,7 +141,7 @@ def test_bare_outlet_pressure_2_is_2_pa_with_a_warning(capsys):
     cap = capsys.readouterr()
     row = dict(zip(*[line.split(",") for line in cap.out.strip().splitlines()]))
     assert float(row["p_out_bar"]) == pytest.approx(2e-5, rel=1e-9)
-    assert cap.err.strip().splitlines() == [
+    assert [ln for ln in cap.err.strip().splitlines() if not ln.startswith("valvelut: note: ")] == [
         "valvelut: warning: outlet.pressure = 2 Pa: did you mean 2 bar? (a bare --set value is SI; give the unit: "
         "--set outlet.pressure=2bar)"]
 
@@ -146,7 +151,7 @@ def test_outlet_pressure_2bar_is_2_bar_on_top_of_the_same_drop(capsys):
     base = dict(zip(*[line.split(",") for line in capsys.readouterr().out.strip().splitlines()]))
     assert main(["simulate", "--set", "outlet.pressure=2bar", "--q-lpm", "20"]) == 0
     cap = capsys.readouterr()
-    assert cap.err == ""
+    assert _no_warning(cap.err)
     row = dict(zip(*[line.split(",") for line in cap.out.strip().splitlines()]))
     assert float(row["p_out_bar"]) == pytest.approx(2.0, rel=1e-12)
     assert float(row["dp_bar"]) == pytest.approx(float(base["dp_bar"]), rel=1e-6)

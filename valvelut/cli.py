@@ -185,10 +185,11 @@ def cmd_run(args) -> int:
     check_output_dir("--directory", args.directory)
     check_output_file("--lut", args.lut, (".h5", ".hdf5"))
     workdir = Path(args.directory).resolve() if args.directory else root
+    valve = Path(args.valve).resolve() if args.valve else config.REFERENCE_VALVE
+    config.check_study_files(config.load(valve), valve)  # a bad valve leaves no new folder behind
     if not workdir.is_dir():  # a new working folder: made here (snakemake runs inside it)
         workdir.mkdir(parents=True)
         print(f"valvelut: note: created the working folder {workdir}", file=sys.stderr)
-    valve = Path(args.valve).resolve() if args.valve else config.REFERENCE_VALVE
     return run_workflow(valve, workdir, cores=args.cores, lut=Path(args.lut) if args.lut else None,
                         dry_run=args.dry_run, extra=args.snakemake_args)
 
