@@ -130,6 +130,7 @@ def test_snappy_quarter_mesh_builds_and_a_closed_gap_is_a_one_line_error(cfg, tm
 
 
 @pytest.mark.cfd
+@pytest.mark.slow  # over a minute: the default run stays within 15 minutes (README)
 @pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")
 def test_3d_quarter_and_wedge_through_the_same_set_up_and_post_processing(tmp_path):
     """The 3-D path end to end on a small mesh (`valvelut study snappy` without the CLI): snappyHexMesh

@@ -258,6 +258,7 @@ LOCAL_CLUSTER_TINY = {**TINY, "sweep": {**TINY["sweep"], "pressure_drops": [8e5]
 
 
 @pytest.mark.cfd
+@pytest.mark.slow  # over a minute: the default run stays within 15 minutes (README)
 def test_local_cluster_profile_submits_every_job_through_the_scheduler_scripts(tmp_path):
     """The tiny workflow (2 strokes x 1 dp) with --profile profiles/local-cluster up to the LUT and its
     plots (the characteristic needs >= 2 pressure drops): every job went through
@@ -281,6 +282,7 @@ def test_local_cluster_profile_submits_every_job_through_the_scheduler_scripts(t
 
 
 @pytest.mark.cfd
+@pytest.mark.slow  # over a minute: the default run stays within 15 minutes (README)
 def test_killed_workflow_resumes_without_recomputing_and_gives_the_same_lut(tiny_run, tmp_path):
     """kill -9 the whole workflow (process group) mid-sweep, run again: finished cases are kept and
     the LUT equals the one of the uninterrupted run."""
