@@ -52,10 +52,10 @@ from valvelut import flags as vflags
 from valvelut.errors import CaseFailedError, ValveLutError
 from valvelut.io import atomic_write, check_output_file
 
-from . import forces, inputs, lutflags, plots, stability, steady, transient
+from . import forces, inputs, lutflags, plausible, plots, stability, steady, transient
 from .forces import load_model, query_marks
-from .tableflows import table_flows
 from .steady import BAR, LPM, MM  # one place for the CLI units
+from .tableflows import table_flows
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
@@ -129,6 +129,7 @@ def cmd_simulate(args) -> int:
         q = [round(v / LPM, 4) for v in table_flows(cfg, model)]
     else:
         q = parse_floats(args.q_lpm, "--q-lpm", positive=True)
+        plausible.check_command_flows(cfg, model, q)
     ch = steady.characteristic(cfg, model, [v * LPM for v in q], direction=args.direction, method=args.method)
     rows = ch.rows()
     if args.band:
@@ -282,7 +283,9 @@ def cmd_transient(args) -> int:
     model = load_model(args, cfg)
     if args.q_lpm is not None:
         auto = 1.1 * steady.saturation_flow(cfg, model, "up") if args.input == "sweep" else None
-        sig = _signal(args.input, parse_floats(args.q_lpm, "--q-lpm"), LPM, args.t_start, args.t_ramp, auto)
+        qs = parse_floats(args.q_lpm, "--q-lpm")
+        plausible.check_command_flows(cfg, model, qs)
+        sig = _signal(args.input, qs, LPM, args.t_start, args.t_ramp, auto)
         kw = {"q_in": sig}
     else:
         sig = _signal(args.input, parse_floats(args.p_bar, "--p-bar"), 1e5, args.t_start, args.t_ramp)
@@ -337,7 +340,9 @@ def cmd_stability(args) -> int:
     model = load_model(args, cfg)
     out = {"points": []}
     lines, problems = [], []
-    for q in parse_floats(args.q_lpm, "--q-lpm"):
+    qs = parse_floats(args.q_lpm, "--q-lpm")
+    plausible.check_command_flows(cfg, model, qs)
+    for q in qs:
         st = steady.solve(cfg, model, q * LPM)  # no linearisation about a point that is not a steady state
         if st.status in PROBLEMS:
             problems.append(f"q={q:g} l/min: steady point {st.status}: {st.reason}")

@@ -85,7 +85,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from valvelut import config as vconfig
+from valvelut import paths
 from valvelut.errors import DataFileError, OutOfTableError, ValveLutError
 from valvelut.tables import FileTables
 from valvelut.valve import Valve
@@ -609,13 +609,13 @@ def load_model(args, cfg: dict):
 
     The table comes from ``args.tables`` (a :class:`valvelut.tables.TableProvider` the command line
     injects: ``--lut auto`` computes a missing table with the workflow), else from the file ``--lut``
-    (default: the reference LUT), refused when it was computed for another geometry.  ``args.fill``
+    (default: the committed ``luts/<valve.name>.h5``, else the reference LUT), refused when it was computed for another geometry.  ``args.fill``
     (nearest / linear) fills failed CFD points along the stroke."""
     if getattr(args, "model", "lut") == "analytic":
         return AnalyticForceModel(cfg)
     tables = getattr(args, "tables", None)
     if tables is None:
-        path = Path(args.lut) if args.lut else vconfig.REFERENCE_LUT
+        path = Path(args.lut) if args.lut else paths.committed_lut(cfg["valve"]["name"])
         if not path.is_file():
             raise DataFileError(f"{path}: LUT file not found (use --lut FILE or --model analytic)")
         tables = FileTables(path)

@@ -356,3 +356,30 @@ def flag_note(f: dict, n_points: int) -> str:
     k = sum(f["points_flagged"])
     return (f"{f['flag']} flagged at {f['table_flagged']} of {f['table_points']} table points; the data's operating "
             f"points use {f['used_flagged']} of them ({k} of {n_points} points read a flagged cell; {f['meaning']})")
+
+
+def check_command_flows(cfg: dict, model, q_lpm, option: str = "--q-lpm") -> None:
+    """Inlet flows a command was given [l/min], before computing: none may exceed ``FLOW_MARGIN`` x what
+    the valve passes fully open (poppet.stroke_max) at the largest plausible pressure (the envelope's
+    max_inlet_pressure x pressure_margin, the table's range, else ``P_FREE`` x the cracking pressure), the
+    model's orifice law: such a flow is a unit slip (m3/s, l/s given as l/min) or another valve, and would
+    only give a saturated valve at a pressure far outside its envelope."""
+    q = np.asarray(list(q_lpm), float) * LPM
+    if not q.size:
+        return
+    lim = limits(cfg, model, clamp=True)
+    p_cap = lim.p_hard
+    if not p_cap:
+        return
+    p_out = float(hydraulics.outlet_pressure(cfg, 0.0))
+    dp = max(p_cap - p_out, 1.0)
+    qfull = float(orifice_flow(model, cfg, np.array([lim.stroke_max]), np.array([dp]))[0])
+    if not (math.isfinite(qfull) and qfull > 0):
+        return
+    bad = q > FLOW_MARGIN * qfull
+    if bad.any():
+        i = int(np.argmax(q))
+        raise DataFileError(
+            f"{option}: {q[i] / LPM:g} l/min is {q[i] / qfull:.3g} x the {qfull / LPM:.4g} l/min this valve passes "
+            f"fully open (poppet.stroke_max {lim.stroke_max / MM:g} mm) even at {p_cap / BAR:.3g} bar, a generous "
+            f"bound on its inlet pressure ({lim.pressure_text()}); the option's unit is l/min")

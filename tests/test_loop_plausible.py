@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from valvelut import config
+from valvelut import config, paths
 from valvelut.cli import main
 from valvelut.errors import DataFileError, OutOfTableError, ValveLutError
 from valvelut.lumped import forces, plausible as P, synth
@@ -378,3 +378,34 @@ def test_cli_clamp_lists_the_rows_on_stderr_and_in_the_report(tmp_path, capsys):
     if f["used_flagged"]:
         assert f"valvelut: note: cavitation flagged at {f['table_flagged']} of 48 table points; the data's operating " \
                f"points use {f['used_flagged']} of them" in err
+
+
+# ----------------------------------------------------------------------------- command inputs
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "--model", "analytic", "--q-lpm", "40000"],
+    ["stability", "--q-lpm", "100000"],
+    ["transient", "--input", "constant", "--q-lpm", "1e5", "--t-end", "0.01"],
+])
+def test_a_command_flow_no_valve_can_pass_is_refused_before_computing(capsys, argv):
+    """`simulate --model analytic --q-lpm 40000` used to print a saturated valve at 1.2e6 bar, exit 0."""
+    line = _one_line_error(capsys, argv)
+    assert line.startswith("valvelut: error: --q-lpm: ") and "l/min this valve passes fully open" in line
+    assert "the option's unit is l/min" in line
+
+
+def test_a_large_but_possible_command_flow_is_computed(capsys):
+    """300 l/min on the reference valve (analytic): saturated at 67.5 bar, a real answer, not refused."""
+    assert main(["simulate", "--model", "analytic", "--q-lpm", "300"]) == 0
+    row = dict(zip(*[ln.split(",") for ln in capsys.readouterr().out.strip().splitlines()]))
+    assert row["status"] == "saturated" and float(row["p_bar"]) == pytest.approx(67.51821, rel=1e-6)
+
+
+@pytest.mark.parametrize("name", ["ball_check", "contour_poppet", "disc_nozzle_flapper", "multislope_regulator"])
+def test_an_example_valve_uses_its_own_committed_table_by_default(capsys, name):
+    """`simulate --valve cases/X.toml` without --lut reads luts/X.h5 (it used to read the reference LUT and
+    refuse it for another geometry)."""
+    valve = str(paths.cases_dir() / f"{name}.toml")
+    assert main(["simulate", "--valve", valve, "--q-lpm", "auto"]) == 0
+    rows = capsys.readouterr().out.strip().splitlines()
+    assert len(rows) == 5 and all(",cfd," in r for r in rows[1:])

@@ -12,7 +12,7 @@ import importlib
 
 LUMPED = "valvelut.lumped.commands"
 LOOP = "valvelut.lumped.loop.cli"
-LUT_HELP = ("LUT HDF5 (default: luts/reference_prv.h5); auto: the table the workflow computed for this valve's "
+LUT_HELP = ("LUT HDF5 (default: the committed luts/<valve.name>.h5, else luts/reference_prv.h5); auto: the table the workflow computed for this valve's "
             "flow path, computed now (OpenFOAM) when there is none")
 
 # defaults shown in the loop's options; the same values as valvelut.lumped.loop.thresholds.DEFAULT_ACCURACY

@@ -37,6 +37,14 @@ def reference_lut() -> Path:
     return _package_dir("luts") / "reference_prv.h5"
 
 
+def committed_lut(name: str) -> Path:
+    """The committed LUT of the valve named ``name`` (``luts/<name>.h5``: the reference valve and the
+    examples); the reference LUT when there is none (a command then refuses it for another geometry,
+    saying how to get the valve's own table)."""
+    path = _package_dir("luts") / f"{name}.h5"
+    return path if name and path.is_file() else reference_lut()
+
+
 def case_template() -> Path:
     """The OpenFOAM case template (``cases/template``: fvSchemes, fvSolution)."""
     return cases_dir() / "template"
