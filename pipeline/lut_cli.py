@@ -77,7 +77,13 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         from valvelut.lumped.forces import AnalyticForceModel  # the seed formulas drawn next to the table
         from valvelut.pipeline import plots
 
-        written = plots.plot_lut(table, args.plot, formula=AnalyticForceModel)
+        def seed(cfg, **kw):  # the seed formulas; von Mises' jet angle is a cone's: other families take theirs
+            f = cfg["forces"]
+            if cfg["geometry"].get("kind", "cone") != "cone" and f["jet_angle_model"] == "von_mises":
+                cfg = {**cfg, "forces": {**f, "jet_angle_model": "geometry"}}
+            return AnalyticForceModel(cfg, **kw)
+
+        written = plots.plot_lut(table, args.plot, formula=seed)
         print(f"wrote {len(written)} plots to {args.plot}: {', '.join(p.name for p in written)}", file=sys.stderr)
     return 0
 

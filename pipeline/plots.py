@@ -116,9 +116,18 @@ def save_figure(fig, path: str | Path) -> Path:
     return path
 
 
+def _ref_area(lut) -> str:
+    """The area the table's Cd refers to, short (LUT attribute ``cd_reference``; older tables: π d x)."""
+    ref = str(lut.attrs.get("cd_reference", "") or "pi*d*x")
+    short = ref.split(":")[0].strip()
+    return {"pi*d*x": "π d x", "pi*d_c*x": "π d_c x"}.get(short, short)
+
+
 def _seed_theta_label(model) -> str:
     if model.jet_angle == "von_mises":
         return "von Mises fit"
+    if model.jet_angle == "geometry":
+        return "the geometry's"
     return f"{math.degrees(model.jet_angle):.0f}°"
 
 
@@ -166,7 +175,7 @@ def plot_cd(lut, path: Path) -> Path:
     _failed_legend(ax, lut)
     extra = mark_flags(ax, lut, x_mm, cd, ok)
     ax.set_xlabel("stroke x [mm]")
-    ax.set_ylabel("discharge coefficient Cd [-]  (referred to A(x) = π d x)")
+    ax.set_ylabel(f"discharge coefficient Cd [-]  (referred to A(x) = {_ref_area(lut)})")
     ax.set_xlim(0, x_mm[-1] * 1.05)
     ax.grid(alpha=0.3)
     ax.legend(handles=ax.get_legend_handles_labels()[0] + extra, fontsize=8, loc="best")
@@ -227,7 +236,7 @@ def plot_force(lut, path: Path, formula=None) -> Path:
     a1.set_ylabel("axial fluid force on the poppet F [N]  (+ opens)")
     a1.set_title("axial force", fontsize=10)
     a2.set_ylabel("flow force F_flow = Δp·A_seat − F [N]")
-    a2.set_title(f"flow force (seed: Cd = {cd_seed:g}, θ = {theta_lbl}, A(x) = π d x)" if formula is not None
+    a2.set_title(f"flow force (seed: Cd = {cd_seed:g}, θ = {theta_lbl}, A(x) = {_ref_area(lut)})" if formula is not None
                  else "flow force", fontsize=10)
     ff_all = lut.tables["flow_force"][ok]
     ff_min = float(np.nanmin(ff_all)) if np.isfinite(ff_all).any() else 0.0
@@ -260,12 +269,19 @@ def plot_jet_angle(lut, path: Path, formula=None) -> Path:
         _mark_failed(ax, x_mm, ~ok[:, j], cols[j])
     ax.axhline(VON_MISES_DEG, color="tab:red", ls="--", lw=1.2, label="von Mises 69° (sharp edge, large opening)")
     xf = np.linspace(0.0, lut.stroke[-1] * 1.05, 120)
-    if formula is not None:
+    cone = cfg["geometry"].get("kind", "cone") == "cone"
+    if formula is not None and cone:
         vm = formula(cfg, jet_angle_deg="von_mises")
         ax.plot(xf * 1e3, np.degrees(vm.theta(xf)), ":", color="tab:red", lw=1.5,
                 label=f"von Mises fit (Simscape), clearance {vm.clearance * 1e6:g} µm")
+    elif formula is not None:  # von Mises' fit is a cone's: the family's own throat-normal angle instead
+        vm = formula(cfg, jet_angle_deg="geometry")
+        xg = xf[xf > 0]
+        ax.plot(xg * 1e3, np.degrees(vm.theta(xg)), ":", color="tab:red", lw=1.5,
+                label=f"{cfg['geometry']['kind']} geometry (throat normal)")
     beta = float(cfg["geometry"]["cone_half_angle_deg"])
-    ax.axhline(beta, color="0.5", ls="-.", lw=1, label=f"cone half angle β = {beta:g}°")
+    if cone:
+        ax.axhline(beta, color="0.5", ls="-.", lw=1, label=f"cone half angle β = {beta:g}°")
     _failed_legend(ax, lut)
     extra = mark_flags(ax, lut, x_mm, th, ok)
     ax.set_xlabel("stroke x [mm]")
