@@ -47,7 +47,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from valvelut import config, lutfile
+from valvelut import config, lutfile, paths
 from valvelut import flags as vflags
 from valvelut.errors import CaseFailedError, ValveLutError
 from valvelut.io import atomic_write, check_output_file
@@ -166,7 +166,7 @@ def _with_band(args, cfg: dict, rows: list[dict], q) -> list[dict]:
     if getattr(args, "model", "lut") == "analytic":
         raise ValveLutError("--band needs a LUT (its per-point uncertainty); the analytic model has none")
 
-    t = lutfile.read(Path(args.lut) if args.lut else config.REFERENCE_LUT)
+    t = lutfile.read(Path(args.lut) if args.lut else paths.committed_lut(cfg["valve"]["name"]))
     for name in ("uncertainty_cd", "uncertainty_force"):
         if name not in t.tables:
             raise ValveLutError(f"{t.path}: --band: the LUT has no {name} table")
@@ -174,6 +174,10 @@ def _with_band(args, cfg: dict, rows: list[dict], q) -> list[dict]:
                                    t.tables["force_axial"], BAND_COVERAGE * t.tables["uncertainty_cd"],
                                    BAND_COVERAGE * t.tables["uncertainty_force"], q, t.valve, args.direction,
                                    args.method)
+    bad = [r["q_lpm"] for r, ok in zip(rows, b["band_ok"]) if not ok]
+    if bad:
+        print(f"valvelut: warning: --band: no band at q = {', '.join(f'{v:g}' for v in bad)} l/min (a perturbed "
+              "characteristic did not converge there; p_band_bar, x_band_mm = nan)", file=sys.stderr)
     out = []
     for r, dp_, dx in zip(rows, b["p_band"], b["x_band"]):
         r = dict(r)

@@ -301,12 +301,17 @@ def characteristic_band(cfg: dict, stroke, dp, cd, force, u_cd, u_force, q_array
         m.law_perturbation = (sc, sf)  # below the first CFD stroke: the near-closed law's own band
         return characteristic(cfg, m, q_array, direction, method)
 
+    settled = ("open", "closed", "saturated")
     nom = char(0, 0)
     dps, dxs = np.zeros(len(nom.p)), np.zeros(len(nom.p))
+    ok = np.array([st in settled for st in nom.status])
     for sc in (-1, 1):
         for sf in (-1, 1):
             c = char(sc, sf)
             dps = np.maximum(dps, np.abs(c.p - nom.p))
             dxs = np.maximum(dxs, np.abs(c.x - nom.x))
+            ok &= np.array([st in settled for st in c.status])
+    # a band from a perturbed point that did not converge would only look like one: NaN, the caller says so
+    dps, dxs = np.where(ok, dps, np.nan), np.where(ok, dxs, np.nan)
     return {"q": np.asarray(nom.q), "p": np.asarray(nom.p), "x": np.asarray(nom.x), "p_band": dps, "x_band": dxs,
-            "status": list(nom.status)}
+            "status": list(nom.status), "band_ok": ok}

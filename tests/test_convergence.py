@@ -4,6 +4,7 @@ transients report ``not_converged`` / ``failed`` / ``truncated`` with a reason; 
 options that contradict each other are refused."""
 import csv
 import io
+import math
 
 import pytest
 
@@ -247,3 +248,22 @@ def test_transient_unused_and_cut_time_options_warn(capsys):
     assert rc == 0
     assert "valvelut: warning: the ramp ends at 0.21 s, after --t-end 0.05 s: the run stops before it ends" in err
     assert float(text.strip().splitlines()[-1].split(",")[0]) == 0.05
+
+
+def test_band_of_an_unconverged_point_is_nan_and_said(capsys, tmp_path):
+    """`--band` on a point whose (perturbed) characteristic did not converge gives no band (NaN) and a
+    warning, not the spread of unconverged answers."""
+    out = tmp_path / "b.csv"
+    rc, _, err = run_main(capsys, *ZERO_DAMPING[:-1], "1", "--band", "--keep-partial", "--out", str(out))
+    assert rc == 0
+    row = next(csv.DictReader(io.StringIO(out.read_text())))
+    assert row["status"] == "not_converged" and math.isnan(float(row["p_band_bar"]))
+    assert math.isnan(float(row["x_band_mm"]))
+    assert "valvelut: warning: --band: no band at q = 1 l/min" in err
+
+
+def test_band_of_converged_points_is_finite(capsys):
+    rc, text, _ = run_main(capsys, "simulate", "--q-lpm", "20,40", "--band")
+    assert rc == 0
+    rows = list(csv.DictReader(io.StringIO(text)))
+    assert [float(r["p_band_bar"]) for r in rows] == pytest.approx([0.0503, 0.1492], abs=2e-4)
