@@ -500,6 +500,7 @@ def _internal(path: Path) -> np.ndarray:
 
 
 @pytest.mark.cfd
+@pytest.mark.slow  # 25-40 s: the default run stays within 15 minutes (README)
 def test_case_initialised_from_previous_dp_is_scaled_and_reaches_the_settled_state(disc_mesh, tmp_path):
     """solver.initial_fields = previous_dp: the 12 bar case starts from the 8 bar solution with p - p_out
     scaled by 12/8 and U by sqrt(12/8) exactly, no ramp.  It stops (mean rule) within 0.2 % of the state a

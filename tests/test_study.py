@@ -722,6 +722,7 @@ def test_transient_settings_are_refused_before_any_case_runs(tmp_path):
 
 
 @pytest.mark.cfd
+@pytest.mark.slow  # 25-40 s: the default run stays within 15 minutes (README)
 def test_transient_laminar_time_mean_stays_on_the_steady_solution_where_one_exists(tmp_path):
     """A real pimpleFoam run on a small wedge at a low gap Reynolds number (~170), where the steady
     laminar iteration converges: started from that solution, the transient settles within 0.1 ms and
