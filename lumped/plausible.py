@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from valvelut import flags as vflags
 from valvelut.errors import DataFileError, OutOfTableError
 from valvelut.valve import Valve
 
@@ -321,33 +322,28 @@ def refuse_outside(model, x, dp, rows, src: str) -> None:
 def lut_flags_at(model, points) -> list[dict]:
     """The LUT's physics flags (:data:`PHYSICS_FLAGS`, e.g. cavitation) at the table points a list of
     operating points ``[(x, dp), ...]`` (true stroke [m], drop [Pa] at the model's fluid) read: for each
-    flag present in the table, ``{"flag", "meaning", "table_points", "table_flagged", "used",
-    "used_flagged", "points_flagged"}`` with ``used`` the grid points of the cells the points fall in
-    (the first row for strokes below it, the edge cell outside), ``used_flagged`` how many of those
-    are flagged and ``points_flagged`` a 0/1 per point (its cell has a flagged corner).  [] for a model
-    without a table."""
+    flag the table sets, ``{"flag", "meaning", "table_points", "table_flagged", "used", "used_flagged",
+    "points_flagged"}`` with ``used`` the grid points of the cells the points fall in
+    (``valvelut.flags.cell_points``: the edge cell below the first stroke and outside), ``used_flagged``
+    how many of those are flagged and ``points_flagged`` a 0/1 per point (its cell has a flagged corner).
+    [] for a model without a table."""
     lut = getattr(model, "lut", None)
-    tables = getattr(lut, "tables", None) or {}
+    if lut is None or not hasattr(lut, "tables"):
+        return []
     pts = np.asarray(list(points), float).reshape(-1, 2)
+    scale = model.dp_scale() if hasattr(model, "dp_scale") else 1.0
+    masks = vflags.flag_masks(lut)
+    cells = vflags.cell_points(lut, pts[:, 0], pts[:, 1] * scale)
+    used = {(int(a), int(b)) for a, b in cells.reshape(-1, 2)}
     out = []
     for name, meaning in PHYSICS_FLAGS.items():
-        if name not in tables:
+        flag = masks.get(name)
+        if flag is None:
             continue
-        flag = np.asarray(tables[name]) > 0
-        xs, ps = np.asarray(lut.axes["stroke"], float), np.asarray(lut.axes["pressure_drop"], float)
-        scale = model.dp_scale() if hasattr(model, "dp_scale") else 1.0
-        i = np.clip(np.searchsorted(xs, pts[:, 0], side="right") - 1, 0, max(len(xs) - 2, 0))
-        j = np.clip(np.searchsorted(ps, pts[:, 1] * scale, side="right") - 1, 0, max(len(ps) - 2, 0))
-        below = pts[:, 0] < xs[0]
-        used, per = set(), []
-        for a, b, bl in zip(i, j, below):
-            rows = (int(a),) if bl else (int(a), min(int(a) + 1, len(xs) - 1))
-            cells = {(r, c) for r in rows for c in (int(b), min(int(b) + 1, len(ps) - 1))}
-            used |= cells
-            per.append(int(any(flag[c] for c in cells)))
         out.append({"flag": name, "meaning": meaning, "table_points": int(flag.size),
                     "table_flagged": int(np.count_nonzero(flag)), "used": len(used),
-                    "used_flagged": int(sum(1 for c in used if flag[c])), "points_flagged": per})
+                    "used_flagged": int(sum(1 for c in used if flag[c])),
+                    "points_flagged": flag[cells[..., 0], cells[..., 1]].any(axis=1).astype(int).tolist()})
     return out
 
 

@@ -259,7 +259,8 @@ def _flag_model(ref):
     cav = np.zeros((4, 4), int)
     cav[:, 3] = 1  # the largest drop cavitates at every stroke
     cav[3, 2] = 1
-    m.lut = types.SimpleNamespace(tables={"cavitation": cav}, axes={"stroke": xs, "pressure_drop": ps})
+    m.lut = types.SimpleNamespace(tables={"cavitation": cav}, stroke=xs, pressure_drop=ps, shape=cav.shape,
+                                  converged=np.ones(cav.shape, bool))
     return m
 
 
@@ -268,7 +269,7 @@ def test_lut_flags_at_counts_the_cells_the_points_read(ref):
     pts = [(0.2e-3, 2e5), (0.8e-3, 20e5), (0.05e-3, 2e5), (0.5e-3, 100e5)]
     (f,) = P.lut_flags_at(m, pts)
     assert f["flag"] == "cavitation" and f["table_points"] == 16 and f["table_flagged"] == 5
-    # cells: (0..1, 0..1); (2..3, 2..3); first row (0, 0..1); edge cell (1..2, 2..3)
+    # cells: (0..1, 0..1); (2..3, 2..3); below the first stroke: the first cell; edge cell (1..2, 2..3)
     assert f["used"] == 4 + 4 + 0 + 4 - 2  # the first-row points are in the first cell already; two shared
     assert f["points_flagged"] == [0, 1, 0, 1]
     assert f["used_flagged"] == 4  # (2,3), (3,2), (3,3), (1,3)

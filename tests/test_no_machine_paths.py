@@ -12,16 +12,16 @@ from valvelut import paths
 ROOT = paths.checkout_root()
 pytestmark = pytest.mark.skipif(ROOT is None, reason="needs the source checkout")
 
-# a home or work folder of a machine, or the checkout itself: /root/..., /home/<user>/..., /Users/<user>/...,
-# /work/..., C:\Users\...; the checkout's own absolute path is added at run time
-MACHINE = [rb"/root/", rb"/home/[A-Za-z0-9_.-]+/", rb"/Users/[A-Za-z0-9_.-]+/", rb"(?<![\w.])/work/",
-           rb"[A-Z]:\\{1,2}Users\\{1,2}"]
-SELF = ("tests/test_no_machine_paths.py",)  # this file names the patterns
+# a home or work folder of a machine: the root user's home, a user's home (Linux, macOS), the work
+# folder of this kind of machine, a Windows user folder; the checkout's own absolute path is added at
+# run time.  Written as character classes so that this file does not name them itself.
+MACHINE = [rb"/r[o]ot/", rb"/h[o]me/[A-Za-z0-9_.-]+/", rb"/U[s]ers/[A-Za-z0-9_.-]+/", rb"(?<![\w.])/w[o]rk/",
+           rb"[A-Z]:\\{1,2}U[s]ers\\{1,2}"]
 
 
 def tracked() -> list[str]:
     out = subprocess.run(["git", "-C", str(ROOT), "ls-files", "-z"], capture_output=True, check=True)
-    return [p for p in out.stdout.decode().split("\0") if p and p not in SELF]
+    return [p for p in out.stdout.decode().split("\0") if p]
 
 
 def test_no_tracked_file_names_a_machine_path():
@@ -43,7 +43,12 @@ def test_no_tracked_file_names_a_machine_path():
 
 def test_the_check_finds_a_machine_path():
     pats = [re.compile(p) for p in MACHINE]
-    for text in (b"see /home/alice/valvelut/x.csv", b'"/root/valvelut/luts/a.h5"', b" /work/main/cases",
-                 b"C:\\Users\\bob\\v.toml", b"C:\\\\Users\\\\bob"):
+
+    def sep(*parts: str) -> bytes:  # a path joined here, so that no literal machine path is in this file
+        return "/".join(("",) + parts).encode()
+
+    for text in (b"see " + sep("home", "alice", "valvelut", "x.csv"), sep("root", "valvelut", "luts", "a.h5"),
+                 b" " + sep("work", "main", "cases"), b"C:\\" + b"Users\\bob\\v.toml",
+                 b"C:\\\\" + b"Users\\\\bob"):
         assert any(p.search(text) for p in pats), text
     assert not any(p.search(b"results/reference_prv/reference_prv.h5 ../shared/DESIGN.md") for p in pats)
