@@ -328,7 +328,7 @@ def lut_flags_at(model, points) -> list[dict]:
     how many of those are flagged and ``points_flagged`` a 0/1 per point (its cell has a flagged corner).
     [] for a model without a table."""
     lut = getattr(model, "lut", None)
-    if lut is None or not hasattr(lut, "tables"):
+    if lut is None or not any(name in (getattr(lut, "tables", None) or {}) for name in PHYSICS_FLAGS):
         return []
     pts = np.asarray(list(points), float).reshape(-1, 2)
     scale = model.dp_scale() if hasattr(model, "dp_scale") else 1.0

@@ -410,3 +410,22 @@ def test_an_example_valve_uses_its_own_committed_table_by_default(capsys, name):
     assert main(["simulate", "--valve", valve, "--q-lpm", "auto"]) == 0
     rows = capsys.readouterr().out.strip().splitlines()
     assert len(rows) == 5 and all(",cfd," in r for r in rows[1:])
+
+
+def test_a_sprung_poppet_read_past_its_stop_is_at_the_stop_not_outside_the_table(ref, lut_model):
+    """Spring-mode data of the model itself whose stroke reading at the upper stop is a little past it
+    (sensor noise): the poppet is at the stop, where the table ends, so the loop runs without --clamp and
+    finds nothing; read as held (a spacer), the same point is outside the table."""
+    from valvelut.lumped import steady
+
+    q = np.array([20.0, 35.0, 50.0, 65.0]) * P.LPM
+    pts = [steady.solve(ref, lut_model, v) for v in q]
+    x = np.array([pt.x for pt in pts])
+    x[-1] = ref["poppet"]["stroke_max"] * 1.0005  # past the stop by the noise of a reading
+    d = Measured(q=q, p=np.array([pt.p for pt in pts]), x=x, rows=np.arange(2, 6), source="s.csv")
+    res = run_loop(d, lut_model, ref, mode="spring", clamp=False, loo="off")
+    assert res.report["selected"] is None
+    assert res.report["data_clamped"]["count"] == 0
+    with pytest.raises(OutOfTableError, match=r"s\.csv: line 5: the data point reads the table at stroke 1 mm, .* "
+                       r"outside its 0\.099\.\.1 mm"):
+        run_loop(d, lut_model, ref, mode="held-stroke", clamp=False, loo="off")

@@ -114,7 +114,7 @@ def run_steps(data: Measured, model, cfg0: dict, opts: LoopOptions, log) -> Loop
 
 def operating_points(prob: Problem, cfg0: dict) -> tuple[np.ndarray, np.ndarray]:
     """(true stroke, pressure drop) of each measured point, where the table is read at it: the measured
-    stroke less the declared sensor offset (without a stroke column the declared model's stroke at the
+    stroke less the declared sensor offset, within the stops unless it was held (without a stroke column the declared model's stroke at the
     measured flow, the table clamped quietly) and the measured inlet less the declared outlet pressure."""
     d = prob.data
     if d.has_x:
@@ -123,7 +123,12 @@ def operating_points(prob: Problem, cfg0: dict) -> tuple[np.ndarray, np.ndarray]
         with clamping(prob.model, "quiet"):
             x = prob.predict(cfg0)[1]
         prob.clear_cache()
-    xt = np.maximum(np.nan_to_num(np.asarray(Poppet.from_config(cfg0).true_stroke(x), float)), 0.0)
+    pop = Poppet.from_config(cfg0)
+    xt = np.maximum(np.nan_to_num(np.asarray(pop.true_stroke(x), float)), 0.0)
+    if prob.mode != "held-stroke":  # a sprung poppet is between its stops: a reading past one is the sensor's
+        # noise or zero (check_strokes bounds it), and the model reads the table there at the stop; a held
+        # stroke (spacer) is read where it was measured
+        xt = np.clip(xt, max(pop.stroke_min, 0.0), pop.stroke_max)
     dp = np.maximum(d.p - np.asarray(hydraulics.outlet_pressure(cfg0, d.q), float), 0.0)
     return xt, dp
 
