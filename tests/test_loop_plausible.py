@@ -11,17 +11,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SEED_DATA
 
 from valvelut import config, paths
 from valvelut.cli import main
 from valvelut.errors import DataFileError, OutOfTableError, ValveLutError
-from valvelut.lumped import forces, plausible as P, synth
+from valvelut.lumped import forces, synth
+from valvelut.lumped import plausible as P
+from valvelut.lumped.loop import run_loop
 from valvelut.lumped.loop.cli import check_loop_outputs as check_outputs
 from valvelut.lumped.loop.mode import classify_forces, detect_mode
 from valvelut.lumped.measured import Measured, read_csv
-from valvelut.lumped.loop import run_loop
 from valvelut.valve import Valve
-from conftest import SEED_DATA
 
 SEED = SEED_DATA / "prv_static_dalla_vedova.csv"
 LPM = 1 / 60000
