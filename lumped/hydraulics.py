@@ -116,6 +116,17 @@ def bulk_modulus(cfg: dict, p):
     return 1.0 / ((1.0 - a) / b + a / pabs)
 
 
+def node_capacity(vol: float, bulk: float, a0: float, patm: float, p: float) -> float:
+    """Capacity V / B_eff(p) [m3/Pa] of a liquid volume ``vol`` of bulk modulus ``bulk`` with the entrained air
+    fraction a0 at the atmospheric pressure patm (isothermal; scalar form of :func:`bulk_modulus`)."""
+    if a0 <= 0.0:
+        return vol / bulk
+    pabs = max(p + patm, 1e3)
+    va = a0 * patm / pabs
+    a = va / (1.0 - a0 + va)
+    return vol * ((1.0 - a) / bulk + a / pabs)
+
+
 class Hydraulics:
     """Scalar-fast constants of the hydraulic part (see module doc).
 
@@ -152,8 +163,4 @@ class Hydraulics:
         """Hydraulic capacity V / B_eff [m3/Pa] (scalar form of :func:`bulk_modulus`)."""
         if not self.air:
             return self.vol / self.b
-        a0, patm = self.a0, self.patm
-        pabs = max(p + patm, 1e3)
-        va = a0 * patm / pabs
-        a = va / (1.0 - a0 + va)
-        return self.vol * ((1.0 - a) / self.b + a / pabs)
+        return node_capacity(self.vol, self.b, self.a0, self.patm, p)

@@ -19,7 +19,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from . import contourfile, envelope, paths, studyfiles, units
+from . import contourfile, envelope, parts, paths, studyfiles, units
 from .errors import ConfigError
 from .io import atomic_write
 from .schema import CFD_SECTIONS, LA, SCHEMA, VALVE_FORMAT, B, C, F, I, L, P, Param, S, bounds_text, describe  # noqa: F401 - the declaration lives in valvelut.schema; config re-exports it
@@ -115,15 +115,20 @@ def resolve(raw: dict, source: str = "valve definition") -> dict:
         raise ConfigError(f"{source}: expected a table of sections, got {type(raw).__name__}")
     check_format(raw, source)
     cfg = defaults()
+    part_tables = {s: v for s, v in raw.items() if s not in SCHEMA and isinstance(v, dict) and "kind" in v}
     for section, values in raw.items():
+        if section in part_tables:
+            continue
         if section not in SCHEMA:
-            raise ConfigError(f"{source}: unknown section [{section}] (known: {', '.join(SCHEMA)})")
+            raise ConfigError(f"{source}: unknown section [{section}] (known: {', '.join(SCHEMA)}; a part of a "
+                              f"network is a table with a kind: {parts.kinds_text()})")
         if not isinstance(values, dict):
             raise ConfigError(f"{source}: [{section}] must be a table, got {values!r}")
         for key, value in values.items():
             if key not in SCHEMA[section]:
                 raise ConfigError(f"{source}: unknown key {section}.{key}")
             cfg[section][key] = _check_value(section, key, SCHEMA[section][key], value)
+    cfg["parts"] = parts.resolve_parts(part_tables, source, _check_value)
     _check_geometry(cfg, source, raw)
     envelope.check(cfg, source)
     envelope.derive_sweep(cfg, envelope.gap_of(cfg), source)
@@ -267,9 +272,12 @@ def _parse_set(item: str) -> tuple[str, str, Any, list]:
     key, _, text = item.partition("=")
     key = key.strip()
     section, _, name = key.partition(".")
-    if section not in SCHEMA or name not in SCHEMA[section]:
-        raise ConfigError(f"--set: unknown key {key!r}")
-    p = SCHEMA[section][name]
+    if section in SCHEMA and name in SCHEMA[section]:
+        p = SCHEMA[section][name]
+    else:  # a part's key (diaphragm.spring.stiffness): checked against the valve's parts in apply_overrides
+        p = next((q for kind in parts.PART_KINDS if (q := parts.param_of(kind, name.split("."))) is not None), None)
+        if section in SCHEMA or p is None:
+            raise ConfigError(f"--set: unknown key {key!r}")
     text = text.strip()
     bare: list = []
     if p.kind in (S, C):
@@ -313,7 +321,7 @@ def apply_overrides(cfg: dict, overrides: list[str] | dict, source: str = "--set
         items = []
         for key, value in overrides.items():
             section, _, name = key.partition(".")
-            if section not in SCHEMA or name not in SCHEMA[section]:
+            if (section not in SCHEMA or name not in SCHEMA[section]) and section not in cfg.get("parts", {}):
                 raise ConfigError(f"--set: unknown key {key!r}")
             items.append((section, name, value))
     else:
@@ -323,8 +331,25 @@ def apply_overrides(cfg: dict, overrides: list[str] | dict, source: str = "--set
     raw = copy.deepcopy(cfg)
     for name in envelope.derived_lists(cfg):  # a derived sweep list is derived again from the new values
         raw["sweep"][name] = []
+    partsraw = raw.pop("parts", {})
+    for pname, part in partsraw.items():
+        raw[pname] = part
     for section, name, value in items:
-        raw[section][name] = value
+        if section in SCHEMA:
+            raw[section][name] = value
+            continue
+        part = raw.get(section)
+        path = name.split(".")
+        if part is None or parts.param_of(part["kind"], path) is None:
+            kind = part["kind"] if part else None
+            raise ConfigError(f"--set: unknown key {section}.{name!r}" if part is None else
+                              f"--set: unknown key {section}.{name} (a {kind} part)")
+        target = part
+        for sub in path[:-1]:
+            target = target.setdefault(sub, {})
+        target[path[-1]] = value
+    for pname in partsraw:  # defaults that are nan (not set) are left out again, as in a file
+        raw[pname] = {k: v for k, v in raw[pname].items() if not (isinstance(v, float) and v != v)}
     try:
         out = resolve(raw, source)
     except ConfigError as exc:
@@ -337,6 +362,8 @@ def apply_overrides(cfg: dict, overrides: list[str] | dict, source: str = "--set
 def _bare_hint(section: str, name: str, value: Any, bare: list) -> str | None:
     """"outlet.pressure = 2 Pa: did you mean 2 bar? ..." for the first bare number of a ``--set`` item far
     outside the key's usual range, else None."""
+    if section not in SCHEMA:  # a part's key: no usual range is declared
+        return None
     key, p = f"{section}.{name}", SCHEMA[section][name]
     for v in bare:
         cand = units.likely_unit(key, v, p.unit)
@@ -395,10 +422,23 @@ def valve_toml(cfg: dict, header: list[str]) -> str:
     """A resolved config as valve-definition TOML (every parameter written out), ``header`` as comments."""
     lines = [f"# {h}" for h in header] + [""]
     for section, vals in cfg.items():
+        if section == "parts":
+            continue
         lines.append(f"[{section}]")
         for k, v in vals.items():
             lines.append(f"{k} = {_toml_value(v)}")
         lines.append("")
+    for name, part in cfg.get("parts", {}).items():  # a network's parts: [name] and its sub-tables
+        lines.append(f"[{name}]")
+        subs = {k: v for k, v in part.items() if isinstance(v, dict)}
+        lines += [f"{k} = {_toml_value(v)}" for k, v in part.items() if k not in subs
+                  and not (isinstance(v, float) and v != v)]
+        lines.append("")
+        for sub, vals in subs.items():
+            if vals:
+                lines.append(f"[{name}.{sub}]")
+                lines += [f"{k} = {_toml_value(v)}" for k, v in vals.items()]
+                lines.append("")
     return "\n".join(lines)
 
 

@@ -164,6 +164,15 @@ SCHEMA: dict[str, dict[str, Param]] = {
                                 "range from envelope.min_open_pressure / margin to envelope.max_inlet_pressure x "
                                 "margin, valvelut.envelope)", kind=L),
     },
+    "network": {
+        # a valve built from parts (valvelut.parts, docs/networks.md); empty keys: the relief valve of the sections above
+        "inlet": Param("", "", "network: the source part the commands drive (a pressure part: --p-bar, a flow_source: "
+                       "--q-lpm)", kind=S),
+        "outlet": Param("", "", "network: the node whose pressure is the regulated output (p_out)", kind=S),
+        "command": Param("", "", "network: the pressure part a hysteresis test sweeps (the command pressure)", kind=S),
+        "friction_part": Param("", "", "network: the moving part whose friction the hysteresis and stability analyses "
+                               "vary (empty: the first moving part)", kind=S),
+    },
     "envelope": {
         # the valve's working envelope; an empty sweep list is derived from it (valvelut.envelope)
         "rated_flow": Param(0.0, "m3/s", "rated (nominal) flow of the valve; 0 = no envelope stated", lo=0.0, hi=1.0),
