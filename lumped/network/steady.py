@@ -12,6 +12,8 @@
 """
 from __future__ import annotations
 
+import itertools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -70,21 +72,42 @@ def _residual(net, y, t, fb, fixed, fsc, qsc):
     return np.array(res), h
 
 
-def solve(net, t: float = 0.0, branch=None, guess=None, qscale: float = 1e-4) -> NetSteady:
-    """The steady state of ``net`` at the inputs of time t (see module doc)."""
+def _hydraulic(net, y, t, qscale):
+    """y with the node pressures and pipe flows solved for the strokes of y (the parts held)."""
+    from scipy.optimize import root
+
+    fixed = [y[2 * i] for i in range(net.n_parts)]
+    xs, fsc = _scales(net)
+    fb = [0.0] * net.n_parts
+
+    def fun(u):
+        return _residual(net, _unpack(net, u, fixed, xs), t, fb, fixed, fsc, qscale)[0]
+
+    sol = root(fun, _pack(net, y, fixed, xs), method="hybr", options={"xtol": 1e-12, "maxfev": 2000})
+    return _unpack(net, sol.x, fixed, xs)
+
+
+def _starts(net, t, guess, qscale):
+    """Initial states to try: the caller's guess, then strokes at 1/2, 1/4, 3/4 of each range with their
+    hydraulic solution (node pressures from the boundaries' mean)."""
+    if guess is not None:
+        yield np.asarray(guess, dtype=float).copy()
+    pb = [net.signals[net.node_names[k]](t) for k in net.boundaries] or [0.0]
+    levels = (0.5, 0.25, 0.75, 0.05, 0.95)
+    for combo in itertools.islice(itertools.product(levels, repeat=net.n_parts), 40):
+        y = np.zeros(net.size)
+        y[net.ip0:net.iq0] = 0.5 * (max(pb) + min(pb))
+        for i, p in enumerate(net.parts):
+            y[2 * i] = p.law.stroke_min + combo[i] * (p.law.stroke_max - p.law.stroke_min)
+        yield _hydraulic(net, y, t, qscale)
+
+
+def _solve_from(net, t, fb, y, qscale):
+    """Newton with an active set of stops from the state y: (y, residuals, h, fixed)."""
     from scipy.optimize import root
 
     n = net.n_parts
-    branch = list(branch) if branch is not None else ["none"] * n
-    fb = [(p.law.static_friction if b == "up" else -p.law.static_friction if b == "down" else 0.0)
-          for p, b in zip(net.parts, branch)]
     xs, fsc = _scales(net)
-    y = np.zeros(net.size) if guess is None else np.asarray(guess, dtype=float).copy()
-    if guess is None:
-        pb = [net.signals[net.node_names[k]](t) for k in net.boundaries] or [0.0]
-        y[net.ip0:net.iq0] = 0.5 * (max(pb) + min(pb))
-        for i, p in enumerate(net.parts):
-            y[2 * i] = 0.5 * (p.law.stroke_min + p.law.stroke_max)
     fixed: list = [None] * n
     best = None
     for _ in range(4 * n + 4):
@@ -96,7 +119,9 @@ def solve(net, t: float = 0.0, branch=None, guess=None, qscale: float = 1e-4) ->
         sol = root(fun, u0, method="hybr", options={"xtol": 1e-13, "maxfev": 4000})
         y = _unpack(net, sol.x, fixed, xs)
         res, h = _residual(net, y, t, fb, fixed, fsc, qscale)
-        best = (y, res, h)
+        best = (y, res, h, list(fixed))
+        if not np.all(np.isfinite(res)) or np.max(np.abs(res), initial=0.0) > 1e-6:
+            break  # no root from here: the next start
         changed = False
         for i, p in enumerate(net.parts):
             lo, hi = p.law.stroke_min, p.law.stroke_max
@@ -112,11 +137,28 @@ def solve(net, t: float = 0.0, branch=None, guess=None, qscale: float = 1e-4) ->
                 fixed[i], changed = None, True
         if not changed:
             break
-    y, res, h = best
-    worst = float(np.max(np.abs(res))) if res.size else 0.0
+    return best
+
+
+def solve(net, t: float = 0.0, branch=None, guess=None, qscale: float = 1e-4) -> NetSteady:
+    """The steady state of ``net`` at the inputs of time t (see module doc)."""
+    n = net.n_parts
+    branch = list(branch) if branch is not None else ["none"] * n
+    fb = [(p.law.static_friction if b == "up" else -p.law.static_friction if b == "down" else 0.0)
+          for p, b in zip(net.parts, branch)]
+    best = None
+    for y0 in _starts(net, t, guess, qscale):
+        y, res, h, fixed = _solve_from(net, t, fb, y0, qscale)
+        worst = float(np.max(np.abs(res), initial=0.0)) if np.all(np.isfinite(res)) else math.inf
+        inside = all(p.law.stroke_min - 1e-12 <= y[2 * i] <= p.law.stroke_max + 1e-12 for i, p in enumerate(net.parts))
+        if best is None or (inside, -worst) > (best[4], -best[5]):
+            best = (y, res, h, fixed, inside, worst)
+        if worst <= 1e-8 and inside:
+            break
+    y, res, h, fixed, inside, worst = best
     at = ["free" if f is None else ("lo" if f == net.parts[i].law.stroke_min else "hi") for i, f in enumerate(fixed)]
     status, reason = ("saturated" if any(a != "free" for a in at) else "open"), ""
-    if not np.all(np.isfinite(y)) or worst > 1e-8:
+    if not np.all(np.isfinite(y)) or worst > 1e-8 or not inside:
         status = "not_converged"
         reason = f"steady network state not found (largest scaled residual {worst:.2e} > 1e-8)"
     return NetSteady(y=y, out=net.outputs(t, y), at=at, status=status, residual=worst, reason=reason, branch=branch)
