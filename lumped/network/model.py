@@ -25,6 +25,7 @@ from valvelut.errors import CaseFailedError, ConfigError
 from ..balance import Poppet
 from ..hydraulics import node_capacity
 from ..inputs import Constant
+from .fast import Compiled
 from .links import LaminarGap, LutOrifice, Orifice, pipe_segments
 
 
@@ -52,7 +53,14 @@ def diaphragm_area(d_outer: float, d_centre: float) -> float:
 
 class Network:
     """The assembled network (see module doc).  ``models``: the force model of each ``lut_orifice``
-    link by name (``valvelut.lumped.forces``), adapted to the valve's fluid by the caller."""
+    link by name (``valvelut.lumped.forces``), adapted to the valve's fluid by the caller.
+
+    ``evaluate`` / ``rhs`` / ``active`` / ``outputs`` run the compiled fast path
+    (``valvelut.lumped.network.fast``; after changing a part's or link's constants call ``recompile``);
+    ``fast = False`` (on the instance) gives the straightforward reference path (``evaluate_reference``,
+    ``rhs_reference``) they equal to round-off."""
+
+    fast = True
 
     def __init__(self, cfg: dict, models: dict | None = None):
         self.cfg = cfg
@@ -151,6 +159,7 @@ class Network:
         self.air = (fl["air_fraction"], fl["atmospheric_pressure"])
         self._pj = np.zeros(len(self.junctions))  # last junction pressures (Newton start)
         self.nfev = 0
+        self._compiled = None
         for i, lk in enumerate(self.links):
             for end in (lk.a, lk.b):
                 if self.node_kind[end] == "junction" and lk.inertial:
@@ -175,6 +184,16 @@ class Network:
             raise ConfigError(f"{name!r} is not a pressure part or flow source of this network "
                               f"(those: {', '.join(self.signals)})")
         self.signals[name] = Constant(float(signal)) if isinstance(signal, (int, float)) else signal
+        if self._compiled is not None:
+            self._compiled.memo = None
+
+    def recompile(self) -> Compiled:
+        """Rebuild the fast path's copy of the constants (``valvelut.lumped.network.fast``)."""
+        self._compiled = Compiled(self)
+        return self._compiled
+
+    def compiled(self) -> Compiled:
+        return self._compiled if self._compiled is not None else self.recompile()
 
     def breakpoints(self) -> list[float]:
         return sorted({b for s in self.signals.values() for b in getattr(s, "breakpoints", [])})
@@ -288,7 +307,13 @@ class Network:
         return dq
 
     def evaluate(self, t, y):
-        """(P, Q, dp/dt of every node, h) at (t, y)."""
+        """(P, Q, dp/dt of every node, h) at (t, y) (numpy arrays)."""
+        if not self.fast:
+            return self.evaluate_reference(t, y)
+        return tuple(np.array(v) for v in self.compiled().evaluate(t, np.asarray(y, dtype=float).tolist()))
+
+    def evaluate_reference(self, t, y):
+        """``evaluate`` the straightforward way: pressures -> flows -> net_inflow -> forces."""
         P = self.pressures(t, y)
         Q = self.flows(y, P)
         r = self.net_inflow(t, y, P, Q)
@@ -300,6 +325,12 @@ class Network:
 
     def rhs(self, signs):
         """f(t, y) with part i sliding in direction signs[i] (+1/-1; friction -F_d s) or at rest (0)."""
+        if not self.fast:
+            return self.rhs_reference(signs)
+        return self.recompile().rhs(signs)
+
+    def rhs_reference(self, signs):
+        """``rhs`` over ``evaluate_reference``."""
         signs = list(signs)
         parts = self.parts
 
@@ -309,7 +340,7 @@ class Network:
             for i, s in enumerate(signs):
                 if s == 0:
                     y[2 * i + 1] = 0.0
-            P, Q, dpdt, h = self.evaluate(t, y)
+            P, Q, dpdt, h = self.evaluate_reference(t, y)
             out = np.empty(self.size)
             for i, s in enumerate(signs):
                 if s == 0:
@@ -328,7 +359,10 @@ class Network:
         return fun
 
     def active(self, t, y, i: int) -> float:
-        return float(self.evaluate(t, np.asarray(y, dtype=float))[3][i])
+        """Active force h_i [N] of part i at (t, y)."""
+        if not self.fast:
+            return float(self.evaluate_reference(t, np.asarray(y, dtype=float))[3][i])
+        return float(self.compiled().evaluate(t, np.asarray(y, dtype=float).tolist())[3][i])
 
     def outputs(self, t, y) -> dict:
         """Named outputs at one state: p_<node>, q_<link>, x_/v_/h_<part> (SI)."""
