@@ -193,7 +193,7 @@ class Compiled:
 
     def _forces(self, yl, P, Q, F, dpdt):
         h = []
-        for i, fc, areas, *_r in self.parts:
+        for _i, fc, areas, *_r in self.parts:
             f = fc
             for k, area in areas:
                 f += area * P[k]

@@ -1,0 +1,114 @@
+"""Benchmark of network transients: the reference evaluation vs the compiled fast path, side by side.
+
+    .venv/bin/python bench/bench_network.py [--repeat 3] [--frictions 0 10 40] [--regulator-t 0.3]
+
+Both paths run in the same process on the same network (``Network.fast = False``: the straightforward
+``evaluate_reference`` / ``rhs_reference`` and no memo; ``True``: ``valvelut.lumped.network.fast``).
+Printed per case: median wall [s] of each path and their ratio, right-hand-side evaluations (nfev; the
+Jacobians LSODA builds by finite differences cost one evaluation per state: njev x states of them),
+us per evaluation (wall / nfev) and the largest difference of every named output between the two paths
+(relative to that output's largest magnitude) on the output grid.
+
+(a) the relief valve as a network (``build.network(config.load(), model)``, the committed reference
+    LUT): 0.1 s, friction 3 / 2 N, restitution 0.3; supply 30 -> 60 l/min, ramp to 0 (closes on the
+    seat, impacts), step to 20 l/min: stick/slip and stop impacts (issue 23 item 5: <= 0.1 s wall).
+(b) the draft thrust regulator (bench/regulator_draft.toml over cases/multislope_regulator.toml,
+    water): supply step 40 -> 45 bar at 10 ms, 0.3 s, at the given diaphragm frictions
+    (static = dynamic); issue 23 item 5: the 1 s transient in <= 1 s.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+import tomllib
+import types
+from pathlib import Path
+
+import numpy as np
+
+from valvelut import config, paths
+from valvelut.lumped import forces, inputs
+from valvelut.lumped.network import build, hybrid, steady
+
+LPM = 1.0 / 60000.0
+HERE = Path(__file__).resolve().parent
+
+
+def relief_case():
+    cfg = config.load(overrides={"friction.static": 3.0, "friction.dynamic": 2.0, "poppet.restitution": 0.3})
+    model = forces.load_model(types.SimpleNamespace(lut=None, model="lut"), cfg)
+    net = build.network(cfg, model)
+    net.set_signal("supply", 30 * LPM)
+    y0 = steady.solve(net).y
+    net.set_signal("supply", inputs.PiecewiseLinear([0.01, 0.01, 0.04, 0.045, 0.07, 0.07],
+                                                    [30 * LPM, 60 * LPM, 60 * LPM, 0.0, 0.0, 20 * LPM]))
+    return net, y0, 0.1, 1e-4
+
+
+def regulator_case(friction: float, t_end: float):
+    with open(paths.cases_dir() / "multislope_regulator.toml", "rb") as fh:
+        raw = tomllib.load(fh)
+    with open(HERE / "regulator_draft.toml", "rb") as fh:
+        raw.update(tomllib.load(fh))
+    raw["fluid"] = {"density": 998.0, "viscosity": 1e-6, "bulk_modulus": 2.2e9, "vapour_pressure": 2.3e3}
+    raw["diaphragm"]["friction"] = {"static": friction, "dynamic": friction}
+    net = build.network(config.resolve(raw))
+    net.set_signal("supply", 40e5)
+    y0 = steady.solve(net).y
+    net.set_signal("supply", inputs.Step(0.01, 40e5, 45e5))
+    return net, y0, t_end, 2e-4
+
+
+def run(net, y0, t_end, dt_out, fast: bool, repeat: int):
+    net.fast = fast
+    walls, tr = [], None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        tr = hybrid.simulate(net, t_end, np.array(y0), dt_out=dt_out, keep_partial=True)
+        walls.append(time.perf_counter() - t)
+    net.fast = True
+    return statistics.median(walls), tr
+
+
+def difference(a, b) -> tuple[float, str]:
+    """Largest |a - b| / max |a| over the named outputs (inf if the sample times differ)."""
+    if a.t.shape != b.t.shape or np.max(np.abs(a.t - b.t), initial=0.0) > 0:
+        return np.inf, "t"
+    worst, name = 0.0, ""
+    for k, va in a.out.items():
+        d = float(np.max(np.abs(va - b.out[k]), initial=0.0)) / max(float(np.max(np.abs(va), initial=0.0)), 1e-300)
+        if d > worst:
+            worst, name = d, k
+    return worst, name
+
+
+def report(label, case, repeat):
+    net, y0, t_end, dt_out = case
+    w_old, old = run(net, y0, t_end, dt_out, False, repeat)
+    w_new, new = run(net, y0, t_end, dt_out, True, repeat)
+    d, name = difference(old, new)
+    ev = len(new.events)
+    print(f"   {label:24s} {t_end:5.2f} {ev:6d} {w_old:9.3f} {w_new:9.3f} {w_old / w_new:6.2f} "
+          f"{old.nfev:7d} {new.nfev:7d} {new.njev:5d} x{net.size:<3d}"
+          f"{1e6 * w_old / old.nfev:8.1f} {1e6 * w_new / new.nfev:8.1f}   {d:8.1e} {name}")
+    return new
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--frictions", type=float, nargs="*", default=[0.0, 10.0, 40.0])
+    ap.add_argument("--regulator-t", type=float, default=0.3)
+    args = ap.parse_args(argv)
+    print("network transients: reference evaluation (old) vs compiled fast path (new); medians of "
+          f"{args.repeat} runs")
+    print(f"   {'case':24s} {'t s':>5s} {'events':>6s} {'old s':>9s} {'new s':>9s} {'ratio':>6s} "
+          f"{'nfev old':>7s} {'new':>7s} {'njev':>5s} {'':4s}{'us/ev old':>8s} {'new':>8s}   {'max diff':>8s} output")
+    report("(a) relief 0.1 s", relief_case(), args.repeat)
+    for f in args.frictions:
+        report(f"(b) regulator F={f:g} N", regulator_case(f, args.regulator_t), args.repeat)
+
+
+if __name__ == "__main__":
+    main()
