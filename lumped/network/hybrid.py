@@ -44,6 +44,7 @@ class NetTransient:
     wall: float = 0.0
     status: str = "complete"
     reason: str = ""
+    njev: int = 0  # Jacobians LSODA built (each by finite differences: one rhs evaluation per state)
 
     def count(self, kind: str, part: str | None = None) -> int:
         return sum(1 for e in self.events if e["kind"] == kind and (part is None or e["part"] == part))
@@ -88,6 +89,7 @@ class HybridRun:
         self.ts, self.ys = [np.array([t0])], [self.y[:, None].copy()]
         self.ms = [np.array(self.mode)[:, None]]
         self.segments = 0
+        self.njev = 0
         self.t_out = None if dt_out is None else output_times(t0, t_end, dt_out)
 
     # ---- modes --------------------------------------------------------------------------------
@@ -203,6 +205,7 @@ class HybridRun:
         except ValueError:  # an event root not bracketed on the dense output (round-off)
             sol = solve_ivp(fun, (t, t_seg), y, rtol=rtol * 0.1, atol=np.asarray(atol) * 0.1, **kw)
         self.segments += 1
+        self.njev += int(getattr(sol, "njev", 0) or 0)
         if sol.status < 0:
             raise CaseFailedError(f"network transient: integrator failed at t = {t:.6g} s ({sol.message})")
         sol_t = np.asarray(sol.t, dtype=float)
@@ -262,7 +265,7 @@ def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=No
              max_step: float = np.inf, dt_out: float | None = None, v_rest: float = 1e-5,
              max_events: int = 200000, keep_partial: bool = False) -> NetTransient:
     """Hybrid transient of ``net`` from the state ``y0`` at t0 to t_end [s] (see module doc)."""
-    wall0 = time.perf_counter()
+    wall0, nfev0 = time.perf_counter(), net.nfev
     if not (t_end > t0):
         raise CaseFailedError(f"network transient: t_end ({t_end:g} s) must exceed t0 ({t0:g} s)")
     y0 = np.asarray(y0, dtype=float)
@@ -295,8 +298,8 @@ def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=No
         idx = np.flatnonzero(sel)[first]
         tt, yy, mm = tt[idx], yy[:, idx], mm[:, idx]
     out = outputs(net, tt, yy)
-    return NetTransient(t=tt, y=yy, modes=mm, out=out, events=run.events, nfev=net.nfev, segments=run.segments,
-                        wall=time.perf_counter() - wall0, status=status, reason=reason)
+    return NetTransient(t=tt, y=yy, modes=mm, out=out, events=run.events, nfev=net.nfev - nfev0, segments=run.segments,
+                        wall=time.perf_counter() - wall0, status=status, reason=reason, njev=run.njev)
 
 
 def outputs(net, tt, yy) -> dict:
