@@ -29,6 +29,7 @@ from valvelut.errors import CaseFailedError
 
 from ..forces import DP_REG
 from ..hydraulics import node_capacity
+from . import codegen
 from .links import LaminarGap, LutOrifice, Orifice
 
 DP2 = DP_REG * DP_REG
@@ -71,6 +72,26 @@ class Compiled:
         self.jparts = [(i, [(k, a) for k, a in full if k in jset]) for (i, _, _, full, *_r) in self.parts]
         self.jparts = [(i, lst) for i, lst in self.jparts if lst]
         self.memo = None
+        # what the generated code depends on: a recompile with an equal spec keeps this one
+        self.spec = (self.bnd, self.caps, self.cap_c, self.air, self.a0, self.patm, self.sources, self.links,
+                     self.parts, self.pipes, js)
+        self.generated = not js  # straight-line code (``codegen``); junctions: the loops below
+        self.namespace = {"sqrt": math.sqrt, "log10": math.log10, "dqdt": dqdt, "capacity": node_capacity}
+        self.sources_text: list[str] = []
+        self._ev = None
+        self._rhs: dict = {}
+
+    def _compile(self, src: str, name: str):
+        self.sources_text.append(src)
+        exec(compile(src, f"<network {name}>", "exec"), self.namespace)  # noqa: S102 - our own generated code
+        return self.namespace[name]
+
+    @property
+    def source(self) -> str:
+        """The generated code so far (``ev`` and the right-hand sides of the sign tuples used)."""
+        if self.generated and self._ev is None:
+            self._ev = self._compile(codegen.ev_source(self, self.namespace), "ev")
+        return "\n".join(self.sources_text)
 
     @staticmethod
     def _link(j, lk, iy=None):
@@ -163,6 +184,12 @@ class Compiled:
             return memo[1]
         net = self.net
         sig = net.signals
+        if self.generated:
+            if self._ev is None:
+                self._ev = self._compile(codegen.ev_source(self, self.namespace), "ev")
+            out = self._ev(t, yl, sig)
+            self.memo = (key, out)
+            return out
         P = [0.0] * self.nn
         for k, name in self.bnd:
             P[k] = sig[name](t)
@@ -271,6 +298,8 @@ class Compiled:
     # ---- right-hand side ----------------------------------------------------------------------------
     def rhs(self, signs):
         signs = [float(s) for s in signs]
+        if self.generated:
+            return self._rhs_generated(tuple(signs))
         rest = [i for i, s in enumerate(signs) if s == 0.0]
         slide = [(i, s * law.dynamic_friction, law.mass) for i, (s, law) in
                  enumerate(zip(signs, (p.law for p in self.net.parts))) if s != 0.0]
@@ -295,6 +324,19 @@ class Compiled:
             for iy, a, b, fdp, inert in pipes:
                 out[iy] = (P[a] - P[b] - fdp(yl[iy])) / inert
             return np.array(out)
+
+        return fun
+
+    def _rhs_generated(self, signs):
+        fn = self._rhs.get(signs)
+        if fn is None:
+            name = f"rhs{len(self._rhs)}"
+            fn = self._rhs[signs] = self._compile(codegen.rhs_source(self, self.namespace, signs, name), name)
+        net = self.net
+
+        def fun(t, y):
+            net.nfev += 1
+            return np.array(fn(t, y.tolist() if isinstance(y, np.ndarray) else [float(v) for v in y], net.signals))
 
         return fun
 

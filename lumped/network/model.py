@@ -188,8 +188,11 @@ class Network:
             self._compiled.memo = None
 
     def recompile(self) -> Compiled:
-        """Rebuild the fast path's copy of the constants (``valvelut.lumped.network.fast``)."""
-        self._compiled = Compiled(self)
+        """Rebuild the fast path's copy of the constants (``valvelut.lumped.network.fast``); an unchanged
+        copy keeps the code generated for it."""
+        new = Compiled(self)
+        if self._compiled is None or self._compiled.spec != new.spec:
+            self._compiled = new
         return self._compiled
 
     def compiled(self) -> Compiled:

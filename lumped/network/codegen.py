@@ -1,0 +1,172 @@
+"""Straight-line Python for the evaluation of a network without junctions (``valvelut.lumped.network.fast``).
+
+``generate(c)`` writes, from a ``fast.Compiled`` (its flat constants), the source of
+
+    ev(t, y, sig) -> (P, Q, dpdt, h)   lists, as ``Compiled.evaluate`` (the reference's numbers)
+    rhs(t, y, sig) -> list             the right-hand side for one tuple of slide signs (``rhs_source``)
+
+with every constant written as its exact ``repr`` and every sum in the reference's order (so the
+numbers are the reference's to the last bit): no loop, no list indexing, no method call but the
+tables' ``qf1``, other link kinds' ``flow`` / ``force``, signals and (with entrained air) the node
+capacity.  ``source`` of a ``Compiled`` shows the generated text.
+"""
+from __future__ import annotations
+
+import math
+
+from .links import PipeSegment
+
+K_ORIFICE, K_LUT, K_GAP, K_PIPE, K_OTHER = range(5)  # as fast.K_*
+
+
+def lit(v: float) -> str:
+    """Exact literal of a float (parenthesised when negative)."""
+    v = float(v)
+    if not math.isfinite(v):
+        return f"float({repr(v)!r})"
+    s = repr(v)
+    return f"({s})" if s.startswith("-") else s
+
+
+def _sqrt_reg(dp: str) -> str:
+    return f"({dp} / sqrt(sqrt({dp} * {dp} + 100.0)))"  # links.sqrt_reg1 (DP_REG = 10 Pa)
+
+
+def _link_lines(c, L, ns) -> list[str]:
+    kind, j, a, b = L[0], L[1], L[2], L[3]
+    if kind == K_PIPE:
+        return [f"q{j} = y{L[6]}"]
+    out = [f"dp = p{a} - p{b}"]
+    if kind == K_ORIFICE:
+        out.append(f"s = {_sqrt_reg('dp')}")
+        if L[5] is None:
+            return out + [f"q{j} = {lit(L[13])} * s + {lit(L[12])} * dp"]
+        x = f"y{2 * L[5]}"
+        xo = f"{lit(L[10])} - {x}" if L[9] else f"{x} - {lit(L[11])}"
+        return out + [f"xo = {xo}",
+                      "xo = 0.0 if 0.0 > xo else xo",  # max(xo, 0.0)
+                      f"xo = {lit(L[10])} if {lit(L[10])} < xo else xo",  # min(., stroke_max)
+                      f"a{j} = {lit(L[7])} + {lit(L[8])} * xo",
+                      f"q{j} = {lit(L[6])} * a{j} * s + {lit(L[12])} * dp"]
+    if kind == K_LUT:
+        ns[f"qf{j}"] = L[6]
+        neg = ["qq, ff = 0.0, 0.0"] if L[7] else [f"qq, ff = qf{j}(x, -dp, 'quiet')", "qq, ff = -qq, -ff"]
+        return out + [f"x = y{2 * L[5]}", "if x < 0.0:", "    x = 0.0",
+                      "if dp >= 0.0:", f"    qq, ff = qf{j}(x, dp, 'quiet')", "else:"] + ["    " + s for s in neg] + [
+                      f"q{j} = qq + {lit(L[8])} * {_sqrt_reg('dp')}", f"f{j} = ff"]
+    if kind == K_GAP:
+        return out + [f"q{j} = {lit(L[6])} * dp"]
+    ns[f"L{j}"] = L[6]
+    x = f"y{2 * L[5]}" if L[5] is not None else "0.0"
+    return out + [f"q{j} = L{j}.flow(dp, {x})"]
+
+
+def _force_lines(L, ns) -> list[str]:
+    kind, j, a, b, i = L[0], L[1], L[2], L[3], L[5]
+    if kind == K_ORIFICE:
+        return [f"if a{j} > 0.0:",
+                f"    qo = q{j} - {lit(L[12])} * (p{a} - p{b})",
+                f"    h{i} += -{lit(L[14])} * qo * qo * {lit(L[15])} / ({lit(L[16])} * a{j})"]
+    if kind == K_LUT:
+        out = [f"h{i} += f{j}"]
+        if L[9]:
+            ns[f"L{j}"] = L[11]
+            out.append(f"h{i} -= {lit(L[10])} * dqdt(L{j}, y{2 * i}, p{a} - p{b}, y{2 * i + 1}, dpdt)")
+        return out
+    lk = L[6]
+    out = [f"h{i} += L{j}.force(p{a} - p{b}, y{2 * i}, q{j})"]
+    if getattr(lk, "tff", False) and lk.rho_l > 0.0:
+        out.append(f"h{i} -= {lit(lk.rho_l)} * dqdt(L{j}, y{2 * i}, p{a} - p{b}, y{2 * i + 1}, dpdt)")
+    return out
+
+
+def _body(c, ns, rest=()) -> list[str]:
+    """Statements from the state to h (the parts in ``rest`` at v = 0)."""
+    names = ", ".join(f"y{k}" for k in range(c.size))
+    out = [f"{names}, = y" if c.size == 1 else f"{names} = y"]
+    out += [f"y{2 * i + 1} = 0.0" for i in rest]
+    for k, name in c.bnd:
+        out.append(f"p{k} = sig[{name!r}](t)")
+    for k, iy in c.caps:
+        out.append(f"p{k} = y{iy}")
+    for L in c.links:
+        out += _link_lines(c, L, ns)
+    terms: dict[int, list[str]] = {k: [] for k, *_ in c.cap_c}
+    for L in c.links:
+        j, a, b = L[1], L[2], L[3]
+        if a in terms:
+            terms[a].append(f" - q{j}")
+        if b in terms:
+            terms[b].append(f" + q{j}")
+    for name, k in c.sources:
+        if k in terms:
+            terms[k].append(f" + sig[{name!r}](t)")
+    for i, _, _, full, *_r in c.parts:
+        for k, area in full:
+            if k in terms:
+                terms[k].append(f" - {lit(area)} * y{2 * i + 1}")
+    for k, vol, bulk, wall, cap in c.cap_c:
+        out.append(f"r = 0.0{''.join(terms[k])}")
+        if c.air:
+            out.append(f"d{k} = r / (capacity({lit(vol)}, {lit(bulk)}, {lit(c.a0)}, {lit(c.patm)}, p{k}) + {lit(wall)})")
+        else:
+            out.append(f"d{k} = r / {lit(cap)}")
+    capset = {k for k, *_ in c.cap_c}
+    out.append("dpdt = [" + ", ".join(f"d{k}" if k in capset else "0.0" for k in range(c.nn)) + "]")
+    for i, fc, areas, *_r in c.parts:
+        out.append(f"h{i} = {lit(fc)}" + "".join(f" + {lit(area)} * p{k}" for k, area in areas))
+    for L in c.force_links:
+        out += _force_lines(L, ns)
+    for i, _, _, _, f0, k, damp, *_r in c.parts:
+        out.append(f"h{i} = h{i} - {lit(f0)} - {lit(k)} * y{2 * i} - {lit(damp)} * y{2 * i + 1}")
+    return out
+
+
+def _pipe_lines(c, ns) -> list[str]:
+    """The rate of every pipe segment's flow, ``out[iy] = (p_a - p_b - dp_friction(q)) / inertance``."""
+    out = []
+    for m, j in enumerate(c.net.inertial):
+        lk = c.net.links[j]
+        iy = c.iq0 + m
+        if type(lk) is not PipeSegment:
+            ns[f"L{j}"] = lk
+            out.append(f"o{iy} = (p{lk.a} - p{lk.b} - L{j}.friction_dp(y{iy})) / {lit(lk.inertance)}")
+            continue
+        q = f"y{iy}"
+        out += [f"re = abs({q}) * {lit(lk.d)} / {lit(lk.area * lk.nu)}",
+                "if re < 1e-9:",
+                f"    fr = {lit(lk.r_lam)} * {q}",
+                "else:",
+                "    lam_l = 64.0 / re"]
+        if lk.rough > 0.0:
+            out.append(f"    lam_t = (-1.8 * log10({lit((lk.rough / lk.d / 3.7) ** 1.11)} + 6.9 / re)) ** -2")
+        else:
+            out.append("    lam_t = 0.3164 * re ** -0.25")
+        out += ["    lam = lam_t if lam_t > lam_l else lam_l",  # max(lam_l, lam_t)
+                f"    fr = {lit(lk.k_dyn)} * (lam * {lit(lk.l_d)} + {lit(lk.zeta)}) * {q} * abs({q})",
+                f"o{iy} = (p{lk.a} - p{lk.b} - fr) / {lit(lk.inertance)}"]
+    return out
+
+
+def ev_source(c, ns) -> str:
+    lines = _body(c, ns)
+    lines.append("return ([" + ", ".join(f"p{k}" for k in range(c.nn)) + "], ["
+                 + ", ".join(f"q{L[1]}" for L in c.links) + "], dpdt, ["
+                 + ", ".join(f"h{i}" for i in range(c.nparts)) + "])")
+    return "def ev(t, y, sig):\n" + "".join("    " + s + "\n" for s in lines)
+
+
+def rhs_source(c, ns, signs, name: str) -> str:
+    rest = [i for i, s in enumerate(signs) if s == 0.0]
+    lines = _body(c, ns, rest) + _pipe_lines(c, ns)
+    laws = [p.law for p in c.net.parts]
+    outs = []
+    for i, s in enumerate(signs):
+        if s == 0.0:
+            outs += ["0.0", "0.0"]
+        else:
+            outs += [f"y{2 * i + 1}", f"(h{i} - {lit(s * laws[i].dynamic_friction)}) / {lit(laws[i].mass)}"]
+    outs += [f"d{k}" for k, *_ in c.cap_c]
+    outs += [f"o{c.iq0 + m}" for m in range(len(c.net.inertial))]
+    lines.append("return [" + ", ".join(outs) + "]")
+    return f"def {name}(t, y, sig):\n" + "".join("    " + s + "\n" for s in lines)
