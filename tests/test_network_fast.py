@@ -17,7 +17,7 @@ import pytest
 
 from valvelut import config, paths
 from valvelut.lumped import forces, inputs
-from valvelut.lumped.network import build, hybrid, steady
+from valvelut.lumped.network import build, hybrid, links, steady
 
 REL = 1e-12
 LPM = 1.0 / 60000.0
@@ -26,7 +26,7 @@ SMALL_PARTS = {
     "supply": {"kind": "pressure", "pressure": 30e5},
     "tank": {"kind": "pressure", "pressure": 0.0},
     "line": {"kind": "pipe", "from": "supply", "to": "a", "length": 0.5, "diameter": 6e-3, "segments": 2,
-             "local_loss": 1.0, "wall_compliance": 1e-9},
+             "local_loss": 1.0, "wall_compliance": 1e-9, "roughness": 20e-6},
     "a": {"kind": "node", "volume": 4e-6},
     "seat": {"kind": "lut_orifice", "from": "a", "to": "j", "part": "plug", "transient_flow_force": True,
              "damping_length": 0.01, "leakage_area": 1e-8},
@@ -82,6 +82,19 @@ def close(a, b) -> float:
     return float(np.max(np.abs(a - b), initial=0.0)) / scale if scale > 0 else float(np.max(np.abs(b), initial=0.0))
 
 
+def close_each(a, b, floor: float) -> float:
+    """Largest |a_i - b_i| / max(|a_i|, floor max|a|): every element on its own scale."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    den = np.maximum(np.abs(a), floor * max(float(np.max(np.abs(a), initial=0.0)), 1e-300))
+    return float(np.max(np.abs(a - b) / den, initial=0.0))
+
+
+def close_rhs(net, a, b) -> float:
+    """The right-hand sides compared per block: each part's x' and v', the node pressures, the pipe flows."""
+    blocks = [[k] for k in range(2 * net.n_parts)] + [list(range(net.ip0, net.iq0)), list(range(net.iq0, net.size))]
+    return max(close(np.asarray(a)[g], np.asarray(b)[g]) for g in blocks if g)
+
+
 def compare_at_random_states(net, n=60, seed=3):
     """Worst relative difference fast vs reference at n random states and input times.  A junction's
     Newton starts at the last root found (its tolerance shows in forces through dp/dt): each fast result
@@ -95,10 +108,10 @@ def compare_at_random_states(net, n=60, seed=3):
             net.evaluate_reference(t, y)
         new = net.evaluate(t, y)
         ref = net.evaluate_reference(t, y)
-        for a, b in zip(ref, new):
-            worst = max(worst, close(a, b))
+        worst = max(worst, close(ref[0], new[0]), close_each(ref[1], new[1], 1e-9), close_each(ref[2], new[2], 1e-6),
+                    close(ref[3], new[3]))
         fast = net.rhs(signs)(t, y)
-        worst = max(worst, close(net.rhs_reference(signs)(t, y), fast))
+        worst = max(worst, close_rhs(net, net.rhs_reference(signs)(t, y), fast))
         for i in range(net.n_parts):
             h = net.active(t, y, i)
             worst = max(worst, close(net.evaluate_reference(t, y)[3][i], h))
@@ -125,11 +138,37 @@ def test_relief_network_with_a_junction_port(model):
 
 
 @pytest.mark.parametrize("air", [0.0, 0.02])
-def test_two_part_network_with_pipe_and_junction(model, air):
-    net = small_network(model, air)
-    assert net.n_parts == 2 and len(net.junctions) == 1 and len(net.inertial) == 2
+@pytest.mark.parametrize("junction_volume", [0.0, 1e-6])
+def test_two_part_network_with_pipe_and_junction(model, air, junction_volume):
+    """With the junction: the loops of ``fast.Compiled``; node j given a volume: the generated code."""
+    net = small_network(model, air, junction_volume)
+    assert net.n_parts == 2 and len(net.junctions) == (junction_volume == 0) and len(net.inertial) == 2
     assert {type(lk).__name__ for lk in net.links} == {"PipeSegment", "LutOrifice", "Orifice", "LaminarGap"}
     assert compare_at_random_states(net) <= REL
+    assert net.compiled().generated == (junction_volume > 0)
+
+
+@pytest.mark.parametrize("junction_volume", [0.0, 1e-6])
+def test_other_link_kinds_are_called_through_their_methods(model, junction_volume):
+    """A link class the fast path does not know (here a subclass of Orifice) is called, not inlined."""
+    class Bent(links.Orifice):
+        def flow(self, dp, x):
+            return 1.01 * super().flow(dp, x)
+
+    net = small_network(model, 0.0, junction_volume)
+    net.links[net.links.index(next(lk for lk in net.links if lk.name == "pilot"))].__class__ = Bent
+    net.recompile()
+    assert compare_at_random_states(net, n=20) <= REL
+    y = random_state(net, np.random.default_rng(5))
+    j = [lk.name for lk in net.links].index("pilot")
+    assert net.evaluate(0.0, y)[1][j] == pytest.approx(1.01 * links.Orifice.flow(net.links[j], *pilot_args(net, y)),
+                                                       rel=1e-12)
+
+
+def pilot_args(net, y):
+    lk = next(lk for lk in net.links if lk.name == "pilot")
+    P = net.evaluate_reference(0.0, y)[0]
+    return P[lk.a] - P[lk.b], y[2 * lk.part]
 
 
 def test_memo_follows_signals(model):
