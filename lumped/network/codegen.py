@@ -1,9 +1,10 @@
-"""Straight-line Python for the evaluation of a network without junctions (``valvelut.lumped.network.fast``).
+"""Straight-line Python for the evaluation of a network (``valvelut.lumped.network.fast``).
 
-``generate(c)`` writes, from a ``fast.Compiled`` (its flat constants), the source of
+From a ``fast.Compiled`` (its flat constants) these write the source of
 
-    ev(t, y, sig) -> (P, Q, dpdt, h)   lists, as ``Compiled.evaluate`` (the reference's numbers)
+    ev(t, y, sig) -> (P, Q, dpdt, h)   lists, as ``Compiled.evaluate`` (``ev_source``; no junctions)
     rhs(t, y, sig) -> list             the right-hand side for one tuple of slide signs (``rhs_source``)
+    flows / jres / tail                with junctions, around their Newton (``junction_sources``)
 
 with every constant written as its exact ``repr`` and every sum in the reference's order (so the
 numbers are the reference's to the last bit): no loop, no list indexing, no method call but the
@@ -16,7 +17,7 @@ import math
 
 from .links import PipeSegment
 
-K_ORIFICE, K_LUT, K_GAP, K_PIPE, K_OTHER = range(5)  # as fast.K_*
+K_ORIFICE, K_LUT, K_GAP, K_PIPE, K_OTHER = range(5)  # the link kinds of ``fast.Compiled.links``
 
 
 def lit(v: float) -> str:
@@ -80,19 +81,21 @@ def _force_lines(L, ns) -> list[str]:
     return out
 
 
-def _body(c, ns, rest=()) -> list[str]:
-    """Statements from the state to h (the parts in ``rest`` at v = 0)."""
+def _unpack(c, rest=()) -> list[str]:
     names = ", ".join(f"y{k}" for k in range(c.size))
-    out = [f"{names}, = y" if c.size == 1 else f"{names} = y"]
-    out += [f"y{2 * i + 1} = 0.0" for i in rest]
-    for k, name in c.bnd:
-        out.append(f"p{k} = sig[{name!r}](t)")
-    for k, iy in c.caps:
-        out.append(f"p{k} = y{iy}")
-    for L in c.links:
-        out += _link_lines(c, L, ns)
-    terms: dict[int, list[str]] = {k: [] for k, *_ in c.cap_c}
-    for L in c.links:
+    return [f"{names}, = y" if c.size == 1 else f"{names} = y"] + [f"y{2 * i + 1} = 0.0" for i in rest]
+
+
+def _pressures(c) -> list[str]:
+    out = [f"p{k} = sig[{name!r}](t)" for k, name in c.bnd]
+    out += [f"p{k} = y{iy}" for k, iy in c.caps]
+    return out + [f"p{k} = pj[{m}]" for m, k in enumerate(c.js)]
+
+
+def _inflow_terms(c, links, rows) -> dict:
+    """The reference's sum for each node of ``rows``: links in order, sources, the parts' volumes."""
+    terms: dict[int, list[str]] = {k: [] for k in rows}
+    for L in links:
         j, a, b = L[1], L[2], L[3]
         if a in terms:
             terms[a].append(f" - q{j}")
@@ -105,6 +108,13 @@ def _body(c, ns, rest=()) -> list[str]:
         for k, area in full:
             if k in terms:
                 terms[k].append(f" - {lit(area)} * y{2 * i + 1}")
+    return terms
+
+
+def _rates_and_forces(c, ns) -> list[str]:
+    """From the flows q_j to dp/dt of the capacities and the active forces h_i."""
+    out = []
+    terms = _inflow_terms(c, c.links, [k for k, *_ in c.cap_c])
     for k, vol, bulk, wall, cap in c.cap_c:
         out.append(f"r = 0.0{''.join(terms[k])}")
         if c.air:
@@ -120,6 +130,66 @@ def _body(c, ns, rest=()) -> list[str]:
     for i, _, _, _, f0, k, damp, *_r in c.parts:
         out.append(f"h{i} = h{i} - {lit(f0)} - {lit(k)} * y{2 * i} - {lit(damp)} * y{2 * i + 1}")
     return out
+
+
+def _body(c, ns, rest=()) -> list[str]:
+    """Statements from the state to h (the parts in ``rest`` at v = 0); no junctions."""
+    out = _unpack(c, rest) + _pressures(c)
+    for L in c.links:
+        out += _link_lines(c, L, ns)
+    return out + _rates_and_forces(c, ns)
+
+
+def _lists(c) -> tuple[str, str, str]:
+    fl = ", ".join(f"a{L[1]}" if L[0] == K_ORIFICE and L[5] is not None else f"f{L[1]}" if L[0] == K_LUT else "None"
+                   for L in c.links)
+    return ("[" + ", ".join(f"p{k}" for k in range(c.nn)) + "]", "[" + ", ".join(f"q{L[1]}" for L in c.links) + "]",
+            f"[{fl}]")
+
+
+def _func(name: str, args: str, lines: list[str]) -> str:
+    return f"def {name}({args}):\n" + "".join("    " + s + "\n" for s in lines)
+
+
+def junction_sources(c, ns) -> tuple[str, str, str]:
+    """Three functions for a network with junctions (their Newton runs between them, in ``fast``):
+
+        flows(t, y, sig, pj) -> (P, Q, F)    every pressure and flow at the junction pressures pj
+        jres(t, y, sig, P, Q, F) -> [r_j]    the junctions' links again at P (Q, F updated) and their inflow
+        tail(t, y, sig, P, Q, F) -> (P, Q, dpdt, h)
+    """
+    P, Q, F = _lists(c)
+    lines = _unpack(c) + _pressures(c)
+    for L in c.links:
+        lines += _link_lines(c, L, ns)
+    flows = _func("flows", "t, y, sig, pj", lines + [f"return {P}, {Q}, {F}"])
+    jl = {L[1] for L in c.jlinks}
+    loads = [f"{P[1:-1]} = P" if c.nn > 1 else f"{P[1:-1]}, = P"]
+    store = []
+    for L in c.jlinks:
+        store.append(f"Q[{L[1]}] = q{L[1]}")
+        if L[0] == K_ORIFICE and L[5] is not None:
+            store.append(f"F[{L[1]}] = a{L[1]}")
+        elif L[0] == K_LUT:
+            store.append(f"F[{L[1]}] = f{L[1]}")
+    body = _unpack(c) + loads
+    for L in c.jlinks:
+        body += _link_lines(c, L, ns)
+    terms = _inflow_terms(c, c.jlinks, c.js)
+    jres = _func("jres", "t, y, sig, P, Q, F", body + store + [
+        "return [" + ", ".join(f"0.0{''.join(terms[k])}" for k in c.js) + "]"])
+    tail = _unpack(c) + loads
+    for L in c.links:
+        if L[1] in jl:
+            tail += _link_lines(c, L, ns)
+        else:
+            tail.append(f"q{L[1]} = Q[{L[1]}]")
+            if L[0] == K_ORIFICE and L[5] is not None:
+                tail.append(f"a{L[1]} = F[{L[1]}]")
+            elif L[0] == K_LUT:
+                tail.append(f"f{L[1]} = F[{L[1]}]")
+    tail += _rates_and_forces(c, ns) + [f"return {P}, {Q}, dpdt, [" + ", ".join(f"h{i}" for i in range(c.nparts)) + "]"]
+    return flows, jres, _func("tail", "t, y, sig, P, Q, F", tail)
 
 
 def _pipe_lines(c, ns) -> list[str]:

@@ -1,23 +1,24 @@
-"""The fast evaluation of a network's right-hand side: plain Python floats and lists, one pass.
+"""The fast evaluation of a network: generated straight-line Python over plain floats.
 
 ``Network.evaluate`` / ``rhs`` / ``active`` / ``outputs`` run through a ``Compiled`` copy of the
-network's constants (built by ``Network.recompile``: at the first evaluation and at every ``rhs``
-call, i.e. at the start of each integration segment).  It computes the same numbers as the
-straightforward evaluation (``Network.evaluate_reference``: pressures -> flows -> net_inflow ->
-forces over numpy arrays), in the same order of operations, so the two agree to round-off:
+network's constants (``Network.recompile``: at the first evaluation and at every ``rhs`` call, i.e. at
+the start of each integration segment; an unchanged copy keeps its generated code).  It computes the
+numbers of the straightforward evaluation (``Network.evaluate_reference``: pressures -> flows ->
+net_inflow -> forces over numpy arrays) with the same operations in the same order, so the two agree
+to the last bit (with junctions: to their Newton's tolerance, which starts at the last root found):
 
-* the state is read once as a list (no numpy scalars), index lists are precomputed;
-* one pass over the links gives the flows and each node's net inflow; a table (``LutOrifice``) is
-  queried once per evaluation for its flow and force (the reference asks it twice);
-* the link laws of ``Orifice``, ``LutOrifice`` and ``LaminarGap`` are inlined (their constants read
-  at compile time); any other link kind is called through its ``flow`` / ``force`` methods;
-* junctions (nodes of volume 0) are solved on the links that touch them only;
-* constant capacities (no entrained air) are precomputed;
+* ``codegen`` writes the evaluation and the right-hand side of each tuple of slide signs as one
+  function without loops (constants as exact literals, the state unpacked once); the laws of
+  ``Orifice``, ``LutOrifice``, ``LaminarGap`` and ``PipeSegment`` are written out, other link kinds
+  are called through their ``flow`` / ``force`` / ``friction_dp`` methods;
+* a table (``LutOrifice``) is queried once per evaluation for its flow and force (the reference asks
+  it twice);
+* junctions (nodes of volume 0): the reference's Newton, its residual on the junctions' links only;
 * the last evaluation is memoised by (t, y): the stick / release events of resting parts and the
   event handlers ask ``active`` at the same point again.
 
 Signals are looked up in ``net.signals`` at every evaluation (``set_signal`` needs no recompile); a
-change of a part's or link's constants after the first evaluation needs ``net.recompile()``.
+change of a part's or link's constants is seen at the next ``rhs`` call or ``net.recompile()``.
 """
 from __future__ import annotations
 
@@ -27,14 +28,10 @@ import numpy as np
 
 from valvelut.errors import CaseFailedError
 
-from ..forces import DP_REG
 from ..hydraulics import node_capacity
 from . import codegen
+from .codegen import K_GAP, K_LUT, K_ORIFICE, K_OTHER, K_PIPE
 from .links import LaminarGap, LutOrifice, Orifice
-
-DP2 = DP_REG * DP_REG
-# link kinds of the compiled pass
-K_ORIFICE, K_LUT, K_GAP, K_PIPE, K_OTHER = range(5)
 
 
 class Compiled:
@@ -68,17 +65,14 @@ class Compiled:
         self.js = js
         jset = set(js)
         self.jlinks = [L for L in self.links if L[2] in jset or L[3] in jset]
-        self.jsources = [(name, k) for name, k in self.sources if k in jset]
-        self.jparts = [(i, [(k, a) for k, a in full if k in jset]) for (i, _, _, full, *_r) in self.parts]
-        self.jparts = [(i, lst) for i, lst in self.jparts if lst]
         self.memo = None
         # what the generated code depends on: a recompile with an equal spec keeps this one
         self.spec = (self.bnd, self.caps, self.cap_c, self.air, self.a0, self.patm, self.sources, self.links,
                      self.parts, self.pipes, js)
-        self.generated = not js  # straight-line code (``codegen``); junctions: the loops below
         self.namespace = {"sqrt": math.sqrt, "log10": math.log10, "dqdt": dqdt, "capacity": node_capacity}
         self.sources_text: list[str] = []
         self._ev = None
+        self._jfun = None
         self._rhs: dict = {}
 
     def _compile(self, src: str, name: str):
@@ -89,7 +83,7 @@ class Compiled:
     @property
     def source(self) -> str:
         """The generated code so far (``ev`` and the right-hand sides of the sign tuples used)."""
-        if self.generated and self._ev is None:
+        if not self.js and self._ev is None:
             self._ev = self._compile(codegen.ev_source(self, self.namespace), "ev")
         return "\n".join(self.sources_text)
 
@@ -112,69 +106,6 @@ class Compiled:
             return (K_GAP, j, lk.a, lk.b, False, None, lk.g)
         return (K_OTHER, j, lk.a, lk.b, bool(lk.force_on_part and part is not None), part, lk)
 
-    # ---- one link ---------------------------------------------------------------------------------
-    @staticmethod
-    def _flow(L, dp, yl):
-        """(q, force or None) of an algebraic link at drop dp."""
-        kind = L[0]
-        if kind == K_ORIFICE:
-            s = dp / math.sqrt(math.sqrt(dp * dp + DP2))
-            if L[5] is None:
-                return L[13] * s + L[12] * dp, None
-            x = yl[2 * L[5]]
-            xo = (L[10] - x) if L[9] else (x - L[11])
-            a = L[7] + L[8] * min(max(xo, 0.0), L[10])
-            return L[6] * a * s + L[12] * dp, a
-        if kind == K_LUT:
-            x = yl[2 * L[5]]
-            if x < 0.0:
-                x = 0.0
-            if dp >= 0.0:
-                q, f = L[6](x, dp, "quiet")
-            elif L[7]:
-                q, f = 0.0, 0.0
-            else:
-                q, f = L[6](x, -dp, "quiet")
-                q, f = -q, -f
-            return q + L[8] * (dp / math.sqrt(math.sqrt(dp * dp + DP2))), f
-        if kind == K_GAP:
-            return L[6] * dp, None
-        lk = L[6]
-        x = yl[2 * L[5]] if L[5] is not None else 0.0
-        return lk.flow(dp, x), None
-
-    def _flows(self, links, yl, P, Q, F):
-        flow = self._flow
-        for L in links:
-            if L[0] == K_PIPE:
-                Q[L[1]] = yl[L[6]]
-            else:
-                Q[L[1]], F[L[1]] = flow(L, P[L[2]] - P[L[3]], yl)
-
-    def _inflow(self, t, yl, Q, rows=None):
-        """Net inflow of every node (rows None) or of the junctions (their links, sources and parts)."""
-        r = [0.0] * self.nn
-        sig = self.net.signals
-        for L in (self.links if rows is None else self.jlinks):
-            q = Q[L[1]]
-            r[L[2]] -= q
-            r[L[3]] += q
-        for name, k in (self.sources if rows is None else self.jsources):
-            r[k] += sig[name](t)
-        if rows is None:
-            for i, _, _, full, *_r in self.parts:
-                v = yl[2 * i + 1]
-                if v != 0.0:
-                    for k, area in full:
-                        r[k] -= area * v
-        else:
-            for i, lst in self.jparts:
-                v = yl[2 * i + 1]
-                if v != 0.0:
-                    for k, area in lst:
-                        r[k] -= area * v
-        return r
-
     # ---- evaluation -------------------------------------------------------------------------------
     def evaluate(self, t, yl):
         """(P, Q, dp/dt, h) as lists at (t, y) (y a list); memoised on the last (t, y)."""
@@ -184,85 +115,18 @@ class Compiled:
             return memo[1]
         net = self.net
         sig = net.signals
-        if self.generated:
+        if self.js:
+            out = self._evaluate_junctions(t, yl, sig)
+        else:
             if self._ev is None:
                 self._ev = self._compile(codegen.ev_source(self, self.namespace), "ev")
             out = self._ev(t, yl, sig)
-            self.memo = (key, out)
-            return out
-        P = [0.0] * self.nn
-        for k, name in self.bnd:
-            P[k] = sig[name](t)
-        for k, iy in self.caps:
-            P[k] = yl[iy]
-        nl = len(self.links)
-        Q = [0.0] * nl
-        F = [None] * nl
-        if self.js:
-            for k, pk in zip(self.js, net._pj.tolist() if isinstance(net._pj, np.ndarray) else net._pj):
-                P[k] = pk
-        self._flows(self.links, yl, P, Q, F)
-        if self.js:
-            self._junctions(t, yl, P, Q, F)
-        r = self._inflow(t, yl, Q)
-        dpdt = [0.0] * self.nn
-        if self.air:
-            a0, patm = self.a0, self.patm
-            for k, vol, bulk, wall, _ in self.cap_c:
-                dpdt[k] = r[k] / (node_capacity(vol, bulk, a0, patm, P[k]) + wall)
-        else:
-            for k, _, _, _, c in self.cap_c:
-                dpdt[k] = r[k] / c
-        h = self._forces(yl, P, Q, F, dpdt)
-        out = (P, Q, dpdt, h)
         self.memo = (key, out)
         return out
 
-    def _forces(self, yl, P, Q, F, dpdt):
-        h = []
-        for _i, fc, areas, *_r in self.parts:
-            f = fc
-            for k, area in areas:
-                f += area * P[k]
-            h.append(f)
-        for L in self.force_links:
-            kind, j, a, b, _, i = L[:6]
-            x = yl[2 * i]
-            if kind == K_ORIFICE:
-                ar = F[j]
-                if ar > 0.0:
-                    qo = Q[j] - L[12] * (P[a] - P[b])
-                    h[i] += -L[14] * qo * qo * L[15] / (L[16] * ar)
-                else:
-                    h[i] += 0.0
-            elif kind == K_LUT:
-                h[i] += F[j]
-                if L[9]:
-                    h[i] -= L[10] * dqdt(L[11], x, P[a] - P[b], yl[2 * i + 1], dpdt)
-            else:
-                lk = L[6]
-                dp = P[a] - P[b]
-                h[i] += lk.force(dp, x, Q[j])
-                if getattr(lk, "tff", False) and lk.rho_l > 0.0:
-                    h[i] -= lk.rho_l * dqdt(lk, x, dp, yl[2 * i + 1], dpdt)
-        for i, _, _, _, f0, k, c, *_r in self.parts:
-            h[i] = h[i] - f0 - k * yl[2 * i] - c * yl[2 * i + 1]
-        return h
-
-    def _junctions(self, t, yl, P, Q, F):
-        """Newton on the junction pressures (the reference's iteration, on the junctions' links only)."""
-        js = self.js
-        nj = len(js)
-        pj = [P[k] for k in js]
-        jl = self.jlinks
-
-        def resid(pv):
-            for k, pk in zip(js, pv):
-                P[k] = pk
-            self._flows(jl, yl, P, Q, F)
-            r = self._inflow(t, yl, Q, rows=js)
-            return [r[k] for k in js]
-
+    def _newton(self, t, pj, Q, resid):
+        """The reference's Newton (``Network._solve_junctions``) from pj; ``resid(pv)`` the junctions' inflows."""
+        nj = len(pj)
         scale = 1e-12 + max(abs(q) for q in Q) if Q else 1.0
         r = resid(pj)
         for _ in range(100):
@@ -290,15 +154,32 @@ class Compiled:
                 lam *= 0.5
             pj = [p + lam * s for p, s in zip(pj, step)]
             r = r_new
+        self.net._pj = np.array(pj)
+        return pj
+
+    def _evaluate_junctions(self, t, yl, sig):
+        if self._jfun is None:
+            srcs = codegen.junction_sources(self, self.namespace)
+            self._jfun = [self._compile(src, name) for src, name in zip(srcs, ("flows", "jres", "tail"))]
+        flows, jres, tail = self._jfun
+        pj = self.net._pj
+        P, Q, F = flows(t, yl, sig, pj.tolist() if isinstance(pj, np.ndarray) else list(pj))
+        js = self.js
+
+        def resid(pv):
+            for k, pk in zip(js, pv):
+                P[k] = pk
+            return jres(t, yl, sig, P, Q, F)
+
+        pj = self._newton(t, [P[k] for k in js], Q, resid)
         for k, pk in zip(js, pj):
             P[k] = pk
-        self._flows(jl, yl, P, Q, F)
-        self.net._pj = np.array(pj)
+        return tail(t, yl, sig, P, Q, F)
 
     # ---- right-hand side ----------------------------------------------------------------------------
     def rhs(self, signs):
         signs = [float(s) for s in signs]
-        if self.generated:
+        if not self.js:
             return self._rhs_generated(tuple(signs))
         rest = [i for i, s in enumerate(signs) if s == 0.0]
         slide = [(i, s * law.dynamic_friction, law.mass) for i, (s, law) in
