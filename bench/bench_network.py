@@ -11,7 +11,8 @@ us per evaluation (wall / nfev) and the largest difference of every named output
 
 (a) the relief valve as a network (``build.network(config.load(), model)``, the committed reference
     LUT): 0.1 s, friction 3 / 2 N, restitution 0.3; supply 30 -> 60 l/min, ramp to 0 (closes on the
-    seat, impacts), step to 20 l/min: stick/slip and stop impacts (issue 23 item 5: <= 0.1 s wall).
+    seat, impacts), step to 20 l/min: stick/slip and stop impacts (issue 23 item 5: <= 0.1 s wall);
+    again with an outlet line (outlet.line_resistance: a junction port of volume 0, solved by Newton).
 (b) the draft thrust regulator (bench/regulator_draft.toml over cases/multislope_regulator.toml,
     water): supply step 40 -> 45 bar at 10 ms, 0.3 s, at the given diaphragm frictions
     (static = dynamic); issue 23 item 5: the 1 s transient in <= 1 s.
@@ -35,8 +36,9 @@ LPM = 1.0 / 60000.0
 HERE = Path(__file__).resolve().parent
 
 
-def relief_case():
-    cfg = config.load(overrides={"friction.static": 3.0, "friction.dynamic": 2.0, "poppet.restitution": 0.3})
+def relief_case(line_resistance: float = 0.0):
+    cfg = config.load(overrides={"friction.static": 3.0, "friction.dynamic": 2.0, "poppet.restitution": 0.3,
+                                 "outlet.line_resistance": line_resistance})
     model = forces.load_model(types.SimpleNamespace(lut=None, model="lut"), cfg)
     net = build.network(cfg, model)
     net.set_signal("supply", 30 * LPM)
@@ -89,7 +91,7 @@ def report(label, case, repeat):
     w_new, new = run(net, y0, t_end, dt_out, True, repeat)
     d, name = difference(old, new)
     ev = len(new.events)
-    print(f"   {label:24s} {t_end:5.2f} {ev:6d} {w_old:9.3f} {w_new:9.3f} {w_old / w_new:6.2f} "
+    print(f"   {label:28s} {t_end:5.2f} {ev:6d} {w_old:9.3f} {w_new:9.3f} {w_old / w_new:6.2f} "
           f"{old.nfev:7d} {new.nfev:7d} {new.njev:5d} x{net.size:<3d}"
           f"{1e6 * w_old / old.nfev:8.1f} {1e6 * w_new / new.nfev:8.1f}   {d:8.1e} {name}")
     return new
@@ -103,9 +105,10 @@ def main(argv=None):
     args = ap.parse_args(argv)
     print("network transients: reference evaluation (old) vs compiled fast path (new); medians of "
           f"{args.repeat} runs")
-    print(f"   {'case':24s} {'t s':>5s} {'events':>6s} {'old s':>9s} {'new s':>9s} {'ratio':>6s} "
+    print(f"   {'case':28s} {'t s':>5s} {'events':>6s} {'old s':>9s} {'new s':>9s} {'ratio':>6s} "
           f"{'nfev old':>7s} {'new':>7s} {'njev':>5s} {'':4s}{'us/ev old':>8s} {'new':>8s}   {'max diff':>8s} output")
     report("(a) relief 0.1 s", relief_case(), args.repeat)
+    report("(a) + outlet line (junction)", relief_case(2e11), args.repeat)
     for f in args.frictions:
         report(f"(b) regulator F={f:g} N", regulator_case(f, args.regulator_t), args.repeat)
 
