@@ -10,6 +10,7 @@ a diaphragm and entrained air.
 from __future__ import annotations
 
 import copy
+import pickle
 import types
 
 import numpy as np
@@ -178,6 +179,14 @@ def test_memo_follows_signals(model):
     p1 = net.evaluate(0.01, y)[0][net.index("supply")]
     net.set_signal("supply", 35e5)
     assert p1 == 30e5 and net.evaluate(0.01, y)[0][net.index("supply")] == 35e5
+
+
+def test_a_network_pickles_without_its_generated_code(model):
+    net = small_network(model, 0.0, 1e-6)
+    y = random_state(net, np.random.default_rng(11))
+    h = net.evaluate(0.01, y)[3]
+    other = pickle.loads(pickle.dumps(net))
+    assert np.array_equal(other.evaluate(0.01, y)[3], h) and "def ev(" in other.compiled().source
 
 
 def test_two_part_transient_equal_on_both_paths(model):

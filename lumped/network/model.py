@@ -195,6 +195,11 @@ class Network:
             self._compiled = new
         return self._compiled
 
+    def __getstate__(self):  # the generated code is not pickled: it is rebuilt at the first evaluation
+        state = self.__dict__.copy()
+        state["_compiled"] = None
+        return state
+
     def compiled(self) -> Compiled:
         return self._compiled if self._compiled is not None else self.recompile()
 
