@@ -44,6 +44,7 @@ class NetTransient:
     wall: float = 0.0
     status: str = "complete"
     reason: str = ""
+    stopped: tuple | None = None  # (t, y) where the caller's ``until`` event ended the run
 
     def count(self, kind: str, part: str | None = None) -> int:
         return sum(1 for e in self.events if e["kind"] == kind and (part is None or e["part"] == part))
@@ -70,8 +71,10 @@ class _Part:
 class HybridRun:
     """The state of one hybrid integration of a network: modes and signs per part, samples, events."""
 
-    def __init__(self, net, t0: float, y, t_end: float, dt_out, v_rest: float):
+    def __init__(self, net, t0: float, y, t_end: float, dt_out, v_rest: float, until=None):
         self.net = net
+        self.until = until  # (fun(t, y), direction, t_arm): a terminal event of the caller that ends the run
+        self.stopped = None  # (t, y) where it did
         self.P = [_Part(p.law) for p in net.parts]
         self.t, self.y = t0, np.asarray(y, dtype=float).copy()
         self.v_rest = v_rest
@@ -150,10 +153,14 @@ class HybridRun:
                 if self.mode[i] != REST_LO:
                     evs.append(_event(lambda t, y, i=i, fs=fs: -net.active(t, y, i) - fs, 1))
                     tags.append(("dn", i))
+        if self.until is not None and self.t >= self.until[2]:
+            fun, direction, _ = self.until
+            evs.append(_event(lambda t, y, f=fun: f(t, y), direction))
+            tags.append(("until", -1))
         return evs, tags
 
     def run(self, bps, t_end, max_events, **ivp):
-        while self.t < t_end and len(self.events) < max_events:
+        while self.t < t_end and len(self.events) < max_events and self.stopped is None:
             t = self.t
             later = [b for b in bps if b > t + 1e-15 * max(1.0, abs(t))]
             t_seg = later[0] if later else t_end
@@ -167,6 +174,11 @@ class HybridRun:
                 k = min(hit, key=lambda j: sol.t_events[j][0])
                 te, ye = float(sol.t_events[k][0]), sol.y_events[k][0].copy()
                 self.t = te
+                if tags[k][0] == "until":
+                    self.y = ye
+                    self._sample(te, ye)
+                    self.stopped = (te, ye)
+                    return
                 self.on_event(tags[k], te, ye)
                 self.y = ye
                 self._sample(te, ye)
@@ -260,8 +272,11 @@ def default_atol(net) -> np.ndarray:
 
 def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=None, method: str = "LSODA",
              max_step: float = np.inf, dt_out: float | None = None, v_rest: float = 1e-5,
-             max_events: int = 200000, keep_partial: bool = False) -> NetTransient:
-    """Hybrid transient of ``net`` from the state ``y0`` at t0 to t_end [s] (see module doc)."""
+             max_events: int = 200000, keep_partial: bool = False, until=None) -> NetTransient:
+    """Hybrid transient of ``net`` from the state ``y0`` at t0 to t_end [s] (see module doc).
+
+    ``until=(fun, direction, t_arm)``: a terminal event fun(t, y) = 0 (crossed in ``direction``), armed from
+    t_arm on, that ends the run early (``NetTransient.stopped`` is then its (t, y))."""
     wall0 = time.perf_counter()
     if not (t_end > t0):
         raise CaseFailedError(f"network transient: t_end ({t_end:g} s) must exceed t0 ({t0:g} s)")
@@ -269,9 +284,10 @@ def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=No
     for i, p in enumerate(net.parts):
         lo, hi = p.law.stroke_min, p.law.stroke_max
         y0[2 * i] = min(max(y0[2 * i], lo), hi)
-    bps = [b for b in net.breakpoints() if t0 < b < t_end] + [t_end]
+    extra = [until[2]] if until is not None else []
+    bps = sorted({b for b in net.breakpoints() + extra if t0 < b < t_end}) + [t_end]
     atol = default_atol(net) if atol is None else atol
-    run = HybridRun(net, t0, y0, t_end, dt_out, v_rest)
+    run = HybridRun(net, t0, y0, t_end, dt_out, v_rest, until)
     status, reason = "complete", ""
     try:
         run.run(bps, t_end, max_events, method=method, rtol=rtol, atol=atol, max_step=max_step)
@@ -279,7 +295,7 @@ def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=No
         if not keep_partial:
             raise
         status, reason = "failed", f"{exc}; samples kept up to t = {run.t:.6g} s of {t_end:g} s"
-    if status == "complete" and run.t < t_end:
+    if status == "complete" and run.t < t_end and run.stopped is None:
         status = "truncated"
         reason = (f"network transient: {len(run.events)} events before t = {run.t:.6g} s of {t_end:g} s "
                   f"(max_events={max_events}): raise --max-events, shorten --t-end or add damping")
@@ -296,7 +312,7 @@ def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=No
         tt, yy, mm = tt[idx], yy[:, idx], mm[:, idx]
     out = outputs(net, tt, yy)
     return NetTransient(t=tt, y=yy, modes=mm, out=out, events=run.events, nfev=net.nfev, segments=run.segments,
-                        wall=time.perf_counter() - wall0, status=status, reason=reason)
+                        wall=time.perf_counter() - wall0, status=status, reason=reason, stopped=run.stopped)
 
 
 def outputs(net, tt, yy) -> dict:
