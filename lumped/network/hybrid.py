@@ -272,7 +272,8 @@ def default_atol(net) -> np.ndarray:
 
 def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=None, method: str = "LSODA",
              max_step: float = np.inf, dt_out: float | None = None, v_rest: float = 1e-5,
-             max_events: int = 200000, keep_partial: bool = False, until=None) -> NetTransient:
+             max_events: int = 200000, keep_partial: bool = False, until=None,
+             outputs_wanted: bool = True) -> NetTransient:
     """Hybrid transient of ``net`` from the state ``y0`` at t0 to t_end [s] (see module doc).
 
     ``until=(fun, direction, t_arm)``: a terminal event fun(t, y) = 0 (crossed in ``direction``), armed from
@@ -310,7 +311,7 @@ def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=No
         _, first = np.unique(tt[sel], return_index=True)
         idx = np.flatnonzero(sel)[first]
         tt, yy, mm = tt[idx], yy[:, idx], mm[:, idx]
-    out = outputs(net, tt, yy)
+    out = outputs(net, tt, yy) if outputs_wanted else {}
     return NetTransient(t=tt, y=yy, modes=mm, out=out, events=run.events, nfev=net.nfev, segments=run.segments,
                         wall=time.perf_counter() - wall0, status=status, reason=reason, stopped=run.stopped)
 
