@@ -25,7 +25,7 @@ from valvelut.errors import CaseFailedError, ConfigError
 from ..balance import Poppet
 from ..hydraulics import node_capacity
 from ..inputs import Constant
-from .links import LaminarGap, LutOrifice, Orifice, pipe_segments
+from .links import LaminarGap, LutOrifice, Orifice, pipe_end_volume, pipe_segments
 
 
 @dataclass
@@ -105,6 +105,11 @@ class Network:
                 self.links.append(LaminarGap(n, a, b, p, self.rho * self.nu))
             else:
                 self.links += pipe_segments(n, p, a, b, self._inner_node, self.rho, self.nu)
+                half = pipe_end_volume(p)  # the pipe's own volume at its ends: half a segment to each end node
+                for end in (a, b):
+                    if self.node_kind[end] == "cap":
+                        self.node_vol[end] += half
+                        self.node_wall[end] += half * p["wall_compliance"]
         for i, (n, p) in enumerate((n, specs[n]) for n in self.part_names):
             prt = self.parts[i]
             for node, area in p["pressures"].items():
