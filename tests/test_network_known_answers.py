@@ -21,7 +21,7 @@ import pytest
 from valvelut import config
 from valvelut.errors import ConfigError
 from valvelut.lumped.forces import DP_REG
-from valvelut.lumped.friction import REST_HI, STICK
+from valvelut.lumped.friction import REST_HI, REST_LO, STICK
 from valvelut.lumped.network import build, hybrid, links, steady
 from valvelut.lumped.network.model import diaphragm_area
 
@@ -182,24 +182,43 @@ M, K, FS, FD = 0.1, 1000.0, 0.45, 0.3  # omega = 100 rad/s; 2 F_d / k = 0.6 mm a
 X_EQ, X0 = 5.0e-3, 9.0e-3
 
 
-def oscillator(push: str) -> str:
+def oscillator(push: str = "force", name: str = "mass", m=M, k=K, fs=FS, fd=FD, x_eq=X_EQ) -> str:
     if push == "force":  # x_eq = F / k
-        extra = f"[mass.force]\nconstant = {K * X_EQ}\n"
+        extra = f"[{name}.force]\nconstant = {k * x_eq}\n"
     else:  # the same force from a constant pressure on an area
-        extra = f'[tank]\nkind = "pressure"\npressure = 5.0e4\n[mass.pressures]\ntank = {K * X_EQ / 5.0e4}\n'
+        extra = f'[tank]\nkind = "pressure"\npressure = 5.0e4\n[{name}.pressures]\ntank = {k * x_eq / 5.0e4}\n'
     return f"""
-[mass]
+[{name}]
 kind = "moving"
-mass = {M}
+mass = {m}
 stroke_min = 0.0
 stroke_max = 0.01
-[mass.spring]
-stiffness = {K}
+[{name}.spring]
+stiffness = {k}
 preload = 0.0
-[mass.friction]
-static = {FS}
-dynamic = {FD}
+[{name}.friction]
+static = {fs}
+dynamic = {fd}
 {extra}"""
+
+
+def turning_points(m, k, fs, fd, x_eq, x0) -> list:
+    """(t, x) of the analytic turning points: amplitude a_n = a_0 - 2 n F_d / k on alternate sides, each half
+    period pi sqrt(m/k) later, until k a_n <= F_s (stuck for good)."""
+    turns, a, n = [], x0 - x_eq, 0
+    while True:
+        turns.append((n * math.pi * math.sqrt(m / k), x_eq + (-1) ** n * a))
+        if k * a <= fs:
+            return turns
+        a -= 2.0 * fd / k
+        n += 1
+
+
+def check_turns(events, turns, rel=1e-6):
+    assert [e["kind"] for e in events] == ["breakaway"] + ["reverse"] * (len(turns) - 2) + ["stick"]
+    for e, (t_a, x_a) in zip(events, turns):
+        assert e["x"] == pytest.approx(x_a, rel=rel)  # measured 5e-8
+        assert e["t"] == pytest.approx(t_a, rel=rel, abs=1e-12)
 
 
 @pytest.mark.parametrize("push", ["force", "pressure"])
@@ -207,23 +226,11 @@ def test_coulomb_oscillator_turning_points_and_rest(tmp_path, push):
     net = load_net(tmp_path, oscillator(push))
     assert net.state_names() == ["x_mass", "v_mass"]
     r = hybrid.simulate(net, 0.4, np.array([X0, 0.0]), rtol=1e-8, atol=np.array([1e-13, 1e-10]))
-    half = math.pi * math.sqrt(M / K)
-    # analytic turning points: amplitude a_n = a_0 - 2 n F_d / k on alternate sides, while k a_n > F_s
-    turns, a, n = [], X0 - X_EQ, 0
-    while True:
-        turns.append((n * half, X_EQ + (-1) ** n * a))
-        if K * a <= FS:
-            break
-        a -= 2.0 * FD / K
-        n += 1
+    turns = turning_points(M, K, FS, FD, X_EQ, X0)
     assert len(turns) == 7 and turns[-1][1] == pytest.approx(5.4e-3, rel=1e-12)
-    ev = r.events
-    assert [e["kind"] for e in ev] == ["breakaway"] + ["reverse"] * 5 + ["stick"]
-    for e, (t_a, x_a) in zip(ev, turns):
-        assert e["x"] == pytest.approx(x_a, rel=1e-6)  # measured 5e-8
-        assert e["t"] == pytest.approx(t_a, rel=1e-6, abs=1e-12)
+    check_turns(r.events, turns)
     # per cycle 4 F_d / k of amplitude
-    amps = [abs(e["x"] - X_EQ) for e in ev]
+    amps = [abs(e["x"] - X_EQ) for e in r.events]
     for a0, a2 in zip(amps, amps[2:]):
         assert a0 - a2 == pytest.approx(4.0 * FD / K, rel=1e-4)
     # stuck for good at the last turning point, inside the band |k (x - x_eq)| <= F_s
@@ -231,6 +238,46 @@ def test_coulomb_oscillator_turning_points_and_rest(tmp_path, push):
     assert r.y[0, -1] == pytest.approx(turns[-1][1], rel=1e-6)
     assert abs(K * (r.y[0, -1] - X_EQ)) <= FS
     assert r.t[-1] == pytest.approx(0.4)
+
+
+def test_two_coulomb_oscillators_in_one_network_keep_their_own_events(tmp_path):
+    b = dict(m=0.05, k=3000.0, fs=1.0, fd=0.8, x_eq=4e-3)  # omega 245 rad/s, 8 turning points
+    net = load_net(tmp_path, oscillator(name="a") + oscillator(name="b", **b))
+    assert net.part_names == ["a", "b"]
+    r = hybrid.simulate(net, 0.4, np.array([X0, 0.0, 8e-3, 0.0]), rtol=1e-8, atol=np.array([1e-13, 1e-10] * 2))
+    check_turns([e for e in r.events if e["part"] == "a"], turning_points(M, K, FS, FD, X_EQ, X0))
+    check_turns([e for e in r.events if e["part"] == "b"], turning_points(x0=8e-3, **b))
+    assert list(r.modes[:, -1]) == [STICK, STICK]
+    assert r.y[2, -1] == pytest.approx(turning_points(x0=8e-3, **b)[-1][1], rel=1e-6)  # 3.733 mm
+
+
+def test_bouncing_on_a_stop_with_restitution(tmp_path):
+    """A mass pushed onto its lower stop by a constant force: each impact returns e times the velocity, the
+    hops last 2 e |v| m / F, and it comes to rest on the stop (rest_lo)."""
+    m, f, e, x0 = 0.1, 1.0, 0.5, 5e-3
+    net = load_net(tmp_path, f"""
+[ball]
+kind = "moving"
+mass = {m}
+stroke_min = 0.0
+stroke_max = 0.01
+restitution = {e}
+[ball.force]
+constant = {-f}
+""")
+    r = hybrid.simulate(net, 0.2, np.array([x0, 0.0]), rtol=1e-10, atol=np.array([1e-14, 1e-12]))
+    g = f / m
+    t, v = math.sqrt(2 * x0 / g), -math.sqrt(2 * g * x0)
+    impacts = [ev for ev in r.events if ev["kind"] == "impact_lo"]
+    assert len(impacts) >= 8
+    for ev in impacts[:8]:
+        assert ev["t"] == pytest.approx(t, rel=1e-9)
+        assert ev["v_before"] == pytest.approx(v, rel=1e-6)
+        assert ev["v_after"] == pytest.approx(-e * ev["v_before"], rel=1e-12)
+        t, v = t + 2 * e * abs(v) / g, e * v
+    t_rest = math.sqrt(2 * x0 / g) * (1 + 2 * e / (1 - e))  # the sum of all hops
+    assert r.events[-1]["kind"] == "rest_lo" and r.events[-1]["t"] == pytest.approx(t_rest, rel=1e-3)
+    assert r.modes[0, -1] == REST_LO and r.y[0, -1] == 0.0 and r.y[1, -1] == 0.0
 
 
 # ---- 4. laminar gap, orifice law, junction split, diaphragm, stops, references --------------------------------
@@ -268,6 +315,7 @@ length = {length}
     assert st.out["q_gap"] == pytest.approx(q, rel=1e-9)
     # filling from the tank's pressure: p - p_tank = (q / g) (1 - exp(-g t / C))
     tau = (vol / bulk) / g
+    assert steady.eigen(net, st.y)[0].real == pytest.approx(-1.0 / tau, rel=1e-6)  # the linearisation: -g / C
     y0 = np.zeros(net.size)
     y0[cap_state(net, "chamber")] = p_tank
     r = hybrid.simulate(net, 5 * tau, y0, dt_out=tau / 20, rtol=1e-9, atol=np.full(1, 1e-3))
