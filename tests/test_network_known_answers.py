@@ -444,6 +444,30 @@ def test_diaphragm_effective_area_force_balance(tmp_path):
     assert (p_cmd - p_back) * a_eff == pytest.approx(F0 + (K_SP + KD) * x, rel=1e-9)
 
 
+def test_diaphragm_breakaway_branches_are_2_fs_over_a_eff_apart(tmp_path):
+    """The steady branches with static friction F_s: x = ((p_f - p_b) A_eff - F0 -+ F_s) / k (up / down), so
+    at one stroke the command pressures of the two branches differ by 2 F_s / A_eff (the hysteresis law)."""
+    fs, p_cmd, p_back = 6.0, 4.0e5, 1.0e5
+    toml = diaphragm_valve(p_cmd, p_back) + f"[dia.friction]\nstatic = {fs}\ndynamic = {0.8 * fs}\n"
+    net = load_net(tmp_path, toml)
+    a_eff, kk = diaphragm_area(D_OUT, D_CEN), K_SP + KD
+    x = {}
+    for branch, sign in (("up", 1.0), ("down", -1.0)):
+        st = steady.solve(net, branch=[branch])
+        assert st.status == "open"
+        x[branch] = st.out["x_dia"]
+        assert x[branch] == pytest.approx(((p_cmd - p_back) * a_eff - F0 - sign * fs) / kk, rel=1e-9)
+        assert st.out["h_dia"] == pytest.approx(sign * fs, rel=1e-9)
+    assert x["down"] - x["up"] == pytest.approx(2.0 * fs / kk, rel=1e-9)
+    # the same stroke on both branches: p_up - p_down = 2 F_s / A_eff (163.7 mbar here)
+    p_up = (F0 + kk * x["up"] + fs) / a_eff + p_back
+    p_down = (F0 + kk * x["up"] - fs) / a_eff + p_back
+    assert p_up == pytest.approx(p_cmd, rel=1e-12)
+    assert p_up - p_down == pytest.approx(2.0 * fs / a_eff, rel=1e-12)
+    net.set_signal("cmd", p_down)
+    assert steady.solve(net, branch=["down"]).out["x_dia"] == pytest.approx(x["up"], rel=1e-9)
+
+
 @pytest.mark.parametrize("p_cmd, stop", [(9.0e5, "hi"), (1.5e5, "lo")])
 def test_part_pushed_past_its_stop_rests_there(tmp_path, p_cmd, stop):
     p_back = 1.0e5
@@ -480,6 +504,7 @@ def test_wrong_reference_is_one_line_naming_the_key(tmp_path, edit, key):
 @pytest.mark.parametrize("edit, key", [
     (("tank = ", "tnak = "), "mass.pressures = 'tnak'"),
     (("stiffness = ", "stifness = "), "mass.spring.stifness"),
+    (("[tank]", "[mass.dampng]\nviscous = 1.0\n[tank]"), "mass.dampng"),
 ])
 def test_wrong_part_key_is_one_line_naming_the_key(tmp_path, edit, key):
     path = tmp_path / "bad.toml"
@@ -488,6 +513,14 @@ def test_wrong_part_key_is_one_line_naming_the_key(tmp_path, edit, key):
         config.load(path)
     msg = str(exc.value)
     assert "\n" not in msg and key in msg
+
+
+def test_diaphragm_side_naming_a_missing_node_is_one_line(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(diaphragm_valve(4e5, 1e5).replace('diaphragm_back = "back"', 'diaphragm_back = "bak"'))
+    with pytest.raises(ConfigError) as exc:
+        config.load(path)
+    assert "\n" not in str(exc.value) and "dia.diaphragm_back = 'bak'" in str(exc.value)
 
 
 def test_flow_source_into_a_missing_node_is_one_line(tmp_path):
