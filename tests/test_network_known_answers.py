@@ -7,9 +7,14 @@ closed-form answer.
     water hammer                 quarter-wave frequency c / 4L of a pipe from a reservoir to a closed end,
                                  c = sqrt(B_eff / rho) (also with a flexible wall); measured (eigenvalues):
                                  N = 1: -10.0 %, 2: -2.55 %, 5: -0.41 %, 10: -0.10 %, 20: -0.03 %, 40: -0.01 %
+                                 (the closed end's own volume is 1e-9 m3: the pipe's end half-segments are held
+                                 by its end nodes; before that fix +27 %, +10.6 %, +5.1 %, +2.5 %, +1.3 % at
+                                 N = 2, 5, 10, 20, 40)
     Coulomb oscillator           turning points lose 2 F_d / k each half cycle (4 F_d / k a cycle), half
                                  period pi sqrt(m/k), stuck for good inside |k (x - x_eq)| <= F_s
-    laminar gap, orifice law, junction split, diaphragm area, stops, wrong references (one-line errors)
+    two oscillators in one network, impacts with restitution, laminar gap, orifice law, junction split,
+    diaphragm area and its breakaway branches 2 F_s / A_eff apart, stops, the fluid spring of a piston,
+    pipe friction (Hagen-Poiseuille, Blasius), a variable orifice with its flow force, wrong references
 """
 from __future__ import annotations
 
@@ -43,10 +48,7 @@ V1, V2, P1, P2 = 1.0e-3, 0.5e-3, 50.0e5, 10.0e5
 CD, AREA = 0.7, 1.0e-6
 
 BLOWDOWN = f"""
-[fluid]
-density = {RHO}
-bulk_modulus = {B}
-air_fraction = 0.0
+fluid = {{ density = {RHO}, bulk_modulus = {B}, air_fraction = 0.0 }}
 [v1]
 kind = "node"
 volume = {V1}
@@ -93,11 +95,7 @@ P_TANK = 5.0e5
 
 def pipe_valve(n: int, wall: float) -> str:
     return f"""
-[fluid]
-density = {RHO}
-bulk_modulus = {B_W}
-viscosity = 1.0e-6
-air_fraction = 0.0
+fluid = {{ density = {RHO}, bulk_modulus = {B_W}, viscosity = 1.0e-6, air_fraction = 0.0 }}
 [tank]
 kind = "pressure"
 pressure = {P_TANK}
@@ -193,12 +191,8 @@ kind = "moving"
 mass = {m}
 stroke_min = 0.0
 stroke_max = 0.01
-[{name}.spring]
-stiffness = {k}
-preload = 0.0
-[{name}.friction]
-static = {fs}
-dynamic = {fd}
+spring = {{ stiffness = {k}, preload = 0.0 }}
+friction = {{ static = {fs}, dynamic = {fd} }}
 {extra}"""
 
 
@@ -285,11 +279,7 @@ def test_laminar_gap_pressure_and_filling(tmp_path):
     rho, nu, q = 870.0, 3.2e-5, 2.0e-6
     d, h, length, vol, bulk, p_tank = 0.02, 15e-6, 8e-3, 2.0e-5, 1.6e9, 1.0e5
     net = load_net(tmp_path, f"""
-[fluid]
-density = {rho}
-viscosity = {nu}
-bulk_modulus = {bulk}
-air_fraction = 0.0
+fluid = {{ density = {rho}, viscosity = {nu}, bulk_modulus = {bulk}, air_fraction = 0.0 }}
 [supply]
 kind = "flow_source"
 into = "chamber"
@@ -344,9 +334,7 @@ def test_orifice_flow_is_odd_and_smooth_at_zero(tmp_path):
 
 
 JUNCTION = """
-[fluid]
-density = 850.0
-air_fraction = 0.0
+fluid = { density = 850.0, air_fraction = 0.0 }
 [supply]
 kind = "flow_source"
 into = "inlet"
@@ -422,11 +410,8 @@ diaphragm_centre_diameter = {D_CEN}
 diaphragm_front = "cmd"
 diaphragm_back = "back"
 diaphragm_stiffness = {KD}
-[dia.spring]
-stiffness = {K_SP}
-preload = {F0}
-[dia.damping]
-viscous = 5.0
+spring = {{ stiffness = {K_SP}, preload = {F0} }}
+damping = {{ viscous = 5.0 }}
 """
 
 
@@ -487,59 +472,12 @@ def test_part_pushed_past_its_stop_rests_there(tmp_path, p_cmd, stop):
         assert r.count("rest_hi") == 1
 
 
-@pytest.mark.parametrize("edit, key", [
-    (("to = \"v2\"", "to = \"v3\""), "orf.to = 'v3'"),
-    (("from = \"v1\"", "from = \"v0\""), "orf.from = 'v0'"),
-    (("area = ", "part = \"poppt\"\ndiameter = 0.01\narea = "), "orf.part = 'poppt'"),
-])
-def test_wrong_reference_is_one_line_naming_the_key(tmp_path, edit, key):
-    path = tmp_path / "bad.toml"
-    path.write_text(BLOWDOWN.replace(*edit), encoding="utf-8")
-    with pytest.raises(ConfigError) as exc:
-        config.load(path)
-    msg = str(exc.value)
-    assert "\n" not in msg and key in msg and str(path) in msg
-
-
-@pytest.mark.parametrize("edit, key", [
-    (("tank = ", "tnak = "), "mass.pressures = 'tnak'"),
-    (("stiffness = ", "stifness = "), "mass.spring.stifness"),
-    (("[tank]", "[mass.dampng]\nviscous = 1.0\n[tank]"), "mass.dampng"),
-])
-def test_wrong_part_key_is_one_line_naming_the_key(tmp_path, edit, key):
-    path = tmp_path / "bad.toml"
-    path.write_text(oscillator("pressure").replace(*edit), encoding="utf-8")
-    with pytest.raises(ConfigError) as exc:
-        config.load(path)
-    msg = str(exc.value)
-    assert "\n" not in msg and key in msg
-
-
-def test_diaphragm_side_naming_a_missing_node_is_one_line(tmp_path):
-    path = tmp_path / "bad.toml"
-    path.write_text(diaphragm_valve(4e5, 1e5).replace('diaphragm_back = "back"', 'diaphragm_back = "bak"'))
-    with pytest.raises(ConfigError) as exc:
-        config.load(path)
-    assert "\n" not in str(exc.value) and "dia.diaphragm_back = 'bak'" in str(exc.value)
-
-
-def test_flow_source_into_a_missing_node_is_one_line(tmp_path):
-    path = tmp_path / "bad.toml"
-    path.write_text(JUNCTION.replace('into = "inlet"', 'into = "inlte"'), encoding="utf-8")
-    with pytest.raises(ConfigError) as exc:
-        config.load(path)
-    msg = str(exc.value)
-    assert "\n" not in msg and "supply.into = 'inlte'" in msg
-
-
 def test_piston_on_a_sealed_volume_is_a_fluid_spring(tmp_path):
     """A pressure area on a capacity node displaces its volume: the chamber is a spring A^2 / C in parallel
     with the mechanical one, omega^2 = (k + A^2 B / V) / m (the sign of the displaced volume)."""
     area, vol, bulk, m, k, f0 = 2e-4, 1e-5, 1.5e9, 0.2, 1e4, -10.0
     net = load_net(tmp_path, f"""
-[fluid]
-bulk_modulus = {bulk}
-air_fraction = 0.0
+fluid = {{ bulk_modulus = {bulk}, air_fraction = 0.0 }}
 [chamber]
 kind = "node"
 volume = {vol}
@@ -548,11 +486,8 @@ kind = "moving"
 mass = {m}
 stroke_min = 0.0
 stroke_max = 0.01
-[piston.spring]
-stiffness = {k}
-preload = {f0}
-[piston.pressures]
-chamber = {area}
+spring = {{ stiffness = {k}, preload = {f0} }}
+pressures = {{ chamber = {area} }}
 """)
     y = np.array([1e-3, 0.0, (f0 + k * 1e-3) / area])  # an equilibrium: p A = F0 + k x
     assert np.allclose(net.rhs([1.0])(0.0, y), 0.0, atol=1e-9)
@@ -574,9 +509,7 @@ def test_pipe_steady_flow_hagen_poiseuille_and_blasius(tmp_path, regime):
         q = v * area
         dp = 0.3164 * (v * d / nu) ** -0.25 * (length / d) * rho * v * v / 2.0
     net = load_net(tmp_path, f"""
-[fluid]
-density = {rho}
-viscosity = {nu}
+fluid = {{ density = {rho}, viscosity = {nu} }}
 [a]
 kind = "pressure"
 pressure = {1e5 + dp}
@@ -597,3 +530,83 @@ segments = {n}
         assert st.out[f"q_line[{i}]"] == pytest.approx(q, rel=1e-9)
     for i in range(1, n):  # the drop is linear along the pipe
         assert st.y[cap_state(net, f"line.{i}")] == pytest.approx(1e5 + dp * (1 - i / n), rel=1e-9)
+
+
+def poppet_valve(flow_force: bool) -> str:
+    """A spring-loaded poppet on a seat of area A_s, opened by the inlet's pressure, its flow through the
+    variable orifice A = pi d (x - overlap) (an analytic relief valve)."""
+    return f"""
+fluid = {{ density = 870.0 }}
+[supply]
+kind = "flow_source"
+into = "inlet"
+flow = 5e-4
+[inlet]
+kind = "node"
+volume = 1e-5
+[tank]
+kind = "pressure"
+pressure = 0.0
+[plug]
+kind = "moving"
+mass = 0.02
+stroke_max = 3e-3
+spring = {{ stiffness = 2e4, preload = 100.0 }}
+damping = {{ viscous = 10.0 }}
+pressures = {{ inlet = 1.2e-4 }}
+[seat]
+kind = "orifice"
+from = "inlet"
+to = "tank"
+part = "plug"
+diameter = 12e-3
+overlap = 0.1e-3
+discharge_coefficient = 0.65
+jet_angle_deg = 69.0
+flow_force = {str(flow_force).lower()}
+"""
+
+
+@pytest.mark.parametrize("flow_force", [False, True])
+def test_variable_orifice_poppet_steady_state(tmp_path, flow_force):
+    """p A_s = F0 + k x + F_flow, Q = Cd pi d (x - overlap) sqrt(2 p / rho), F_flow = rho Q^2 cos(theta) / (Cd A)."""
+    from scipy.optimize import brentq
+
+    rho, q, a_s, cd = 870.0, 5e-4, 1.2e-4, 0.65
+    cos = math.cos(math.radians(69.0)) if flow_force else 0.0
+
+    def p_of(x):
+        return 0.5 * rho * (q / (cd * math.pi * 12e-3 * (x - 0.1e-3))) ** 2
+
+    def resid(x):
+        return p_of(x) * a_s - 100.0 - 2e4 * x - rho * q * q * cos / (cd * math.pi * 12e-3 * (x - 0.1e-3))
+
+    x = brentq(resid, 0.1e-3 + 1e-7, 3e-3, xtol=1e-16, rtol=1e-15)  # 0.543 mm, 0.529 mm with the flow force
+    st = steady.solve(load_net(tmp_path, poppet_valve(flow_force)))
+    assert st.status == "open"
+    assert st.out["x_plug"] == pytest.approx(x, rel=1e-8)
+    assert st.out["p_inlet"] == pytest.approx(p_of(x), rel=1e-8)  # 9.24 bar, 9.83 bar with the flow force
+
+
+@pytest.mark.parametrize("source, edit, key", [
+    ("blowdown", ('to = "v2"', 'to = "v3"'), "orf.to = 'v3'"),
+    ("blowdown", ('from = "v1"', 'from = "v0"'), "orf.from = 'v0'"),
+    ("blowdown", ("area = ", 'part = "poppt"\ndiameter = 0.01\narea = '), "orf.part = 'poppt'"),
+    ("poppet", ('part = "plug"', 'part = "plgu"'), "seat.part = 'plgu'"),
+    ("oscillator", ("tank = ", "tnak = "), "mass.pressures = 'tnak'"),
+    ("oscillator", ("stiffness = ", "stifness = "), "mass.spring.stifness"),
+    ("oscillator", ("[tank]", "[mass.dampng]\nviscous = 1.0\n[tank]"), "mass.dampng"),
+    ("diaphragm", ('diaphragm_back = "back"', 'diaphragm_back = "bak"'), "dia.diaphragm_back = 'bak'"),
+    ("junction", ('into = "inlet"', 'into = "inlte"'), "supply.into = 'inlte'"),
+    ("poppet", ("[plug]", "[poppet]"), "[poppet] is a section of the valve file, not a part"),
+])
+def test_wrong_reference_is_one_line_naming_the_key(tmp_path, source, edit, key):
+    toml = {"blowdown": BLOWDOWN, "oscillator": oscillator("pressure"), "junction": JUNCTION,
+            "diaphragm": diaphragm_valve(4e5, 1e5), "poppet": poppet_valve(False)}[source]
+    assert edit[0] in toml
+    path = tmp_path / "bad.toml"
+    path.write_text(toml.replace(*edit), encoding="utf-8")
+    with pytest.raises(ConfigError) as exc:
+        config.load(path)
+    msg = str(exc.value)
+    assert "\n" not in msg and key in msg and msg.startswith(str(path))

@@ -124,6 +124,9 @@ def resolve(raw: dict, source: str = "valve definition") -> dict:
                               f"network is a table with a kind: {parts.kinds_text()})")
         if not isinstance(values, dict):
             raise ConfigError(f"{source}: [{section}] must be a table, got {values!r}")
+        if "kind" in values and "kind" not in SCHEMA[section]:  # a part named like a section of the schema
+            raise ConfigError(f"{source}: [{section}] is a section of the valve file, not a part: give the part of "
+                              f"kind {values['kind']!r} another name")
         for key, value in values.items():
             if key not in SCHEMA[section]:
                 raise ConfigError(f"{source}: unknown key {section}.{key}")
