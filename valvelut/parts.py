@@ -119,8 +119,9 @@ PART_KINDS: dict[str, dict[str, dict[str, Param]]] = {
         "diameter": Param(0.01, "m", "inner diameter d", positive=True),
         "roughness": Param(0.0, "m", "wall roughness (Haaland; 0 = smooth: Blasius beyond laminar)", lo=0.0),
         "local_loss": Param(0.0, "-", "sum of local loss coefficients zeta (Idelchik): dp = zeta rho v^2 / 2", lo=0.0),
-        "segments": Param(1, "-", "lumped segments N (inertia + friction each; N - 1 inner capacity nodes): "
-                          "N >= 10 per quarter wave resolves water hammer", lo=1, kind="int"),
+        "segments": Param(1, "-", "lumped segments N (inertia + friction each; N - 1 inner capacity nodes, half "
+                          "a segment's volume added to each end node): N >= 10 per quarter wave resolves water "
+                          "hammer", lo=1, kind="int"),
         "wall_compliance": Param(0.0, "1/Pa", "wall compliance per unit volume d/(E e) of a flexible pipe "
                                  "(1/B_eff = 1/B + this)", lo=0.0),
     }},
