@@ -164,7 +164,8 @@ class PipeSegment(Link):
 def pipe_segments(name: str, spec: dict, a: int, b: int, new_node, rho: float, nu: float) -> list[PipeSegment]:
     """The pipe ``name`` split into N segments; ``new_node(label, volume, extra_compliance)`` adds an inner
     capacity node between two segments and returns its index (half a segment's volume at each end belongs to
-    the end nodes: the network adds ``pipe_end_volume`` to the volume of each capacity end node)."""
+    the end nodes: ``model.Network`` adds it to each capacity end node's volume, so that the network holds all
+    of A L whatever N; without it a closed end of small volume put c/4L too high by about 1/(2N))."""
     n = int(spec["segments"])
     d, length = spec["diameter"], spec["length"]
     seg = length / n
@@ -173,13 +174,6 @@ def pipe_segments(name: str, spec: dict, a: int, b: int, new_node, rho: float, n
     zeta = spec["local_loss"] / n
     return [PipeSegment(f"{name}[{i}]" if n > 1 else name, idx[i], idx[i + 1], seg, d, zeta, spec["roughness"], rho, nu)
             for i in range(n)]
-
-
-def pipe_end_volume(spec: dict) -> float:
-    """Half a segment's volume [m3]: the share of the pipe's own volume A L held by each of its end nodes (so
-    that the network holds all of A L whatever N; without it, a closed end of small volume puts the
-    quarter-wave frequency too high by about 1/(2N))."""
-    return math.pi * spec["diameter"] ** 2 / 8.0 * spec["length"] / int(spec["segments"])
 
 
 def wave_speed(bulk: float, rho: float, wall_compliance: float = 0.0) -> float:

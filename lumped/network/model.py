@@ -25,7 +25,7 @@ from valvelut.errors import CaseFailedError, ConfigError
 from ..balance import Poppet
 from ..hydraulics import node_capacity
 from ..inputs import Constant
-from .links import LaminarGap, LutOrifice, Orifice, pipe_end_volume, pipe_segments
+from .links import LaminarGap, LutOrifice, Orifice, pipe_segments
 
 
 @dataclass
@@ -105,8 +105,8 @@ class Network:
                 self.links.append(LaminarGap(n, a, b, p, self.rho * self.nu))
             else:
                 self.links += pipe_segments(n, p, a, b, self._inner_node, self.rho, self.nu)
-                half = pipe_end_volume(p)  # the pipe's own volume at its ends: half a segment to each end node
-                for end in (a, b):
+                half = math.pi * p["diameter"] ** 2 / 8.0 * p["length"] / p["segments"]
+                for end in (a, b):  # half a segment of the pipe's own volume A L is held by each end node
                     if self.node_kind[end] == "cap":
                         self.node_vol[end] += half
                         self.node_wall[end] += half * p["wall_compliance"]
