@@ -80,7 +80,7 @@ def test_two_volumes_blow_down_exactly(tmp_path):
     big = exact > 1e4  # where the regularised sqrt is the sqrt (relative 25 / dp^2 < 1e-7)
     assert big.sum() > 300
     err = np.max(np.abs(dp[big] - exact[big]) / exact[big])
-    assert err < 1e-4, err  # measured 1e-6
+    assert err < 1e-4, err  # measured 1.5e-7 (the final pressures: 4e-16)
     # mass conservation: both volumes end at the common pressure
     p_end = (c1 * P1 + c2 * P2) / (c1 + c2)
     assert r.out["p_v1"][-1] == pytest.approx(p_end, rel=1e-6)
