@@ -105,6 +105,11 @@ class Network:
                 self.links.append(LaminarGap(n, a, b, p, self.rho * self.nu))
             else:
                 self.links += pipe_segments(n, p, a, b, self._inner_node, self.rho, self.nu)
+                half = math.pi * p["diameter"] ** 2 / 8.0 * p["length"] / p["segments"]
+                for end in (a, b):  # half a segment of the pipe's own volume A L is held by each end node
+                    if self.node_kind[end] == "cap":
+                        self.node_vol[end] += half
+                        self.node_wall[end] += half * p["wall_compliance"]
         for i, (n, p) in enumerate((n, specs[n]) for n in self.part_names):
             prt = self.parts[i]
             for node, area in p["pressures"].items():
