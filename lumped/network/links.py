@@ -163,8 +163,9 @@ class PipeSegment(Link):
 
 def pipe_segments(name: str, spec: dict, a: int, b: int, new_node, rho: float, nu: float) -> list[PipeSegment]:
     """The pipe ``name`` split into N segments; ``new_node(label, volume, extra_compliance)`` adds an inner
-    capacity node between two segments and returns its index (half a segment's volume at each end goes to
-    the end nodes' own volumes, which the user gives)."""
+    capacity node between two segments and returns its index (half a segment's volume at each end belongs to
+    the end nodes: ``model.Network`` adds it to each capacity end node's volume, so that the network holds all
+    of A L whatever N; without it a closed end of small volume put c/4L too high by about 1/(2N))."""
     n = int(spec["segments"])
     d, length = spec["diameter"], spec["length"]
     seg = length / n
