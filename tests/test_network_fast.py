@@ -209,3 +209,14 @@ def test_two_part_transient_equal_on_both_paths(model):
     for k in a.out:
         assert close(a.out[k], b.out[k]) <= REL, k
     assert b.nfev > 0 and b.njev >= 1
+
+
+def test_outputs_equal_on_both_paths(model):
+    net = small_network(model, 0.0, 1e-6)
+    y = random_state(net, np.random.default_rng(13))
+    net.fast = False
+    a = net.outputs(0.01, y)
+    net.fast = True
+    b = net.outputs(0.01, y)
+    assert list(a) == list(b) and all(type(a[k]) is type(b[k]) for k in a)
+    assert all(close(a[k], b[k]) <= REL for k in a)

@@ -73,6 +73,7 @@ class Compiled:
         self.sources_text: list[str] = []
         self._ev = None
         self._jfun = None
+        self.out_names = None
         self._rhs: dict = {}
 
     def _compile(self, src: str, name: str):
@@ -122,6 +123,25 @@ class Compiled:
                 self._ev = self._compile(codegen.ev_source(self, self.namespace), "ev")
             out = self._ev(t, yl, sig)
         self.memo = (key, out)
+        return out
+
+    def outputs(self, t, y) -> dict:
+        """``Network.outputs`` (same names, order and types) from one evaluation."""
+        net = self.net
+        if self.out_names is None:
+            self.out_names = ([(f"p_{n}", k) for k, n in enumerate(net.node_names) if "." not in n],
+                              [(f"q_{lk.name}", j) for j, lk in enumerate(net.links)],
+                              [(f"q_{name}", name) for name, _ in net.sources],
+                              [(f"x_{n}", f"v_{n}", f"h_{n}", i) for i, n in enumerate(net.part_names)])
+        out_p, out_q, out_s, out_x = self.out_names
+        P, Q, _, h = self.evaluate(t, np.asarray(y, dtype=float).tolist())
+        f64 = np.float64
+        out = {key: f64(P[k]) for key, k in out_p}
+        out.update({key: f64(Q[j]) for key, j in out_q})
+        for key, name in out_s:
+            out[key] = net.signals[name](t)
+        for kx, kv, kh, i in out_x:
+            out[kx], out[kv], out[kh] = y[2 * i], y[2 * i + 1], f64(h[i])
         return out
 
     def _newton(self, t, pj, Q, resid):

@@ -379,6 +379,8 @@ class Network:
 
     def outputs(self, t, y) -> dict:
         """Named outputs at one state: p_<node>, q_<link>, x_/v_/h_<part> (SI)."""
+        if self.fast:
+            return self.compiled().outputs(t, y)
         P, Q, _, h = self.evaluate(t, y)
         out = {f"p_{n}": P[k] for k, n in enumerate(self.node_names) if "." not in n}
         out.update({f"q_{lk.name}": Q[j] for j, lk in enumerate(self.links)})
