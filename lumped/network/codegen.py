@@ -151,19 +151,19 @@ def _func(name: str, args: str, lines: list[str]) -> str:
     return f"def {name}({args}):\n" + "".join("    " + s + "\n" for s in lines)
 
 
-def junction_sources(c, ns) -> tuple[str, str, str]:
-    """Three functions for a network with junctions (their Newton runs between them, in ``fast``):
+def junction_sources(c, ns) -> tuple[str, str, str, str]:
+    """Four functions for a network with junctions (their Newton runs between them, in ``fast``):
 
         flows(t, y, sig, pj) -> (P, Q, F)    every pressure and flow at the junction pressures pj
+        jsum(t, y, sig, Q) -> [r_j]          the junctions' inflow from those flows
         jres(t, y, sig, P, Q, F) -> [r_j]    the junctions' links again at P (Q, F updated) and their inflow
-        tail(t, y, sig, P, Q, F) -> (P, Q, dpdt, h)
+        tail(t, y, sig, P, Q, F) -> (P, Q, dpdt, h)   from the flows of the last jres
     """
     P, Q, F = _lists(c)
     lines = _unpack(c) + _pressures(c)
     for L in c.links:
         lines += _link_lines(c, L, ns)
     flows = _func("flows", "t, y, sig, pj", lines + [f"return {P}, {Q}, {F}"])
-    jl = {L[1] for L in c.jlinks}
     loads = [f"{P[1:-1]} = P" if c.nn > 1 else f"{P[1:-1]}, = P"]
     store = []
     for L in c.jlinks:
@@ -178,18 +178,17 @@ def junction_sources(c, ns) -> tuple[str, str, str]:
     terms = _inflow_terms(c, c.jlinks, c.js)
     jres = _func("jres", "t, y, sig, P, Q, F", body + store + [
         "return [" + ", ".join(f"0.0{''.join(terms[k])}" for k in c.js) + "]"])
-    tail = _unpack(c) + loads
+    res0 = _unpack(c) + [f"q{L[1]} = Q[{L[1]}]" for L in c.jlinks]
+    jsum = _func("jsum", "t, y, sig, Q", res0 + ["return [" + ", ".join(f"0.0{''.join(terms[k])}" for k in c.js) + "]"])
+    tail = _unpack(c) + loads  # the last jres call was at the final junction pressures: Q and F hold its flows
     for L in c.links:
-        if L[1] in jl:
-            tail += _link_lines(c, L, ns)
-        else:
-            tail.append(f"q{L[1]} = Q[{L[1]}]")
-            if L[0] == K_ORIFICE and L[5] is not None:
-                tail.append(f"a{L[1]} = F[{L[1]}]")
-            elif L[0] == K_LUT:
-                tail.append(f"f{L[1]} = F[{L[1]}]")
+        tail.append(f"q{L[1]} = Q[{L[1]}]")
+        if L[0] == K_ORIFICE and L[5] is not None:
+            tail.append(f"a{L[1]} = F[{L[1]}]")
+        elif L[0] == K_LUT:
+            tail.append(f"f{L[1]} = F[{L[1]}]")
     tail += _rates_and_forces(c, ns) + [f"return {P}, {Q}, dpdt, [" + ", ".join(f"h{i}" for i in range(c.nparts)) + "]"]
-    return flows, jres, _func("tail", "t, y, sig, P, Q, F", tail)
+    return flows, jsum, jres, _func("tail", "t, y, sig, P, Q, F", tail)
 
 
 def _pipe_lines(c, ns) -> list[str]:

@@ -144,11 +144,11 @@ class Compiled:
             out[kx], out[kv], out[kh] = y[2 * i], y[2 * i + 1], f64(h[i])
         return out
 
-    def _newton(self, t, pj, Q, resid):
-        """The reference's Newton (``Network._solve_junctions``) from pj; ``resid(pv)`` the junctions' inflows."""
+    def _newton(self, t, pj, Q, resid, r):
+        """The reference's Newton (``Network._solve_junctions``) from pj (r: its residual); ``resid(pv)``
+        the junctions' inflows at pv.  The last ``resid`` call is at the returned pressures."""
         nj = len(pj)
         scale = 1e-12 + max(abs(q) for q in Q) if Q else 1.0
-        r = resid(pj)
         for _ in range(100):
             if max(abs(v) for v in r) <= 1e-13 * scale:
                 break
@@ -180,8 +180,8 @@ class Compiled:
     def _evaluate_junctions(self, t, yl, sig):
         if self._jfun is None:
             srcs = codegen.junction_sources(self, self.namespace)
-            self._jfun = [self._compile(src, name) for src, name in zip(srcs, ("flows", "jres", "tail"))]
-        flows, jres, tail = self._jfun
+            self._jfun = [self._compile(src, name) for src, name in zip(srcs, ("flows", "jsum", "jres", "tail"))]
+        flows, jsum, jres, tail = self._jfun
         pj = self.net._pj
         P, Q, F = flows(t, yl, sig, pj.tolist() if isinstance(pj, np.ndarray) else list(pj))
         js = self.js
@@ -191,7 +191,7 @@ class Compiled:
                 P[k] = pk
             return jres(t, yl, sig, P, Q, F)
 
-        pj = self._newton(t, [P[k] for k in js], Q, resid)
+        pj = self._newton(t, [P[k] for k in js], Q, resid, jsum(t, yl, sig, Q))
         for k, pk in zip(js, pj):
             P[k] = pk
         return tail(t, yl, sig, P, Q, F)
