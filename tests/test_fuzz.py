@@ -86,7 +86,7 @@ def test_valve_loader_on_toml_like_text(tmp_path, text):
     path.write_text(text, encoding="utf-8", errors="surrogatepass")
     cfg = only_user_errors(config.load, path)
     if cfg is not None:
-        assert set(cfg) == set(config.SCHEMA)
+        assert set(cfg) == set(config.SCHEMA) | {"parts"}  # the sections and the network's parts (none here)
 
 
 @FUZZ
@@ -110,7 +110,7 @@ set_items = st.one_of(
 def test_set_overrides(items):
     cfg = only_user_errors(config.load, None, items)
     if cfg is not None:
-        assert set(cfg) == set(config.SCHEMA)
+        assert set(cfg) == set(config.SCHEMA) | {"parts"}  # the sections and the network's parts (none here)
 
 
 # ----------------------------------------------------------------------------- measured CSV

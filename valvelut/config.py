@@ -278,12 +278,14 @@ def _parse_set(item: str) -> tuple[str, str, Any, list]:
     key, _, text = item.partition("=")
     key = key.strip()
     section, _, name = key.partition(".")
+    found: Param | None
     if section in SCHEMA and name in SCHEMA[section]:
-        p = SCHEMA[section][name]
+        found = SCHEMA[section][name]
     else:  # a part's key (diaphragm.spring.stiffness): checked against the valve's parts in apply_overrides
-        p = next((q for kind in parts.PART_KINDS if (q := parts.param_of(kind, name.split("."))) is not None), None)
-        if section in SCHEMA or p is None:
+        found = next((q for kind in parts.PART_KINDS if (q := parts.param_of(kind, name.split("."))) is not None), None)
+        if section in SCHEMA or found is None:
             raise ConfigError(f"--set: unknown key {key!r}")
+    p = found
     text = text.strip()
     bare: list = []
     if p.kind in (S, C):

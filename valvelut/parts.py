@@ -162,15 +162,15 @@ def resolve_parts(raw_parts: dict[str, dict], source: str, check_value) -> dict[
             if key == "kind":
                 continue
             if isinstance(value, dict) and key in decl and key != "":
-                sub = decl[key]
+                subdecl = decl[key]
                 for k, v in value.items():
                     if key == "pressures":
                         part[key][k] = check_value(f"{name}.{key}", k, Param(0.0, "m2", "area"), v)
                         continue
-                    if k not in sub:
+                    if k not in subdecl:
                         raise ConfigError(f"{source}: unknown key {name}.{key}.{k} (a {kind} part has "
-                                          f"{', '.join(f'{key}.' + s for s in sub) or 'no keys there'})")
-                    part[key][k] = check_value(f"{name}.{key}", k, sub[k], v)
+                                          f"{', '.join(f'{key}.' + s for s in subdecl) or 'no keys there'})")
+                    part[key][k] = check_value(f"{name}.{key}", k, subdecl[k], v)
             elif key in decl[""]:
                 part[key] = check_value(name, key, decl[""][key], value)
             else:
@@ -231,7 +231,7 @@ def param_of(kind: str, path: list[str]) -> Param | None:
 
 def describe_parts() -> list[dict]:
     """Rows of every part kind's keys, for ``valvelut config --schema`` (key = <part>.<sub>.<key>)."""
-    rows = []
+    rows: list[dict[str, Any]] = []
     for kind, decl in PART_KINDS.items():
         rows.append({"key": f"<{kind}>.kind", "default": kind, "unit": "", "kind": "str",
                      "doc": f"a part of kind {kind}", "bounds": "", "part_kind": kind})

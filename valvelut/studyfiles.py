@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .errors import DataFileError
+from .errors import ConfigError, DataFileError
 
 UNCERTAINTY_FILES = ("mesh_study", "path_study", "fine_mesh_study", "model_study")  # keys of [uncertainty]
 
@@ -22,6 +22,8 @@ def resolve(cfg: dict, valve: Path) -> None:
     """Study files named relative to the valve file ``valve`` made absolute (in place; not checked)."""
     for key in UNCERTAINTY_FILES:
         study = cfg["uncertainty"][key]
+        if "\x00" in study:
+            raise ConfigError(f"uncertainty.{key}: a file name cannot hold a NUL character, got {study!r}")
         if study and not Path(study).is_absolute():
             cfg["uncertainty"][key] = str((Path(valve).parent / study).resolve())
 
