@@ -175,3 +175,19 @@ def test_the_single_poppet_reading_stays_inside_the_table(cfg, lut):
     flows = table_flows(cfg, model)
     ch = steady.characteristic(cfg, model, flows)
     assert len(flows) == 4 and all(s == "open" for s in ch.status)
+
+
+def test_the_table_carries_its_mesh_and_start_path_uncertainty(lut):
+    """The valve's studies (cases/thrust_regulator/studies/) are in the table: the mesh term (GCI of the
+    8-cell mesh against 12 and 16 cells) at every point, the start-path term where a point solved from
+    rest differs (docs/thrust_regulator.md: 1.2 % in Cd, 5.8 % in force at 0.6 mm, 4.5-20 bar)."""
+    gci = np.asarray(lut["gci_cd"])
+    assert np.all((gci > 0.02) & (gci < 0.06)), gci
+    assert np.all(np.isfinite(lut["gci_force"])) and np.nanmax(lut["gci_force"]) == pytest.approx(0.1015, abs=1e-3)
+    xs, dps = list(lut.axes["stroke"]), list(lut.axes["pressure_drop"])
+    i, j = xs.index(0.6e-3), dps.index(9.5e5)
+    assert abs(lut["path_force"][i, j]) == pytest.approx(0.0582, abs=1e-3)
+    assert abs(lut["path_cd"][i, j]) == pytest.approx(0.0119, abs=1e-3)
+    assert abs(lut["path_cd"][xs.index(1.2e-3), j]) < 3e-3  # full open: one state
+    u = np.asarray(lut["uncertainty_cd"])
+    assert np.all((u > 0.01) & (u < 0.03)), u  # GCI/2 in quadrature with the rest
