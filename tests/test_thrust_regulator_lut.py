@@ -191,3 +191,22 @@ def test_the_table_carries_its_mesh_and_start_path_uncertainty(lut):
     assert abs(lut["path_cd"][xs.index(1.2e-3), j]) < 3e-3  # full open: one state
     u = np.asarray(lut["uncertainty_cd"])
     assert np.all((u > 0.01) & (u < 0.03)), u  # GCI/2 in quadrature with the rest
+
+
+def test_the_valve_draws_and_its_cfd_geometry_is_watertight(tmp_path, capsys):
+    """`valvelut geometry` (the areas above at the sweep's strokes) and the workflow's geometry step."""
+    import json
+
+    from valvelut import cli
+
+    assert cli.main(["geometry", "--valve", str(VALVE), "--plot", str(tmp_path / "p.png")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["kind"] == "multislope" and out["contact_diameter"] == pytest.approx(16e-3, rel=1e-9)
+    assert [round(s["flow_area"] * 1e6, 2) for s in out["strokes"]] == [0.86, 2.57, 7.51, 15.41, 30.28, 38.58]
+    assert (tmp_path / "p.png").stat().st_size > 10_000
+    for i in (0, 5):
+        d = tmp_path / f"g{i}"
+        assert cli.main(["cfd", "geometry", "--valve", str(VALVE), "--stroke-index", str(i), "--out", str(d)]) == 0
+        info = json.loads((d / "geometry.json").read_text())
+        assert info["poppet_watertight"] and info["fluid_watertight"]
+        assert info["fluid_volume"] == pytest.approx(info["fluid_volume_section"], rel=1e-3)
