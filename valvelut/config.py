@@ -135,6 +135,7 @@ def resolve(raw: dict, source: str = "valve definition") -> dict:
                 raise ConfigError(f"{source}: unknown key {section}.{key}")
             cfg[section][key] = _check_value(section, key, SCHEMA[section][key], value)
     cfg["parts"] = parts.resolve_parts(part_tables, source, _check_value)
+    parts.check_network(cfg["network"], cfg["parts"], source)
     _check_geometry(cfg, source, raw)
     envelope.check(cfg, source)
     envelope.derive_sweep(cfg, envelope.gap_of(cfg), source)

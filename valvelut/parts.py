@@ -217,6 +217,20 @@ def check_references(parts: dict[str, dict], source: str) -> None:
                 raise ConfigError(f"{source}: {name}.friction.dynamic must be <= {name}.friction.static")
 
 
+def check_network(network: dict, parts: dict[str, dict], source: str) -> None:
+    """The [network] keys name parts of the right kind (one line naming the key)."""
+    if not parts:
+        return
+    want = {"inlet": ("pressure", "flow_source"), "outlet": ("node", "pressure"), "command": ("node", "pressure"),
+            "friction_part": ("moving",), "load": ("orifice",)}
+    for key, kinds in want.items():
+        name = network.get(key, "")
+        if name and (name not in parts or parts[name]["kind"] not in kinds):
+            among = sorted(n for n, p in parts.items() if p["kind"] in kinds)
+            raise ConfigError(f"{source}: network.{key} = {name!r} is not a {' or '.join(kinds)} part of this valve "
+                              f"(those: {', '.join(among) or 'none'})")
+
+
 def param_of(kind: str, path: list[str]) -> Param | None:
     """The declaration of ``name.sub.key`` inside a part of ``kind`` (path = [sub, key] or [key])."""
     decl = PART_KINDS.get(kind, {})

@@ -172,6 +172,8 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "command": Param("", "", "network: the pressure part a hysteresis test sweeps (the command pressure)", kind=S),
         "friction_part": Param("", "", "network: the moving part whose friction the hysteresis and stability analyses "
                                "vary (empty: the first moving part)", kind=S),
+        "load": Param("", "", "network: the fixed orifice a flow sweep opens and closes (the regulation characteristic "
+                      "against flow)", kind=S),
     },
     "envelope": {
         # the valve's working envelope; an empty sweep list is derived from it (valvelut.envelope)
