@@ -135,6 +135,7 @@ def resolve(raw: dict, source: str = "valve definition") -> dict:
                 raise ConfigError(f"{source}: unknown key {section}.{key}")
             cfg[section][key] = _check_value(section, key, SCHEMA[section][key], value)
     cfg["parts"] = parts.resolve_parts(part_tables, source, _check_value)
+    parts.check_network(cfg["network"], cfg["parts"], source)
     _check_geometry(cfg, source, raw)
     envelope.check(cfg, source)
     envelope.derive_sweep(cfg, envelope.gap_of(cfg), source)
@@ -278,12 +279,14 @@ def _parse_set(item: str) -> tuple[str, str, Any, list]:
     key, _, text = item.partition("=")
     key = key.strip()
     section, _, name = key.partition(".")
+    found: Param | None
     if section in SCHEMA and name in SCHEMA[section]:
-        p = SCHEMA[section][name]
+        found = SCHEMA[section][name]
     else:  # a part's key (diaphragm.spring.stiffness): checked against the valve's parts in apply_overrides
-        p = next((q for kind in parts.PART_KINDS if (q := parts.param_of(kind, name.split("."))) is not None), None)
-        if section in SCHEMA or p is None:
+        found = next((q for kind in parts.PART_KINDS if (q := parts.param_of(kind, name.split("."))) is not None), None)
+        if section in SCHEMA or found is None:
             raise ConfigError(f"--set: unknown key {key!r}")
+    p = found
     text = text.strip()
     bare: list = []
     if p.kind in (S, C):
