@@ -220,3 +220,21 @@ def test_outputs_equal_on_both_paths(model):
     b = net.outputs(0.01, y)
     assert list(a) == list(b) and all(type(a[k]) is type(b[k]) for k in a)
     assert all(close(a[k], b[k]) <= REL for k in a)
+
+
+def test_changed_constants_are_seen(model):
+    """A caller changing a link's or part's constants (as regulation.sweep_flow scales a load orifice's area):
+    evaluate / outputs / rhs follow at once, active after a recompile (hybrid.simulate recompiles)."""
+    for volume in (0.0, 1e-6):
+        net = small_network(model, 0.0, volume)
+        y = random_state(net, np.random.default_rng(17))
+        q0 = net.outputs(0.01, y)["q_drain"]
+        h0 = net.active(0.01, y, 0)
+        drain = next(lk for lk in net.links if lk.name == "drain")
+        drain.area0 *= 2.0
+        net.parts[0].f_const += 5.0
+        ref = net.evaluate_reference(0.01, y)
+        j = net.links.index(drain)
+        assert net.outputs(0.01, y)["q_drain"] == pytest.approx(ref[1][j], rel=1e-12) != pytest.approx(q0)
+        assert close(ref[3], net.evaluate(0.01, y)[3]) <= REL and net.active(0.01, y, 0) != pytest.approx(h0)
+        assert close_rhs(net, net.rhs_reference([1.0, 1.0])(0.01, y), net.rhs([1.0, 1.0])(0.01, y)) <= REL

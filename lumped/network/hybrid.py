@@ -282,6 +282,7 @@ def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=No
     ``until=(fun, direction, t_arm)``: a terminal event fun(t, y) = 0 (crossed in ``direction``), armed from
     t_arm on, that ends the run early (``NetTransient.stopped`` is then its (t, y))."""
     wall0, nfev0 = time.perf_counter(), net.nfev
+    net.recompile()  # the fast path's constants as they are now (a caller may have changed a link or part)
     if not (t_end > t0):
         raise CaseFailedError(f"network transient: t_end ({t_end:g} s) must exceed t0 ({t0:g} s)")
     y0 = np.asarray(y0, dtype=float)
@@ -322,5 +323,6 @@ def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=No
 
 def outputs(net, tt, yy) -> dict:
     """The named outputs of ``net`` at every sample (arrays)."""
-    rows = [net.outputs(tt[j], yy[:, j]) for j in range(tt.size)]
+    one = net.recompile().outputs if getattr(net, "fast", False) else net.outputs  # one check of the constants
+    rows = [one(tt[j], yy[:, j]) for j in range(tt.size)]
     return {k: np.array([r[k] for r in rows]) for k in (rows[0] if rows else {})}

@@ -56,7 +56,8 @@ class Network:
     link by name (``valvelut.lumped.forces``), adapted to the valve's fluid by the caller.
 
     ``evaluate`` / ``rhs`` / ``active`` / ``outputs`` run the compiled fast path
-    (``valvelut.lumped.network.fast``; after changing a part's or link's constants call ``recompile``);
+    (``valvelut.lumped.network.fast``; ``evaluate``, ``rhs`` and ``outputs`` see a part's or link's constants
+    changed since, ``active`` after the next of those or ``recompile``);
     ``fast = False`` (on the instance) gives the straightforward reference path (``evaluate_reference``,
     ``rhs_reference``) they equal to round-off."""
 
@@ -323,7 +324,7 @@ class Network:
         """(P, Q, dp/dt of every node, h) at (t, y) (numpy arrays)."""
         if not self.fast:
             return self.evaluate_reference(t, y)
-        return tuple(np.array(v) for v in self.compiled().evaluate(t, np.asarray(y, dtype=float).tolist()))
+        return tuple(np.array(v) for v in self.recompile().evaluate(t, np.asarray(y, dtype=float).tolist()))
 
     def evaluate_reference(self, t, y):
         """``evaluate`` the straightforward way: pressures -> flows -> net_inflow -> forces."""
@@ -372,7 +373,8 @@ class Network:
         return fun
 
     def active(self, t, y, i: int) -> float:
-        """Active force h_i [N] of part i at (t, y)."""
+        """Active force h_i [N] of part i at (t, y) (the hybrid integrator's events: the constants as of the
+        last ``rhs`` / ``evaluate`` / ``outputs`` / ``recompile``; ``hybrid.simulate`` recompiles at its start)."""
         if not self.fast:
             return float(self.evaluate_reference(t, np.asarray(y, dtype=float))[3][i])
         return float(self.compiled().evaluate(t, np.asarray(y, dtype=float).tolist())[3][i])
@@ -380,7 +382,7 @@ class Network:
     def outputs(self, t, y) -> dict:
         """Named outputs at one state: p_<node>, q_<link>, x_/v_/h_<part> (SI)."""
         if self.fast:
-            return self.compiled().outputs(t, y)
+            return self.recompile().outputs(t, y)
         P, Q, _, h = self.evaluate(t, y)
         out = {f"p_{n}": P[k] for k, n in enumerate(self.node_names) if "." not in n}
         out.update({f"q_{lk.name}": Q[j] for j, lk in enumerate(self.links)})
