@@ -1,6 +1,6 @@
 """Benchmark of network transients: the reference evaluation vs the compiled fast path, side by side.
 
-    .venv/bin/python bench/bench_network.py [--repeat 3] [--frictions 0 10 40] [--regulator-t 0.3]
+    .venv/bin/python bench/bench_network.py [--repeat 3] [--frictions 0 10 40] [--regulator-t 0.3] [--thrust-t 1]
 
 Both paths run in the same process on the same network (``Network.fast = False``: the straightforward
 ``evaluate_reference`` / ``rhs_reference`` and no memo; ``True``: ``valvelut.lumped.network.fast``).
@@ -16,6 +16,8 @@ us per evaluation (wall / nfev) and the largest difference of every named output
 (b) the draft thrust regulator (bench/regulator_draft.toml over cases/multislope_regulator.toml,
     water): supply step 40 -> 45 bar at 10 ms, 0.3 s, at the given diaphragm frictions
     (static = dynamic); issue 23 item 5: the 1 s transient in <= 1 s.
+(c) the thrust regulator of cases/thrust_regulator.toml (its control element's CFD table,
+    luts/thrust_regulator.h5): supply step 40 -> 45 bar at 10 ms, 1 s (one run of each path).
 """
 from __future__ import annotations
 
@@ -62,6 +64,15 @@ def regulator_case(friction: float, t_end: float):
     return net, y0, t_end, 2e-4
 
 
+def thrust_case(t_end: float):
+    cfg = config.load(paths.cases_dir() / "thrust_regulator.toml")
+    net = build.network(cfg, forces.load_model(types.SimpleNamespace(lut=None, model="lut"), cfg))
+    net.set_signal("supply", 40e5)
+    y0 = steady.solve(net).y
+    net.set_signal("supply", inputs.Step(0.01, 40e5, 45e5))
+    return net, y0, t_end, 2e-4
+
+
 def run(net, y0, t_end, dt_out, fast: bool, repeat: int):
     net.fast = fast
     walls, tr = [], None
@@ -102,6 +113,7 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--frictions", type=float, nargs="*", default=[0.0, 10.0, 40.0])
     ap.add_argument("--regulator-t", type=float, default=0.3)
+    ap.add_argument("--thrust-t", type=float, default=1.0, help="0: skip the thrust regulator (c)")
     args = ap.parse_args(argv)
     print("network transients: reference evaluation (old) vs compiled fast path (new); medians of "
           f"{args.repeat} runs")
@@ -111,6 +123,8 @@ def main(argv=None):
     report("(a) + outlet line (junction)", relief_case(2e11), args.repeat)
     for f in args.frictions:
         report(f"(b) regulator F={f:g} N", regulator_case(f, args.regulator_t), args.repeat)
+    if args.thrust_t > 0:
+        report("(c) thrust regulator", thrust_case(args.thrust_t), 1)
 
 
 if __name__ == "__main__":
