@@ -36,7 +36,6 @@ rows are written with their status and reason, a warning is printed and the exit
 """
 from __future__ import annotations
 
-import csv
 import io
 import json
 import math
@@ -49,52 +48,17 @@ import numpy as np
 
 from valvelut import config, lutfile, paths
 from valvelut import flags as vflags
-from valvelut.errors import CaseFailedError, ValveLutError
-from valvelut.io import atomic_write, check_output_file
+from valvelut.errors import ValveLutError
+from valvelut.io import check_output_file
 
-from . import forces, inputs, lutflags, plausible, plots, stability, steady, transient
+from . import forces, lutflags, plausible, plots, stability, steady, transient
+from .cliutil import (PLOT_SUFFIXES, PROBLEMS, atomic_write_text, check_transient_times, input_signal,
+                      parse_floats, rows_to_csv, settle_problems, transient_options)
 from .forces import load_model, query_marks
+from .network import build
+from .network import commands as netcommands
 from .steady import BAR, LPM, MM  # one place for the CLI units
 from .tableflows import table_flows
-
-
-def atomic_write_text(path: str | Path, text: str) -> None:
-    atomic_write(path, text)  # temp file + os.replace (valvelut/io.py)
-
-
-def parse_floats(text: str, name: str, positive: bool = False) -> list[float]:
-    """Comma-separated finite numbers >= 0 (> 0 with ``positive``); one-line error naming ``name``
-    and the bad item (an empty item, as in ``1,,2``, is refused; a trailing comma is allowed)."""
-    if not str(text).strip():
-        raise ValveLutError(f"{name}: no values given")
-    items = [t.strip() for t in str(text).split(",")]
-    if items and not items[-1] and len(items) > 1:
-        items.pop()
-    vals = []
-    for t in items:
-        if not t:
-            raise ValveLutError(f"{name}: empty value in {text!r}; give comma-separated numbers")
-        try:
-            vals.append(float(t))
-        except ValueError:
-            hint = " (give the number only: the option's unit is fixed)" if t[:1].isdigit() or t[:1] in "+-." else ""
-            raise ValveLutError(f"{name}: {t!r} is not a number{hint}; expected comma-separated numbers, "
-                                f"got {text!r}") from None
-    if not vals:
-        raise ValveLutError(f"{name}: no values given")
-    for v in vals:
-        if not math.isfinite(v) or v < 0 or (positive and v == 0):
-            raise ValveLutError(f"{name}: values must be finite and {'> 0' if positive else '>= 0'}, got {v:g}")
-    return vals
-
-
-def _rows_to_csv(rows: list[dict]) -> str:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(rows[0].keys()), lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: (f"{v:.8g}" if isinstance(v, float) else v) for k, v in r.items()})
-    return buf.getvalue()
 
 
 def _report_clamps(model, where: str = "marked in the output: clamped = 1") -> None:
@@ -103,27 +67,29 @@ def _report_clamps(model, where: str = "marked in the output: clamped = 1") -> N
         print(f"valvelut: warning: {n} LUT queries clamped to the table edge ({where})", file=sys.stderr)
 
 
-PROBLEMS = ("not_converged", "failed", "truncated")
+STABILITY_Q_LPM = "1,2,5,10,30,65"  # the default operating points of `stability` on the relief valve
 
 
-def settle_problems(problems: list[str], keep: bool, what: str) -> None:
-    """One stderr line per problem; then exit 3 (CaseFailedError, nothing written) unless the user passed
-    --keep-partial (``keep``): then a warning, and the caller writes the rows with their status."""
-    if not problems:
-        return
-    for line in problems:
-        print(f"valvelut: {'warning' if keep else 'error'}: {line}", file=sys.stderr)
-    if keep:
-        print(f"valvelut: warning: {len(problems)} {what} not converged or failed, kept with their status and "
-              "reason (--keep-partial)", file=sys.stderr)
-        return
-    raise CaseFailedError(f"{len(problems)} {what} not converged or failed; nothing written (--keep-partial "
-                          "writes them with their status and reason)")
+def relief_input(args, command: str) -> None:
+    """The relief valve is driven by its inlet flow: --q-lpm is needed, --p-bar refused (one line each)."""
+    if getattr(args, "p_bar", None) is not None:
+        raise ValveLutError(f"{command} --p-bar: the relief valve is driven by its inlet flow: give --q-lpm (l/min); "
+                            "--p-bar drives a network valve whose [network] inlet is a pressure part")
+    if args.q_lpm is None and command == "simulate":
+        raise ValveLutError(f"{command}: give --q-lpm (inlet flows [l/min], comma-separated, or auto)")
+
+
+def cmd_network(args) -> int:
+    """``valvelut network``: the valve's network of parts as text, --plot as a picture."""
+    return netcommands.describe(args)
 
 
 def cmd_simulate(args) -> int:
     check_output_file("--out", args.out, (".csv",))
     cfg = config.load(args.valve, args.set)
+    if build.is_network(cfg):  # a valve of parts (lumped/network/commands.py)
+        return netcommands.simulate(args, cfg)
+    relief_input(args, "simulate")
     model = load_model(args, cfg)
     if args.q_lpm.strip() == "auto":  # flows whose steady points lie inside the table
         q = [round(v / LPM, 4) for v in table_flows(cfg, model)]
@@ -140,7 +106,7 @@ def cmd_simulate(args) -> int:
                      if pt.status in PROBLEMS], args.keep_partial, "point(s)")
     hits = lutflags.model_flags(model, cfg, ch.x, ch.dp)  # LUT flags (cavitation, ...): a last column + notes
     rows = lutflags.with_flag_column(rows, hits)
-    text = _rows_to_csv(rows)
+    text = rows_to_csv(rows)
     _report_clamps(model)
     for line in vflags.note_lines(hits):
         print(line, file=sys.stderr)
@@ -189,22 +155,6 @@ def _with_band(args, cfg: dict, rows: list[dict], q) -> list[dict]:
 
 # ------------------------------------------------------------------ transient
 
-def _signal(kind: str, values: list[float], scale: float, t_start: float, t_ramp: float, auto_hi=None):
-    v = [a * scale for a in values]
-    need = {"constant": 1, "step": 2, "ramp": 2, "sweep": 3}[kind]
-    if kind == "sweep" and len(v) == 1 and auto_hi is not None:
-        v = [v[0], auto_hi, 0.0]
-    if len(v) != need:
-        raise ValveLutError(f"--input {kind} needs {need} value(s) in --q-lpm/--p-bar, got {len(v)}")
-    if kind == "constant":
-        return inputs.Constant(v[0])
-    if kind == "step":
-        return inputs.Step(t_start, v[0], v[1])
-    if kind == "ramp":
-        return inputs.Ramp(t_start, t_start + t_ramp, v[0], v[1])
-    return inputs.updown(v[0], v[1], v[2], t_ramp, t_start=t_start)
-
-
 def write_transient(tr, path: str | Path, attrs: dict | None = None) -> None:
     """CSV (columns of Transient.columns()) or HDF5 (.h5/.hdf5: one dataset per column with units)."""
     path = Path(path)
@@ -241,63 +191,30 @@ def write_transient(tr, path: str | Path, attrs: dict | None = None) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
-PLOT_SUFFIXES = (".png", ".pdf", ".svg")  # what matplotlib writes from the name
-T_START, T_RAMP = 0.01, 0.02  # defaults of --t-start, --t-ramp [s]
-
-
-def _check_transient_times(args, sig, t_end: float, t_end_given: bool) -> None:
-    """Refuse time options that contradict each other (one line naming both values); warn about ones that
-    are not used or that cut the signal short."""
-    end = f"--t-end {t_end:g} s" + ("" if t_end_given else " (the default)")
-    uses_start = args.input != "constant"
-    if uses_start and args.t_start >= t_end:
-        raise ValveLutError(f"--t-start {args.t_start:g} s is not before {end}: the {args.input} would never start")
-    if args.dt_out is not None and args.dt_out > t_end:
-        raise ValveLutError(f"--dt-out {args.dt_out:g} s is longer than the run ({end})")
-    unused = [o for o, v, used in (("--t-start", args.t_start_given, uses_start),
-                                   ("--t-ramp", args.t_ramp_given, args.input in ("ramp", "sweep"))) if v and not used]
-    if unused:
-        print(f"valvelut: warning: {', '.join(unused)} not used by --input {args.input}", file=sys.stderr)
-    last = float(sig.times[-1]) if args.input in ("ramp", "sweep") else None
-    if last is not None and last > t_end * (1 + 1e-12):
-        print(f"valvelut: warning: the {args.input} ends at {last:g} s, after {end}: the run stops before it ends",
-              file=sys.stderr)
-
-
 def cmd_transient(args) -> int:
     check_output_file("--out", args.out, (".csv", ".h5", ".hdf5"))
     check_output_file("--plot", args.plot, PLOT_SUFFIXES)
     check_output_file("--loop-plot", args.loop_plot, PLOT_SUFFIXES)
     cfg = config.load(args.valve, args.set)
+    if build.is_network(cfg):
+        return netcommands.transient(args, cfg)
     if (args.q_lpm is None) == (args.p_bar is None):
         raise ValveLutError("transient: give exactly one of --q-lpm (inlet flow) or --p-bar (inlet pressure)")
-    args.t_start_given, args.t_ramp_given = args.t_start is not None, args.t_ramp is not None
-    args.t_start = T_START if args.t_start is None else args.t_start
-    args.t_ramp = T_RAMP if args.t_ramp is None else args.t_ramp
-    for name, val in (("--t-ramp", args.t_ramp), ("--rtol", args.rtol), ("--dt-out", args.dt_out),
-                      ("--t-end", args.t_end)):
-        if val is not None and not (math.isfinite(val) and val > 0):
-            raise ValveLutError(f"{name} must be > 0, got {val:g}")
-    if not (math.isfinite(args.t_start) and args.t_start >= 0):
-        raise ValveLutError(f"--t-start must be >= 0, got {args.t_start:g}")
-    if args.rtol >= 1:
-        raise ValveLutError(f"--rtol must be < 1 (a relative tolerance), got {args.rtol:g}")
-    if args.max_events < 1:
-        raise ValveLutError(f"--max-events must be >= 1, got {args.max_events}")
+    transient_options(args)
     model = load_model(args, cfg)
     if args.q_lpm is not None:
         auto = 1.1 * steady.saturation_flow(cfg, model, "up") if args.input == "sweep" else None
         qs = parse_floats(args.q_lpm, "--q-lpm")
         plausible.check_command_flows(cfg, model, qs)
-        sig = _signal(args.input, qs, LPM, args.t_start, args.t_ramp, auto)
+        sig = input_signal(args.input, qs, LPM, args.t_start, args.t_ramp, auto)
         kw = {"q_in": sig}
     else:
-        sig = _signal(args.input, parse_floats(args.p_bar, "--p-bar"), 1e5, args.t_start, args.t_ramp)
+        sig = input_signal(args.input, parse_floats(args.p_bar, "--p-bar"), 1e5, args.t_start, args.t_ramp)
         kw = {"p_in": sig}
     t_end = args.t_end
     if t_end is None:
         t_end = sig.times[-1] if args.input == "sweep" else 0.1
-    _check_transient_times(args, sig, t_end, args.t_end is not None)
+    check_transient_times(args, sig, t_end, args.t_end is not None)
     tr = transient.simulate(cfg, model, t_end, rtol=args.rtol, dt_out=args.dt_out, keep_partial=args.keep_partial,
                             max_events=args.max_events, **kw)
     settle_problems([tr.reason] if tr.status != "complete" else [], args.keep_partial, "transient(s)")
@@ -338,6 +255,10 @@ def cmd_stability(args) -> int:
     check_output_file("--out", args.out, (".json",))
     check_output_file("--plot", args.plot, PLOT_SUFFIXES)
     cfg = config.load(args.valve, args.set)
+    if build.is_network(cfg):
+        return netcommands.stability(args, cfg)
+    relief_input(args, "stability")
+    args.q_lpm = STABILITY_Q_LPM if args.q_lpm is None else args.q_lpm
     for name, val in (("--t-end", args.t_end), ("--t-ramp", args.t_ramp), ("--map-q-lpm", args.map_q_lpm)):
         if not (math.isfinite(val) and val > 0):
             raise ValveLutError(f"{name} must be > 0, got {val:g}")

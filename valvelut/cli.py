@@ -25,19 +25,33 @@ import os
 import sys
 from pathlib import Path
 
-from . import __version__, cli_args, config, paths
+from . import __version__, cli_args, config, parts, paths
 from .errors import ConfigError, ValveLutError
 from .io import check_output_dir, check_output_file, read_json, write_json
 from .pipeline import lut_cli, study_cli
 
 # ----------------------------------------------------------------- config
 
+RELIEF_SECTIONS = ("poppet", "spring", "damping", "friction", "outlet", "hydraulics", "sensor")
+
+
 def cmd_config(args) -> int:
     cfg = config.load(args.valve, args.set)
     if args.schema:
-        print(schema_table(config.describe()) if args.table else json.dumps(config.describe(), indent=2))
+        rows = parts.describe_parts() if args.parts else config.describe()
+        if args.table:
+            print(schema_table(rows))
+        else:  # JSON: the sections' keys, then every part kind's (a part's nan default: null)
+            rows = rows if args.parts else rows + parts.describe_parts()
+            print(json.dumps([{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()}
+                              for r in rows], indent=2))
     else:
         print(json.dumps(cfg, indent=2))
+        if cfg.get("parts"):
+            kinds = ", ".join(f"{n} ({p['kind']})" for n, p in cfg["parts"].items())
+            print(f"valvelut: note: a network of {len(cfg['parts'])} parts: {kinds} (JSON key parts; `valvelut "
+                  f"network` draws it); the sections {', '.join(RELIEF_SECTIONS)} are the relief valve's, not used by "
+                  "a network", file=sys.stderr)
     return 0
 
 
@@ -208,8 +222,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("config", help="print the fully resolved valve parameters as JSON")
     _add_valve(p)
     p.add_argument("--schema", action="store_true", help="print every parameter with default, unit, bounds and "
-                                                         "meaning (JSON)")
-    p.add_argument("--table", action="store_true", help="with --schema: as a text table")
+                                                         "meaning (JSON; then the keys of each part kind)")
+    p.add_argument("--table", action="store_true", help="with --schema: as a text table (the sections' keys; with "
+                                                        "--parts the part kinds')")
+    p.add_argument("--parts", action="store_true", help="with --schema: only the keys of each part kind of a network "
+                                                        "(<kind>.<sub>.<key>; valvelut/parts.py)")
     p.set_defaults(func=cmd_config)
 
     p = sub.add_parser("geometry", help="the valve's geometry family, contact line, seat and flow areas, jet angle "

@@ -63,8 +63,10 @@ def register_lumped(subparsers) -> None:
     """``simulate``, ``transient``, ``stability`` (moved from valvelut.lumped.commands.register)."""
     p = subparsers.add_parser("simulate", help="steady characteristic of the lumped model (CSV)")
     add_common(p)
-    p.add_argument("--q-lpm", required=True, help="inlet flows [l/min], comma-separated; auto: four flows whose "
-                                                  "steady points lie inside the table")
+    p.add_argument("--q-lpm", help="inlet flows [l/min], comma-separated; auto: four flows whose steady points lie "
+                                   "inside the table (a network valve: the flow of its flow_source inlet)")
+    p.add_argument("--p-bar", help="a network valve whose [network] inlet is a pressure part: inlet pressures "
+                                   "[bar gauge], comma-separated (instead of --q-lpm)")
     p.add_argument("--direction", choices=("up", "down"), default="up",
                    help="branch: approached from lower (up) or higher (down) flow; matters with friction")
     p.add_argument("--method", choices=("direct", "pseudo-dynamic"), default="direct")
@@ -101,7 +103,10 @@ def register_dynamic(subparsers) -> None:
 
     p = subparsers.add_parser("stability", help="eigenvalues at operating points; friction x damping map")
     add_common(p)
-    p.add_argument("--q-lpm", default="1,2,5,10,30,65", help="operating points [l/min]")
+    p.add_argument("--q-lpm", default=None, help="operating points [l/min] (default 1,2,5,10,30,65 on the relief "
+                                                 "valve; a network valve: its flow_source inlet)")
+    p.add_argument("--p-bar", help="a network valve whose [network] inlet is a pressure part: operating points "
+                                   "[bar gauge]")
     p.add_argument("--map", action="store_true", help="classify transients over --frictions x --dampings")
     p.add_argument("--loop", action="store_true", help="up-down loop width for each friction (at --loop-damping)")
     p.add_argument("--frictions", default="0,0.25,0.5,1,2,4", help="friction forces FS = FD [N]")
@@ -116,6 +121,12 @@ def register_dynamic(subparsers) -> None:
     p.add_argument("--plot", help="PNG map (+ loop widths)")
     add_keep_partial(p)
     p.set_defaults(func=lazy(f"{LUMPED}:cmd_stability"))
+
+    p = subparsers.add_parser("network", help="the valve's network of parts (nodes, links, moving parts, state "
+                                              "vector); --plot draws it")
+    add_common(p)
+    p.add_argument("--plot", help="PNG/PDF/SVG: the network as a picture (parts and links)")
+    p.set_defaults(func=lazy(f"{LUMPED}:cmd_network"))
 
 
 def register_loop(subparsers) -> None:
