@@ -114,6 +114,9 @@ def resolve(raw: dict, source: str = "valve definition") -> dict:
     if not isinstance(raw, dict):
         raise ConfigError(f"{source}: expected a table of sections, got {type(raw).__name__}")
     check_format(raw, source)
+    if isinstance(raw.get("parts"), dict):  # a resolved config (a LUT's valve definition): its parts as tables
+        raw = {**{k: v for k, v in raw.items() if k != "parts"},
+               **{n: {k: v for k, v in p.items() if not (isinstance(v, float) and v != v)} for n, p in raw["parts"].items()}}
     cfg = defaults()
     part_tables = {s: v for s, v in raw.items() if s not in SCHEMA and isinstance(v, dict) and "kind" in v}
     for section, values in raw.items():
