@@ -152,8 +152,8 @@ def test_simulate_on_the_damped_relief_prints_the_relief_characteristic(capsys):
     assert rc == 0, err
     rows = rows_of(out)
     assert list(rows[0]) == ["q_supply_lpm", "p_inlet_bar", "p_tank_bar", "p_chamber_bar", "q_seat_lpm",
-                             "q_damping_orifice_lpm", "x_cone_mm", "direction", "status", "at_cone", "reason"]
-    rc, rout, _ = run(capsys, "simulate", "--q-lpm", q)
+                             "q_damping_orifice_lpm", "x_cone_mm", "direction", "status", "at_cone", "reason", "flags"]
+    rc, rout, rerr = run(capsys, "simulate", "--q-lpm", q)
     assert rc == 0
     relief = rows_of(rout)
     assert [r["p_inlet_bar"] for r in rows] == [r["p_bar"] for r in relief]  # the same 8 digits
@@ -161,6 +161,9 @@ def test_simulate_on_the_damped_relief_prints_the_relief_characteristic(capsys):
     assert [float(r["q_seat_lpm"]) for r in rows] == pytest.approx(FLOWS, rel=1e-12)  # the leak is in the seat
     assert {r["status"] for r in rows} == {"open"} and {r["at_cone"] for r in rows} == {"free"}
     assert float(rows[2]["p_inlet_bar"]) == pytest.approx(8.2966809, rel=1e-7)  # the reference valve at 20 l/min
+    assert [r["flags"] for r in rows] == [f"seat:{r['flags']}" for r in relief]  # the table's cavitation flag
+    note = "cavitation flagged at 14 of the 14 table points these results interpolate"
+    assert f"valvelut: note: seat: {note}" in err and note in rerr
 
 
 def test_a_saturated_point_names_the_stop_and_the_table_edge_needs_clamp(capsys):

@@ -8,7 +8,8 @@ The network is driven through its ``[network] inlet``: a ``pressure`` part takes
                           previous one's state); CSV columns: the input (q_<inlet>_lpm or p_<inlet>_bar), then
                           p_<node>_bar per node, q_<link>_lpm per link and flow source, x_<part>_mm per moving
                           part, direction, status (open | saturated | not_converged | failed), at_<part>
-                          (free | lo | hi: resting on its lower / upper stop), reason
+                          (free | lo | hi: resting on its lower / upper stop), reason, flags (the LUT flags of
+                          the cells each table link reads, ``link:flag``; a note per flag on stderr)
     transient(args, cfg)  hybrid transient from the steady state at t = 0 (a node's pressure0 replaces its
                           steady pressure); CSV/HDF5 columns t_s, p_<node>_bar, q_<link>_lpm, x_<part>_mm,
                           v_<part>_m_s, mode_<part> (0 stick, 1 slide, 2 rest at stroke_min, 3 at stroke_max)
@@ -31,12 +32,14 @@ import h5py
 import numpy as np
 
 from valvelut import config
+from valvelut import flags as vflags
 from valvelut.errors import CaseFailedError, ConfigError, OutOfTableError, ValveLutError
 from valvelut.io import check_output_file
 from valvelut.tables import FileTables
 
 from ..cliutil import (PLOT_SUFFIXES, PROBLEMS, atomic_write_text, check_transient_times, input_signal,
                        parse_floats, rows_to_csv, settle_problems, transient_options)
+from .. import lutflags
 from ..forces import LutForceModel, load_model
 from ..steady import BAR, LPM, MM
 from . import build, figures, hybrid
@@ -195,6 +198,24 @@ def steady_row(net, name: str, kind: str, value: float, st, direction: str) -> d
     return row
 
 
+def table_flags(net, cfg: dict, outs: list[dict]) -> tuple[list[str], list[str]]:
+    """(per state the LUT flags of the cells each table link reads, as ``link:flag`` joined by ``;``; the notes
+    ``valvelut: note: ...`` per link and flag) (``valvelut.lumped.lutflags``)."""
+    cols, notes = [[] for _ in outs], []
+    for lk in net.links:
+        if getattr(lk, "model", None) is None or not outs:
+            continue
+        part, a, b = net.part_names[lk.part], net.node_names[lk.a], net.node_names[lk.b]
+        x = [max(float(o[f"x_{part}"]), 0.0) for o in outs]
+        dp = [float(o[f"p_{a}"] - o[f"p_{b}"]) for o in outs]
+        hits = lutflags.model_flags(lk.model, cfg, x, dp)
+        for k, f in enumerate(vflags.row_flags(hits, len(outs))):
+            cols[k] += [f"{lk.name}:{name}" for name in f.split(";") if name]
+        notes += [line.replace("valvelut: note: ", f"valvelut: note: {lk.name}: ", 1)
+                  for line in vflags.note_lines(hits)]
+    return [";".join(c) for c in cols], notes
+
+
 def simulate(args, cfg: dict) -> int:
     reject(args, "simulate", [("--band", args.band), ("--method pseudo-dynamic", args.method != "direct")])
     if args.q_lpm is not None and args.q_lpm.strip() == "auto":
@@ -208,6 +229,14 @@ def simulate(args, cfg: dict) -> int:
     settle_problems([f"{label}={v:g} {OPTION[kind][3]}: {st.status}: {st.reason}" for v, st in zip(values, points)
                      if st.status in PROBLEMS], args.keep_partial, "point(s)")
     check_table([st.out for st in points if st.out], net, args.clamp, "steady point(s)")
+    good = [k for k, st in enumerate(points) if st.out]
+    flags, notes = table_flags(net, cfg, [points[k].out for k in good])
+    for r in rows:
+        r["flags"] = ""
+    for k, f in zip(good, flags):
+        rows[k]["flags"] = f
+    for line in notes:
+        print(line, file=sys.stderr)
     text = rows_to_csv(rows)
     if args.out:
         atomic_write_text(args.out, text)
