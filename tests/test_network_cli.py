@@ -166,6 +166,14 @@ def test_simulate_on_the_damped_relief_prints_the_relief_characteristic(capsys):
     assert f"valvelut: note: seat: {note}" in err and note in rerr
 
 
+def test_the_analytic_model_on_the_damped_relief_is_the_relief_valves_too(capsys):
+    rc, out, _ = run(capsys, "simulate", "--valve", DAMPED, "--q-lpm", "10,30", "--model", "analytic")
+    rc2, rout, _ = run(capsys, "simulate", "--q-lpm", "10,30", "--model", "analytic")
+    assert rc == rc2 == 0
+    assert [r["p_inlet_bar"] for r in rows_of(out)] == [r["p_bar"] for r in rows_of(rout)]
+    assert {r["flags"] for r in rows_of(out)} == {""}  # no table, no flags
+
+
 def test_a_saturated_point_names_the_stop_and_the_table_edge_needs_clamp(capsys):
     rc, out, _ = run(capsys, "simulate", "--valve", DAMPED, "--q-lpm", "200")
     assert rc == 0

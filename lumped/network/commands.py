@@ -128,8 +128,8 @@ def outside_table(net, outs: list[dict]) -> dict:
     found = {}
     for lk in net.links:
         m = getattr(lk, "model", None)
-        if m is None or not hasattr(m, "x_range"):
-            continue
+        if not isinstance(m, LutForceModel):
+            continue  # no table (the analytic model): no range
         x0, x1 = m.x_range
         p0, p1 = m.dp_range
         lo = 0.0 if m.seat_extension else x0
