@@ -372,7 +372,8 @@ def stability(args, cfg: dict) -> int:
             problems.append(f"{label}={v:g} {opt[3]}: steady point {st.status}: {st.reason}")
             res["points"].append({"value": v, "status": st.status, "reason": st.reason})
             continue
-        ev = np.sort_complex(nsteady.eigen(net, st.y, at=st.at))
+        jac, keep = nsteady.jacobian(net, st.y, at=st.at)  # steady.eigen: the eigenvalues of this matrix
+        ev = np.sort_complex(np.linalg.eigvals(jac))
         stable = bool(ev.size == 0 or np.max(ev.real) < 0)
         f, zeta = least_damped(ev)
         p_out = st.out[f"p_{out_node}"] / BAR
@@ -384,8 +385,7 @@ def stability(args, cfg: dict) -> int:
                      f"{mode} eig=[{eig}]")
         res["points"].append({"value": v, "status": st.status, "at": dict(zip(net.part_names, st.at)),
                               f"p_{out_node}_bar": p_out, "x_mm": {n: st.out[f"x_{n}"] / MM for n in net.part_names},
-                              "states": [s for k, s in enumerate(net.state_names())
-                                         if k in nsteady.jacobian(net, st.y, at=st.at)[1]],
+                              "states": [net.state_names()[k] for k in keep],
                               "eigenvalues": [[e.real, e.imag] for e in ev], "stable": stable,
                               "frequency_hz": f, "damping_ratio": zeta})
     settle_problems(problems, args.keep_partial, "operating point(s)")
