@@ -369,6 +369,23 @@ def test_config_shows_a_networks_parts(capsys):
     assert rc == 0 and err == ""
 
 
+def test_a_lut_orifice_reads_its_own_table_file_relative_to_the_valve(capsys, tmp_path):
+    """seat.lut names a table next to the valve file: the same table gives the same characteristic, and
+    --plot draws it."""
+    import shutil
+
+    shutil.copy(paths.reference_lut(), tmp_path / "seat.h5")
+    text = open(DAMPED).read().replace('leakage_area = 1e-9 ', 'lut = "seat.h5"\nleakage_area = 1e-9 ')
+    assert 'lut = "seat.h5"' in text
+    (tmp_path / "v.toml").write_text(text)
+    png = tmp_path / "c.png"
+    rc, out, err = run(capsys, "simulate", "--valve", str(tmp_path / "v.toml"), "--q-lpm", "10,40", "--plot", str(png),
+                       "--lut", str(tmp_path / "no_such.h5"))  # not read: every table link names its file
+    assert rc == 0, err
+    rc, ref_out, _ = run(capsys, "simulate", "--valve", DAMPED, "--q-lpm", "10,40")
+    assert out == ref_out and png.stat().st_size > 10000
+
+
 def test_the_damped_relief_reads_the_reference_table():
     """Same geometry and fluid: the reference table is accepted (no luts/damped_relief.h5)."""
     cfg = config.load(DAMPED)

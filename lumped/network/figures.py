@@ -304,6 +304,8 @@ def eigenvalues(result: dict, path, title: str = "") -> None:
             ax.plot(ev.real, ev.imag, "x", ms=7, label=f"{result['input']} = {pt['value']:g}")
     ax.axvline(0, color="k", lw=0.8)
     ax.set_xscale("symlog", linthresh=100.0)
+    re = [a for pt in result["points"] for a, _ in pt.get("eigenvalues", [])] or [0.0]
+    ax.set_xlim(min(-1e3, 3.0 * min(re)), max(1e3, 3.0 * max(re)))
     ax.set_xlabel("Re λ [1/s] (symlog)")
     ax.set_ylabel("Im λ [1/s]")
     ax.grid(alpha=0.3)
