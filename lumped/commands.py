@@ -1,4 +1,8 @@
-"""Subcommands of the lumped model: ``simulate``, ``transient``, ``stability``.
+"""Subcommands of the lumped model: ``simulate``, ``transient``, ``stability``, ``network``.
+
+A valve file with parts (a network, ``valvelut.parts``) is handed to ``valvelut.lumped.network.commands``
+(its inlet driven by ``--q-lpm`` or ``--p-bar``, columns named per node, link and part, ``valvelut network``
+its picture); what follows is the relief valve of the standard sections, as it always was.
 
 Their options are defined in ``valvelut/cli_args.py`` (so the parser stays light); the CLI
 imports this module when one of them runs.  Handlers raise :class:`valvelut.errors.ValveLutError`
