@@ -212,10 +212,15 @@ def diagram(spec: dict, network: dict, path, title: str = "") -> None:
         _draw_vertex(ax, xy, n, spec[n], inlet)
     moving = [n for n, p in spec.items() if p["kind"] == "moving"]
     y_part = min(y for _, y in seen) - 3.4
-    for j, n in enumerate(moving):
+    placed: list[float] = []
+    for n in moving:
         attached = {m: mids[m] for m, q in spec.items() if q["kind"] in LINKS and q.get("part") == n}
         anchors = list(attached.values()) or [pos[k] for k in _part_areas(spec[n]) if k in pos] or [centre]
-        xy = (float(np.mean([a[0] for a in anchors])) + 0.8 * j, y_part - 0.8 * (j % 2))
+        x = float(np.mean([a[0] for a in anchors]))
+        while any(abs(x - q) < 3.2 for q in placed):  # boxes about 3 units wide: side by side, never on top
+            x += 0.8
+        placed.append(x)
+        xy = (x, y_part)
         _draw_part(ax, n, spec[n], xy, attached, pos)
         seen.append(xy)
     xs, ys = [x for x, _ in seen], [y for _, y in seen]
