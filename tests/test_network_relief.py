@@ -55,7 +55,7 @@ def test_transient_with_stick_slip_and_impacts_equal_to_tolerance(ref):
     net.set_signal("supply", sig)
     y0 = steady.solve(net).y  # inside the stick band (a start on the breakaway curve is a knife edge)
     a = transient.simulate(cfg, model, 0.06, q_in=sig, dt_out=1e-4, x0=y0[0], p0=y0[2])
-    b = hybrid.simulate(net, 0.06, y0, dt_out=1e-4)
+    b = hybrid.simulate(net, 0.06, y0, dt_out=1e-4, method="LSODA")  # the relief simulator's method
     assert a.count("impact_lo") >= 1 and b.count("impact_lo") == a.count("impact_lo")
     assert b.count("stick") == a.count("stick") and a.count("stick") >= 1
     assert np.max(np.abs(b.out["p_inlet"] - a.p)) / np.max(a.p) < 1e-5

@@ -7,9 +7,12 @@ paper's eq. (19) is the same logic).  Segments between events are integrated by
 ``scipy.integrate.solve_ivp`` with terminal events of every part: v_i = 0 (stop: stick or reverse),
 x_i = stroke_min / stroke_max (impact: v -> -restitution v, rest below ``v_rest`` or when the hop would
 last < 1e-7 s), |h_i| = F_s (breakaway / release).  Input breakpoints restart the integrator.  These
-are the rules of the relief valve's simulator (``valvelut.lumped.transient``), per part.
+are the rules of the relief valve's simulator (``valvelut.lumped.transient``), per part.  The default
+method is LSODA (the relief valve's), and Radau (implicit, L-stable) for a network with pipes: their have lightly damped water-hammer modes (laminar
+friction of water), on which LSODA's switching took 10x more steps (the regulator's command sweep:
+median step 6e-5 s against Radau's 5e-4 s, 8000 against 2100 evaluations for 1 s).
 
-    simulate(net, t_end, y0, t0=0, rtol=1e-6, atol=None, method="LSODA", max_step=inf, dt_out=None,
+    simulate(net, t_end, y0, t0=0, rtol=1e-6, atol=None, method=None, max_step=inf, dt_out=None,
              v_rest=1e-5, max_events=200000, keep_partial=False) -> NetTransient
 """
 from __future__ import annotations
@@ -270,7 +273,7 @@ def default_atol(net) -> np.ndarray:
     return np.array(atol)
 
 
-def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=None, method: str = "LSODA",
+def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=None, method: str | None = None,
              max_step: float = np.inf, dt_out: float | None = None, v_rest: float = 1e-5,
              max_events: int = 200000, keep_partial: bool = False, until=None,
              outputs_wanted: bool = True) -> NetTransient:
@@ -279,6 +282,7 @@ def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=No
     ``until=(fun, direction, t_arm)``: a terminal event fun(t, y) = 0 (crossed in ``direction``), armed from
     t_arm on, that ends the run early (``NetTransient.stopped`` is then its (t, y))."""
     wall0 = time.perf_counter()
+    method = method or ("Radau" if net.inertial else "LSODA")
     if not (t_end > t0):
         raise CaseFailedError(f"network transient: t_end ({t_end:g} s) must exceed t0 ({t0:g} s)")
     y0 = np.asarray(y0, dtype=float)

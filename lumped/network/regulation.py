@@ -138,7 +138,7 @@ class Hysteresis:
 
 
 def hysteresis(net, command: str, output: str, part: str, p_lo: float, p_hi: float, rate: float,
-               p_start: float | None = None, dt_out: float | None = None) -> Hysteresis:
+               p_start: float | None = None, dt_out: float | None = None, method: str = "Radau") -> Hysteresis:
     """The hysteresis test (see module doc) on the command circuit ``net`` (``command_circuit``): the command
     from p_start up to p_hi, down to p_lo and up to p_hi again (both ends should saturate the valve)."""
     y0_net = net
@@ -153,7 +153,7 @@ def hysteresis(net, command: str, output: str, part: str, p_lo: float, p_hi: flo
     sig = PiecewiseLinear([0.0, t1, t2, t3], [p0, p_hi, p_lo, p_hi])
     net.set_signal(command, sig)
     dt = dt_out or (p_hi - p_lo) / rate / 2000.0
-    tr = hybrid.simulate(net, t3, st.y, dt_out=dt, max_events=500000)
+    tr = hybrid.simulate(net, t3, st.y, dt_out=dt, max_events=500000, method=method)
     cmd = np.array([sig(t) for t in tr.t])
     out = tr.out[f"p_{output}"]
     up = (tr.t <= t1) | (tr.t >= t2)
