@@ -61,6 +61,7 @@ from .cliutil import (PLOT_SUFFIXES, PROBLEMS, atomic_write_text, check_transien
 from .forces import load_model, query_marks
 from .network import build
 from .network import commands as netcommands
+from .network import regcommands
 from .steady import BAR, LPM, MM  # one place for the CLI units
 from .tableflows import table_flows
 
@@ -86,6 +87,11 @@ def relief_input(args, command: str) -> None:
 def cmd_network(args) -> int:
     """``valvelut network``: the valve's network of parts as text, --plot as a picture."""
     return netcommands.describe(args)
+
+
+def cmd_regulator(args) -> int:
+    """``valvelut regulator``: seed b's studies of a regulator network (lumped/network/regcommands.py)."""
+    return regcommands.run(args)
 
 
 def cmd_simulate(args) -> int:

@@ -128,6 +128,35 @@ def register_dynamic(subparsers) -> None:
     p.add_argument("--plot", help="PNG/PDF/SVG: the network as a picture (parts and links)")
     p.set_defaults(func=lazy(f"{LUMPED}:cmd_network"))
 
+    p = subparsers.add_parser("regulator", help="seed b's studies of a regulator built as a network: regulation "
+                                                "characteristic, hysteresis test, friction-stability trade-off, "
+                                                "oscillation threshold, stability map, input transient")
+    add_common(p)
+    for name, text in (("characteristic", "output and command pressure against inlet pressure and against flow"),
+                       ("hysteresis", "the command pressure swept up and down: loop width against 2 F_s / A_eff"),
+                       ("tradeoff", "friction against tracking error band and oscillation"),
+                       ("threshold", "the dry-friction oscillation threshold by --methods"),
+                       ("map", "friction x damping: oscillates or stable (transients)"),
+                       ("input-transient", "seed b's Fig. 6 input pressure: output pressure, output and leakage flow")):
+        p.add_argument(f"--{name}", dest=name.replace("-", "_"), action="store_true", help=text)
+    p.add_argument("--all", action="store_true", help="every study")
+    p.add_argument("--p-bar", help="inlet pressures of the characteristic [bar] (default 0.4-1.5 x nominal)")
+    p.add_argument("--q-lpm", help="delivered flows of the characteristic [l/min] (default 0.4-1.4 x nominal)")
+    p.add_argument("--rate", type=float, default=0.25, help="command sweep rate of the hysteresis test [bar/s]")
+    p.add_argument("--frictions", help="frictions of the trade-off and the map [N] (default 0.1-2 x nominal)")
+    p.add_argument("--dampings", help="dampings of the map [N s/m] (default 0.25-16 x nominal)")
+    p.add_argument("--friction-range", help="LO,HI [N]: a friction that oscillates and one that does not "
+                                            "(default 0.2 and 1.3 x nominal)")
+    p.add_argument("--methods", default="orbits,transients,harmonic",
+                   help="threshold methods: orbits (periodic orbits, Poincare shooting), transients (bisection), "
+                        "harmonic (describing function)")
+    p.add_argument("--t-run", type=float, default=0.3, help="transient length of each oscillation test [s]")
+    p.add_argument("--t-end", type=float, default=1.0, help="length of the input transient [s]")
+    p.add_argument("--transient-csv", help="CSV of the input transient's time series")
+    p.add_argument("--out", help="JSON of every result")
+    p.add_argument("--plots", help="folder for the PNGs of the studies")
+    p.set_defaults(func=lazy(f"{LUMPED}:cmd_regulator"))
+
 
 def register_loop(subparsers) -> None:
     """``loop`` and ``synth`` (moved from valvelut.lumped.loop.register)."""

@@ -222,7 +222,8 @@ def check_network(network: dict, parts: dict[str, dict], source: str) -> None:
     if not parts:
         return
     want = {"inlet": ("pressure", "flow_source"), "outlet": ("node", "pressure"), "command": ("node", "pressure"),
-            "friction_part": ("moving",), "load": ("orifice",)}
+            "friction_part": ("moving",), "load": ("orifice",),
+            "leakage": ("orifice", "lut_orifice", "pipe", "laminar_gap")}
     for key, kinds in want.items():
         name = network.get(key, "")
         if name and (name not in parts or parts[name]["kind"] not in kinds):

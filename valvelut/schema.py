@@ -173,7 +173,9 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "friction_part": Param("", "", "network: the moving part whose friction the hysteresis and stability analyses "
                                "vary (empty: the first moving part)", kind=S),
         "load": Param("", "", "network: the fixed orifice a flow sweep opens and closes (the regulation characteristic "
-                      "against flow)", kind=S),
+                      "against flow); its flow is the output flow of the input transient", kind=S),
+        "leakage": Param("", "", "network: the link whose flow is the leakage flow (a drain) of the input transient",
+                         kind=S),
     },
     "envelope": {
         # the valve's working envelope; an empty sweep list is derived from it (valvelut.envelope)
