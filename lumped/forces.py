@@ -79,7 +79,6 @@ from __future__ import annotations
 import contextlib
 import copy
 import math
-from bisect import bisect_right
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
@@ -92,6 +91,7 @@ from valvelut.valve import Valve
 
 from .coverage import check_fluid
 from .nearclosed import MERRITT_DELTA, U_LAW, near_closed  # noqa: F401 - MERRITT_DELTA, U_LAW: part of this API
+from .spline import CellPair, TensorSpline  # noqa: F401 - TensorSpline: part of this API (valvelut.api uses it)
 
 DP_REG = 10.0  # Pa, regularisation of sqrt(dp) at dp -> 0
 WIDEN_X = ("re-run the sweep (`valvelut run --valve FILE --lut NEW.h5`, OpenFOAM) with strokes up to poppet.stroke_max (sweep.strokes = [] derives them from [envelope]), "
@@ -250,89 +250,19 @@ def adapt(model, cfg: dict):
     return model
 
 
-class TensorSpline:
-    """Tensor-product interpolating spline on a rectangular grid, stored as per-cell polynomials.
-
-    Same interpolant as ``RectBivariateSpline(s=0)`` (not-a-knot splines of degree
-    min(k, n-1) per axis; exact on data of that degree), but evaluated cheaply: ``ev`` for arrays
-    and ``ev1`` for scalars (pure Python Horner, ~2 us).  Outside the grid the end polynomials
-    would extrapolate: callers clip first.
-    """
-
-    def __init__(self, xs, ps, z, k: int = 3):
-        xs, ps, z = np.asarray(xs, float), np.asarray(ps, float), np.asarray(z, float)
-        cp = self._coeffs(ps, z.T, k)  # (ky+1, np-1, ns)
-        ky = cp.shape[0] - 1
-        cx = self._coeffs(xs, cp.reshape(-1, xs.size).T, k)  # (kx+1, ns-1, (ky+1)(np-1))
-        kx = cx.shape[0] - 1
-        self.c = cx.reshape(kx + 1, xs.size - 1, ky + 1, ps.size - 1)  # [a, i, b, j]
-        self.kx, self.ky = kx, ky
-        self.xs, self.ps = xs, ps
-        self.xl, self.pl = xs.tolist(), ps.tolist()
-        # nested python lists for the scalar path: cells[i][j][a][b]
-        self.cells = [[self.c[:, i, :, j].tolist() for j in range(ps.size - 1)] for i in range(xs.size - 1)]
-
-    @staticmethod
-    def _coeffs(nodes, y, k):
-        """Piecewise-polynomial coefficients (highest power first) of the interpolant along axis 0."""
-        if k == 1 or nodes.size == 2:
-            slope = np.diff(y, axis=0) / np.diff(nodes).reshape((-1,) + (1,) * (y.ndim - 1))
-            return np.stack([slope, y[:-1]])
-        from scipy.interpolate import CubicSpline
-
-        return CubicSpline(nodes, y, axis=0, bc_type="not-a-knot").c  # n=3: the parabola
-
-    def ev(self, x, p):
-        x = np.asarray(x, float)
-        p = np.asarray(p, float)
-        i = np.clip(np.searchsorted(self.xs, x, side="right") - 1, 0, self.xs.size - 2)
-        j = np.clip(np.searchsorted(self.ps, p, side="right") - 1, 0, self.ps.size - 2)
-        dx = x - self.xs[i]
-        dp = p - self.ps[j]
-        out = np.zeros(np.broadcast(x, p).shape)
-        for a in range(self.kx + 1):
-            row = np.zeros_like(out)
-            for b in range(self.ky + 1):
-                row = row * dp + self.c[a, i, b, j]
-            out = out * dx + row
-        return out
-
-    def edge1(self, p: float) -> tuple[float, float]:
-        """(value, d/dx) at the first grid stroke and p (inside the p range; the first cell's polynomial)."""
-        pl = self.pl
-        j = bisect_right(pl, p) - 1
-        j = 0 if j < 0 else (len(pl) - 2 if j > len(pl) - 2 else j)
-        dp = p - pl[j]
-        out = []
-        for coef in self.cells[0][j][-2:] if self.kx > 0 else [[0.0], self.cells[0][j][-1]]:
-            row = 0.0
-            for cb in coef:
-                row = row * dp + cb
-            out.append(row)
-        return out[1], out[0]
-
-    def ev1(self, x: float, p: float) -> float:
-        xl, pl = self.xl, self.pl
-        i = bisect_right(xl, x) - 1
-        i = 0 if i < 0 else (len(xl) - 2 if i > len(xl) - 2 else i)
-        j = bisect_right(pl, p) - 1
-        j = 0 if j < 0 else (len(pl) - 2 if j > len(pl) - 2 else j)
-        dx = x - xl[i]
-        dp = p - pl[j]
-        out = 0.0
-        for coef in self.cells[i][j]:
-            row = 0.0
-            for cb in coef:
-                row = row * dp + cb
-            out = out * dx + row
-        return out
-
-
 class LutForceModel(_Base):
     """Force model interpolating a CFD table (see module doc).
 
     ``LutForceModel(lut, clamp=False, method="cubic")`` with ``lut`` from ``valvelut.pipeline.lut.read``.
+
+    ``query_path`` selects how the scalar queries (``qf1``, ``coeffs1``: the transient, steady and
+    pseudo-dynamic solvers) evaluate the spline, all the same interpolant: ``"cells"`` (default) one flat
+    bicubic coefficient tuple per cell (``valvelut.lumped.spline.CellPair``, ~1 us), ``"loop"`` the
+    per-point loop over the nested cell lists (``TensorSpline.ev1``, the path before), ``"vector"`` the
+    array path :meth:`coefficients` for one point (~0.3 ms).  ``bench/bench_lumped.py`` runs them side by side.
     """
+
+    query_path = "cells"
 
     def __init__(self, lut, clamp: bool = False, method: str = "cubic", seat_extension: bool = True):
         other = LutForceModel.from_arrays(lut.axes["stroke"], lut.axes["pressure_drop"], lut.tables["cd"],
@@ -376,6 +306,7 @@ class LutForceModel(_Base):
         k = 3 if method == "cubic" else 1
         self._cd = TensorSpline(xs, ps, cd, k)
         self._cf = TensorSpline(xs, ps, cf, k)
+        self._cells = CellPair(self._cd, self._cf)  # the scalar fast path (query_path "cells")
         self.stroke_axis, self.dp_axis = xs, ps
         self.x_range = (float(xs[0]), float(xs[-1]))
         self.dp_range = (float(ps[0]), float(ps[-1]))
@@ -393,8 +324,24 @@ class LutForceModel(_Base):
 
     _dp_scale = dp_scale  # old name, still used by valvelut.lumped.loop (to be pointed at dp_scale)
 
+    def qf1(self, x: float, dp: float, clamp=None) -> tuple[float, float]:
+        """Scalar (Q [m3/s], F [N]) at stroke x and drop dp: :meth:`_Base.qf1` on the per-cell tables."""
+        if self.query_path != "cells":
+            return super().qf1(x, dp, clamp)
+        x, dp = float(x), float(dp)
+        cd, cf = self.coeffs1(x, dp, clamp)
+        q = cd * self.geometry.reference_area(x) * math.sqrt(2.0 / self.density) * dp / math.sqrt(
+            math.sqrt(dp * dp + 100.0))  # 100.0 = DP_REG ** 2, as _Base.qf1 computes it
+        return q, cf * dp * self.seat_area
+
     def coeffs1(self, x: float, dp: float, clamp=None) -> tuple[float, float]:
-        """Scalar fast path of :meth:`coefficients` (same checks, clamping and counting)."""
+        """Scalar fast path of :meth:`coefficients` (same checks, clamping and counting), on the tables of
+        ``query_path`` (class doc)."""
+        path = self.query_path
+        if path == "vector":
+            return self.coefficients(float(x), float(dp), clamp)
+        if path == "cells":  # numpy scalars (the integrator's states) would make every operation below 3x dearer
+            x, dp = float(x), float(dp)
         clamp = self.clamp if clamp is None else clamp
         dpa = dp if dp >= 0 else -dp
         dpl = dpa * self.dp_scale()
@@ -413,6 +360,8 @@ class LutForceModel(_Base):
             return self.near_closed1(max(x, 0.0), dpl)
         xq = x1 if x > x1 else x
         pq = p0 if dpl < p0 else (p1 if dpl > p1 else dpl)
+        if path == "cells":
+            return self._cells.ev(xq, pq)
         return self._cd.ev1(xq, pq), self._cf.ev1(xq, pq)
 
     # ------------------------------------------------------------ near-closed law (x < first CFD stroke)
@@ -422,8 +371,11 @@ class LutForceModel(_Base):
         x0 = self.x_range[0]
         p0, p1 = self.dp_range
         pa = p0 if dpl < p0 else (p1 if dpl > p1 else dpl)
-        cd1, dcd = self._cd.edge1(pa)
-        cf1, dcf = self._cf.edge1(pa)
+        if self.query_path == "cells":
+            cd1, dcd, cf1, dcf = self._cells.edge1(pa)
+        else:
+            cd1, dcd = self._cd.edge1(pa)
+            cf1, dcf = self._cf.edge1(pa)
         m = dcd * x0 / cd1
         g1 = 1.0 - cf1
         k = -dcf * x0 / g1 if abs(g1) > 1e-9 else 1.0 + m

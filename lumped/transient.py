@@ -163,7 +163,7 @@ class System:
 
     def active(self, t, y):
         """Active force h [N] (all but friction and stop reactions)."""
-        x, v, p = y[0], y[1], y[2]
+        x, v, p = y.tolist() if isinstance(y, np.ndarray) else (y[0], y[1], y[2])  # floats: cheaper arithmetic
         key = (t, x, v, p)
         if key == self._akey:  # the two stick events ask for the same point
             return self._aval
@@ -184,7 +184,7 @@ class System:
 
         def fun(t, y):
             self.nfev += 1
-            x, v, p = y[0], y[1], y[2]
+            x, v, p = y.tolist()  # Python floats: the same values, several times cheaper arithmetic than numpy scalars
             if p_in is not None:
                 p = p_in(t)
             if p_out is not None:
