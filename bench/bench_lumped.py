@@ -8,14 +8,23 @@ is a timed unit test.
    >= 1000x faster and within 0.1 % in p and x.  Analytic model and a LUT model (tensor spline
    of a 6 x 4 table, as the reference LUT).
 2. Transient: 0.1 s with stick/slip (friction 3/2 N), a closing onto the seat with restitution
-   0.3 and a re-opening - goal: <= 0.1 s wall, within 0.5 % of a reference with 10x tighter
-   tolerances (errors: max |p - p_ref| / max p_ref and max |x - x_ref| / stroke_max on a 5 us
-   grid, event times).
+   0.3 and a re-opening - goal: <= 0.1 s wall (issue 23: goal 0.05 s), within 0.5 % of a reference
+   with 10x tighter tolerances (errors: max |p - p_ref| / max p_ref and max |x - x_ref| / stroke_max
+   on a 5 us grid, event times).  Force models: the analytic seed model, the committed reference
+   LUT (luts/reference_prv.h5, clamped: the closing drop leaves its dp range) and the LUT-type
+   table ``lut_like``.  The LUT models run today's scalar query (``query_path = "loop"``: the
+   per-point loop over the spline's nested cell lists) and the new one (``"cells"``: one flat
+   bicubic coefficient tuple per cell) side by side, interleaved, with medians, their ratio and a
+   check that both give the same trajectory to the last bit; the array path (``"vector"``, one
+   point through ``coefficients``) is timed on the reference LUT for comparison.
+3. The single-point query ``qf1`` alone on the reference LUT, each path (open and near-closed).
 """
 from __future__ import annotations
 
+import argparse
 import statistics
 import time
+import timeit
 
 import numpy as np
 
@@ -58,46 +67,137 @@ def bench_steady():
                   f"{100 * abs(b.p - a.p) / a.p:9.2e} {100 * abs(b.x - a.x) / a.x:9.2e}")
 
 
-def bench_transient():
+KEEP_EVENTS = ("breakaway", "release_lo")
+
+
+def transient_case():
     cfg = config.load(overrides={"friction.static": 3.0, "friction.dynamic": 2.0, "poppet.restitution": 0.3})
-    m = forces.AnalyticForceModel(cfg)
     cmd = inputs.PiecewiseLinear([0.01, 0.01, 0.04, 0.045, 0.07, 0.07],
                                  [30 * LPM, 60 * LPM, 60 * LPM, 0.0, 0.0, 20 * LPM])
+    return cfg, cmd
+
+
+def transient_models(cfg):
+    am = forces.AnalyticForceModel(cfg)
+    ref = forces.load_model(argparse.Namespace(model="lut", lut=None, clamp=True), cfg)  # luts/reference_prv.h5
+    ll = lut_like(cfg, am)
+    ll.clamp = True
+    return (("analytic", am), ("reference LUT", ref), ("lut_like", ll))
+
+
+def run_transient(cfg, cmd, m, rtol, **kw):
+    atol = [1e-9 * rtol / 1e-6 * 1e-3, 1e-7 * rtol / 1e-6, 1.0 * rtol / 1e-6]
+    return transient.simulate(cfg, m, 0.1, q_in=cmd, rtol=rtol, atol=atol, **kw)
+
+
+def interleaved(fns: dict, n: int):
+    """Median and best wall time [s] of each function, run in turns (a load change hits all alike)."""
+    ts = {k: [] for k in fns}
+    out = {}
+    for _ in range(n):
+        for k, fn in fns.items():
+            t = time.perf_counter()
+            out[k] = fn()
+            ts[k].append(time.perf_counter() - t)
+    return {k: (statistics.median(v), min(v)) for k, v in ts.items()}, out
+
+
+def with_path(m, path, fn):
+    """fn() with the LUT model's scalar query path set to ``path`` (models without one: as they are)."""
+    def run():
+        saved = getattr(m, "query_path", None)
+        if saved is not None:
+            m.query_path = path
+        try:
+            return fn()
+        finally:
+            if saved is not None:
+                m.query_path = saved
+    return run
+
+
+def accuracy(cfg, cmd, m, rtol, grid):
+    """Errors of the run at rtol against runs with 10x and 100x tighter tolerances (new query path)."""
+    fine = run_transient(cfg, cmd, m, rtol, dt_out=5e-6)
+    lines = []
+    for factor in (10, 100):
+        ref = run_transient(cfg, cmd, m, rtol / factor, dt_out=5e-6)
+        ex = np.max(np.abs(np.interp(grid, fine.t, fine.x) - np.interp(grid, ref.t, ref.x))) / cfg["poppet"]["stroke_max"]
+        ep = np.max(np.abs(np.interp(grid, fine.t, fine.p) - np.interp(grid, ref.t, ref.p))) / np.max(ref.p)
+        ef = max(abs(fine.x[-1] - ref.x[-1]) / max(ref.x[-1], 1e-12), abs(fine.p[-1] - ref.p[-1]) / ref.p[-1])
+        # breakaway / release / first impact times are well conditioned (a stop reached by an
+        # overdamped creep, v -> 0 exponentially, is not: its time is left out, its x is compared above)
+        main_ev = [e for e in fine.events if e["kind"] in KEEP_EVENTS]
+        main_ref = [e for e in ref.events if e["kind"] in KEEP_EVENTS]
+        n = min(len(main_ev), len(main_ref))
+        dt_ev = max((abs(a["t"] - b["t"]) for a, b in zip(main_ev[:n], main_ref[:n])), default=float("nan"))
+        ok = "within" if max(ep, ex) <= 0.005 else "NOT within"
+        lines.append(f"     vs {factor:3d}x tighter tolerances: max error p {100 * ep:.2e} % of p_max, x {100 * ex:.2e} % "
+                     f"of stroke, final state {100 * ef:.1e} %, breakaway/release events {len(main_ev)}/{len(main_ref)} "
+                     f"max time shift {dt_ev:.1e} s, impacts {fine.count('impact_lo')}/{ref.count('impact_lo')} "
+                     f"({ok} 0.5 %)")
+    return lines
+
+
+def same_run(a, b) -> bool:
+    return (np.array_equal(a.t, b.t) and np.array_equal(a.x, b.x) and np.array_equal(a.p, b.p)
+            and np.array_equal(a.v, b.v) and a.events == b.events and a.clamped == b.clamped)
+
+
+def bench_transient(n: int = 9):
+    cfg, cmd = transient_case()
     grid = np.arange(0.0, 0.1 + 1e-12, 5e-6)
-
-    def run(rtol, **kw):
-        atol = [1e-9 * rtol / 1e-6 * 1e-3, 1e-7 * rtol / 1e-6, 1.0 * rtol / 1e-6]
-        return transient.simulate(cfg, m, 0.1, q_in=cmd, rtol=rtol, atol=atol, **kw)
-
     print("2. transient 0.1 s: steps 30->60 l/min, ramp to 0 (closes on the seat, e = 0.3), step to 20 l/min;"
-          " FS 3 N, FD 2 N")
-    for rtol in (1e-4, 1e-6):
-        wall, tr = timed(lambda: run(rtol), 7)
-        best = min(timed(lambda: run(rtol), 1)[0] for _ in range(5))
-        kinds = {}
-        for e in tr.events:
-            kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
-        print(f"   rtol {rtol:g}: median wall {wall:.4f} s, best {best:.4f} s (goal <= 0.1 s), {tr.segments} segments, "
-              f"{tr.nfev} rhs calls, events {kinds}")
-        fine = run(rtol, dt_out=5e-6)
-        for factor in (10, 100):
-            ref = run(rtol / factor, dt_out=5e-6)
-            ex = np.max(np.abs(np.interp(grid, fine.t, fine.x) - np.interp(grid, ref.t, ref.x))) / cfg["poppet"]["stroke_max"]
-            ep = np.max(np.abs(np.interp(grid, fine.t, fine.p) - np.interp(grid, ref.t, ref.p))) / np.max(ref.p)
-            ef = max(abs(fine.x[-1] - ref.x[-1]) / ref.x[-1], abs(fine.p[-1] - ref.p[-1]) / ref.p[-1])
-            # breakaway / release / first impact times are well conditioned (a stop reached by an
-            # overdamped creep, v -> 0 exponentially, is not: its time is left out, its x is compared above)
-            keep = ("breakaway", "release_lo")
-            main_ev = [e for e in fine.events if e["kind"] in keep]
-            main_ref = [e for e in ref.events if e["kind"] in keep]
-            n = min(len(main_ev), len(main_ref))
-            dt_ev = max((abs(a["t"] - b["t"]) for a, b in zip(main_ev[:n], main_ref[:n])), default=float("nan"))
-            print(f"     vs {factor:3d}x tighter tolerances: max error p {100 * ep:.2e} % of p_max, x {100 * ex:.2e} % "
-                  f"of stroke, final state {100 * ef:.1e} %, breakaway/release events {len(main_ev)}/{len(main_ref)} "
-                  f"max time shift {dt_ev:.1e} s, impacts {fine.count('impact_lo')}/{ref.count('impact_lo')} "
-                  f"(goal within 0.5 %)")
+          f" FS 3 N, FD 2 N; wall per run: median (best) of {n} interleaved runs")
+    for name, m in transient_models(cfg):
+        for rtol in (1e-4, 1e-6):
+            def go(m=m, rtol=rtol):
+                return run_transient(cfg, cmd, m, rtol)
+
+            lut = hasattr(m, "query_path")
+            fns = {"today": with_path(m, "loop", go), "new": with_path(m, "cells", go)} if lut else {"new": go}
+            if lut and name == "reference LUT" and rtol == 1e-6:
+                fns["vector"] = with_path(m, "vector", go)
+            walls, runs = interleaved(fns, n if "vector" not in fns else 3)
+            tr = runs["new"]
+            kinds = {}
+            for e in tr.events:
+                kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
+            med, best = walls["new"]
+            head = f"   {name}, rtol {rtol:g}: "
+            if lut:
+                told, bold = walls["today"]
+                head += (f"today (loop) {told:.4f} s ({bold:.4f}), new (cells) {med:.4f} s ({best:.4f}), ratio "
+                         f"{told / med:.2f}, same trajectory {same_run(runs['today'], tr)}")
+            else:
+                head += f"median wall {med:.4f} s ({best:.4f})"
+            print(head + f"; goal <= 0.1 s: {'met' if med <= 0.1 else 'NOT met'}")
+            if "vector" in walls:
+                print(f"     array path (vector) {walls['vector'][0]:.3f} s, ratio to new {walls['vector'][0] / med:.0f}, "
+                      f"same trajectory {same_run(runs['vector'], tr)}")
+            print(f"     {tr.segments} segments, {tr.nfev} rhs calls, {tr.clamped} clamped queries, events {kinds}")
+            for line in accuracy(cfg, cmd, m, rtol, grid):
+                print(line)
+
+
+def bench_query():
+    """Single-point LUT query (Q and F, ``qf1``) on the reference LUT: each path, open and near-closed."""
+    cfg, _ = transient_case()
+    m = transient_models(cfg)[1][1]
+    x0 = m.x_range[0]
+    print("3. single-point LUT query qf1 (reference LUT), us per call (median of 5 repeats)")
+    for path in ("vector", "loop", "cells"):
+        m.query_path = path
+        row = []
+        for x in (0.5 * x0, 3 * x0):
+            reps = 200 if path == "vector" else 2000
+            t = timeit.repeat(lambda x=x: m.qf1(x, 2.0e6, "quiet"), number=reps, repeat=5)
+            row.append(statistics.median(t) / reps * 1e6)
+        print(f"   {path:7s} open {row[1]:8.2f}   near-closed law {row[0]:8.2f}")
+    m.query_path = "cells"
 
 
 if __name__ == "__main__":
     bench_steady()
     bench_transient()
+    bench_query()

@@ -357,6 +357,8 @@ class LutForceModel(_Base):
         if x < x0:
             if clamp != "quiet":
                 self.seat_band += 1
+            if path == "cells":
+                return near_closed(self, 0.0 if 0.0 > x else x, dpl)  # near_closed1(max(x, 0), dp'), one call less
             return self.near_closed1(max(x, 0.0), dpl)
         xq = x1 if x > x1 else x
         pq = p0 if dpl < p0 else (p1 if dpl > p1 else dpl)
@@ -442,8 +444,11 @@ class LutForceModel(_Base):
             if clamp != "quiet":
                 self.seat_band += int(np.count_nonzero(band))
             cd, cf = np.array(cd, dtype=float), np.array(cf, dtype=float)
-            for i in zip(*np.nonzero(band)) if band.ndim else [()]:
-                cd[i], cf[i] = self.near_closed1(max(float(x[i]), 0.0), float(dpl[i]))
+            sel = band.ravel()
+            law = [self.near_closed1(max(xi, 0.0), pi) for xi, pi in
+                   zip(x.ravel()[sel].tolist(), dpl.ravel()[sel].tolist())]  # floats: the scalar law's fast path
+            cd.reshape(-1)[sel] = [c for c, _ in law]
+            cf.reshape(-1)[sel] = [f for _, f in law]
         if cd.ndim == 0:
             return float(cd), float(cf)
         return cd, cf
