@@ -12,11 +12,13 @@ is a timed unit test.
    with 10x tighter tolerances (errors: max |p - p_ref| / max p_ref and max |x - x_ref| / stroke_max
    on a 5 us grid, event times).  Force models: the analytic seed model, the committed reference
    LUT (luts/reference_prv.h5, clamped: the closing drop leaves its dp range) and the LUT-type
-   table ``lut_like``.  The LUT models run today's scalar query (``query_path = "loop"``: the
-   per-point loop over the spline's nested cell lists) and the new one (``"cells"``: one flat
-   bicubic coefficient tuple per cell) side by side, interleaved, with medians, their ratio and a
-   check that both give the same trajectory to the last bit; the array path (``"vector"``, one
-   point through ``coefficients``) is timed on the reference LUT for comparison.
+   table ``lut_like``.  Today's simulator and the new one run side by side, interleaved, with
+   medians, their ratio and a check that both give the same trajectory to the last bit: today =
+   the per-point loop over the spline's nested cell lists (``query_path = "loop"``) and
+   ``scipy.integrate.solve_ivp``; new = one flat bicubic coefficient tuple per cell (``"cells"``)
+   and ``valvelut.lumped.ivp.solve_ivp`` (scipy's loop with the event checks on floats).  Both
+   share the rest (the right-hand side on floats since issue 23), so the ratio is a lower bound.
+   The array path (``"vector"``, one point through ``coefficients``) is timed on the reference LUT.
 3. The single-point query ``qf1`` alone on the reference LUT, each path (open and near-closed).
 """
 from __future__ import annotations
@@ -29,7 +31,9 @@ import timeit
 import numpy as np
 
 from valvelut import config
-from valvelut.lumped import forces, inputs, steady, transient
+from scipy.integrate import solve_ivp as scipy_solve_ivp
+
+from valvelut.lumped import forces, inputs, ivp, steady, transient
 
 LPM = steady.LPM
 
@@ -102,17 +106,20 @@ def interleaved(fns: dict, n: int):
     return {k: (statistics.median(v), min(v)) for k, v in ts.items()}, out
 
 
-def with_path(m, path, fn):
-    """fn() with the LUT model's scalar query path set to ``path`` (models without one: as they are)."""
+def variant(m, path, solver, fn):
+    """fn() with the LUT model's scalar query path set to ``path`` (models without one: as they are) and the
+    transient's segments integrated by ``solver`` (scipy's solve_ivp: today's; valvelut.lumped.ivp's: new)."""
     def run():
-        saved = getattr(m, "query_path", None)
-        if saved is not None:
+        saved = getattr(m, "query_path", None), transient.solve_ivp
+        if saved[0] is not None:
             m.query_path = path
+        transient.solve_ivp = solver
         try:
             return fn()
         finally:
-            if saved is not None:
-                m.query_path = saved
+            if saved[0] is not None:
+                m.query_path = saved[0]
+            transient.solve_ivp = saved[1]
     return run
 
 
@@ -155,23 +162,19 @@ def bench_transient(n: int = 9):
                 return run_transient(cfg, cmd, m, rtol)
 
             lut = hasattr(m, "query_path")
-            fns = {"today": with_path(m, "loop", go), "new": with_path(m, "cells", go)} if lut else {"new": go}
+            fns = {"today": variant(m, "loop", scipy_solve_ivp, go), "new": variant(m, "cells", ivp.solve_ivp, go)}
             if lut and name == "reference LUT" and rtol == 1e-6:
-                fns["vector"] = with_path(m, "vector", go)
+                fns["vector"] = variant(m, "vector", scipy_solve_ivp, go)
             walls, runs = interleaved(fns, n if "vector" not in fns else 3)
             tr = runs["new"]
             kinds = {}
             for e in tr.events:
                 kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
             med, best = walls["new"]
-            head = f"   {name}, rtol {rtol:g}: "
-            if lut:
-                told, bold = walls["today"]
-                head += (f"today (loop) {told:.4f} s ({bold:.4f}), new (cells) {med:.4f} s ({best:.4f}), ratio "
-                         f"{told / med:.2f}, same trajectory {same_run(runs['today'], tr)}")
-            else:
-                head += f"median wall {med:.4f} s ({best:.4f})"
-            print(head + f"; goal <= 0.1 s: {'met' if med <= 0.1 else 'NOT met'}")
+            told, bold = walls["today"]
+            print(f"   {name}, rtol {rtol:g}: today {told:.4f} s ({bold:.4f}), new {med:.4f} s ({best:.4f}), ratio "
+                  f"{told / med:.2f}, same trajectory {same_run(runs['today'], tr)}; goal <= 0.1 s: "
+                  f"{'met' if med <= 0.1 else 'NOT met'}, 0.05 s: {'met' if med <= 0.05 else 'not met'}")
             if "vector" in walls:
                 print(f"     array path (vector) {walls['vector'][0]:.3f} s, ratio to new {walls['vector'][0] / med:.0f}, "
                       f"same trajectory {same_run(runs['vector'], tr)}")

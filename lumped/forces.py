@@ -27,7 +27,10 @@ Implementations
 :class:`LutForceModel` interpolates **Cd and cf** (smooth, bicubic spline through the grid
 points - exact on data linear in x and dp, linear when an axis has two points), never Q and F
 directly.  ``LutForceModel.from_arrays(stroke, dp, cd, force, cfg_of_lut)`` is the core
-constructor; ``LutForceModel(lut)`` wraps a ``valvelut.pipeline.lut.Lut``.
+constructor; ``LutForceModel(lut)`` wraps a ``valvelut.pipeline.lut.Lut``.  Its scalar queries
+(``qf1``, ``coeffs1``: one point, what the transient, steady and pseudo-dynamic solvers ask per step)
+read the same spline from one flat bicubic coefficient tuple per cell (``valvelut.lumped.spline``:
+the same bits as the per-point loop, 1e-12 of the array path; ``LutForceModel.query_path``).
 
 * A query outside the table raises :class:`~valvelut.errors.OutOfTableError` naming the value,
   the range and what to do (re-run the sweep with a wider range, which keys; ``--model analytic``;

@@ -25,7 +25,8 @@ functions of time (``valvelut.lumped.inputs``): Q_in(t) into the capacity, or an
 Dry friction is Borello's model (seed eq. 6, ``valvelut.lumped.friction``) with true stick: the
 simulator is hybrid, with modes slide (friction -FD sgn v), stick (x fixed, friction balances
 the active force h while |h| <= FS) and rest on the seat / at the upper stop (the stop carries
-the rest).  Segments between events are integrated by ``scipy.integrate.solve_ivp`` with
+the rest).  Segments between events are integrated by ``scipy.integrate.solve_ivp``'s loop
+(``valvelut.lumped.ivp``: its event checks on floats) with
 terminal events: v = 0 (stop: stick if |h| <= FS, else reverse), x = stroke_min / stroke_max
 (impact: v -> -restitution v, rest below ``v_rest`` or when the hop would last < 1e-7 s; no
 velocity is left at a stop), |h| = FS (breakaway / release from a stop).  Without friction
@@ -41,7 +42,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from valvelut.errors import CaseFailedError, ValveLutError
 
@@ -52,6 +52,7 @@ from .forces import adapt, query_marks
 from .friction import REST_HI, REST_LO, SLIDE, STICK
 from .hydraulics import Hydraulics, leak_flow
 from .inputs import Constant
+from .ivp import solve_ivp  # scipy's loop, events checked on floats: the same results, faster
 
 
 class EventCascadeError(CaseFailedError):
