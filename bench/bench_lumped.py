@@ -95,15 +95,18 @@ def run_transient(cfg, cmd, m, rtol, **kw):
 
 
 def interleaved(fns: dict, n: int):
-    """Median and best wall time [s] of each function, run in turns (a load change hits all alike)."""
+    """(median wall, best wall, median CPU) [s] of each function, run in turns (a load change hits all
+    alike; the CPU time of this process is what the run costs when other jobs share the cores)."""
     ts = {k: [] for k in fns}
+    cpu = {k: [] for k in fns}
     out = {}
     for _ in range(n):
         for k, fn in fns.items():
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             out[k] = fn()
             ts[k].append(time.perf_counter() - t)
-    return {k: (statistics.median(v), min(v)) for k, v in ts.items()}, out
+            cpu[k].append(time.process_time() - c)
+    return {k: (statistics.median(v), min(v), statistics.median(cpu[k])) for k, v in ts.items()}, out
 
 
 def variant(m, path, solver, fn):
@@ -155,7 +158,7 @@ def bench_transient(n: int = 9):
     cfg, cmd = transient_case()
     grid = np.arange(0.0, 0.1 + 1e-12, 5e-6)
     print("2. transient 0.1 s: steps 30->60 l/min, ramp to 0 (closes on the seat, e = 0.3), step to 20 l/min;"
-          f" FS 3 N, FD 2 N; wall per run: median (best) of {n} interleaved runs")
+          f" FS 3 N, FD 2 N; per run: wall median (best), CPU median of {n} interleaved runs")
     for name, m in transient_models(cfg):
         for rtol in (1e-4, 1e-6):
             def go(m=m, rtol=rtol):
@@ -170,13 +173,15 @@ def bench_transient(n: int = 9):
             kinds = {}
             for e in tr.events:
                 kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
-            med, best = walls["new"]
-            told, bold = walls["today"]
-            print(f"   {name}, rtol {rtol:g}: today {told:.4f} s ({bold:.4f}), new {med:.4f} s ({best:.4f}), ratio "
-                  f"{told / med:.2f}, same trajectory {same_run(runs['today'], tr)}; goal <= 0.1 s: "
-                  f"{'met' if med <= 0.1 else 'NOT met'}, 0.05 s: {'met' if med <= 0.05 else 'not met'}")
+            med, best, cnew = walls["new"]
+            told, bold, cold = walls["today"]
+            print(f"   {name}, rtol {rtol:g}: wall today {told:.4f} s ({bold:.4f}), new {med:.4f} s ({best:.4f}), ratio "
+                  f"{told / med:.2f}; CPU today {cold:.4f} s, new {cnew:.4f} s, ratio {cold / cnew:.2f}; same trajectory "
+                  f"{same_run(runs['today'], tr)}; goal <= 0.1 s: {'met' if med <= 0.1 else 'NOT met'}, 0.05 s: "
+                  f"{'met' if med <= 0.05 else 'not met'}")
             if "vector" in walls:
-                print(f"     array path (vector) {walls['vector'][0]:.3f} s, ratio to new {walls['vector'][0] / med:.0f}, "
+                print(f"     array path (vector) wall {walls['vector'][0]:.3f} s, CPU {walls['vector'][2]:.3f} s, ratio to new "
+                      f"{walls['vector'][2] / cnew:.0f}, "
                       f"same trajectory {same_run(runs['vector'], tr)}")
             print(f"     {tr.segments} segments, {tr.nfev} rhs calls, {tr.clamped} clamped queries, events {kinds}")
             for line in accuracy(cfg, cmd, m, rtol, grid):
