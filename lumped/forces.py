@@ -28,9 +28,8 @@ Implementations
 points - exact on data linear in x and dp, linear when an axis has two points), never Q and F
 directly.  ``LutForceModel.from_arrays(stroke, dp, cd, force, cfg_of_lut)`` is the core
 constructor; ``LutForceModel(lut)`` wraps a ``valvelut.pipeline.lut.Lut``.  Its scalar queries
-(``qf1``, ``coeffs1``: one point, what the transient, steady and pseudo-dynamic solvers ask per step)
-read the same spline from one flat bicubic coefficient tuple per cell (``valvelut.lumped.spline``:
-the same bits as the per-point loop, 1e-12 of the array path; ``LutForceModel.query_path``).
+(``qf1``, ``coeffs1``: what the solvers ask per step) read the same spline from one flat bicubic
+coefficient tuple per cell (``valvelut.lumped.spline``; ``LutForceModel.query_path``).
 
 * A query outside the table raises :class:`~valvelut.errors.OutOfTableError` naming the value,
   the range and what to do (re-run the sweep with a wider range, which keys; ``--model analytic``;
@@ -199,6 +198,10 @@ class _Base:
     def coeffs1(self, x: float, dp: float, clamp=None) -> tuple[float, float]:
         """Scalar (cd, cf); default: the vectorised path."""
         return self.coefficients(float(x), float(dp), clamp)
+
+    def check(self, x, dp, clamp=None) -> None:
+        """The checks and counts of :meth:`coefficients` (raise outside the model's range); default: it."""
+        self.coefficients(x, dp, clamp)
 
     def partials(self, x, dp, clamp="quiet"):
         """(Q, F, dQ/dx, dQ/ddp, dF/dx, dF/ddp) by central differences (scalar or array)."""
@@ -417,17 +420,18 @@ class LutForceModel(_Base):
         out = np.where(np.asarray(x, dtype=float) < self.x_range[0], "law", "cfd")
         return str(out) if out.ndim == 0 else out
 
-    def coefficients(self, x, dp, clamp=None):
-        """(cd, cf) at stroke x [m] and pressure drop dp [Pa] (looked up at dp' of module doc)."""
-        clamp = self.clamp if clamp is None else clamp
-        x, dpa, dpl, bad_x, bad_p = self.query_masks(x, dp)
+    def check(self, x, dp, clamp=None) -> None:
+        """What :meth:`coefficients` checks and counts (OutOfTableError or a counted clamp; the seat band)."""
+        self._checked(*self.query_masks(x, dp), self.clamp if clamp is None else clamp)
+
+    def _checked(self, x, dpa, dpl, bad_x, bad_p, clamp) -> np.ndarray:
+        """Raise or count the queries outside the table, count the seat band; the band's mask (x < x1)."""
         x0, x1 = self.x_range
-        p0, p1 = self.dp_range
-        lo = 0.0 if self.seat_extension else x0
-        band = x < x0  # the near-closed law: any dp
         nbad = int(np.count_nonzero(bad_x | bad_p))
         if nbad:
             if not clamp:
+                p0, p1 = self.dp_range
+                lo = 0.0 if self.seat_extension else x0
                 i = int(np.flatnonzero((bad_x | bad_p).ravel())[0])
                 xi, pi_ = float(x.ravel()[i]), float(dpl.ravel()[i])
                 if bad_x.ravel()[i]:
@@ -439,13 +443,23 @@ class LutForceModel(_Base):
                                       f"range {p0 / 1e5:g}..{p1 / 1e5:g} bar at stroke {xi * 1e3:.6g} mm; {WIDEN_DP}")
             if clamp != "quiet":
                 self.clamped += nbad
+        band = x < x0  # the near-closed law: any dp
+        if clamp != "quiet":
+            self.seat_band += int(np.count_nonzero(band))
+        return band
+
+    def coefficients(self, x, dp, clamp=None):
+        """(cd, cf) at stroke x [m] and pressure drop dp [Pa] (looked up at dp' of module doc)."""
+        clamp = self.clamp if clamp is None else clamp
+        x, dpa, dpl, bad_x, bad_p = self.query_masks(x, dp)
+        band = self._checked(x, dpa, dpl, bad_x, bad_p, clamp)
+        x0, x1 = self.x_range
+        p0, p1 = self.dp_range
         xq = np.clip(x, x0, x1)
         pq = np.clip(dpl, p0, p1)
         cd = self._cd.ev(xq.ravel(), pq.ravel()).reshape(x.shape)
         cf = self._cf.ev(xq.ravel(), pq.ravel()).reshape(x.shape)
         if np.any(band):
-            if clamp != "quiet":
-                self.seat_band += int(np.count_nonzero(band))
             cd, cf = np.array(cd, dtype=float), np.array(cf, dtype=float)
             sel = band.ravel()
             law = [self.near_closed1(max(xi, 0.0), pi) for xi, pi in

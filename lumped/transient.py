@@ -536,7 +536,7 @@ def _result(sysm: System, run: _Run, wall0: float) -> Transient:
     sel = (xs_ > 0) & (dpv != 0)
     before = model.clamped
     if np.any(sel):  # the accepted trajectory must lie in the table (or is clamped and counted)
-        model.coefficients(xs_[sel], dpv[sel], False if strict else True)
+        getattr(model, "check", model.coefficients)(xs_[sel], dpv[sel], False if strict else True)  # no values needed
     clamped = model.clamped - before
     src, rows = query_marks(model, xs_, dpv)
     return Transient(t=tt, x=xs_, v=vs_, p=p_, p_out=po_, q_in=qin_, q_out=qs_ + ql_, q_seat=qs_, q_leak=ql_,

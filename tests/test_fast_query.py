@@ -139,6 +139,17 @@ def test_clamped_and_seat_band_counts_are_the_array_paths(ref):
         assert (ref.clamped, ref.seat_band) == (0, 0)
     ref.coefficients(x, p, True)
     assert counts["cells"] == counts["loop"] == counts["vector"] == (ref.clamped, ref.seat_band) == (outside, band)
+    ref.clamped = ref.seat_band = 0
+    ref.check(x, p, True)  # the transient's final check of its samples: the same counts, no values
+    assert (ref.clamped, ref.seat_band) == (outside, band)
+    ref.clamped = ref.seat_band = 0
+    ref.check(x, p, "quiet")
+    assert (ref.clamped, ref.seat_band) == (0, 0)
+    with pytest.raises(OutOfTableError) as e1:
+        ref.check(x, p, False)
+    with pytest.raises(OutOfTableError) as e2:
+        ref.coefficients(x, p, False)
+    assert str(e1.value) == str(e2.value) and (ref.clamped, ref.seat_band) == (0, 0)
     oil = ref.with_fluid(viscosity=ref.viscosity * 1.3)
     ref.clamped = 0
     oil.qf1(2 * ref.x_range[1], 2e6)  # beyond the last stroke: counted on the original model
