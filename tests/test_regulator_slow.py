@@ -26,7 +26,8 @@ def reg():
 
 @pytest.fixture(scope="module")
 def thresholds(reg):
-    return {m: reg.threshold(m, 5.0, 40.0, 0.3) for m in ("orbits", "transients")}
+    # the bracket 12-24 N: 12 N oscillates and 24 N does not (both methods check it); 18.0 and 18.3 N measured
+    return {m: reg.threshold(m, 12.0, 24.0, 0.3) for m in ("orbits", "transients")}
 
 
 def test_hysteresis_sweep_width_is_2_fs_over_a_eff_within_1_percent(reg):
@@ -47,7 +48,7 @@ def test_faster_sweeps_widen_the_loop_by_the_pilot_lag(reg):
 
 def test_orbits_and_transients_agree_within_10_percent(thresholds):
     fo, ft = thresholds["orbits"].friction, thresholds["transients"].friction
-    assert 5.0 < fo < 30.0 and 5.0 < ft < 30.0  # below the nominal 30 N: the nominal valve is stable
+    assert 12.0 < fo < 24.0 and 12.0 < ft < 24.0  # below the nominal 30 N: the nominal valve is stable
     assert abs(fo - ft) / ft < 0.10
     lo, hi = thresholds["orbits"].bracket
     assert (hi - lo) / lo <= 0.021
