@@ -25,7 +25,8 @@ functions of time (``valvelut.lumped.inputs``): Q_in(t) into the capacity, or an
 Dry friction is Borello's model (seed eq. 6, ``valvelut.lumped.friction``) with true stick: the
 simulator is hybrid, with modes slide (friction -FD sgn v), stick (x fixed, friction balances
 the active force h while |h| <= FS) and rest on the seat / at the upper stop (the stop carries
-the rest).  Segments between events are integrated by ``scipy.integrate.solve_ivp`` with
+the rest).  Segments between events are integrated by ``scipy.integrate.solve_ivp``'s loop
+(``valvelut.lumped.ivp``: its event checks on floats) with
 terminal events: v = 0 (stop: stick if |h| <= FS, else reverse), x = stroke_min / stroke_max
 (impact: v -> -restitution v, rest below ``v_rest`` or when the hop would last < 1e-7 s; no
 velocity is left at a stop), |h| = FS (breakaway / release from a stop).  Without friction
@@ -41,7 +42,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from valvelut.errors import CaseFailedError, ValveLutError
 
@@ -52,6 +52,7 @@ from .forces import adapt, query_marks
 from .friction import REST_HI, REST_LO, SLIDE, STICK
 from .hydraulics import Hydraulics, leak_flow
 from .inputs import Constant
+from .ivp import solve_ivp  # scipy's loop, events checked on floats: the same results, faster
 
 
 class EventCascadeError(CaseFailedError):
@@ -163,7 +164,7 @@ class System:
 
     def active(self, t, y):
         """Active force h [N] (all but friction and stop reactions)."""
-        x, v, p = y[0], y[1], y[2]
+        x, v, p = y.tolist() if isinstance(y, np.ndarray) else (y[0], y[1], y[2])  # floats: cheaper arithmetic
         key = (t, x, v, p)
         if key == self._akey:  # the two stick events ask for the same point
             return self._aval
@@ -184,7 +185,7 @@ class System:
 
         def fun(t, y):
             self.nfev += 1
-            x, v, p = y[0], y[1], y[2]
+            x, v, p = y.tolist()  # Python floats: the same values, several times cheaper arithmetic than numpy scalars
             if p_in is not None:
                 p = p_in(t)
             if p_out is not None:
@@ -535,7 +536,7 @@ def _result(sysm: System, run: _Run, wall0: float) -> Transient:
     sel = (xs_ > 0) & (dpv != 0)
     before = model.clamped
     if np.any(sel):  # the accepted trajectory must lie in the table (or is clamped and counted)
-        model.coefficients(xs_[sel], dpv[sel], False if strict else True)
+        getattr(model, "check", model.coefficients)(xs_[sel], dpv[sel], False if strict else True)  # no values needed
     clamped = model.clamped - before
     src, rows = query_marks(model, xs_, dpv)
     return Transient(t=tt, x=xs_, v=vs_, p=p_, p_out=po_, q_in=qin_, q_out=qs_ + ql_, q_seat=qs_, q_leak=ql_,
