@@ -18,6 +18,10 @@ us per evaluation (wall / nfev) and the largest difference of every named output
     (static = dynamic); issue 23 item 5: the 1 s transient in <= 1 s.
 (c) the thrust regulator of cases/thrust_regulator.toml (its control element's CFD table,
     luts/thrust_regulator.h5): supply step 40 -> 45 bar at 10 ms, 1 s (one run of each path).
+(d) the thrust regulator's 1 s input-pressure transient (seed b's Fig. 6 profile, ``valvelut regulator
+    --input-transient``: studies.Regulator.input_transient, rtol 1e-4, the fast path) against a 10x finer
+    (rtol 1e-5) run: median wall of --repeat runs, the largest difference of the output pressure in % of its
+    maximum; issue 23 item 5: <= 1 s, within 0.5 % of the finer run.
 """
 from __future__ import annotations
 
@@ -108,6 +112,24 @@ def report(label, case, repeat):
     return new
 
 
+def input_transient(repeat: int) -> None:
+    from valvelut.lumped.network import studies
+
+    cfg = config.load(paths.cases_dir() / "thrust_regulator.toml")
+    model = forces.load_model(types.SimpleNamespace(lut=None, model="lut"), cfg)
+    reg = studies.Regulator(cfg, model)
+    walls, cols = [], None
+    for _ in range(repeat):
+        tr, cols = reg.input_transient(1.0)
+        walls.append(tr.wall)
+    fine_tr, fine = reg.input_transient(1.0, rtol=1e-5)
+    err = float(np.max(np.abs(cols["p_out_bar"] - fine["p_out_bar"])) / np.max(fine["p_out_bar"]))
+    w = statistics.median(walls)
+    print(f"(d) thrust regulator input transient 1 s (Fig. 6), rtol 1e-4: wall median {w:.3f} s (best {min(walls):.3f}), "
+          f"{tr.nfev} evaluations, {len(tr.events)} events; rtol 1e-5: {fine_tr.wall:.3f} s, ratio {fine_tr.wall / w:.2f}; "
+          f"output pressure within {100 * err:.4f} % of the finer run; goal <= 1 s: {'met' if w <= 1.0 else 'NOT met'}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
@@ -125,6 +147,7 @@ def main(argv=None):
         report(f"(b) regulator F={f:g} N", regulator_case(f, args.regulator_t), args.repeat)
     if args.thrust_t > 0:
         report("(c) thrust regulator", thrust_case(args.thrust_t), 1)
+    input_transient(args.repeat)
 
 
 if __name__ == "__main__":

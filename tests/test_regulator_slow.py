@@ -63,7 +63,7 @@ def test_below_the_threshold_a_limit_cycle_persists(reg, thresholds):
 
 
 def test_describing_function_is_the_lower_first_harmonic_estimate(reg, thresholds):
-    res = reg.threshold("harmonic", 5.0, 40.0, 0.3)
+    res = reg.threshold("harmonic", 5.0, 40.0, 0.3, amplitudes=np.array([0.02, 0.04, 0.06, 0.08]) * 1e-3)
     ft = thresholds["transients"].friction
     assert 0.5 * ft < res.threshold <= 1.05 * ft
     assert np.all(np.isfinite(res.omegas[np.isfinite(res.frictions)]))

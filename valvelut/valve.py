@@ -42,6 +42,7 @@ The wedge scale (:func:`wedge_scale`) turns integrals over the CFD wedge into 36
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
@@ -208,9 +209,14 @@ class Valve:
         """The area Cd is referred to [m2] (:attr:`reference_definition`): A_min(x), tabulated at
         :data:`AREA_NODES` strokes over [0, 1.5 stroke_max] (the nose's clearing stroke among them) and
         linear between them (the lumped model asks for it at every step); exact beyond."""
+        if isinstance(x, (int, float)):  # the scalar path on floats (the transient asks at every step)
+            xl, al = self._area_lists
+            if not (0 <= x <= xl[-1]):
+                return self.flow_area(float(x))
+            j = min(bisect_right(xl, x), len(xl) - 1) - 1
+            slope = (al[j + 1] - al[j]) / (xl[j + 1] - xl[j])
+            return slope * (x - xl[j]) + al[j]
         xs, a = self.area_nodes
-        if isinstance(x, (int, float)):
-            return float(np.interp(x, xs, a)) if 0 <= x <= xs[-1] else self.flow_area(float(x))
         x = np.asarray(x, dtype=float)
         out = np.interp(x, xs, a)
         far = (x < 0) | (x > xs[-1])
@@ -221,6 +227,11 @@ class Valve:
     def reference_area_at(self, x: float) -> float:
         """The reference area at one stroke [m2], computed (not tabulated)."""
         return float(self.flow_area(float(x)))
+
+    @cached_property
+    def _area_lists(self) -> tuple[list, list]:
+        xs, a = self.area_nodes
+        return [float(v) for v in xs], [float(v) for v in a]
 
     @cached_property
     def area_nodes(self) -> tuple[np.ndarray, np.ndarray]:

@@ -174,7 +174,9 @@ class Regulator:
         raise ConfigError(f"threshold method {method!r}: one of orbits, transients, harmonic")
 
     # ---- the input transient ---------------------------------------------------------------------
-    def input_transient(self, t_end: float, profile=FIG6_PROFILE, dt_out: float | None = None):
+    def input_transient(self, t_end: float, profile=FIG6_PROFILE, dt_out: float | None = None, rtol: float = 1e-4):
+        """Seed b's Figs. 6-8: the input pressure along ``profile`` (fractions of t_end, of the nominal pressure).
+        rtol 1e-4: within 6e-5 of p_max of a 1e-8 reference on the thrust regulator (bench/bench_network.py (d))."""
         net = self.net()
         p_n = self.p_nominal
         ts = [a * t_end for a, _ in profile]
@@ -184,7 +186,7 @@ class Regulator:
         if st.status == "not_converged":
             raise CaseFailedError(f"input transient: no steady state at {ps[0] / 1e5:g} bar ({st.reason})")
         net.set_signal(self.inlet, PiecewiseLinear(ts, ps))
-        tr = hybrid.simulate(net, t_end, st.y, dt_out=dt_out or t_end / 1000.0, max_events=500000)
+        tr = hybrid.simulate(net, t_end, st.y, dt_out=dt_out or t_end / 1000.0, max_events=500000, rtol=rtol)
         cols = {"t_s": tr.t, "p_in_bar": tr.out[f"p_{self.inlet}"] / 1e5, "p_out_bar": tr.out[f"p_{self.output}"] / 1e5}
         if self.load:
             cols["q_out_lpm"] = tr.out[f"q_{self.load}"] * 6e4
