@@ -152,6 +152,8 @@ def register_loop(subparsers) -> None:
     p.add_argument("--mode", choices=("auto", "spring", "held-stroke", "time"), default="auto")
     p.add_argument("--write-valve", help="write the valve file with the selected effect's fitted parameters")
     p.add_argument("--effects", help="comma-separated candidate effects (default: the whole library)")
+    p.add_argument("--candidates", help="network valve: the part parameters to ask about, part.sub.key,... "
+                                        "(default: every one the network generates)")
     p.add_argument("--accuracy", type=float, default=DEFAULT_ACCURACY,
                    help="relative instrument accuracy of Q, p, x readings (default 0.002)")
     p.add_argument("--loo", choices=("auto", "on", "off"), default="auto",

@@ -16,6 +16,8 @@ from .. import plausible, synth
 from ..commands import parse_floats
 from ..forces import load_model
 from ..measured import LPM, atomic_write_text, read_csv
+from ..network.build import is_network
+from ..network.netloopcli import cmd_loop_network
 from .model import smoothed_lut_model
 from .plots import write_plots
 from .report import jsonable, write_report
@@ -52,6 +54,10 @@ def print_table_use(rep: dict, clamp: bool) -> None:
 def cmd_loop(args) -> int:
     check_loop_outputs(args)
     cfg = vconfig.load(args.valve, args.set)
+    if is_network(cfg):  # a valve of parts: its own loop (lumped/network/netloopcli.py)
+        return cmd_loop_network(args, cfg)
+    if getattr(args, "candidates", None):
+        raise ValveLutError("--candidates names parameters of a network valve's parts; on this valve give --effects")
     data = read_csv(args.measured)
     if not (0 < args.accuracy < 0.5):
         raise ValveLutError(f"--accuracy {args.accuracy:g}: expected a relative accuracy in (0, 0.5), e.g. 0.002")
