@@ -43,7 +43,8 @@ from ..loop import thresholds as th
 from . import steady
 from .model import Network
 
-FULL_FITS = 5
+FULL_FITS = 4
+MAX_STEP = 0.5  # the screening's linearised step is limited to this in the fitted variable
 FAIL = 1e3  # weighted residual of a row whose steady state was not found (keeps a fit away from it)
 LEAK_CD = 0.61
 
@@ -57,6 +58,17 @@ class Candidate:
     hi: float
     what: str
     ref: float = 1.0  # the fitted variable is value / ref
+
+    @property
+    def log(self) -> bool:
+        """A positive scale (area, Cd, stiffness, clearance): fitted in s = ln(value / ref)."""
+        return self.lo > 0
+
+    def to_s(self, v: float) -> float:
+        return math.log(v / self.ref) if self.log else v / self.ref
+
+    def to_v(self, s: float) -> float:
+        return self.ref * math.exp(s) if self.log else s * self.ref
 
     @property
     def leak_node(self) -> str | None:
@@ -201,6 +213,7 @@ class Model:
         self.branches = [[d if (n in fparts and d != "none") else "none" for n in net.part_names]
                          for d in data.direction]
         self.guess: list = [None] * data.n
+        self.pred0 = None  # the declared model's predictions (set by run)
         self.evals = 0
 
     def network(self, cfg: dict) -> Network:
@@ -262,44 +275,59 @@ class Model:
 # ------------------------------------------------------------------ fits
 
 def screen(model: Model, cfg: dict, cand: Candidate, r0: np.ndarray) -> dict:
-    """The one-step linearised fit: chi^2 predicted and the value of the step (one model evaluation)."""
-    h = 0.01 * cand.ref
-    v1 = cand.value0 + h if cand.value0 + h <= cand.hi else cand.value0 - h
-    pred, _, _ = model.predict(with_value(cfg, cand, v1, model.sink))
-    jac = (model.weighted(pred) - r0) / (v1 - cand.value0)
+    """The one-step linearised fit in the fitted variable s (``Candidate.to_s``): chi^2 predicted and the value
+    of the step, limited to +-``MAX_STEP`` in s (one model evaluation; kept as the fit's first secant)."""
+    s0 = cand.to_s(cand.value0)
+    s1 = s0 + 0.01 if cand.to_v(s0 + 0.01) <= cand.hi else s0 - 0.01
+    pred, _, _ = model.predict(with_value(cfg, cand, cand.to_v(s1), model.sink))
+    r1 = model.weighted(pred)
+    jac = (r1 - r0) / (s1 - s0)
     jj = float(jac @ jac)
-    if not np.all(np.isfinite(jac)) or jj == 0.0 or np.any(np.abs(model.weighted(pred)) >= FAIL):
-        return {"chi2_lin": math.inf, "value_lin": cand.value0}
-    step = -float(jac @ r0) / jj
-    return {"chi2_lin": float(r0 @ r0) - float(jac @ r0) ** 2 / jj,
-            "value_lin": float(np.clip(cand.value0 + step, cand.lo, cand.hi))}
+    out = {"chi2_lin": math.inf, "value_lin": cand.value0, "secant": {s0: (r0, model.pred0), s1: (r1, pred)}}
+    if not np.all(np.isfinite(jac)) or jj == 0.0 or np.any(np.abs(r1) >= FAIL):
+        return out
+    step = float(np.clip(-float(jac @ r0) / jj, -MAX_STEP, MAX_STEP))
+    out.update(chi2_lin=float(r0 @ r0) - float(jac @ r0) ** 2 / jj,
+               value_lin=float(np.clip(cand.to_v(s0 + step), cand.lo, cand.hi)))
+    return out
 
 
-def fit(model: Model, cfg: dict, cand: Candidate, start: float) -> dict:
-    """1-D bounded least squares of the candidate's value on the weighted residual."""
+def fit(model: Model, cfg: dict, cand: Candidate, start: float, secant: dict) -> dict:
+    """1-D bounded least squares (``scipy.optimize.least_squares``, trf) of the candidate's variable s on the
+    weighted residual; its Jacobian is the secant through the nearest point evaluated before (the screening's
+    two points to begin with): one model evaluation per iteration."""
     from scipy.optimize import least_squares
 
     guesses = list(model.guess)
-    lo, hi = cand.lo / cand.ref, cand.hi / cand.ref
-    s0 = float(np.clip(start / cand.ref, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo)))
+    lo, hi = cand.to_s(cand.lo), cand.to_s(cand.hi)
+    s0 = float(np.clip(cand.to_s(start), lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo)))
+    cache = dict(secant)
 
     def fun(s):
-        pred, ys, _ = model.predict(with_value(cfg, cand, float(s[0]) * cand.ref, model.sink), guesses)
-        for i, y in enumerate(ys):
-            if y is not None:
-                guesses[i] = y
-        return model.weighted(pred)
+        s = float(s[0])
+        if s not in cache:
+            pred, ys, _ = model.predict(with_value(cfg, cand, cand.to_v(s), model.sink), guesses)
+            for i, y in enumerate(ys):
+                if y is not None:
+                    guesses[i] = y
+            cache[s] = (model.weighted(pred), pred)
+        return cache[s][0]
 
-    sol = least_squares(fun, [s0], bounds=([lo], [hi]), diff_step=1e-4, xtol=1e-10, ftol=1e-12, gtol=1e-12,
-                        max_nfev=40)
-    value = float(sol.x[0]) * cand.ref
-    r = sol.fun
+    def jac(s):
+        s = float(s[0])
+        other = min((t for t in cache if t != s), key=lambda t: abs(t - s))
+        return ((fun([s]) - cache[other][0]) / (s - other))[:, None]
+
+    sol = least_squares(fun, [s0], jac=jac, bounds=([lo], [hi]), xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=40)
+    s_best = float(sol.x[0])
+    r, pred = fun([s_best]), cache[s_best][1]
+    value = cand.to_v(s_best)
     chi2 = float(r @ r)
-    jj = float(sol.jac[:, 0] @ sol.jac[:, 0]) / cand.ref ** 2
-    dof = max(r.size - 1, 1)
-    sd = math.sqrt(max(1.0, chi2 / dof) / jj) if jj > 0 else math.inf
-    at_bound = bool(abs(sol.x[0] - lo) < 1e-6 * (hi - lo) or abs(sol.x[0] - hi) < 1e-6 * (hi - lo))
-    return {"value": value, "chi2": chi2, "sd": sd, "at_bound": at_bound, "nfev": int(sol.nfev),
+    jj = float(sol.jac[:, 0] @ sol.jac[:, 0])
+    dvds = value if cand.log else cand.ref
+    sd = math.sqrt(max(1.0, chi2 / max(r.size - 1, 1)) / jj) * abs(dvds) if jj > 0 else math.inf
+    at_bound = bool(abs(s_best - lo) < 1e-6 * (hi - lo) or abs(s_best - hi) < 1e-6 * (hi - lo))
+    return {"value": value, "chi2": chi2, "sd": sd, "at_bound": at_bound, "nfev": int(sol.nfev), "pred": pred,
             "failed_rows": int(np.count_nonzero(np.abs(r) >= FAIL))}
 
 
@@ -326,14 +354,20 @@ def _decide(rows: list, chi2_0: float, n_res: int) -> tuple:
     fitted = sorted((r for r in rows if r["fitted"] and not r["failed_rows"]), key=lambda r: r["chi2"])
     if not fitted:
         return None, "no candidate could be fitted (every one left rows without a steady state)", None, [], None
-    best = fitted[0]
+    tie = fitted[0]["chi2"] * (1 + 1e-6) + 1e-6  # the same fit (Cd and area of one orifice): the first generated
+    best = min((r for r in fitted if r["chi2"] <= tie), key=lambda r: r["generated"])
+    fitted.remove(best)
+    fitted.insert(0, best)
     runner = fitted[1] if len(fitted) > 1 else None
     amb = [r["effect"] for r in fitted[1:] if r["chi2"] - best["chi2"] < th.AMBIGUOUS]
     base_norm = math.sqrt(chi2_0 / max(n_res, 1))
     if best["delta_chi2"] <= th.SELECT_MARGIN:
-        why = (f"no candidate lowers chi^2 by more than {th.SELECT_MARGIN:g} (best {best['effect']}: "
-               f"{best['delta_chi2']:.3g}); the declared model explains the data"
-               + (" within the noise" if base_norm < th.NOISE_MIN else ""))
+        if base_norm < th.NOISE_MIN:
+            why = (f"no candidate lowers chi^2 by more than {th.SELECT_MARGIN:g} (best {best['effect']}: "
+                   f"{best['delta_chi2']:.3g}); the declared model explains the data within the noise")
+        else:
+            why = (f"no candidate lowers chi^2 by more than {th.SELECT_MARGIN:g} (best {best['effect']}: "
+                   f"{best['delta_chi2']:.3g} of {chi2_0:.4g}): no single named parameter explains it")
         return None, why, runner, [], None
     excess = chi2_0 - n_res
     fin_norm = math.sqrt(best["chi2"] / max(n_res - 1, 1))
@@ -354,6 +388,7 @@ def run(net, data, accuracy: float = th.DEFAULT_ACCURACY, names: list | None = N
     model = Model(net, data, accuracy)
     cfg = net.cfg
     pred0, _, status = model.predict(cfg, keep=True)
+    model.pred0 = pred0
     bad = [int(data.rows[i]) for i, s in enumerate(status) if s not in ("open", "saturated")]
     if bad:
         raise CaseFailedError(f"loop: no steady state of the declared network at line(s) "
@@ -373,11 +408,12 @@ def run(net, data, accuracy: float = th.DEFAULT_ACCURACY, names: list | None = N
     for c in order:
         ft = None
         if c in full:
-            ft = fit(model, cfg, c, scr[c.key]["value_lin"])
-            preds[c.key] = model.predict(with_value(cfg, c, ft["value"], model.sink))[0]
+            ft = fit(model, cfg, c, scr[c.key]["value_lin"], scr[c.key]["secant"])
+            preds[c.key] = ft.pop("pred")
             if log:
                 log(f"fit {c.key} = {ft['value']:.6g}: chi2 {ft['chi2']:.4g} ({ft['nfev']} evaluations)")
         rows.append(_row(c, scr[c.key], ft, model, chi2_0, preds.get(c.key)))
+        rows[-1]["generated"] = cands.index(c)
     rows.sort(key=lambda r: (not r["fitted"], r.get("chi2", math.inf), r["chi2_linearised"]))
     best, why, runner, amb, partial = _decide(rows, chi2_0, n_res)
     by = {c.key: c for c in chosen}
