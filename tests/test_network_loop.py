@@ -9,7 +9,6 @@ seed's instruments); ``--candidates`` restricts the search; a bad CSV is one lin
 from __future__ import annotations
 
 import argparse
-import io
 import json
 
 import numpy as np

@@ -1,5 +1,6 @@
 """``valvelut loop`` and ``valvelut synth``: argument handling, outputs (report, plots, summary,
-fitted valve file)."""
+fitted valve file).  A valve with parts (a network) goes to its own loop, ``valvelut.lumped.network.netloopcli``
+(docs/network_loop.md)."""
 from __future__ import annotations
 
 import json
