@@ -216,3 +216,26 @@ def test_column_names_follow_the_network(net):
     assert [c.name for c in d.inputs] == ["p_supply_bar", "p_ambient_bar"]
     assert d.inputs[0].values.tolist() == [40e5, 50e5] and d.rows.tolist() == [4, 3]  # sorted, lines kept
     assert d.measured[0].key == "p_out1" and not d.has_branches
+
+
+def test_flow_driven_network(capsys, tmp_path):
+    """A flow source as the input (cases/damped_relief.toml, q_supply_lpm): a preload error 285 -> 290 N."""
+    valve = str(paths.cases_dir() / "damped_relief.toml")
+    cfg = config.load(valve, ["cone.spring.preload=290"])
+    n = netcommands.load_network(argparse.Namespace(valve=valve, lut=None, model="lut", clamp=False, fill=None), cfg)
+    lines, guess = ["q_supply_lpm,p_inlet_bar,x_cone_mm"], None
+    for q in (10.0, 25.0, 40.0, 55.0):
+        n.set_signal("supply", q / 60000.0)
+        st = steady.solve(n, guess=guess)
+        guess = st.y
+        lines.append(f"{q:g},{st.out['p_inlet'] / 1e5:.10g},{st.out['x_cone'] * 1e3:.10g}")
+    csv = write(tmp_path, "\n".join(lines) + "\n")
+    rc = main(["loop", "--valve", valve, "--measured", csv, "--candidates",
+               "cone.spring.preload,cone.spring.stiffness,leak_inlet.area"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "the residual is explained by cone.spring.preload = 290 N (declared 285 N; error 1.3" in out
+    # the flow source is the input here: a pressure column for it does not exist
+    one_line_exit2(capsys, ["loop", "--valve", valve, "--measured", write(tmp_path, "p_supply_bar,p_inlet_bar\n1,8\n",
+                                                                          "b.csv")],
+                   "unknown column 'p_supply_bar'", "q_supply_lpm")

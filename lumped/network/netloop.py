@@ -228,6 +228,7 @@ class Model:
         guesses = guesses or self.guess
         out = np.full(self.meas.shape, np.nan)
         ys, status, prev = [], [], None
+        self.outs = []
         self.evals += 1
         for i in range(d.n):
             for c in d.inputs:
@@ -244,6 +245,7 @@ class Model:
             status.append(st.status)
             if st.status in ("open", "saturated"):
                 out[i] = [st.out[c.key] for c in d.measured]
+                self.outs.append(st.out)
                 prev = st.y
                 ys.append(st.y)
             else:
@@ -383,12 +385,16 @@ def _decide(rows: list, chi2_0: float, n_res: int) -> tuple:
     return best, why, runner, amb, None
 
 
-def run(net, data, accuracy: float = th.DEFAULT_ACCURACY, names: list | None = None, log=None) -> NetLoop:
-    """The loop on ``net`` against ``data`` (``netdata.NetMeasured``); see module doc."""
+def run(net, data, accuracy: float = th.DEFAULT_ACCURACY, names: list | None = None, log=None,
+        check=None) -> NetLoop:
+    """The loop on ``net`` against ``data`` (``netdata.NetMeasured``); see module doc.  ``check(outs)``: called
+    with the declared model's states at the data (the CLI's table-range rule)."""
     model = Model(net, data, accuracy)
     cfg = net.cfg
     pred0, _, status = model.predict(cfg, keep=True)
     model.pred0 = pred0
+    if check is not None:
+        check(model.outs)
     bad = [int(data.rows[i]) for i, s in enumerate(status) if s not in ("open", "saturated")]
     if bad:
         raise CaseFailedError(f"loop: no steady state of the declared network at line(s) "

@@ -23,7 +23,7 @@ from valvelut.io import atomic_path
 
 from ..loop.report import write_report
 from . import netdata, netloop
-from .commands import inlet, load_network
+from .commands import check_table, inlet, load_network
 
 REFUSED = (("--effects", "effects", None, "name the parameters with --candidates part.sub.key,..."),
            ("--mode", "mode", "auto", "the network loop fits steady points"),
@@ -53,7 +53,9 @@ def cmd_loop_network(args, cfg: dict) -> int:
     if names is not None and not names:
         raise ValveLutError("--candidates: no parameter named (e.g. --candidates diaphragm.friction.static,filter.area)")
     log = (lambda m: print(m, file=sys.stderr)) if getattr(args, "verbose", False) else None
-    res = netloop.run(net, data, args.accuracy, names, log)
+    clamp = bool(getattr(args, "clamp", False))
+    res = netloop.run(net, data, args.accuracy, names, log,
+                      check=lambda outs: check_table(outs, net, clamp, "data point(s) of the declared model"))
     rep = res.report
     rep["inputs"] = {"measured": paths.relative_to_checkout(args.measured),
                      "valve": paths.relative_to_checkout(args.valve), "set": list(args.set),
