@@ -214,6 +214,7 @@ class Model:
                          for d in data.direction]
         self.guess: list = [None] * data.n
         self.pred0 = None  # the declared model's predictions (set by run)
+        self.outs: list = []  # the named outputs of the last prediction's converged rows
         self.evals = 0
 
     def network(self, cfg: dict) -> Network:
