@@ -60,6 +60,7 @@ def test_step_20_to_40_lpm_with_its_overshoot_stays_in_the_table(tmp_path, capsy
         assert p.max() > 15.0  # the overshoot crosses the old table's 15 bar edge
 
 
+@pytest.mark.slow  # 11-29 s: moved from the default run (issue 23 keeps it within 15 minutes)
 def test_stability_map_stays_in_the_table(tmp_path, capsys):
     out = tmp_path / "m.json"
     # the default operating points and map flow; the map's lightest-damped corner (where it chatters near the

@@ -140,6 +140,7 @@ max_iterations = 1500
 """
 
 
+@pytest.mark.slow  # 11-29 s: moved from the default run (issue 23 keeps it within 15 minutes)
 def test_disc_jet_at_large_opening_against_the_free_streamline_result(tmp_path):
     """A flat disc over a sharp bore, 1.5 mm open with a 0.05 mm overhang, Re_gap 21,000: the jet
     separates from both edges. Free-streamline theory (valvelut.freestreamline.disc_jet, von Mises):

@@ -106,6 +106,7 @@ def test_prism_layers_are_asked_for_on_seat_and_poppet_and_their_coverage_is_rea
     assert snappy._layer_coverage(tmp_path / "missing.log") == {}
 
 
+@pytest.mark.slow  # 11-29 s: moved from the default run (issue 23 keeps it within 15 minutes)
 @pytest.mark.cfd
 @pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")
 def test_snappy_quarter_mesh_builds_and_a_closed_gap_is_a_one_line_error(cfg, tmp_path):

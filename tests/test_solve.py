@@ -594,6 +594,7 @@ def test_cell_map_interpolates_a_linear_field_exactly_and_takes_the_nearest_cell
     assert np.allclose(weights.sum(1), 1.0) and (weights >= -1e-12).all()
 
 
+@pytest.mark.slow  # 11-29 s: moved from the default run (issue 23 keeps it within 15 minutes)
 @pytest.mark.cfd
 def test_cold_case_starts_from_the_coarse_mesh_solution_and_reaches_the_cold_start_state(tmp_path):
     """solver.coarse_start: the first case of a stroke runs first on the same stroke at a coarser
