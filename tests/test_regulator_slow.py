@@ -68,7 +68,8 @@ def test_describing_function_is_the_lower_first_harmonic_estimate(reg, threshold
     assert 0.5 * ft < res.threshold <= 1.05 * ft
     assert np.all(np.isfinite(res.omegas[np.isfinite(res.frictions)]))
     e, w = reg.linear()
-    assert res.omegas[np.isfinite(res.omegas)][0] == pytest.approx(w, rel=0.15)  # near the linear frequency
+    # the frequency of a neutral cycle (399 rad/s measured), below that of the growing linear mode (475 rad/s)
+    assert 0.7 * w < res.omegas[np.isfinite(res.omegas)][0] < w
 
 
 def test_tradeoff_friction_against_error_and_oscillation(reg, thresholds):
@@ -88,8 +89,12 @@ def test_input_transient_fig6_to_8_within_a_second_of_wall(reg):
     tr, cols = reg.input_transient(1.0)
     assert tr.status == "complete" and cols["t_s"][-1] == pytest.approx(1.0)
     assert {"p_in_bar", "p_out_bar", "q_out_lpm", "q_leak_lpm"} <= set(cols)
-    # settled at the nominal input: the steady state of 40 bar
-    st = reg.nominal
-    assert cols["p_out_bar"][-1] == pytest.approx(st.out["p_out1"] / 1e5, abs=0.05)
-    assert cols["q_leak_lpm"][-1] == pytest.approx(st.out["q_drain"] * 6e4, rel=0.02)
+    # settled at the nominal input, stuck inside the friction band: between the steady down and up branches at 40 bar
+    from valvelut.lumped.network import steady
+
+    net = reg.net()
+    ends = [steady.solve(net, branch=["none", b]).out["p_out1"] / 1e5 for b in ("down", "up")]
+    assert min(ends) - 1e-3 <= cols["p_out_bar"][-1] <= max(ends) + 1e-3
+    assert max(ends) - min(ends) > 0.5  # the band is wide at 30 N (0.93 bar over the inlet range)
+    assert np.ptp(cols["p_out_bar"][cols["t_s"] > 0.6]) < 1e-3  # at rest: no oscillation at the nominal friction
     assert np.max(cols["p_in_bar"]) == pytest.approx(48.0, rel=1e-6)

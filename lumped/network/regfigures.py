@@ -74,13 +74,17 @@ def tradeoff(rows, threshold: float | None, path, title: str) -> None:
     ax.set_ylabel("output tracking error band [bar]")
     ax2 = ax.twinx()
     amp = np.array([r.amplitude for r in rows]) * 1e3
-    ax2.plot(f, amp, "s--", color="crimson", label="limit-cycle amplitude (kick, transient)")
+    osc = np.array([r.oscillates for r in rows], dtype=bool)
+    ax2.plot(f, amp, "--", color="crimson", lw=0.8)
+    ax2.plot(f[osc], amp[osc], "s", color="crimson", label="limit cycle: amplitude that persists")
+    ax2.plot(f[~osc], amp[~osc], "s", mfc="none", color="crimson", label="no cycle: swing left at the end (decaying)")
     ax2.set_ylabel("oscillation amplitude [mm]", color="crimson")
     if threshold:
         ax.axvline(threshold, color="0.4", ls=":", lw=1)
-        ax.text(threshold, ax.get_ylim()[1] * 0.95, f" F* = {threshold:.3g} N", fontsize=8, va="top")
-    ax.legend(loc="upper left", fontsize=8)
-    ax2.legend(loc="upper right", fontsize=8)
+        ax.text(threshold, ax.get_ylim()[0] + 0.9 * (ax.get_ylim()[1] - ax.get_ylim()[0]), f" F* ~ {threshold:.3g} N",
+                fontsize=8, va="top")
+    ax.legend(loc="center right", fontsize=8)
+    ax2.legend(loc="lower center", fontsize=8)
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     _save(fig, path)
