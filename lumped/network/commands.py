@@ -115,11 +115,17 @@ def flow_names(net) -> list[str]:
     return [lk.name for lk in net.links] + [n for n, _ in net.sources]
 
 
+# what a network valve offers instead of a relief-valve option
+INSTEAD = {"--map": "valvelut regulator --map (friction x damping of [network] friction_part)",
+           "--loop": "valvelut regulator --hysteresis (the command swept up and down)"}
+
+
 def reject(args, command: str, options: list[tuple[str, bool]]) -> None:
     for opt, used in options:
         if used:
+            instead = f"; use {INSTEAD[opt]}" if opt in INSTEAD else ""
             raise ValveLutError(f"{command} {opt}: not available on a network valve (it is the relief valve's); "
-                                "leave it out")
+                                f"leave it out{instead}")
 
 
 def outside_table(net, outs: list[dict]) -> dict:
