@@ -479,13 +479,8 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
     if atol is None:
         atol = [1e-9 * (xhi - xlo), 1e-7, 1.0]
     run = _Run(sysm, t0, np.array([x, v, p], dtype=float), t_end, dt_out, v_rest)
-    status, reason = "complete", ""
-    try:
-        run.run(bps, t_end, max_events, method=method, rtol=rtol, atol=atol, max_step=max_step)
-    except CaseFailedError as exc:
-        if not keep_partial:
-            raise
-        status, reason = "failed", f"{exc}; samples kept up to t = {run.t:.6g} s of {t_end:g} s"
+    status, reason = run_keeping(run, bps, t_end, max_events, keep_partial, method=method, rtol=rtol, atol=atol,
+                                 max_step=max_step)
     if status == "complete" and run.t < t_end:
         status = "truncated"
         reason = (f"transient: {len(run.events)} events before t = {run.t:.6g} s of {t_end:g} s (max_events="
@@ -496,6 +491,18 @@ def simulate(cfg: dict, model, t_end: float, q_in=None, p_in=None, x0: float | N
     tr.truncated = status != "complete"
     tr.status, tr.reason = status, reason
     return tr
+
+
+def run_keeping(run, bps, t_end: float, max_events: int, keep_partial: bool, **ivp) -> tuple[str, str]:
+    """Run a hybrid integration (this module's ``_Run`` or a network's ``HybridRun``): ("complete", "") or, when
+    it failed and ``keep_partial``, ("failed", why, with the time the samples reach); else the failure raises."""
+    try:
+        run.run(bps, t_end, max_events, **ivp)
+    except CaseFailedError as exc:
+        if not keep_partial:
+            raise
+        return "failed", f"{exc}; samples kept up to t = {run.t:.6g} s of {t_end:g} s"
+    return "complete", ""
 
 
 def _result(sysm: System, run: _Run, wall0: float) -> Transient:

@@ -54,3 +54,18 @@ def cfg(request):
     if marker is None:
         return valve_config()
     return valve_config(*marker.args, **marker.kwargs)
+
+
+THRUST_REGULATOR = paths.cases_dir() / "thrust_regulator.toml"
+
+
+@pytest.fixture(scope="module")
+def reg():
+    """The thrust regulator's studies (cases/thrust_regulator.toml over its committed table)."""
+    import types
+
+    from valvelut.lumped import forces
+    from valvelut.lumped.network import studies
+
+    c = config.load(THRUST_REGULATOR)
+    return studies.Regulator(c, forces.load_model(types.SimpleNamespace(lut=None, model="lut"), c))

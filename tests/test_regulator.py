@@ -7,24 +7,14 @@ from __future__ import annotations
 
 import json
 import math
-import types
 
 import numpy as np
 import pytest
 
-from valvelut import cli, config, paths
-from valvelut.lumped import forces
-from valvelut.lumped.network import build, model, regulation, steady, studies
+from valvelut import cli, paths
+from valvelut.lumped.network import model, regulation, steady
 
-
-VALVE = paths.cases_dir() / "thrust_regulator.toml"
-
-
-@pytest.fixture(scope="module")
-def reg():
-    cfg = config.load(VALVE)
-    m = forces.load_model(types.SimpleNamespace(lut=None, model="lut"), cfg)
-    return studies.Regulator(cfg, m)
+VALVE = paths.cases_dir() / "thrust_regulator.toml"  # the ``reg`` fixture (conftest.py) studies it
 
 
 def test_the_regulator_is_seed_bs_decomposition(reg):

@@ -3,25 +3,14 @@ transient sweep, the oscillation threshold by three nonlinear methods, the frict
 input-pressure transient."""
 from __future__ import annotations
 
-import types
-
 import numpy as np
 import pytest
 
-from valvelut import config, paths
-from valvelut.lumped import forces
-from valvelut.lumped.network import studies
+from valvelut import paths
 
 pytestmark = pytest.mark.slow
 
-VALVE = paths.cases_dir() / "thrust_regulator.toml"
-
-
-@pytest.fixture(scope="module")
-def reg():
-    cfg = config.load(VALVE)
-    m = forces.load_model(types.SimpleNamespace(lut=None, model="lut"), cfg)
-    return studies.Regulator(cfg, m)
+VALVE = paths.cases_dir() / "thrust_regulator.toml"  # the ``reg`` fixture (conftest.py) studies it
 
 
 @pytest.fixture(scope="module")

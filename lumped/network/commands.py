@@ -37,9 +37,18 @@ from valvelut.errors import CaseFailedError, ConfigError, OutOfTableError, Valve
 from valvelut.io import check_output_file
 from valvelut.tables import FileTables
 
-from ..cliutil import (PLOT_SUFFIXES, PROBLEMS, atomic_write_text, check_transient_times, input_signal,
-                       parse_floats, rows_to_csv, settle_problems, transient_options)
 from .. import lutflags
+from ..cliutil import (
+    PLOT_SUFFIXES,
+    PROBLEMS,
+    atomic_write_text,
+    check_transient_times,
+    input_signal,
+    parse_floats,
+    rows_to_csv,
+    settle_problems,
+    transient_options,
+)
 from ..forces import LutForceModel, load_model
 from ..steady import BAR, LPM, MM
 from . import build, figures, hybrid

@@ -31,7 +31,7 @@ from valvelut.errors import CaseFailedError
 from ..hydraulics import node_capacity
 from . import codegen
 from .codegen import K_GAP, K_LUT, K_ORIFICE, K_OTHER, K_PIPE
-from .links import LaminarGap, LutOrifice, Orifice
+from .links import LaminarGap, LutOrifice, Orifice, flow_rate_of_change
 
 
 class Compiled:
@@ -242,12 +242,4 @@ class Compiled:
         return fun
 
 
-def dqdt(lk, x, dp, v, dpdt):
-    """dq/dt of a link's flow along the motion (x' = v) and the nodes' pressure rates (the reference's
-    central differences: ``Network._dqdt``)."""
-    hx = 1e-7 * max(abs(x), 1e-4)
-    dq = (lk.flow(dp, x + hx) - lk.flow(dp, max(x - hx, 0.0))) / (x + hx - max(x - hx, 0.0)) * v
-    if dpdt is not None:
-        hp = 1e-6 * max(abs(dp), 1e4)
-        dq += (lk.flow(dp + hp, x) - lk.flow(dp - hp, x)) / (2 * hp) * (dpdt[lk.a] - dpdt[lk.b])
-    return dq
+dqdt = flow_rate_of_change  # the generated code's name for it (one home: links.flow_rate_of_change)

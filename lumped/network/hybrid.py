@@ -28,7 +28,7 @@ from valvelut.errors import CaseFailedError
 
 from .. import friction as fr_
 from ..friction import REST_HI, REST_LO, SLIDE, STICK
-from ..transient import EventCascadeError, output_times
+from ..transient import EventCascadeError, output_times, run_keeping
 
 
 @dataclass
@@ -297,13 +297,8 @@ def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=No
     bps = sorted({b for b in net.breakpoints() + extra if t0 < b < t_end}) + [t_end]
     atol = default_atol(net) if atol is None else atol
     run = HybridRun(net, t0, y0, t_end, dt_out, v_rest, until)
-    status, reason = "complete", ""
-    try:
-        run.run(bps, t_end, max_events, method=method, rtol=rtol, atol=atol, max_step=max_step)
-    except CaseFailedError as exc:
-        if not keep_partial:
-            raise
-        status, reason = "failed", f"{exc}; samples kept up to t = {run.t:.6g} s of {t_end:g} s"
+    status, reason = run_keeping(run, bps, t_end, max_events, keep_partial, method=method, rtol=rtol, atol=atol,
+                                 max_step=max_step)
     if status == "complete" and run.t < t_end and run.stopped is None:
         status = "truncated"
         reason = (f"network transient: {len(run.events)} events before t = {run.t:.6g} s of {t_end:g} s "

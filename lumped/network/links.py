@@ -181,3 +181,14 @@ def wave_speed(bulk: float, rho: float, wall_compliance: float = 0.0) -> float:
     return math.sqrt(1.0 / (rho * (1.0 / bulk + wall_compliance)))
 
 
+
+
+def flow_rate_of_change(lk, x: float, dp: float, v: float, dpdt) -> float:
+    """dq/dt of a link's flow along the motion of its part (x' = v) and the nodes' pressure rates ``dpdt``
+    (None: the motion only), by central differences: the transient flow force -rho L dq/dt."""
+    hx = 1e-7 * max(abs(x), 1e-4)
+    dq = (lk.flow(dp, x + hx) - lk.flow(dp, max(x - hx, 0.0))) / (x + hx - max(x - hx, 0.0)) * v
+    if dpdt is not None:
+        hp = 1e-6 * max(abs(dp), 1e4)
+        dq += (lk.flow(dp + hp, x) - lk.flow(dp - hp, x)) / (2 * hp) * (dpdt[lk.a] - dpdt[lk.b])
+    return dq

@@ -26,7 +26,7 @@ from ..balance import Poppet
 from ..hydraulics import node_capacity
 from ..inputs import Constant
 from .fast import Compiled
-from .links import LaminarGap, LutOrifice, Orifice, pipe_segments
+from .links import LaminarGap, LutOrifice, Orifice, flow_rate_of_change, pipe_segments
 
 
 @dataclass
@@ -306,19 +306,11 @@ class Network:
                 dp = P[lk.a] - P[lk.b]
                 h[i] += lk.force(dp, x, Q[j])
                 if getattr(lk, "tff", False) and lk.rho_l > 0.0:
-                    h[i] -= lk.rho_l * self._dqdt(lk, x, dp, y[2 * i + 1], dpdt)
+                    h[i] -= lk.rho_l * flow_rate_of_change(lk, x, dp, y[2 * i + 1], dpdt)
         for i, prt in enumerate(self.parts):
             law = prt.law
             h[i] = law.active(h[i], y[2 * i], y[2 * i + 1])
         return h
-
-    def _dqdt(self, lk, x, dp, v, dpdt):
-        hx = 1e-7 * max(abs(x), 1e-4)
-        dq = (lk.flow(dp, x + hx) - lk.flow(dp, max(x - hx, 0.0))) / (x + hx - max(x - hx, 0.0)) * v
-        if dpdt is not None:
-            hp = 1e-6 * max(abs(dp), 1e4)
-            dq += (lk.flow(dp + hp, x) - lk.flow(dp - hp, x)) / (2 * hp) * (dpdt[lk.a] - dpdt[lk.b])
-        return dq
 
     def evaluate(self, t, y):
         """(P, Q, dp/dt of every node, h) at (t, y) (numpy arrays)."""

@@ -28,8 +28,8 @@ import numpy as np
 
 from valvelut.errors import CaseFailedError, ConfigError
 
-from . import hybrid, steady
 from ..inputs import PiecewiseLinear
+from . import hybrid, steady
 
 
 def sweep_inlet(net, pressures, branch=None, inlet: str | None = None) -> list:

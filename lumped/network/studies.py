@@ -21,8 +21,8 @@ import numpy as np
 from valvelut import config
 from valvelut.errors import CaseFailedError, ConfigError
 
-from . import build, cycles, harmonic, hybrid, regulation, steady
 from ..inputs import PiecewiseLinear
+from . import build, cycles, harmonic, hybrid, regulation, steady
 
 # seed b's Fig. 6 (normalised input pressure against normalised time), read off the figure: a rise to 1.2 of
 # the nominal and a settling to 1; times as fractions of the run
