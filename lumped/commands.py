@@ -43,7 +43,6 @@ from __future__ import annotations
 import io
 import json
 import math
-import os
 import sys
 from pathlib import Path
 
@@ -53,15 +52,23 @@ import numpy as np
 from valvelut import config, lutfile, paths
 from valvelut import flags as vflags
 from valvelut.errors import ValveLutError
-from valvelut.io import check_output_file
+from valvelut.io import atomic_path, check_output_file
 
 from . import forces, lutflags, plausible, plots, stability, steady, transient
-from .cliutil import (PLOT_SUFFIXES, PROBLEMS, atomic_write_text, check_transient_times, input_signal,
-                      parse_floats, rows_to_csv, settle_problems, transient_options)
+from .cliutil import (
+    PLOT_SUFFIXES,
+    PROBLEMS,
+    atomic_write_text,
+    check_transient_times,
+    input_signal,
+    parse_floats,
+    rows_to_csv,
+    settle_problems,
+    transient_options,
+)
 from .forces import load_model, query_marks
-from .network import build
+from .network import build, regcommands
 from .network import commands as netcommands
-from .network import regcommands
 from .steady import BAR, LPM, MM  # one place for the CLI units
 from .tableflows import table_flows
 
@@ -173,24 +180,17 @@ def write_transient(tr, path: str | Path, attrs: dict | None = None) -> None:
         units = {"t_s": "s", "x_mm": "mm", "x_true_mm": "mm", "v_m_s": "m s-1", "p_bar": "bar", "p_out_bar": "bar",
                  "q_in_lpm": "l min-1", "q_out_lpm": "l min-1", "q_seat_lpm": "l min-1", "q_leak_lpm": "l min-1",
                  "mode": "1", "source": "", "clamped": "1"}
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-        try:
-            with h5py.File(tmp, "w") as f:
-                for k, v in cols.items():
-                    v = np.asarray(v)
-                    ds = f.create_dataset(k, data=v.astype("S") if v.dtype.kind == "U" else v)
-                    ds.attrs["units"] = units[k]
-                f.attrs["events"] = json.dumps([{k: float(v) if not isinstance(v, str) else v for k, v in e.items()}
-                                                for e in tr.events])
-                f.attrs["mode_names"] = "0 stick, 1 slide, 2 rest on seat, 3 rest at max stroke"
-                f.attrs["clamped"] = tr.clamped
-                for k, v in (attrs or {}).items():
-                    f.attrs[k] = v
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
+        with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+            for k, v in cols.items():
+                v = np.asarray(v)
+                ds = f.create_dataset(k, data=v.astype("S") if v.dtype.kind == "U" else v)
+                ds.attrs["units"] = units[k]
+            f.attrs["events"] = json.dumps([{k: float(v) if not isinstance(v, str) else v for k, v in e.items()}
+                                            for e in tr.events])
+            f.attrs["mode_names"] = "0 stick, 1 slide, 2 rest on seat, 3 rest at max stroke"
+            f.attrs["clamped"] = tr.clamped
+            for k, v in (attrs or {}).items():
+                f.attrs[k] = v
         return
     buf = io.StringIO()
     names = list(cols)

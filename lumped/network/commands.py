@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -34,7 +33,7 @@ import numpy as np
 from valvelut import config
 from valvelut import flags as vflags
 from valvelut.errors import CaseFailedError, ConfigError, OutOfTableError, ValveLutError
-from valvelut.io import check_output_file
+from valvelut.io import atomic_path, check_output_file
 from valvelut.tables import FileTables
 
 from .. import lutflags
@@ -299,18 +298,11 @@ def write_columns(cols: dict, path, attrs: dict) -> None:
     """CSV (9 digits) or HDF5 (.h5/.hdf5: one dataset per column, its unit in attrs) written atomically."""
     path = Path(path)
     if path.suffix.lower() in (".h5", ".hdf5"):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-        try:
-            with h5py.File(tmp, "w") as f:
-                for k, v in cols.items():
-                    f.create_dataset(k, data=np.asarray(v)).attrs["units"] = UNITS[k.split("_")[0]]
-                for k, v in attrs.items():
-                    f.attrs[k] = v
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
+        with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+            for k, v in cols.items():
+                f.create_dataset(k, data=np.asarray(v)).attrs["units"] = UNITS[k.split("_")[0]]
+            for k, v in attrs.items():
+                f.attrs[k] = v
         return
     atomic_write_text(path, csv_text(cols))
 
