@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from valvelut.errors import ValveLutError
-from valvelut.io import atomic_write
+from valvelut.io import atomic_write, read_text
 
 LPM = 1.0 / 60000.0  # m3/s per l/min
 BAR = 1.0e5  # Pa per bar
@@ -107,7 +107,7 @@ class Measured:
             return np.array(["up"] * self.n, dtype=object)
         return self.direction
 
-    def subset(self, idx) -> "Measured":
+    def subset(self, idx) -> Measured:
         idx = np.asarray(idx)
         return Measured(
             q=self.q[idx], p=self.p[idx], x=self.x[idx],
@@ -172,15 +172,7 @@ def _number(text: str, src: str, line: int, col: str, decimal_comma: bool = Fals
 
 def read_csv(path: str | Path) -> Measured:
     """Read and validate a measured CSV file (see module doc for the rules)."""
-    path = Path(path)
-    src = str(path)
-    if not path.is_file():
-        raise ValveLutError(f"{src}: measured data file not found")
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise ValveLutError(f"{src}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
-    return parse_csv(text, src)
+    return parse_csv(read_text(path, "measured data file"), str(Path(path)))
 
 
 def _fields(ln: str, src: str, line: int, delimiter: str = ",") -> list[str]:

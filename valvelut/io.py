@@ -145,6 +145,17 @@ def write_json(path: str | Path, data: Any) -> Path:
     return atomic_write(path, json.dumps(data, indent=2, sort_keys=True, default=json_default) + "\n")
 
 
+def read_text(path: str | Path, what: str = "data file") -> str:
+    """The text of a UTF-8 file (a BOM allowed); missing or not UTF-8 is one DataFileError line."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataFileError(f"{path}: {what} not found")
+    try:
+        return path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise DataFileError(f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+
+
 def read_json(path: str | Path, what: str = "JSON file") -> Any:
     """Read a JSON file; a missing or malformed file is a one-line DataFileError naming it."""
     path = Path(path)

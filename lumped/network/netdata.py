@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from valvelut.errors import DataFileError
+from valvelut.io import read_text
 
 from ..measured import BAR, LPM, MM, infer_branches
 
@@ -104,15 +105,7 @@ def _number(text: str, src: str, line: int, col: str) -> float:
 
 def read(path, net, inlet: str) -> NetMeasured:
     """Read and check a measured CSV of the network ``net`` whose driven part is ``inlet`` (see module doc)."""
-    path = Path(path)
-    src = str(path)
-    if not path.is_file():
-        raise DataFileError(f"{src}: measured data file not found")
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise DataFileError(f"{src}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
-    return parse(text, net, inlet, src)
+    return parse(read_text(path, "measured data file"), net, inlet, str(Path(path)))
 
 
 def _rows(text: str, src: str):
