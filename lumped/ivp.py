@@ -10,7 +10,7 @@ values (``find_active_events``): on the poppet's transient that is most of the i
 step (~25 us of ~35 us with a cheap right-hand side).  This is the same loop - the same solver
 (``scipy.integrate.LSODA``, ``BDF``, ...) taking the same steps, each event's root found by the same
 ``brentq`` (xtol = rtol = 4 eps) on the same dense output, the same samples and results - with that
-check written on floats, so a transient is the same to the last bit (``tests/test_fast_query.py``).
+check written on floats, so a transient is the same to the last bit (``tests/lumped/test_fast_query.py``).
 It covers what ``valvelut.lumped.transient`` asks for: forward integration, terminal events (a
 ``terminal`` attribute that is true and a ``direction``), ``t_eval``; ``args``, ``dense_output``,
 ``vectorized`` and counted (non-terminal) events are scipy's own (``scipy.integrate.solve_ivp``).

@@ -6,7 +6,7 @@ leaving a partial output file; a computation that failed (valvelut.errors.CaseFa
 diverged or crashed CFD case, a mesh failing its checks, a solver that did not converge) prints
 one line too and exits with status 3.  The classes and codes: valvelut/errors.py.
 
-Building the parser imports no numpy/scipy/h5py (tests/test_errors.py): a command's
+Building the parser imports no numpy/scipy/h5py (tests/core/test_errors.py): a command's
 implementation is imported when that command runs.  The commands:
 
 - here: ``config``, ``cfd ...`` (the steps the Snakefile runs: geometry, mesh,

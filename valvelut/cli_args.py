@@ -16,7 +16,7 @@ LUT_HELP = ("LUT HDF5 (default: the committed luts/<valve.name>.h5, else luts/re
             "flow path, computed now (OpenFOAM) when there is none")
 
 # defaults shown in the loop's options; the same values as valvelut.lumped.loop.thresholds.DEFAULT_ACCURACY
-# and LOO_MAX (tests/test_errors.py checks), written here so that the parser does not import the loop
+# and LOO_MAX (tests/core/test_errors.py checks), written here so that the parser does not import the loop
 DEFAULT_ACCURACY = 0.002
 LOO_MAX = 12
 

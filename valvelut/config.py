@@ -181,7 +181,7 @@ def _check_geometry(cfg: dict, source: str, raw: dict | None = None) -> None:
 # The finest cell a mesh may put across the gap at the sweep's smallest stroke: below it the gmsh mesher's
 # cell estimate passes its 250,000-cell limit on the examples (a 0.5 um film under a disc's land was
 # refused there, docs/meshing.md), and blockMesh's grading from such cells to the chamber's overflows
-# (tests/test_mesh.py). envelope.min_cell_size (2.5 um) is the derived sweep's own, more careful, start.
+# (tests/pipeline/test_mesh.py). envelope.min_cell_size (2.5 um) is the derived sweep's own, more careful, start.
 MIN_RESOLVABLE_CELL = 0.2e-6  # m
 
 

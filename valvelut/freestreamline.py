@@ -21,7 +21,7 @@ flow q = U * (jet width) is w = -(q/pi) log(t - t_j), t_j = -cos(pi theta / beta
 z_B - z_A = integral of dw / zeta from s = 1 (edge A) to s = -1 (edge B), along a path inside the
 half disc; its direction fixes theta (= lambda), its length the contraction Cc = q / (U |z_B - z_A|).
 
-Known answers (tests/test_reference_values.py, docs/reference_values.md):
+Known answers (tests/core/test_reference_values.py, docs/reference_values.md):
 
 * slot in a plane wall (beta = pi, lambda = 0): theta = 90 deg, Cc = pi / (pi + 2) = 0.611
   (Helmholtz 1868, Kirchhoff 1869; Lamb, *Hydrodynamics* (6th ed., 1932), ch. IV);

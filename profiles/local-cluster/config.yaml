@@ -1,7 +1,7 @@
 # Snakemake profile: the workflow through a batch scheduler emulated on this machine
 # (executor cluster-generic with scripts/local_submit.sh, local_status.sh, local_cancel.sh).
 # It exercises the same path as a real cluster: every job is written as a job script, submitted,
-# run detached in its own process, and polled for its status; tests/test_workflow.py runs it.
+# run detached in its own process, and polled for its status; tests/pipeline/test_workflow.py runs it.
 #
 #   snakemake --profile profiles/local-cluster
 #   valvelut run -- --profile profiles/local-cluster

@@ -8,7 +8,7 @@
 # pipeline/foam.py refuses to start with one line if it is missing. valvelut itself is installed
 # into the environment from the workflow's own source tree by valvelut.post-deploy.sh.
 #
-# Keep in step with pyproject.toml's [project] dependencies (tests/test_workflow.py checks it).
+# Keep in step with pyproject.toml's [project] dependencies (tests/pipeline/test_workflow.py checks it).
 channels:
   - conda-forge
   - nodefaults

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from valvelut.lumped import forces, friction, hydraulics, inputs, steady, transient
+from valvelut.lumped import friction, hydraulics, inputs, steady, transient
 from valvelut.lumped.forces import AnalyticForceModel, LutForceModel
 from valvelut import config
 from valvelut.valve import Valve

@@ -8,7 +8,6 @@ emulated scheduler of profiles/local-cluster.
 import json
 import os
 import re
-import shutil
 import subprocess
 import sys
 import tomllib
@@ -19,8 +18,8 @@ import pytest
 
 from valvelut.pipeline import foam
 from valvelut import lutfile
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile")]
 
 

@@ -1,4 +1,4 @@
-"""Property-based invariants of the lumped model (hypothesis), complementing tests/test_lumped_*.py.
+"""Property-based invariants of the lumped model (hypothesis), complementing tests/lumped/test_lumped_*.py.
 
 Already covered there and not repeated here: stroke limits and energy under an imposed constant
 pressure (``test_no_energy_created_and_x_within_limits``), the breakaway time under one pressure
@@ -22,7 +22,7 @@ import pytest
 from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
-from valvelut.lumped import forces, friction, inputs, steady, transient
+from valvelut.lumped import friction, inputs, steady, transient
 from valvelut.lumped.forces import AnalyticForceModel, LutForceModel
 from valvelut import config
 from valvelut.valve import Valve

@@ -1,6 +1,6 @@
 """valvelut.pipeline.retry: a failed CFD case is retried once with safer settings, then stays failed.
 
-The real run uses the small flat-disc wedge of tests/test_solve.py (about 1,000 cells): the first
+The real run uses the small flat-disc wedge of tests/pipeline/test_solve.py (about 1,000 cells): the first
 attempt is made to diverge (no ramp, U relaxation 1.5, p relaxation 2), the retry's safer settings
 (U 0.5, p 1, a 200-iteration ramp) settle it.
 """

@@ -16,10 +16,10 @@ from valvelut.lumped.forces import AnalyticForceModel
 from valvelut import config
 from valvelut.errors import ValveLutError
 from valvelut import lutfile
+from conftest import ROOT as REPO
 
-REPO = Path(__file__).resolve().parent.parent
 REFERENCE_LUT = REPO / "luts" / "reference_prv.h5"
-EXTRA = {"openfoam_version": "OpenFOAM v1912 (test)", "command": "pytest tests/test_plots.py"}
+EXTRA = {"openfoam_version": "OpenFOAM v1912 (test)", "command": "pytest tests/pipeline/test_plots.py"}
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 MAX_PNG = 300_000
 

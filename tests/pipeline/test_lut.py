@@ -21,8 +21,8 @@ from valvelut.pipeline import lut_cli
 from valvelut import config
 from valvelut.errors import ValveLutError
 from valvelut import lutexport, lutfile
+from conftest import ROOT as REPO
 
-REPO = Path(__file__).resolve().parent.parent
 RHO = 900.0
 D = 16e-3
 
@@ -72,7 +72,7 @@ def make_points(cfg: dict, failed=(), missing=(), averaged=()) -> list[dict]:
     return pts
 
 
-EXTRA = {"openfoam_version": "OpenFOAM v1912 (test)", "command": "pytest tests/test_lut.py"}
+EXTRA = {"openfoam_version": "OpenFOAM v1912 (test)", "command": "pytest tests/pipeline/test_lut.py"}
 
 
 @pytest.fixture
@@ -131,7 +131,7 @@ def test_round_trip_values_units_attrs(lut_file, cfg):
     assert a["Conventions"] == "CF-1.8"
     assert "reference_prv" in a["title"]
     assert a["source"].startswith("valvelut ") and "OpenFOAM v1912 (test)" in a["source"]
-    assert a["history"].endswith("pytest tests/test_lut.py") and a["history"][:4].isdigit()
+    assert a["history"].endswith("pytest tests/pipeline/test_lut.py") and a["history"][:4].isdigit()
     # the valve as written, its study files relative to the working folder: no path of this machine
     assert a["valve"] == L.portable_config(cfg)
     assert not any(str(v).startswith("/") for v in a["valve"]["uncertainty"].values())

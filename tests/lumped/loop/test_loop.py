@@ -3,7 +3,7 @@
 For each effect of the library: the loop selects it, recovers its size within 20 % and brings
 the error down to the noise; noise-only data select nothing; effects outside the library (a Cd
 scale error, a flow-meter gain error) are reported as unexplained. Static data with and without
-branches, and held-stroke (orifice) data. Time series: tests/test_loop_time.py.
+branches, and held-stroke (orifice) data. Time series: tests/lumped/loop/test_loop_time.py.
 """
 import json
 

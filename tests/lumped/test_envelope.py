@@ -15,10 +15,9 @@ from valvelut.lumped.coverage import check_fluid
 from valvelut.lumped.forces import U_LAW, LutForceModel
 from valvelut.pipeline import lut as lutmod
 from valvelut.valve import Valve
+from support.analytic import OLD_SWEEP
 
 LPM = steady.LPM
-OLD_SWEEP = {"sweep.strokes": [0.1e-3, 0.175e-3, 0.25e-3, 0.35e-3, 0.45e-3, 0.55e-3, 0.7e-3, 0.85e-3],
-             "sweep.pressure_drops": [4e5, 6.75e5, 9.5e5, 12.25e5, 15e5]}
 
 
 def main_(capsys, *args):

@@ -62,7 +62,7 @@ def test_reference_valve_step_response_noise_only_and_damping():
     """The reference valve with its CFD table (frictionless, 10 g poppet: it rings at ~7 kHz after a
     15 -> 30 l/min step): noise-only data select nothing, and a damping of 20 N s/m instead of 50 is
     found.  Both failed before the simulator kept a frictionless poppet's velocity across input
-    breakpoints (tests/test_lumped_dynamics.py)."""
+    breakpoints (tests/lumped/test_lumped_dynamics.py)."""
     from pathlib import Path
 
     from valvelut.lumped import commands

@@ -1,26 +1,16 @@
-"""Fuzzing the two user-file readers: the valve-file loader (``valvelut.config.load``, with ``--set``
-overrides) and the measured-data CSV reader (``valvelut.lumped.measured``).  Whatever the input, they either
-return a result or raise :class:`ValveLutError` with a one-line message; nothing else escapes.
-
-Inputs are random bytes, random text, and text built from the files' own grammar (TOML sections and
-keys of the schema with values of every TOML type, CSV headers with the contract's columns and
-cells of numbers, specials and junk), so that most examples get past the parser into the checks.
-"""
+"""The grammar the fuzz tests build their inputs from: TOML valve documents with the schema's sections
+and keys, ``--set`` items, and measured CSV documents with the contract's columns (tests/core/test_fuzz.py,
+tests/cli/test_cli_fuzz.py)."""
 from __future__ import annotations
 
 import json
 import math
 
-import pytest
-from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from valvelut.lumped import measured
 from valvelut import config
 from valvelut.errors import ValveLutError
-
-FUZZ = settings(max_examples=150, deadline=None, derandomize=True,
-                suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+from valvelut.lumped import measured
 
 
 def only_user_errors(fn, *args, **kw):
@@ -79,24 +69,6 @@ def toml_documents(draw):
     return "\n".join(lines) + draw(st.sampled_from(["", "\n", "\n# comment\n", "\x00", " = 3\n"]))
 
 
-@FUZZ
-@given(toml_documents())
-def test_valve_loader_on_toml_like_text(tmp_path, text):
-    path = tmp_path / "valve.toml"
-    path.write_text(text, encoding="utf-8", errors="surrogatepass")
-    cfg = only_user_errors(config.load, path)
-    if cfg is not None:
-        assert set(cfg) == set(config.SCHEMA) | {"parts"}  # the sections and the network's parts (none here)
-
-
-@FUZZ
-@given(st.one_of(st.binary(max_size=300), st.text(max_size=300).map(lambda s: s.encode("utf-8", "surrogatepass"))))
-def test_valve_loader_on_random_bytes(tmp_path, data):
-    path = tmp_path / "valve.toml"
-    path.write_bytes(data)
-    only_user_errors(config.load, path)
-
-
 set_items = st.one_of(
     st.text(max_size=30),
     st.tuples(st.sampled_from([f"{s}.{k}" for s, ps in config.SCHEMA.items() for k in ps] + ["a.b", "fluid", ""]),
@@ -104,16 +76,6 @@ set_items = st.one_of(
     .map(lambda kv: f"{kv[0]}={kv[1]}"),
 )
 
-
-@FUZZ
-@given(st.lists(set_items, min_size=1, max_size=4))
-def test_set_overrides(items):
-    cfg = only_user_errors(config.load, None, items)
-    if cfg is not None:
-        assert set(cfg) == set(config.SCHEMA) | {"parts"}  # the sections and the network's parts (none here)
-
-
-# ----------------------------------------------------------------------------- measured CSV
 
 COLUMNS = list(measured.REQUIRED + measured.OPTIONAL) + ["note", "Q_LPM", " p_bar ", ""]
 cells = st.one_of(
@@ -136,44 +98,3 @@ def csv_documents(draw):
     if draw(st.booleans()):
         lines.insert(draw(st.integers(0, len(lines))), draw(st.sampled_from(["", "# comment", "   "])))
     return draw(st.sampled_from(["", "\ufeff"])) + sep.join(lines) + draw(st.sampled_from(["", sep]))
-
-
-@FUZZ
-@given(csv_documents())
-def test_csv_reader_on_csv_like_text(text):
-    m = only_user_errors(measured.parse_csv, text, "fuzz.csv")
-    if m is not None:
-        assert m.n >= 1 and len(m.q) == len(m.p) == len(m.x) == len(m.rows)
-        assert all(math.isfinite(v) and v >= 0 for v in [*m.q, *m.p, *m.x])
-
-
-@FUZZ
-@given(st.one_of(st.binary(max_size=300), st.text(max_size=300).map(lambda s: s.encode("utf-8", "surrogatepass"))))
-def test_csv_reader_on_random_bytes(tmp_path, data):
-    path = tmp_path / "m.csv"
-    path.write_bytes(data)
-    only_user_errors(measured.read_csv, path)
-
-
-def test_fuzz_finds_the_error_path():
-    """Sanity: the helper does let non-user errors through."""
-    with pytest.raises(ZeroDivisionError):
-        only_user_errors(lambda: 1 / 0)
-
-
-@pytest.mark.parametrize("text", [
-    "[fluid]\ndensity = " + "9" * 400,  # integer beyond the float range (was OverflowError)
-    "[sweep]\nstrokes = [1e-4, " + "9" * 400 + "]",
-    "[fluid]\ndensity = " + "[" * 5000 + "]" * 5000,  # nesting beyond tomllib's recursion (was RecursionError)
-    "[fluid]\ndensity = " + "{a=" * 3000 + "1" + "}" * 3000,
-])
-def test_valve_loader_former_crashers(tmp_path, text):
-    path = tmp_path / "valve.toml"
-    path.write_text(text)
-    with pytest.raises(ValveLutError):
-        config.load(path)
-
-
-def test_csv_reader_former_crasher():
-    with pytest.raises(ValveLutError, match="line 2: not a CSV row"):  # was _csv.Error (field size limit)
-        measured.parse_csv("q_lpm,p_bar,x_mm\n" + "a" * 200000 + "\n", "big.csv")

@@ -1,14 +1,13 @@
 """Tests of valvelut.pipeline.solve: case set-up, the convergence monitor (synthetic .dat series) and
 real simpleFoam runs on a small flat-disc wedge valve written here (no valvelut.pipeline.mesh needed).
 
-``make_disc_mesh`` is also used by tests/test_post.py and tests/test_cfd_integration.py.
+``make_disc_mesh`` is also used by tests/pipeline/test_post.py and tests/pipeline/test_cfd_integration.py.
 """
 from __future__ import annotations
 
 import json
 import math
 import re
-import shutil
 from pathlib import Path
 
 import numpy as np

@@ -4,7 +4,7 @@ import shutil
 
 import pytest
 
-from valvelut import config, lutfile
+from valvelut import config
 from valvelut.errors import DataFileError
 from valvelut.pipeline import foam, lut as plut
 from valvelut.pipeline import tables as ptables

@@ -4,7 +4,7 @@ files and ``--set`` values through ``valvelut.cli.main`` in-process.
 Every outcome is a result (exit 0, output on stdout) or ONE error line ``valvelut: error: ...`` on stderr
 with exit 2 (the user's mistake) or 3 (a failed computation); never a traceback, never another exit
 code.  Warnings and notes may come before it, one line each, every one starting ``valvelut: ``.
-``tests/test_fuzz.py`` does the same at the library level (the loader and the CSV reader); its
+``tests/core/test_fuzz.py`` does the same at the library level (the loader and the CSV reader); its
 grammar-built documents are reused here, mixed with small changes to valid files so that many examples
 reach the computation.
 """
@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-from test_fuzz import csv_documents, set_items, toml_documents, values
+from support.fuzzing import csv_documents, set_items, toml_documents, values
 
 from valvelut import cli, config
 

@@ -108,7 +108,7 @@ def _lut_points(cfg, failed=()):
 
 def test_loop_on_a_lut_file_with_holes(tmp_path, capsys):
     from valvelut.pipeline import lut as L
-    from test_lumped_lut import OLD_SWEEP
+    from support.analytic import OLD_SWEEP
 
     cfg = config.load(overrides=OLD_SWEEP)  # a grid inside the synthetic model's 1..40 bar (the reference before issue 21)
     path = tmp_path / "t.h5"

@@ -648,7 +648,7 @@ def test_path_study_solves_from_rest_and_the_lut_carries_the_difference(tmp_path
 
 def test_cli_snappy_passes_the_3d_options_through(monkeypatch, tmp_path):
     """`valvelut study snappy` hands the 3-D mesh options and the MPI ranks to compare_3d (wiring only:
-    the 3-D runs themselves are in tests/test_snappy.py and docs/cfd_fidelity.md section 5)."""
+    the 3-D runs themselves are in tests/pipeline/test_snappy.py and docs/cfd_fidelity.md section 5)."""
     from valvelut import cli
 
     seen = {}

@@ -6,15 +6,15 @@ options (``--q-lpm``) and ``run --directory NEW``."""
 import csv
 import io
 import time
-from pathlib import Path
 
 import pytest
 
 from valvelut import io as vio
 from valvelut.cli import main
 from valvelut.errors import ConfigError
+from conftest import ROOT as REPO_ROOT
 
-LUT = Path(__file__).resolve().parents[1] / "luts" / "reference_prv.h5"
+LUT = REPO_ROOT / "luts" / "reference_prv.h5"
 
 
 def run_main(capsys, *args):

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from valvelut.lumped import forces, stability, steady
+from valvelut.lumped import stability, steady
 from valvelut.lumped.forces import AnalyticForceModel
 from valvelut import config
 

@@ -1,4 +1,4 @@
-"""kill -9 of the whole workflow at other moments than tests/test_workflow.py's (which kills it after
+"""kill -9 of the whole workflow at other moments than tests/pipeline/test_workflow.py's (which kills it after
 the first finished point): while simpleFoam is running its first case (nothing finished yet), and
 while a later case is running (some finished).  The rerun finishes the job, keeps the finished cases
 (their solve.json are not rewritten), and gives a LUT equal to the uninterrupted run's.
@@ -7,7 +7,7 @@ Needs ``valvelut run`` to pass the valve to ``snakemake --unlock`` (valvelut/cli
 ``--config valve=...`` the unlock fails in a folder without cases/reference_prv.toml, the stale lock
 stays and the rerun stops with LockException.
 
-Marked slow (three tiny workflows, a few minutes on two cores): ``pytest -m slow tests/test_interrupt.py``.
+Marked slow (three tiny workflows, a few minutes on two cores): ``pytest -m slow tests/pipeline/test_interrupt.py``.
 """
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 names the key/column/file and the bad value, no traceback, and no output file left behind.
 
 Each class of bad input of the reliability issue has a case below (``python -m valvelut.cli`` in a
-subprocess).  LUTs are written here from the analytic model (tests/test_lumped_lut.py), so nothing
+subprocess).  LUTs are written here from the analytic model (tests/lumped/test_lumped_lut.py), so nothing
 depends on the reference table.  Documented non-errors are checked too: unsorted and duplicated
 static rows are sorted and kept (with a note in the report), and ``--clamp`` turns an
 out-of-table query into an explicit, reported clamp.
@@ -22,9 +22,9 @@ from valvelut.lumped.forces import AnalyticForceModel
 from valvelut.pipeline import lut as lutmod
 from valvelut import config
 
-from test_lumped_lut import OLD_SWEEP, analytic_points
+from support.analytic import OLD_SWEEP, analytic_points
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def cli(*args, cwd=ROOT):

@@ -12,8 +12,8 @@ import pytest
 import valvelut.config
 from valvelut.pipeline import foam, post, solve
 from test_solve import disc_cfg, make_disc_mesh
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 needs_foam = pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")
 
 

@@ -16,8 +16,8 @@ from valvelut.errors import ValveLutError
 pytestmark = [pytest.mark.cfd, pytest.mark.skipif(not foam.available(), reason="OpenFOAM not installed")]
 import pyvista  # noqa: F401,E402 - a dependency: a missing one fails, not skips
 from valvelut.pipeline import render  # noqa: E402
+from conftest import ROOT as REPO
 
-REPO = Path(__file__).resolve().parent.parent
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 STROKE, DP = 0.55e-3, 12e5
 # min_iterations beyond the 10-iteration budget: the case only has to leave fields to draw, and judging it
