@@ -92,7 +92,7 @@ from valvelut.tables import FileTables
 from valvelut.valve import Valve
 
 from .coverage import check_fluid
-from .nearclosed import MERRITT_DELTA, U_LAW, near_closed  # noqa: F401 - MERRITT_DELTA, U_LAW: part of this API
+from .nearclosed import MERRITT_DELTA, U_LAW, near_closed, series_flow  # noqa: F401 - MERRITT_DELTA, U_LAW: part of this API
 from .spline import CellPair, TensorSpline  # noqa: F401 - TensorSpline: part of this API (valvelut.api uses it)
 
 DP_REG = 10.0  # Pa, regularisation of sqrt(dp) at dp -> 0
@@ -535,7 +535,22 @@ class AnalyticForceModel(_Base):
             ct = self._cos_const
         # eq. (4) == momentum form: F_flow / (dp A_seat) = 2 Cd cos(theta) A(x) / A_seat
         g = self._g4 if (x < self.switch_stroke or not self.seed_eq5) else self._g5
+        if x < self.geometry.nose_length:  # the nose in the bore: the clearance in series (nose_ratio)
+            r = self.nose_ratio(x, dp)
+            return self.cd * r, 1.0 - g * ct * self.geometry.reference_area(x) * r * r
         return self.cd, 1.0 - g * ct * self.geometry.reference_area(x)
+
+    def nose_ratio(self, x: float, dp: float) -> float:
+        """Cd_eff / Cd while a nose is in the bore (x < nose_length): the orifice (Cd, A(x)) in series with
+        the nose's laminar clearance (``valvelut.lumped.nearclosed.series_flow``); 1 once it has cleared.
+        The flow force scales with its square (the jet's momentum, rho Q^2 / (Cd A))."""
+        area = self.geometry.reference_area(x)
+        dpa = abs(dp)
+        if dpa <= 0.0 or area <= 0.0:
+            return 1.0
+        r = self.geometry.clearance_resistance(x, self.density * self.viscosity)
+        q = series_flow(r, self.cd, area, dpa, self.density)
+        return q / (self.cd * area * math.sqrt(2.0 * dpa / self.density))
 
     def coefficients(self, x, dp, clamp=None):
         x = np.asarray(x, dtype=float)
@@ -558,6 +573,13 @@ class AnalyticForceModel(_Base):
         with np.errstate(divide="ignore", invalid="ignore"):
             cf = np.where(dpa > 0, 1.0 - ffl / np.where(dpa > 0, dpa * self.seat_area, 1.0),
                           1.0 - 2.0 * self.cd * ct * area / self.seat_area)
+        nosed = x < self.geometry.nose_length
+        if np.any(nosed):
+            cd, cf = np.array(cd, dtype=float), np.array(cf, dtype=float)
+            sel = nosed.ravel()
+            r = np.array([self.nose_ratio(xi, pi) for xi, pi in zip(x.ravel()[sel].tolist(), dp.ravel()[sel].tolist())])
+            cd.reshape(-1)[sel] *= r
+            cf.reshape(-1)[sel] = 1.0 - (1.0 - cf.reshape(-1)[sel]) * r * r
         if cd.ndim == 0:
             return float(cd), float(cf)
         return cd, cf

@@ -224,6 +224,17 @@ class Valve:
             out[far] = self.flow_area(x[far])
         return out
 
+    def clearance_resistance(self, x: float, mu: float) -> float:
+        """Laminar resistance [Pa s/m3] of the nose's annular clearance while it is in the bore (x <
+        nose_length): 12 mu l / (pi d_m c^3), l = nose_length - x the engaged length, d_m = bore - c, mu
+        the dynamic viscosity [Pa s]; concentric (an eccentric nose passes up to 2.5 times more: White,
+        Viscous Fluid Flow, section 3-2); 0 without a nose or once it has cleared."""
+        engaged = self.nose_length - x
+        if self.nose_length <= 0 or engaged <= 0:
+            return 0.0
+        c = self.nose_clearance
+        return 12.0 * mu * engaged / (math.pi * (self.seat_diameter - c) * c ** 3)
+
     def reference_area_at(self, x: float) -> float:
         """The reference area at one stroke [m2], computed (not tabulated)."""
         return float(self.flow_area(float(x)))

@@ -335,7 +335,9 @@ def test_each_example_has_its_own_committed_table_and_the_lumped_model_reproduce
 def test_the_analytic_force_model_knows_each_family(name):
     """--model analytic on any family: the closed valve's force is p A_seat (inside the contact line),
     Q = Cd A_ref(x) sqrt(2 dp / rho) on the family's reference area, and with jet_angle_model = geometry
-    the momentum flow force 2 Cd dp cos(theta) A_ref(x) uses the family's own jet angle."""
+    the momentum flow force 2 Cd dp cos(theta) A_ref(x) uses the family's own jet angle.  While a nose is
+    in the bore the orifice is in series with the clearance's laminar resistance 12 mu l / (pi d_m c^3),
+    l = nose_length - x (tests/lumped/test_nose_law.py), and the flow force scales with Q^2."""
     from valvelut.lumped import forces
 
     cfg = config.resolve({"geometry": {**BASE, **FAMILIES[name]}, "forces": {"jet_angle_model": "geometry"}}, name)
@@ -344,9 +346,16 @@ def test_the_analytic_force_model_knows_each_family(name):
     dp, rho, cd = 10e5, cfg["fluid"]["density"], cfg["forces"]["discharge_coefficient"]
     assert m.force(0.0, dp) == pytest.approx(dp * v.seat_area, rel=1e-12)
     for x in (0.1e-3, 0.4e-3, 0.9e-3):
-        assert m.flow(x, dp) == pytest.approx(cd * v.reference_area_at(x) * math.sqrt(2 * dp / rho), rel=2e-3)
+        q_orifice = cd * v.reference_area_at(x) * math.sqrt(2 * dp / rho)
+        ratio = 1.0
+        if x < v.nose_length:  # the root of dp = R q + (dp / q_orifice^2) q^2
+            c, mu = v.nose_clearance, rho * cfg["fluid"]["viscosity"]
+            r = 12 * mu * (v.nose_length - x) / (math.pi * (v.seat_diameter - c) * c ** 3)
+            ratio = max(np.roots([dp / q_orifice ** 2, r, -dp]).real) / q_orifice
+            assert ratio < 0.9  # the clearance matters here
+        assert m.flow(x, dp) == pytest.approx(q_orifice * ratio, rel=2e-3)
         theta = v.jet_angle(x)
-        ff = 2 * cd * dp * math.cos(theta) * v.reference_area_at(x)
+        ff = 2 * cd * dp * math.cos(theta) * v.reference_area_at(x) * ratio ** 2
         assert m.flow_force(x, dp) == pytest.approx(ff, rel=5e-3, abs=1e-6 * dp * v.seat_area)
         assert m.force(x, dp) == pytest.approx(m.qf1(x, dp)[1], rel=1e-9)
 
