@@ -5,4 +5,6 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 source "$ROOT/scripts/setup.sh"
 cd "$ROOT"
-exec python -m pytest -q "$@"
+# Two workers by default (this machine's 2 cores; VALVELUT_TEST_WORKERS=N or 0 to change it), each
+# taking whole files (--dist loadfile: a module's fixtures are built once).
+exec python -m pytest -q -n "${VALVELUT_TEST_WORKERS:-2}" --dist loadfile "$@"
