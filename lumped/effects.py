@@ -18,6 +18,9 @@ written by ``valvelut loop --write-valve`` carries it, and ``valvelut simulate``
 | viscosity | fluid.viscosity nu | oil at another temperature: Cd changes through the gap Reynolds number 2Q/(pi d nu) of the LUT |
 | entrained_air | fluid.bulk_modulus B | air in the oil lowers the effective bulk modulus: the upstream capacity V/B grows, the pressure builds up slower after a flow step (seed a, Fig. 13) |
 | damping | damping.viscous c | viscous damping of the poppet (squeeze film, dashpot) other than declared: overshoot and decay of a step response (seed a, Table 1) |
+| pressure_lag | sensor.pressure_lag tau | the pressure transducer and anti-alias filter: reported p through 1/(1 + s tau) (time series; prior 0.2 ms) |
+| stroke_lag | sensor.stroke_lag tau | the stroke sensor's first-order lag (time series; prior 0.2 ms) |
+| channel_skew | sensor.stroke_skew s | the stroke channel logged s later than the pressure channel (time series; prior 0.2 ms) |
 
 Parameters are fitted in scaled coordinates ``u`` (``value = declared + scale*u`` for additive
 parameters, ``value = declared * exp(scale*u)`` for log parameters); the prior is a Gaussian in
@@ -175,6 +178,8 @@ def _scale(name: str, p: EffectParam, cfg: dict, ctx: dict) -> float:
         return max(0.005 * cfg["spring"]["preload"], 0.05)
     if p.key == "damping.viscous":
         return max(0.1 * p.declared(cfg), 1.0)
+    if p.key in ("sensor.pressure_lag", "sensor.stroke_lag", "sensor.stroke_skew"):
+        return 5e-5  # 50 us: a reading interval of a fast logger
     return max(abs(p.declared(cfg)) * 0.01, 1e-12)
 
 
@@ -257,12 +262,38 @@ _add(Effect(
               "points unchanged",
     physics="viscous damping of the poppet (oil film in the guide, squeeze film, dashpot) differs from declared"))
 
+_add(Effect(
+    name="pressure_lag",
+    params=(EffectParam("sensor.pressure_lag", "s", lo=0.0, hi=0.01, prior_sd=4.0),),
+    modes=("time",), unit_label="ms", label_factor=1e3,
+    signature="the measured pressure lags the model after a flow step and its fast swings (the ringing) are smaller "
+              "and later by about the time constant, the slow response and the static levels unchanged",
+    physics="the pressure transducer and the data logger's anti-alias filter do not follow the pressure at once: "
+            "a first-order lag of time constant tau (a prior of 0.2 ms standard deviation: transducers and "
+            "kHz anti-alias filters)"))
+_add(Effect(
+    name="stroke_lag",
+    params=(EffectParam("sensor.stroke_lag", "s", lo=0.0, hi=0.01, prior_sd=4.0),),
+    modes=("time",), unit_label="ms", label_factor=1e3,
+    signature="the measured stroke lags the model and its overshoot is smaller, the pressure unchanged",
+    physics="the stroke sensor (LVDT demodulator, filter) responds with a first-order lag of time constant tau "
+            "(prior 0.2 ms standard deviation)"))
+_add(Effect(
+    name="channel_skew",
+    params=(EffectParam("sensor.stroke_skew", "s", lo=-2e-3, hi=2e-3, prior_sd=4.0),),
+    modes=("time",), unit_label="ms", label_factor=1e3,
+    signature="the stroke trace is shifted in time against the pressure trace by a constant delay: its errors "
+              "follow the stroke's slope, the pressure unchanged",
+    physics="the stroke and pressure channels are not sampled at the same instant (multiplexed logger, filters of "
+            "different delay): reported x(t) = x(t - skew) (prior 0.2 ms standard deviation)"))
+
 STATIC_EFFECTS = ("dry_friction", "back_pressure", "stroke_offset", "preload_error", "spring_rate", "leakage",
                   "viscosity")
 TIME_EFFECTS = ("entrained_air", "damping")
+SENSOR_TIME_EFFECTS = ("pressure_lag", "stroke_lag", "channel_skew")  # the instruments' dynamics (nuisances)
 
 
-STROKE_ONLY = ("stroke_offset",)  # effects on the stroke reading alone: invisible without a stroke column
+STROKE_ONLY = ("stroke_offset", "stroke_lag", "channel_skew")  # effects on the stroke reading alone: invisible without a stroke column
 
 
 def candidates(mode: str, has_branches: bool, names=None, has_x: bool = True) -> tuple[list[Effect], list[dict]]:

@@ -24,7 +24,7 @@ from . import effects as fx
 from . import forces, steady
 from .forces import AnalyticForceModel, LutForceModel
 from .measured import LPM, Measured
-from .timeseries import simulate_time, step_input
+from .timeseries import simulate_signal, step_input
 
 
 def true_config(cfg: dict, effect: str | None = None, size: float | None = None, truth_set=()) -> dict:
@@ -89,11 +89,10 @@ def generate(cfg: dict, model, effect: str | None = None, size: float | None = N
         p = np.atleast_1d(steady.orifice_pressure(truth_cfg, model, q, xt))
         x = xt + truth_cfg["sensor"]["stroke_offset"]
     elif mode == "time":
-        t, qt = step_input(**(time_opts or {}))
-        # the true flow is the piecewise-linear signal through the (noise-free) samples, which is
-        # what the loop reconstructs from the readings
-        data_t = Measured(q=qt, p=np.ones_like(qt), x=np.ones_like(qt), t=t)
-        p, x = simulate_time(truth_cfg, model, data_t)
+        t, qt, q_true = step_input(**(time_opts or {}))
+        # the true inlet flow is the step itself, at any time between two readings (not the loop's
+        # reconstruction from the readings): the loop must find when it happened (its input_timing)
+        p, x = simulate_signal(truth_cfg, model, t, q_true, rtol=1e-7)
         x = np.maximum(x, 0.0)
     else:
         raise ValveLutError(f"synthetic mode {mode!r} is not spring, held-stroke or time")

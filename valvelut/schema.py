@@ -154,6 +154,13 @@ SCHEMA: dict[str, dict[str, Param]] = {
     },
     "sensor": {
         "stroke_offset": Param(0.0, "m", "reported stroke = true stroke + stroke_offset (effect stroke_offset)", lo=-1e-3, hi=1e-3),
+        "pressure_lag": Param(0.0, "s", "time constant of the pressure reading's first-order lag (transducer and "
+                              "anti-alias filter): time series only (effect pressure_lag)", lo=0.0, hi=0.1),
+        "stroke_lag": Param(0.0, "s", "time constant of the stroke reading's first-order lag: time series only "
+                            "(effect stroke_lag)", lo=0.0, hi=0.1),
+        "stroke_skew": Param(0.0, "s", "the stroke channel is logged this much later than the pressure channel: "
+                             "reported x(t) = x(t - stroke_skew); time series only (effect channel_skew)",
+                             lo=-0.01, hi=0.01),
     },
     "sweep": {
         "strokes": Param([0.1e-3, 0.25e-3, 0.4e-3, 0.55e-3, 0.7e-3, 0.85e-3], "m", "poppet strokes of the CFD table; "

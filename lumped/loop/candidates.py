@@ -79,6 +79,7 @@ def candidate_row(prob: Problem, e, out: dict, cfg0: dict, base: Baseline) -> di
     n_res = base.n_res
     f = out["fit"]
     f.effects = [e]
+    prob.remember_phases(f.cfg, f.phases, f.chi2)  # fitted in a worker process: its phases come with it
     pe, xe = out["pred"]
     epe, exe = prob.rel_errors(pe, xe)
     s = error_summary(epe, exe)

@@ -9,6 +9,7 @@ import numpy as np
 from valvelut import config as vconfig
 from valvelut.errors import ValveLutError
 
+from ..timeseries import input_jumps
 from .problem import Problem
 
 
@@ -23,6 +24,7 @@ class Fit:
     success: bool = True
     message: str = ""
     nfev: int = 0
+    phases: dict | None = None  # time series: the logged steps' phases fitted with the effects
 
     @property
     def k(self) -> int:
@@ -188,7 +190,54 @@ def fit_effects_windowed(prob: Problem, effects: list, cfg_base: dict, starts=No
     for w in wins[:-1]:
         f = fit_effects(prob, effects, cfg_base, idx=w, starts=starts, **kw)
         starts = [f.u]
-    return fit_effects(prob, effects, cfg_base, starts=starts, known=known, J0=J0 if len(wins) == 1 else None, **kw)
+    f = fit_effects(prob, effects, cfg_base, starts=starts, known=known, J0=J0 if len(wins) == 1 else None, **kw)
+    return fit_with_phases(prob, effects, cfg_base, f)
+
+
+JOINT_MAX_NFEV = 40  # evaluations of the joint refit of the effects with the logged steps' phases
+
+
+def fit_with_phases(prob: Problem, effects: list, cfg_base: dict, f: Fit) -> Fit:
+    """A time series with logged flow steps: the effects refitted jointly with the steps' phases (bounded
+    least squares from the fit ``f`` and the current phases; ``valvelut.lumped.loop.timing``), the phases
+    recorded for the fitted model (:meth:`Problem.remember_phases`); ``f`` itself without steps."""
+    from scipy.optimize import least_squares  # heavy: only for time series with steps
+
+    jumps = input_jumps(prob.data) if prob.mode == "time" else []
+    if not jumps or not effects:
+        return f
+    lo, hi, sd = bounds(effects, cfg_base, prob.ctx)
+    k = len(f.u)
+    saved = dict(prob.input_phases)
+    n_res = prob.data.n * len(prob.fit_outputs)
+
+    def res(z):
+        prob.input_phases = {**saved, **{j: float(v) for j, v in zip(jumps, z[k:])}}
+        try:
+            r = prob.residuals(apply_effects(effects, cfg_base, z[:k], prob.ctx))
+        except ValveLutError:
+            r = np.full(n_res, 1e3)
+        return np.concatenate([r, z[:k] / sd])  # the effects' prior, as in fit_effects
+
+    zlo, zhi = np.concatenate([lo, np.zeros(len(jumps))]), np.concatenate([hi, np.ones(len(jumps))])
+    z0 = np.clip(np.concatenate([f.u, [saved.get(j, 0.5) for j in jumps]]), zlo, zhi)
+    try:
+        sol = least_squares(res, z0, bounds=(zlo, zhi), diff_step=1e-2, max_nfev=JOINT_MAX_NFEV)
+        z = sol.x if float(sol.fun @ sol.fun) <= float(res(z0) @ res(z0)) else z0
+        nfev = int(sol.nfev)
+    finally:
+        prob.input_phases = saved
+    phases = {j: float(v) for j, v in zip(jumps, z[k:])}
+    cfg = apply_effects(effects, cfg_base, z[:k], prob.ctx)
+    prob.input_phases = {**saved, **phases}
+    try:
+        r = prob.residuals(cfg)
+    finally:
+        prob.input_phases = saved
+    prob.remember_phases(cfg, phases, float(r @ r))
+    r = prob.residuals(cfg)  # with the phases the model now has (the better of two fits that end at it)
+    return Fit(effects, z[:k].copy(), cfg, float(r @ r), r, len(r), f.success, f.message + "; refitted with the step phases",
+               f.nfev + nfev, phases)
 
 
 def signature(prob: Problem, effect, cfg_base: dict, r0: np.ndarray, idx=None) -> dict:

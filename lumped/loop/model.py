@@ -5,7 +5,6 @@ The table itself comes through :func:`valvelut.lumped.forces.load_model` (one pl
 """
 from __future__ import annotations
 
-
 import numpy as np
 
 from valvelut.errors import ValveLutError

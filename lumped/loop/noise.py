@@ -77,9 +77,9 @@ def instrument_noise(prob: Problem, cfg: dict, p0: np.ndarray, x0: np.ndarray):
     # averaged over the readings of each segment, relative error ~ a / sqrt(readings per knot));
     # where the response is fast (a step's first pressure swings, an impact) a tiny input error
     # moves p and x by much more than their reading accuracy
-    _, n_knots = flow_input(data)
+    _, n_knots = flow_input(data, prob.input_phases)
     h_in = a / math.sqrt(max(data.n / max(n_knots, 1), 1.0))
-    pq, xq = simulate_time(cfg, prob.model, scaled_q(data, 1 + h))
+    pq, xq = simulate_time(cfg, prob.model, scaled_q(data, 1 + h), phases=prob.input_phases)
     s_pq = (pq / p0 - 1) / h
     s_xq = (xq / np.where(x0 > 0, x0, np.nan) - 1) / h
     s_xq = np.nan_to_num(s_xq, nan=0.0)

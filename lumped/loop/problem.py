@@ -10,9 +10,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import effects as fx, hydraulics
+from .. import effects as fx
+from .. import hydraulics, steady
 from ..balance import Poppet
-from .. import steady
 from ..measured import Measured
 from ..timeseries import flow_input, simulate_time
 from .thresholds import DEFAULT_ACCURACY, TS_FLOOR
@@ -34,6 +34,8 @@ class Problem:
     fit_outputs: tuple = ("p", "x")
     time_opts: dict = field(default_factory=dict)
     model_uncertainty: bool = True
+    input_phases: dict = field(default_factory=dict)  # time series: each logged step's phase (valvelut.lumped.loop.timing)
+    cfg_phases: dict = field(default_factory=dict)  # the best phases fitted with a model {config JSON: (chi2, phases)}
 
     def __post_init__(self):
         self._memo = {}
@@ -52,10 +54,11 @@ class Problem:
     def predict(self, cfg: dict, idx=None, want_x: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Model p [Pa] and reported stroke x [m] at the measured points ``idx`` (default all)."""
         idx = np.arange(self.data.n) if idx is None else np.asarray(idx)
-        key = (json.dumps(cfg, sort_keys=True), tuple(idx.tolist()), bool(want_x))
+        js = json.dumps(cfg, sort_keys=True)
+        key = (js, tuple(idx.tolist()), bool(want_x), tuple(sorted(self.phases_for(cfg).items())))
         hit = self._memo.get(key)
         if hit is None and not want_x:
-            hit = self._memo.get((key[0], key[1], True))
+            hit = self._memo.get((key[0], key[1], True, key[3]))
         if hit is not None:
             return hit[0].copy(), hit[1].copy()
         out = self.evaluate(cfg, idx, want_x)
@@ -117,13 +120,31 @@ class Problem:
         data = self.data if last >= self.data.n - 1 else self.data.subset(np.arange(last + 1))
         if last < 2:
             data = self.data.subset(np.arange(min(3, self.data.n)))
-        p, x = simulate_time(cfg, self.model, data, **self.time_opts)
+        p, x = simulate_time(cfg, self.model, data, phases=self.phases_for(cfg), **self.time_opts)
         return p[idx], x[idx]
+
+    def phases_for(self, cfg: dict) -> dict:
+        """The logged steps' phases a model is evaluated with: the best fitted with it (``cfg_phases``,
+        :func:`valvelut.lumped.loop.fit.fit_with_phases`), else the current ``input_phases``."""
+        if not self.cfg_phases:
+            return self.input_phases
+        hit = self.cfg_phases.get(json.dumps(cfg, sort_keys=True))
+        return self.input_phases if hit is None else hit[1]
+
+    def remember_phases(self, cfg: dict, phases: dict | None, chi2: float) -> None:
+        """Record the phases fitted with the model ``cfg`` at its chi^2 (a fit made in another process
+        brings them); two fits that end at the same model keep the better phases."""
+        if phases:
+            key = json.dumps(cfg, sort_keys=True)
+            old = self.cfg_phases.get(key)
+            if old is None or chi2 < old[0]:
+                self.cfg_phases[key] = (float(chi2), dict(phases))
+                self._memo.clear()
 
     def input_change_time(self) -> float | None:
         """Time [s] at which the inlet flow history first leaves its initial value (the knot before the
         first change), or None when it never changes."""
-        qin, _ = flow_input(self.data)
+        qin, _ = flow_input(self.data, self.input_phases)
         vk = qin.values
         moved = np.flatnonzero(np.abs(vk - vk[0]) > 1e-3 * max(float(np.max(np.abs(vk))), 1e-12))
         return float(qin.times[max(int(moved[0]) - 1, 0)]) if len(moved) else None

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import effects as fx, hydraulics, plausible
+from .. import effects as fx
+from .. import hydraulics, plausible
 from ..balance import Poppet
 from ..forces import adapt, clamping, query_marks
 from ..measured import Measured
@@ -23,6 +24,7 @@ from .scoring import chi2_sf, error_summary, norm_rms, within_noise
 from .selection import Selection, select
 from .stepresponse import identify_dynamics, static_levels, step_features
 from .thresholds import DEFAULT_ACCURACY
+from .timing import fit_input_timing, use_final_phases
 
 
 @dataclass
@@ -92,10 +94,12 @@ def run_steps(data: Measured, model, cfg0: dict, opts: LoopOptions, log) -> Loop
     t0 = time.perf_counter()
     prob, mode_reason = set_up(data, model, cfg0, opts, log)
     table = table_use(prob, cfg0, opts.clamp)
+    timing = fit_input_timing(prob, cfg0, log)  # time series: the logged steps' phases (a nuisance)
     base = evaluate_baseline(prob, cfg0, opts.loo, log)
     cands, excluded = fx.candidates(prob.mode, data.has_branches, opts.effect_names, has_x=data.has_x)
     rows = candidate_round(prob, cands, cfg0, base, opts.workers)
     sel = select(prob, rows, cands, cfg0, base, opts.max_effects)
+    timing = use_final_phases(prob, sel, timing)
     fin = evaluate_final(prob, cfg0, sel, base)
     reason = explain.selected_reason(prob, rows, sel, base, cfg0, fin.unexplained)
     report = core_report(prob, mode_reason, base, rows, sel, fin, excluded, reason)
@@ -106,6 +110,8 @@ def run_steps(data: Measured, model, cfg0: dict, opts: LoopOptions, log) -> Loop
     add_discriminating_points(report, prob, rows, sel, fin)
     add_query_marks(report, prob, fin)
     report.update(table)
+    if timing:
+        report["input_timing"] = timing
     if prob.model_uncertainty and "model_cd_pct" in base.noise and not sel.selected:
         check_against_instruments(report, data, model, cfg0, opts, prob.mode)
     report["seconds"] = time.perf_counter() - t0

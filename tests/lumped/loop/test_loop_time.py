@@ -47,6 +47,7 @@ def test_step_response_identifies_capacity_and_damping(cfg, model, effect, size,
     assert {"preload_error", "back_pressure"} <= {e["effect"] for e in rep["excluded"]}
 
 
+@pytest.mark.slow  # about a minute: pairs of the five time-series candidates
 def test_step_response_with_air_and_other_damping_finds_both(cfg, model):
     """Both dynamic effects at once (0.3 GPa effective bulk modulus and 30 N s/m): both selected,
     both recovered within 20 %, the residual brought to the noise."""
@@ -95,6 +96,7 @@ def test_flow_input_is_simplified_and_denoised():
     assert sig(0.001) == pytest.approx(20 / 6e4, rel=5e-4) and sig(0.008) == pytest.approx(40 / 6e4, rel=5e-4)
 
 
+@pytest.mark.slow  # about a minute: pairs of the five time-series candidates
 def test_a_static_effect_in_a_step_response_is_unexplained_and_traced_to_the_static_levels(cfg, model):
     """A step response of a valve whose preload is 10 % high: capacity and damping cannot make it, so
     the loop says unexplained, and its reason traces the residual to the steady levels before and
