@@ -6,7 +6,7 @@ Public API (stable)::
     poppet.spring(x)        -> F0 + k x [N]             spring force (preload + stiffness), + closes
     poppet.active(f, x, v)  -> f - F0 - k x - c v [N]   active force h: all but friction and stops
     poppet.acceleration(f, x, v, friction) -> (h - friction) / m [m/s2]   mass law
-    poppet.sensor(x), poppet.true_stroke(x_sensor)   reported stroke x + sensor.stroke_offset
+    poppet.sensor(x), poppet.true_stroke(x_sensor)   reported stroke gain x + sensor.stroke_offset
     branch_friction(cfg, direction, kind="breakaway") -> +-friction.static [N] (+ pushes closed: the
                                          up branch; kind="sliding": +-friction.dynamic)
     SteadyPoint                          a steady operating point (``valvelut.lumped.steady``,
@@ -46,7 +46,8 @@ class Poppet:
     stroke_min: float  # m, poppet.stroke_min (the seat)
     stroke_max: float  # m, poppet.stroke_max (the upper stop)
     restitution: float  # -, poppet.restitution
-    stroke_offset: float  # m, sensor.stroke_offset (reported stroke = x + offset)
+    stroke_offset: float  # m, sensor.stroke_offset (reported stroke = gain x + offset)
+    stroke_gain: float = 1.0  # -, sensor.stroke_gain
 
     @classmethod
     def from_config(cls, cfg: dict) -> "Poppet":
@@ -54,7 +55,7 @@ class Poppet:
         return cls(preload=sp["preload"], stiffness=sp["stiffness"], mass=pop["mass"],
                    damping=cfg["damping"]["viscous"], static_friction=fr["static"], dynamic_friction=fr["dynamic"],
                    stroke_min=pop["stroke_min"], stroke_max=pop["stroke_max"], restitution=pop["restitution"],
-                   stroke_offset=cfg["sensor"]["stroke_offset"])
+                   stroke_offset=cfg["sensor"]["stroke_offset"], stroke_gain=cfg["sensor"]["stroke_gain"])
 
     def spring(self, x):
         """Spring force F0 + k x [N] at stroke x [m] (+ closes; scalar or array)."""
@@ -69,12 +70,16 @@ class Poppet:
         return (f - self.preload - self.stiffness * x - self.damping * v - friction) / self.mass
 
     def sensor(self, x):
-        """Reported stroke x + sensor.stroke_offset [m]."""
-        return x + self.stroke_offset
+        """Reported stroke sensor.stroke_gain x + sensor.stroke_offset [m]."""
+        if self.stroke_gain == 1.0:
+            return x + self.stroke_offset
+        return self.stroke_gain * x + self.stroke_offset
 
     def true_stroke(self, x_sensor):
-        """True stroke x_sensor - sensor.stroke_offset [m] of a reported stroke."""
-        return x_sensor - self.stroke_offset
+        """True stroke (x_sensor - sensor.stroke_offset) / sensor.stroke_gain [m] of a reported stroke."""
+        if self.stroke_gain == 1.0:
+            return x_sensor - self.stroke_offset
+        return (x_sensor - self.stroke_offset) / self.stroke_gain
 
 
 BRANCH_FRICTION_KINDS = ("breakaway", "sliding")

@@ -18,6 +18,9 @@ written by ``valvelut loop --write-valve`` carries it, and ``valvelut simulate``
 | viscosity | fluid.viscosity nu | oil at another temperature: Cd changes through the gap Reynolds number 2Q/(pi d nu) of the LUT |
 | entrained_air | fluid.bulk_modulus B | air in the oil lowers the effective bulk modulus: the upstream capacity V/B grows, the pressure builds up slower after a flow step (seed a, Fig. 13) |
 | damping | damping.viscous c | viscous damping of the poppet (squeeze film, dashpot) other than declared: overshoot and decay of a step response (seed a, Table 1) |
+| pressure_gain, pressure_zero | sensor.pressure_gain g, sensor.pressure_zero z | the pressure transducer's span and zero errors: reported p = g p + z |
+| flow_gain, flow_zero | sensor.flow_gain g, sensor.flow_zero z | the flow meter's K-factor and zero errors: reported Q = g Q + z |
+| stroke_gain | sensor.stroke_gain g | the stroke sensor's sensitivity: reported x = g x + s |
 | pressure_lag | sensor.pressure_lag tau | the pressure transducer and anti-alias filter: reported p through 1/(1 + s tau) (time series; prior 0.2 ms) |
 | stroke_lag | sensor.stroke_lag tau | the stroke sensor's first-order lag (time series; prior 0.2 ms) |
 | channel_skew | sensor.stroke_skew s | the stroke channel logged s later than the pressure channel (time series; prior 0.2 ms) |
@@ -68,6 +71,7 @@ class Effect:
     physics: str = ""
     unit_label: str = ""  # how to print the size, e.g. "mm"
     label_factor: float = 1.0
+    confounded: str = ""  # what else the data cannot tell it from (said in the reason when it is selected)
 
     @property
     def keys(self) -> list[str]:
@@ -178,6 +182,12 @@ def _scale(name: str, p: EffectParam, cfg: dict, ctx: dict) -> float:
         return max(0.005 * cfg["spring"]["preload"], 0.05)
     if p.key == "damping.viscous":
         return max(0.1 * p.declared(cfg), 1.0)
+    if p.key in ("sensor.pressure_gain", "sensor.flow_gain", "sensor.stroke_gain"):
+        return 0.01  # 1 %
+    if p.key == "sensor.pressure_zero":
+        return 0.01 * ctx["p_med"]
+    if p.key == "sensor.flow_zero":
+        return 0.01 * ctx["q_med"]
     if p.key in ("sensor.pressure_lag", "sensor.stroke_lag", "sensor.stroke_skew"):
         return 5e-5  # 50 us: a reading interval of a fast logger
     return max(abs(p.declared(cfg)) * 0.01, 1e-12)
@@ -263,6 +273,49 @@ _add(Effect(
     physics="viscous damping of the poppet (oil film in the guide, squeeze film, dashpot) differs from declared"))
 
 _add(Effect(
+    name="pressure_gain",
+    params=(EffectParam("sensor.pressure_gain", "-", lo=0.5, hi=2.0, prior_sd=5.0),),
+    modes=("spring", "held-stroke"), unit_label="",
+    signature="every pressure reading off by the same fraction (a constant relative p error at every flow), the "
+              "stroke unchanged: a preload error shifts p by a constant amount and moves the stroke",
+    physics="the pressure transducer's gain (span) is not its calibration's: reported p = g p (prior 5 % "
+            "standard deviation)"))
+_add(Effect(
+    name="pressure_zero",
+    params=(EffectParam("sensor.pressure_zero", "Pa", lo=-1e7, hi=1e7, prior_sd=20.0),),
+    modes=("spring", "held-stroke"), unit_label="bar", label_factor=1e-5,
+    signature="every pressure reading off by the same amount, the stroke unchanged (a preload error moves the "
+              "stroke too; a back pressure grows with Q^2)",
+    physics="the pressure transducer's zero is off (not zeroed at atmospheric, temperature drift of the bridge): "
+            "reported p = p + z (prior 20 % of the median pressure)"))
+_add(Effect(
+    name="flow_gain",
+    params=(EffectParam("sensor.flow_gain", "-", lo=0.5, hi=2.0, prior_sd=5.0),),
+    modes=("spring", "held-stroke"), unit_label="",
+    signature="the valve behaves as if every flow were off by the same fraction: p and x follow the model's "
+              "characteristic at Q / g (on a spring the stroke moves most, held: dp ~ Q^2 by 2 (g - 1))",
+    physics="the flow meter's gain (K-factor) is not its calibration's, e.g. for another oil viscosity: "
+            "reported Q = g Q (prior 5 % standard deviation)",
+    confounded="a flow meter gain g cannot be told from a discharge coefficient of the table off by the factor g "
+               "(exactly with a held stroke, Q = Cd A sqrt(2 dp / rho); on the spring nearly, through the flow "
+               "force): check the meter against a reference, or the table against a calibrated orifice, before "
+               "taking either"))
+_add(Effect(
+    name="flow_zero",
+    params=(EffectParam("sensor.flow_zero", "m3/s", lo=-1e-2, hi=1e-2, prior_sd=20.0),),
+    modes=("spring", "held-stroke"), unit_label="l/min", label_factor=6e4,
+    signature="the valve behaves as if every flow were off by the same amount: relatively largest at the "
+              "smallest flow (like a leak, but of either sign and independent of the pressure)",
+    physics="the flow meter's zero is off: reported Q = Q + z (prior 20 % of the median flow)"))
+_add(Effect(
+    name="stroke_gain",
+    params=(EffectParam("sensor.stroke_gain", "-", lo=0.5, hi=2.0, prior_sd=5.0),),
+    modes=("spring", "held-stroke"), unit_label="",
+    signature="every stroke reading off by the same fraction (a constant relative x error), where an offset's "
+              "relative error falls like 1/x",
+    physics="the stroke sensor's gain (LVDT sensitivity, screw pitch) is not the declared one: reported x = g x + s "
+            "(prior 5 % standard deviation)"))
+_add(Effect(
     name="pressure_lag",
     params=(EffectParam("sensor.pressure_lag", "s", lo=0.0, hi=0.01, prior_sd=4.0),),
     modes=("time",), unit_label="ms", label_factor=1e3,
@@ -291,19 +344,31 @@ STATIC_EFFECTS = ("dry_friction", "back_pressure", "stroke_offset", "preload_err
                   "viscosity")
 TIME_EFFECTS = ("entrained_air", "damping")
 SENSOR_TIME_EFFECTS = ("pressure_lag", "stroke_lag", "channel_skew")  # the instruments' dynamics (nuisances)
+INSTRUMENT_EFFECTS = ("pressure_gain", "pressure_zero", "flow_gain", "flow_zero", "stroke_gain")  # static readings
 
 
-STROKE_ONLY = ("stroke_offset", "stroke_lag", "channel_skew")  # effects on the stroke reading alone: invisible without a stroke column
+STROKE_ONLY = ("stroke_offset", "stroke_gain", "stroke_lag", "channel_skew")  # effects on the stroke reading alone: invisible without a stroke column
 
 
-def candidates(mode: str, has_branches: bool, names=None, has_x: bool = True) -> tuple[list[Effect], list[dict]]:
-    """Effects the data of this mode can identify, and the excluded ones with the reason."""
+INSTRUMENTS_NOTE = ("an error of the bench's instruments, a candidate with --instruments (off by default: in static "
+                    "data it cannot be told from the valve's own effects, e.g. a pressure zero from a preload error "
+                    "on p-Q data, a flow meter gain from a Cd scale of the table)")
+
+
+def candidates(mode: str, has_branches: bool, names=None, has_x: bool = True,
+               instruments: bool = False) -> tuple[list[Effect], list[dict]]:
+    """Effects the data of this mode can identify, and the excluded ones with the reason.  The static
+    instrument errors (:data:`INSTRUMENT_EFFECTS`) are candidates only with ``instruments`` or by name."""
+    given = bool(names)
     names = list(names) if names else list(LIBRARY)
     ok, excluded = [], []
     for n in names:
         if n not in LIBRARY:
             raise ConfigError(f"--effects: unknown effect {n!r} (known: {', '.join(LIBRARY)})")
         e = LIBRARY[n]
+        if n in INSTRUMENT_EFFECTS and not (instruments or given):
+            excluded.append({"effect": n, "reason": INSTRUMENTS_NOTE})
+            continue
         good, why = e.identifiable(mode, has_branches)
         if good and not has_x and n in STROKE_ONLY:
             good, why = False, ("changes only the stroke reading, and the data have no stroke column (x_mm): "

@@ -22,7 +22,9 @@ from valvelut.valve import Valve
 
 from . import effects as fx
 from . import forces, steady
+from .balance import Poppet
 from .forces import AnalyticForceModel, LutForceModel
+from .instruments import reported_pressure
 from .measured import LPM, Measured
 from .timeseries import simulate_signal, step_input
 
@@ -87,7 +89,7 @@ def generate(cfg: dict, model, effect: str | None = None, size: float | None = N
                 raise ValveLutError(f"synthetic held-stroke data: {xt.size} strokes for {q.size} flows, or a stroke "
                                     "that is not a finite number > 0")
         p = np.atleast_1d(steady.orifice_pressure(truth_cfg, model, q, xt))
-        x = xt + truth_cfg["sensor"]["stroke_offset"]
+        x = Poppet.from_config(truth_cfg).sensor(xt)
     elif mode == "time":
         t, qt, q_true = step_input(**(time_opts or {}))
         # the true inlet flow is the step itself, at any time between two readings (not the loop's
@@ -98,6 +100,11 @@ def generate(cfg: dict, model, effect: str | None = None, size: float | None = N
         raise ValveLutError(f"synthetic mode {mode!r} is not spring, held-stroke or time")
     if mode != "time" and np.any(x <= 0):
         raise ValveLutError("synthetic data: the valve is closed at some flows (x <= 0); raise the flows")
+    # what the bench's instruments read (valvelut.lumped.instruments; the time series' pressure has it already)
+    se = truth_cfg["sensor"]
+    qt = se["flow_gain"] * np.asarray(qt, float) + se["flow_zero"]
+    if mode != "time":
+        p = reported_pressure(truth_cfg, p)
     truth["n"] = int(len(qt))
     e = rng.standard_normal((3, len(qt))) * noise
     data = Measured(q=qt * (1 + e[0]), p=p * (1 + e[1]), x=x * (1 + e[2]), direction=direction, t=t,

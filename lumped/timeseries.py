@@ -15,6 +15,7 @@ readings (ramps) stay straight lines through the readings.
 """
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -23,6 +24,7 @@ from valvelut.errors import ValveLutError
 
 from . import transient
 from .inputs import PiecewiseLinear, Ramp, Step
+from .instruments import reported_pressure, true_flow
 from .measured import LPM, Measured
 
 
@@ -136,6 +138,9 @@ def simulate_time(cfg: dict, model, data: Measured, phases=None, **opts):
     t = data.t
     if len(t) < 3:
         raise ValveLutError(f"{data.source}: a time series needs at least 3 samples")
+    if true_flow(cfg, data.q) is not data.q:  # the flow meter's gain and zero
+        data = copy.copy(data)
+        data.q = true_flow(cfg, data.q)
     qin, _ = flow_input(data, phases)
     return simulate_signal(cfg, model, t, qin, **opts)
 
@@ -180,10 +185,11 @@ def first_order_lag(t: np.ndarray, u: np.ndarray, tau: float) -> np.ndarray:
 
 def sensor_response(cfg: dict, t: np.ndarray, p: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """What the instruments report of the true p(t) and reported-stroke x(t) samples: each reading
-    through its first-order lag (``sensor.pressure_lag``, ``sensor.stroke_lag``), the stroke channel
+    through its first-order lag (``sensor.pressure_lag``, ``sensor.stroke_lag``; the pressure with its
+    gain and zero, ``valvelut.lumped.instruments``), the stroke channel
     logged ``sensor.stroke_skew`` late (reported x(t) = x(t - skew), held at its first value before)."""
     se = cfg["sensor"]
-    p_rep = first_order_lag(t, p, se["pressure_lag"])
+    p_rep = reported_pressure(cfg, first_order_lag(t, p, se["pressure_lag"]))
     x_rep = first_order_lag(t, x, se["stroke_lag"])
     if se["stroke_skew"] != 0.0:
         x_rep = np.interp(t - se["stroke_skew"], t, x_rep)

@@ -180,7 +180,10 @@ def register_loop(subparsers) -> None:
     p.add_argument("--summary", help="write a Markdown summary of the report here")
     p.add_argument("--mode", choices=("auto", "spring", "held-stroke", "time"), default="auto")
     p.add_argument("--write-valve", help="write the valve file with the selected effect's fitted parameters")
-    p.add_argument("--effects", help="comma-separated candidate effects (default: the whole library)")
+    p.add_argument("--effects", help="comma-separated candidate effects (default: the whole library but the "
+                                     "instrument errors)")
+    p.add_argument("--instruments", action="store_true",
+                   help="also try the bench instruments' gain and zero errors (pressure, flow, stroke) as candidates")
     p.add_argument("--candidates", help="network valve: the part parameters to ask about, part.sub.key,... "
                                         "(default: every one the network generates)")
     p.add_argument("--accuracy", type=float, default=DEFAULT_ACCURACY,

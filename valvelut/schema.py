@@ -154,6 +154,15 @@ SCHEMA: dict[str, dict[str, Param]] = {
     },
     "sensor": {
         "stroke_offset": Param(0.0, "m", "reported stroke = true stroke + stroke_offset (effect stroke_offset)", lo=-1e-3, hi=1e-3),
+        "stroke_gain": Param(1.0, "-", "reported stroke = stroke_gain x true stroke + stroke_offset (effect "
+                             "stroke_gain)", lo=0.5, hi=2.0),
+        "pressure_gain": Param(1.0, "-", "reported inlet pressure = pressure_gain x true + pressure_zero (the "
+                               "transducer's gain error; effect pressure_gain)", lo=0.5, hi=2.0),
+        "pressure_zero": Param(0.0, "Pa", "the pressure transducer's zero error (effect pressure_zero)",
+                               lo=-1e7, hi=1e7),
+        "flow_gain": Param(1.0, "-", "reported flow = flow_gain x true flow + flow_zero (the flow meter's gain "
+                           "error; effect flow_gain)", lo=0.5, hi=2.0),
+        "flow_zero": Param(0.0, "m3/s", "the flow meter's zero error (effect flow_zero)", lo=-1e-2, hi=1e-2),
         "pressure_lag": Param(0.0, "s", "time constant of the pressure reading's first-order lag (transducer and "
                               "anti-alias filter): time series only (effect pressure_lag)", lo=0.0, hi=0.1),
         "stroke_lag": Param(0.0, "s", "time constant of the stroke reading's first-order lag: time series only "

@@ -76,7 +76,8 @@ def cmd_loop(args) -> int:
     log = (lambda m: print(m, file=sys.stderr)) if args.verbose else None
     res = run_loop(data, model, cfg, mode=args.mode, accuracy=args.accuracy, effect_names=names, loo=args.loo,
                    workers=args.workers, max_effects=args.max_effects,
-                   model_uncertainty=args.model_uncertainty == "auto", log=log, clamp=clamp)
+                   model_uncertainty=args.model_uncertainty == "auto", log=log, clamp=clamp,
+                   instruments=bool(getattr(args, "instruments", False)))
     rep = res.report
     rep["plausibility_warnings"] = warnings
     print_table_use(rep, clamp)
@@ -90,7 +91,7 @@ def cmd_loop(args) -> int:
                      _rel(args.lut or vconfig.REFERENCE_LUT), "set": list(args.set),
                      "options": {k: getattr(args, k, None) for k in ("mode", "fill", "smooth_lut", "accuracy", "loo",
                                                                      "model_uncertainty", "max_effects", "effects",
-                                                                     "clamp")}}
+                                                                     "clamp", "instruments")}}
     if args.write_valve:
         head = [f"valve fitted by `valvelut loop --measured {args.measured}`",
                 f"selected effect: {rep['selected']}; {rep['selected_reason'][:200]}"]

@@ -90,6 +90,9 @@ def pair_reason(rows: list, sel: Selection, base: Baseline, cfg0: dict, unexplai
               f"{SELECT_MARGIN:g}) and leaves a residual within the noise.")
     if sel.ambiguous:
         reason += f" Not distinguishable from {', '.join(sel.ambiguous)} with these data (score within {AMBIGUOUS:g})."
+    for e in sel.chain:
+        if e.confounded:
+            reason += f" Note: {e.confounded}."
     if unexplained:
         reason += " A residual well above the noise remains: something else is missing too."
     return reason
@@ -141,6 +144,9 @@ def single_reason(prob: Problem, rows: list, sel: Selection, base: Baseline, une
         reason += f" Runner-up {r2['effect']} (score {r2['score']:.1f} vs {b['score']:.1f})."
     if sel.ambiguous:
         reason += f" Not distinguishable from {', '.join(sel.ambiguous)} with these data (score within {AMBIGUOUS:g})."
+    for e in sel.chain:
+        if e.confounded:
+            reason += f" Note: {e.confounded}."
     if sel.also:
         reason += (" Also consistent with the data within the noise, though less likely: "
                    + ", ".join(f"{a['effect']} ({a['size']}, score {a['score_gap']:+.1f})" for a in sel.also)

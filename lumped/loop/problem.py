@@ -13,6 +13,7 @@ import numpy as np
 from .. import effects as fx
 from .. import hydraulics, steady
 from ..balance import Poppet
+from ..instruments import reported_pressure, true_flow, true_pressure
 from ..measured import Measured
 from ..timeseries import flow_input, simulate_time
 from .thresholds import DEFAULT_ACCURACY, TS_FLOOR
@@ -74,14 +75,15 @@ class Problem:
     def evaluate(self, cfg: dict, idx, want_x: bool):
         """Model p and x at the points ``idx``, evaluated afresh (not from the prediction cache)."""
         self.evals += 1
-        q = self.data.q[idx]
+        q = true_flow(cfg, self.data.q[idx])  # what the flow meter's reading means (its gain and zero)
         if self.mode == "time":
             return self._predict_time(cfg, idx)
         if self.mode == "held-stroke":
             pop = Poppet.from_config(cfg)
             xt = np.maximum(pop.true_stroke(self.data.x[idx]), 0.0)
-            p = np.atleast_1d(steady.orifice_pressure(cfg, self.model, q, xt))
-            x = pop.sensor(self._invert_stroke(cfg, q, self.data.p[idx], xt)) if want_x else np.full(len(idx), np.nan)
+            p = reported_pressure(cfg, np.atleast_1d(steady.orifice_pressure(cfg, self.model, q, xt)))
+            x = pop.sensor(self._invert_stroke(cfg, q, true_pressure(cfg, self.data.p[idx]), xt)) if want_x \
+                else np.full(len(idx), np.nan)
             return p, x
         p = np.empty(len(idx))
         x = np.empty(len(idx))
@@ -90,7 +92,7 @@ class Problem:
             sel = np.flatnonzero(d == b)
             if len(sel):
                 ch = steady.characteristic(cfg, self.model, q[sel], direction=b)
-                p[sel] = ch.p
+                p[sel] = reported_pressure(cfg, ch.p)
                 x[sel] = ch.x_sensor
         return p, x
 

@@ -40,6 +40,7 @@ class LoopOptions:
     max_effects: int = 2
     model_uncertainty: bool = True
     clamp: bool | None = None
+    instruments: bool = False  # the static instrument errors as candidates (valvelut.lumped.effects.INSTRUMENT_EFFECTS)
 
 
 @dataclass
@@ -73,7 +74,8 @@ class FinalModel:
 
 def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: float = DEFAULT_ACCURACY,
              effect_names=None, loo: str = "auto", workers: int | None = None, time_opts: dict | None = None,
-             max_effects: int = 2, model_uncertainty: bool = True, log=None, clamp: bool | None = None) -> LoopResult:
+             max_effects: int = 2, model_uncertainty: bool = True, log=None, clamp: bool | None = None,
+             instruments: bool = False) -> LoopResult:
     """The whole loop; returns the report and the objects needed for plots/valve file.
 
     ``clamp`` is the table rule for the data (the command's ``--clamp``): False refuses a measured
@@ -84,7 +86,8 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     The fits may wander outside the CFD table, so the model clamps (and counts) while the loop runs;
     its ``clamp`` setting is restored afterwards (a caller that then makes data with it still gets
     an error outside the table, not a silent clamp)."""
-    opts = LoopOptions(mode, accuracy, effect_names, loo, workers, time_opts, max_effects, model_uncertainty, clamp)
+    opts = LoopOptions(mode, accuracy, effect_names, loo, workers, time_opts, max_effects, model_uncertainty, clamp,
+                       instruments)
     with clamping(model, True):  # the final evaluation reports the clamps
         return run_steps(data, model, cfg0, opts, log or (lambda msg: None))
 
@@ -96,7 +99,8 @@ def run_steps(data: Measured, model, cfg0: dict, opts: LoopOptions, log) -> Loop
     table = table_use(prob, cfg0, opts.clamp)
     timing = fit_input_timing(prob, cfg0, log)  # time series: the logged steps' phases (a nuisance)
     base = evaluate_baseline(prob, cfg0, opts.loo, log)
-    cands, excluded = fx.candidates(prob.mode, data.has_branches, opts.effect_names, has_x=data.has_x)
+    cands, excluded = fx.candidates(prob.mode, data.has_branches, opts.effect_names, has_x=data.has_x,
+                                    instruments=opts.instruments)
     rows = candidate_round(prob, cands, cfg0, base, opts.workers)
     sel = select(prob, rows, cands, cfg0, base, opts.max_effects)
     timing = use_final_phases(prob, sel, timing)
