@@ -21,6 +21,7 @@ written by ``valvelut loop --write-valve`` carries it, and ``valvelut simulate``
 | pressure_gain, pressure_zero | sensor.pressure_gain g, sensor.pressure_zero z | the pressure transducer's span and zero errors: reported p = g p + z |
 | flow_gain, flow_zero | sensor.flow_gain g, sensor.flow_zero z | the flow meter's K-factor and zero errors: reported Q = g Q + z |
 | stroke_gain | sensor.stroke_gain g | the stroke sensor's sensitivity: reported x = g x + s |
+| viscosity_drift | fluid.viscosity_drift d | the oil's temperature drifts during the test: nu = nu0 exp(d s) along the rows' order |
 | pressure_lag | sensor.pressure_lag tau | the pressure transducer and anti-alias filter: reported p through 1/(1 + s tau) (time series; prior 0.2 ms) |
 | stroke_lag | sensor.stroke_lag tau | the stroke sensor's first-order lag (time series; prior 0.2 ms) |
 | channel_skew | sensor.stroke_skew s | the stroke channel logged s later than the pressure channel (time series; prior 0.2 ms) |
@@ -182,6 +183,8 @@ def _scale(name: str, p: EffectParam, cfg: dict, ctx: dict) -> float:
         return max(0.005 * cfg["spring"]["preload"], 0.05)
     if p.key == "damping.viscous":
         return max(0.1 * p.declared(cfg), 1.0)
+    if p.key == "fluid.viscosity_drift":
+        return 0.1  # a 10 % change of the viscosity over the test
     if p.key in ("sensor.pressure_gain", "sensor.flow_gain", "sensor.stroke_gain"):
         return 0.01  # 1 %
     if p.key == "sensor.pressure_zero":
@@ -316,6 +319,15 @@ _add(Effect(
     physics="the stroke sensor's gain (LVDT sensitivity, screw pitch) is not the declared one: reported x = g x + s "
             "(prior 5 % standard deviation)"))
 _add(Effect(
+    name="viscosity_drift",
+    params=(EffectParam("fluid.viscosity_drift", "-", lo=-3.0, hi=3.0, prior_sd=10.0),),
+    modes=("spring", "held-stroke"), unit_label="",
+    signature="the error follows the order in which the rows were measured, not the flow: the first rows agree "
+              "with the declared oil, later ones drift through the table's Cd(Re) (up and down branches at the "
+              "same flow differ)",
+    physics="the oil warms (or cools) during the test, so its viscosity changes from row to row: "
+            "nu = nu0 exp(d s), s from 0 at the first row in the file to 1 at the last (prior: a factor e)"))
+_add(Effect(
     name="pressure_lag",
     params=(EffectParam("sensor.pressure_lag", "s", lo=0.0, hi=0.01, prior_sd=4.0),),
     modes=("time",), unit_label="ms", label_factor=1e3,
@@ -344,7 +356,8 @@ STATIC_EFFECTS = ("dry_friction", "back_pressure", "stroke_offset", "preload_err
                   "viscosity")
 TIME_EFFECTS = ("entrained_air", "damping")
 SENSOR_TIME_EFFECTS = ("pressure_lag", "stroke_lag", "channel_skew")  # the instruments' dynamics (nuisances)
-INSTRUMENT_EFFECTS = ("pressure_gain", "pressure_zero", "flow_gain", "flow_zero", "stroke_gain")  # static readings
+INSTRUMENT_EFFECTS = ("pressure_gain", "pressure_zero", "flow_gain", "flow_zero", "stroke_gain",
+                      "viscosity_drift")  # the bench's static errors (candidates with --instruments)
 
 
 STROKE_ONLY = ("stroke_offset", "stroke_gain", "stroke_lag", "channel_skew")  # effects on the stroke reading alone: invisible without a stroke column

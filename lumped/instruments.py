@@ -1,9 +1,11 @@
-"""What the bench's pressure transducer and flow meter read of the true values: their gain and zero
-errors (``sensor.pressure_gain``, ``pressure_zero``, ``flow_gain``, ``flow_zero``; the stroke sensor's
-are ``valvelut.lumped.balance.Poppet.sensor``).  The model computes true values; the closed loop
-compares what the instruments would report with what they reported.
+"""The bench around the valve: what its pressure transducer and flow meter read of the true values
+(their gain and zero errors: ``sensor.pressure_gain``, ``pressure_zero``, ``flow_gain``, ``flow_zero``;
+the stroke sensor's are ``valvelut.lumped.balance.Poppet.sensor``), and an oil temperature that drifts
+during a test (``fluid.viscosity_drift``).  The model computes true values; the closed loop compares
+what the instruments would report with what they reported.
 
     reported = gain x true + zero,   true = (reported - zero) / gain
+    viscosity at a row = fluid.viscosity x exp(viscosity_drift x s),  s = 0 at the first row in the file, 1 at the last
 """
 from __future__ import annotations
 
@@ -32,3 +34,19 @@ def true_flow(cfg: dict, q_read):
     if se["flow_gain"] == 1.0 and se["flow_zero"] == 0.0:
         return q_read
     return (np.asarray(q_read, float) - se["flow_zero"]) / se["flow_gain"]
+
+
+def test_order(rows) -> np.ndarray:
+    """Each row's place in the test, 0 at the first line of the file to 1 at the last (``Measured.rows``)."""
+    r = np.asarray(rows, float)
+    span = float(r.max() - r.min()) if r.size else 0.0
+    return (r - r.min()) / span if span > 0 else np.zeros(r.size)
+
+
+def at_test_point(cfg: dict, s: float) -> dict:
+    """The config at a place ``s`` in the test (:func:`test_order`): the oil's viscosity drifted by
+    exp(fluid.viscosity_drift s), no drift left (a shallow copy: only the fluid section is new)."""
+    fl = cfg["fluid"]
+    out = dict(cfg)
+    out["fluid"] = dict(fl, viscosity=fl["viscosity"] * float(np.exp(fl["viscosity_drift"] * s)), viscosity_drift=0.0)
+    return out

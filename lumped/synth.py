@@ -24,7 +24,7 @@ from . import effects as fx
 from . import forces, steady
 from .balance import Poppet
 from .forces import AnalyticForceModel, LutForceModel
-from .instruments import reported_pressure
+from .instruments import at_test_point, reported_pressure, test_order
 from .measured import LPM, Measured
 from .timeseries import simulate_signal, step_input
 
@@ -98,6 +98,16 @@ def generate(cfg: dict, model, effect: str | None = None, size: float | None = N
         x = np.maximum(x, 0.0)
     else:
         raise ValveLutError(f"synthetic mode {mode!r} is not spring, held-stroke or time")
+    if mode != "time" and truth_cfg["fluid"]["viscosity_drift"] != 0.0:  # each row at its own oil viscosity
+        s_ = test_order(np.arange(len(qt)))
+        d_ = direction if direction is not None else ["up"] * len(qt)
+        for i in range(len(qt)):
+            ci = at_test_point(truth_cfg, float(s_[i]))
+            if mode == "spring":
+                ch = steady.characteristic(ci, model, qt[i:i + 1], direction=d_[i])
+                p[i], x[i] = float(ch.p[0]), float(ch.x_sensor[0])
+            else:
+                p[i] = float(np.atleast_1d(steady.orifice_pressure(ci, model, qt[i:i + 1], xt[i:i + 1]))[0])
     if mode != "time" and np.any(x <= 0):
         raise ValveLutError("synthetic data: the valve is closed at some flows (x <= 0); raise the flows")
     # what the bench's instruments read (valvelut.lumped.instruments; the time series' pressure has it already)

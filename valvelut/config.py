@@ -381,10 +381,19 @@ def _bare_hint(section: str, name: str, value: Any, bare: list) -> str | None:
     return None
 
 
+NOT_CFD = {"fluid": ("viscosity_drift",)}  # keys of the CFD sections that no CFD case reads (a test condition)
+
+
 def cfd_spec(cfg: dict) -> dict:
-    """The part of a config that determines CFD results: the CFD sections, of the geometry only the
-    keys that shape this valve (:func:`geometry_spec`)."""
-    return {s: (geometry_spec(cfg[s]) if s == "geometry" else cfg[s]) for s in CFD_SECTIONS}
+    """The part of a config that determines CFD results: the CFD sections (without :data:`NOT_CFD`), of
+    the geometry only the keys that shape this valve (:func:`geometry_spec`)."""
+    def section(s: str) -> dict:
+        if s == "geometry":
+            return geometry_spec(cfg[s])
+        drop = NOT_CFD.get(s, ())
+        return {k: v for k, v in cfg[s].items() if k not in drop} if drop else cfg[s]
+
+    return {s: section(s) for s in CFD_SECTIONS}
 
 
 def geometry_spec(g: dict) -> dict:

@@ -44,6 +44,10 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "vapour_pressure": Param(5e3, "Pa (absolute)", "vapour pressure, for the cavitation flag", lo=0.0),
         "atmospheric_pressure": Param(101325.0, "Pa (absolute)", "ambient pressure that gauge pressures refer to", positive=True),
         "air_fraction": Param(0.0, "-", "entrained (undissolved) air volume fraction at atmospheric pressure; lowers the effective bulk modulus (isothermal)", lo=0.0, hi=0.5),
+        "viscosity_drift": Param(0.0, "-", "ln of the viscosity at the last measured row over the first: an oil "
+                                 "temperature that drifts during a test, linear in the rows' order in the file "
+                                 "(fluid.viscosity at the first; the closed loop's effect viscosity_drift)",
+                                 lo=-3.0, hi=3.0),
     },
     "geometry": {
         # the family (docs/geometry_families.md); keys marked with kinds belong to those families only

@@ -46,10 +46,12 @@ def size_label(e, cfg0, vals) -> str:
             parts.append(f"friction {v:.4g} N")
         elif e.name == "damping":
             parts.append(f"damping {v:.4g} N s/m (declared {d:.4g})")
+        elif e.name == "viscosity_drift":
+            parts.append(f"viscosity x {math.exp(v):.4g} from the first row to the last (drift {v:+.4g})")
         elif e.unit_label:  # in the effect's own unit (ms, bar, l/min, ...)
             f = e.label_factor
             parts.append(f"{p.key} = {v * f:.4g} {e.unit_label} (declared {d * f:.4g} {e.unit_label})")
-        elif p.unit == "-":  # a gain
+        elif p.unit == "-" and d != 0:  # a gain
             parts.append(f"{p.key} = {v:.5g} (declared {d:.5g}, {100 * (v / d - 1):+.2f} %)")
         else:
             parts.append(f"{p.key} = {v:.6g} {p.unit}")

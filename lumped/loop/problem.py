@@ -13,7 +13,7 @@ import numpy as np
 from .. import effects as fx
 from .. import hydraulics, steady
 from ..balance import Poppet
-from ..instruments import reported_pressure, true_flow, true_pressure
+from ..instruments import at_test_point, reported_pressure, test_order, true_flow, true_pressure
 from ..measured import Measured
 from ..timeseries import flow_input, simulate_time
 from .thresholds import DEFAULT_ACCURACY, TS_FLOOR
@@ -75,6 +75,12 @@ class Problem:
     def evaluate(self, cfg: dict, idx, want_x: bool):
         """Model p and x at the points ``idx``, evaluated afresh (not from the prediction cache)."""
         self.evals += 1
+        if cfg["fluid"]["viscosity_drift"] != 0.0 and self.mode != "time":  # each row at its own oil viscosity
+            s = test_order(self.data.rows)
+            out = [self.evaluate(at_test_point(cfg, float(s[i])), np.array([i]), want_x) for i in np.asarray(idx)]
+            self.evals -= len(out)
+            return (np.concatenate([o[0] for o in out]) if out else np.empty(0),
+                    np.concatenate([o[1] for o in out]) if out else np.empty(0))
         q = true_flow(cfg, self.data.q[idx])  # what the flow meter's reading means (its gain and zero)
         if self.mode == "time":
             return self._predict_time(cfg, idx)

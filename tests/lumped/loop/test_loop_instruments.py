@@ -1,5 +1,6 @@
 """Bench instruments as effects (issue 25, item 3): gain and zero errors of the pressure transducer and of
-the flow meter, and the stroke sensor's gain (``valvelut.lumped.instruments``, ``Poppet.sensor``).
+the flow meter, the stroke sensor's gain (``valvelut.lumped.instruments``, ``Poppet.sensor``), and an oil
+temperature that drifts during the test (``fluid.viscosity_drift``, along the rows' order).
 
 Data made by the model with one instrument error (40 points, 0.2 % noise) come back with that error
 found at its size within 20 % (of its deviation from a perfect instrument), on the spring and with
@@ -19,9 +20,9 @@ from valvelut.lumped.loop import run_loop
 pytestmark = pytest.mark.valve("test-valve")
 
 PERFECT = {"sensor.pressure_gain": 1.0, "sensor.pressure_zero": 0.0, "sensor.flow_gain": 1.0,
-           "sensor.flow_zero": 0.0, "sensor.stroke_gain": 1.0}
+           "sensor.flow_zero": 0.0, "sensor.stroke_gain": 1.0, "fluid.viscosity_drift": 0.0}
 CASES = [("pressure_gain", 1.03), ("pressure_zero", 0.3e5), ("flow_gain", 1.05), ("flow_zero", 1.0 / 6e4),
-         ("stroke_gain", 1.05)]
+         ("stroke_gain", 1.05), ("viscosity_drift", 0.5)]  # drift: the oil 1.65 times as viscous at the end
 
 
 @pytest.fixture(scope="module")
@@ -73,3 +74,16 @@ def test_instrument_errors_are_candidates_only_when_asked(cfg, model):
     assert "--instruments" in why["flow_gain"] and "--instruments" in why["pressure_zero"]
     rep = run_loop(data, model, cfg, mode="spring", instruments=True).report
     assert rep["selected"] == "flow_gain" and "discharge coefficient of the table" in rep["selected_reason"]
+
+
+def test_a_drift_is_told_by_the_order_of_the_rows(cfg, model):
+    """Up then down at the same flows: with the oil warming through the test the two branches differ,
+    which no constant viscosity makes: the drift is found, and a constant viscosity error is not
+    called a drift."""
+    data, _ = synth.generate(cfg, model, "viscosity_drift", -0.4, mode="spring", branches=True, n=40, noise=0.002)
+    rep = run_loop(data, model, cfg, mode="spring", instruments=True).report
+    assert rep["selected"] == "viscosity_drift" and rep["final_params"]["fluid.viscosity_drift"] == pytest.approx(-0.4, rel=0.2)
+    assert "viscosity x 0.67" in rep["candidates"][0]["size"]
+    data, _ = synth.generate(cfg, model, "viscosity", 40e-6, mode="spring", branches=True, n=40, noise=0.002)
+    rep = run_loop(data, model, cfg, mode="spring", instruments=True).report
+    assert rep["selected"] == "viscosity", rep["selected_reason"]
