@@ -34,6 +34,7 @@ from valvelut import config
 from scipy.integrate import solve_ivp as scipy_solve_ivp
 
 from valvelut.lumped import forces, inputs, ivp, steady, transient
+from valvelut.lumped.network import hybrid
 
 LPM = steady.LPM
 
@@ -113,16 +114,16 @@ def variant(m, path, solver, fn):
     """fn() with the LUT model's scalar query path set to ``path`` (models without one: as they are) and the
     transient's segments integrated by ``solver`` (scipy's solve_ivp: today's; valvelut.lumped.ivp's: new)."""
     def run():
-        saved = getattr(m, "query_path", None), transient.solve_ivp
+        saved = getattr(m, "query_path", None), hybrid.solve_ivp
         if saved[0] is not None:
             m.query_path = path
-        transient.solve_ivp = solver
+        hybrid.solve_ivp = solver
         try:
             return fn()
         finally:
             if saved[0] is not None:
                 m.query_path = saved[0]
-            transient.solve_ivp = saved[1]
+            hybrid.solve_ivp = saved[1]
     return run
 
 

@@ -7,7 +7,7 @@ Modules (public APIs in their docstrings; no heavy imports at package import):
 - ``valvelut.lumped.hydraulics`` outflow, leak_flow, outlet_pressure, dp_for_flow, bulk_modulus, Hydraulics (capacity)
 - ``valvelut.lumped.steady``    solve, characteristic, orifice_pressure, saturation_flow (units: m, Pa, m3/s)
 - ``valvelut.lumped.pseudo``    pseudo_dynamic (the seed paper's scheme; also steady.solve(method="pseudo-dynamic"))
-- ``valvelut.lumped.transient`` simulate (hybrid transients), Transient, System (right-hand sides)
+- ``valvelut.lumped.transient`` simulate (hybrid transients of the relief valve as a network), Transient
 - ``valvelut.lumped.transient``  old import path: re-exports simulate, Transient, pseudo_dynamic, bulk_modulus
 - ``valvelut.lumped.friction``  Borello dry-friction logic (eq. 6), mode codes
 - ``valvelut.lumped.inputs``    Constant, Step, Ramp, PiecewiseLinear, updown (input signals of time)

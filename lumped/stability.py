@@ -4,7 +4,8 @@ Public API (stable)::
 
     linearise(cfg, model, q, direction="up") -> dict
         steady point at inlet flow q [m3/s]; ``jacobian`` (3x3, state x [m], v [m/s], p [Pa]) of
-        the sliding model with the friction force held constant; ``eigenvalues`` [1/s];
+        the sliding model with the friction force held constant (the valve's network,
+        ``valvelut.lumped.network.steady.jacobian``: the one linearisation of every network); ``eigenvalues`` [1/s];
         ``stable`` (max real part < 0); ``frequency_hz`` and ``damping_ratio`` of the least
         damped complex pair (or None).
     critical_damping(cfg, model, q) -> c [N s/m] below which the linearised valve is unstable
@@ -37,25 +38,20 @@ from valvelut import config as vconfig
 
 from . import inputs, steady, transient
 from .forces import adapt
+from .network import build
+from .network import steady as netsteady
 
 
 def linearise(cfg: dict, model, q: float, direction: str = "up") -> dict:
     model = adapt(model, cfg)
     pt = steady.solve(cfg, model, q, direction)
-    sysm = transient.System(cfg, model, inputs.Constant(q), None)
-    fun = sysm.rhs(1.0 if direction == "up" else -1.0)
+    net = build.network(cfg, model)  # the relief valve as a network: its one linearisation
+    net.set_signal("supply", float(q))
     y0 = np.array([pt.x, 0.0, pt.p])
     h = np.array([1e-7 * max(pt.x, 1e-5), 1e-6, 1e-7 * max(abs(pt.p), 1e4)])
-    jac = np.empty((3, 3))
-    for j in range(3):
-        yp, ym = y0.copy(), y0.copy()
-        yp[j] += h[j]
-        ym[j] -= h[j]
-        if pt.status == "closed" and j == 0:
-            ym[j] = y0[j]
-            jac[:, j] = (np.array(fun(0.0, yp)) - np.array(fun(0.0, ym))) / h[j]
-        else:
-            jac[:, j] = (np.array(fun(0.0, yp)) - np.array(fun(0.0, ym))) / (2 * h[j])
+    # friction held constant (the slide sign of the branch); on the seat the stroke is differenced upwards only
+    jac, _ = netsteady.jacobian(net, y0, steps=h, one_sided=(0,) if pt.status == "closed" else (),
+                                signs=[1.0 if direction == "up" else -1.0])
     ev = np.linalg.eigvals(jac)
     cplx = [e for e in ev if abs(e.imag) > 1e-9 * abs(e)]
     least = max(cplx, key=lambda e: e.real) if cplx else None

@@ -1,12 +1,14 @@
 """Build a valve's network: its own parts, or the relief valve of the standard sections as parts.
 
-    relief_parts(cfg) -> the parts table of the relief valve of [poppet], [spring], [damping], [friction],
-        [hydraulics], [outlet] (the names the relief valve always had):
+    relief_parts(cfg, inlet="flow") -> the parts table of the relief valve of [poppet], [spring], [damping],
+        [friction], [hydraulics], [outlet] (the names the relief valve always had):
             supply (flow_source into inlet) -> inlet (node: hydraulics.volume) -> seat (lut_orifice, part
             poppet; + the closed seat's leak and the bypass: leak, an orifice) -> outlet (pressure
-            outlet.pressure; with outlet.line_resistance a junction port and a quadratic line)
-    network(cfg, model, tables=None) -> Network   (model: the force model of the valve's own table,
-        used by every lut_orifice without its own ``lut`` file; ``tables``: loader of a named table file)
+            outlet.pressure; with outlet.line_resistance a junction port and a quadratic line);
+            inlet="pressure": the inlet is a pressure part (an imposed inlet pressure), without supply
+    network(cfg, model, tables=None, relief_inlet="flow") -> Network   (model: the force model of the valve's own
+        table, used by every lut_orifice without its own ``lut`` file; ``tables``: loader of a named table file;
+        ``relief_inlet``: relief_parts' ``inlet`` for a valve file without parts)
     is_network(cfg) -> bool                     the valve file describes its own parts
 """
 from __future__ import annotations
@@ -34,8 +36,10 @@ def _defaults(kind: str) -> dict:
     return out
 
 
-def relief_parts(cfg: dict) -> dict:
+def relief_parts(cfg: dict, inlet: str = "flow") -> dict:
     """The relief valve of the standard sections as network parts (see module doc)."""
+    if inlet not in ("flow", "pressure"):
+        raise ConfigError(f"relief_parts: inlet must be flow or pressure, got {inlet!r}")
     pop, sp, h, o = cfg["poppet"], cfg["spring"], cfg["hydraulics"], cfg["outlet"]
     poppet = _defaults("moving")
     poppet.update(mass=pop["mass"], stroke_min=pop["stroke_min"], stroke_max=pop["stroke_max"],
@@ -43,14 +47,17 @@ def relief_parts(cfg: dict) -> dict:
     poppet["spring"].update(stiffness=sp["stiffness"], preload=sp["preload"])
     poppet["damping"]["viscous"] = cfg["damping"]["viscous"]
     poppet["friction"].update(static=cfg["friction"]["static"], dynamic=cfg["friction"]["dynamic"])
-    inlet = _defaults("node")
-    inlet["volume"] = h["volume"]
-    supply = _defaults("flow_source")
-    supply["into"] = "inlet"
     outlet = _defaults("pressure")
     outlet["pressure"] = o["pressure"]
     down = "outlet"
-    out = {"poppet": poppet, "supply": supply, "inlet": inlet, "outlet": outlet}
+    if inlet == "pressure":
+        out = {"poppet": poppet, "inlet": _defaults("pressure"), "outlet": outlet}
+    else:
+        node = _defaults("node")
+        node["volume"] = h["volume"]
+        supply = _defaults("flow_source")
+        supply["into"] = "inlet"
+        out = {"poppet": poppet, "supply": supply, "inlet": node, "outlet": outlet}
     if o["line_resistance"] > 0:  # back pressure R Q|Q|: an orifice of Cd A sqrt(2/rho) = 1/sqrt(R)
         port = _defaults("node")
         port["volume"] = 0.0
@@ -73,13 +80,14 @@ def relief_parts(cfg: dict) -> dict:
     return out
 
 
-def network(cfg: dict, model=None, load_table=None) -> Network:
+def network(cfg: dict, model=None, load_table=None, relief_inlet: str = "flow") -> Network:
     """The network of ``cfg`` (its own parts, else the relief valve's), with the force models of its tables."""
     c = cfg
     if not is_network(cfg):
         c = dict(cfg)
-        c["parts"] = relief_parts(cfg)
-        c["network"] = dict(cfg["network"], inlet="supply", outlet="inlet", friction_part="poppet")
+        c["parts"] = relief_parts(cfg, relief_inlet)
+        c["network"] = dict(cfg["network"], inlet="supply" if relief_inlet == "flow" else "inlet", outlet="inlet",
+                            friction_part="poppet")
     models = {}
     for name, p in c["parts"].items():
         if p["kind"] != "lut_orifice":

@@ -33,28 +33,40 @@ def _sqrt_reg(dp: str) -> str:
     return f"({dp} / sqrt(sqrt({dp} * {dp} + 100.0)))"  # links.sqrt_reg1 (DP_REG = 10 Pa)
 
 
+def _plus(k: float, term: str) -> str:
+    """`` + k * term``, or nothing for k = 0 (the same number: adding 0.0 * a finite term changes no bit but a
+    zero's sign)."""
+    return f" + {lit(k)} * {term}" if k != 0.0 else ""
+
+
+def _signal(c, name: str) -> str:
+    """A signal's value at t: the literal of a constant one (``fast.Compiled.constants``), else its call."""
+    v = c.constants.get(name)
+    return lit(v) if v is not None else f"sig[{name!r}](t)"
+
+
 def _link_lines(c, L, ns) -> list[str]:
     kind, j, a, b = L[0], L[1], L[2], L[3]
     if kind == K_PIPE:
         return [f"q{j} = y{L[6]}"]
     out = [f"dp = p{a} - p{b}"]
     if kind == K_ORIFICE:
+        if L[5] is None:  # links.Orifice.flow of a fixed orifice: (K dp) / root
+            return out + [f"q{j} = {lit(L[13])} * dp / sqrt(sqrt(dp * dp + 100.0)){_plus(L[12], 'dp')}"]
         out.append(f"s = {_sqrt_reg('dp')}")
-        if L[5] is None:
-            return out + [f"q{j} = {lit(L[13])} * s + {lit(L[12])} * dp"]
         x = f"y{2 * L[5]}"
         xo = f"{lit(L[10])} - {x}" if L[9] else f"{x} - {lit(L[11])}"
         return out + [f"xo = {xo}",
                       "xo = 0.0 if 0.0 > xo else xo",  # max(xo, 0.0)
                       f"xo = {lit(L[10])} if {lit(L[10])} < xo else xo",  # min(., stroke_max)
                       f"a{j} = {lit(L[7])} + {lit(L[8])} * xo",
-                      f"q{j} = {lit(L[6])} * a{j} * s + {lit(L[12])} * dp"]
+                      f"q{j} = {lit(L[6])} * a{j} * s{_plus(L[12], 'dp')}"]
     if kind == K_LUT:
         ns[f"qf{j}"] = L[6]
         neg = ["qq, ff = 0.0, 0.0"] if L[7] else [f"qq, ff = qf{j}(x, -dp, 'quiet')", "qq, ff = -qq, -ff"]
         return out + [f"x = y{2 * L[5]}", "if x < 0.0:", "    x = 0.0",
                       "if dp >= 0.0:", f"    qq, ff = qf{j}(x, dp, 'quiet')", "else:"] + ["    " + s for s in neg] + [
-                      f"q{j} = qq + {lit(L[8])} * {_sqrt_reg('dp')}", f"f{j} = ff"]
+                      f"q{j} = qq{_plus(L[8], _sqrt_reg('dp'))}", f"f{j} = ff"]
     if kind == K_GAP:
         return out + [f"q{j} = {lit(L[6])} * dp"]
     ns[f"L{j}"] = L[6]
@@ -87,23 +99,23 @@ def _unpack(c, rest=()) -> list[str]:
 
 
 def _pressures(c) -> list[str]:
-    out = [f"p{k} = sig[{name!r}](t)" for k, name in c.bnd]
+    out = [f"p{k} = {_signal(c, name)}" for k, name in c.bnd]
     out += [f"p{k} = y{iy}" for k, iy in c.caps]
     return out + [f"p{k} = pj[{m}]" for m, k in enumerate(c.js)]
 
 
 def _inflow_terms(c, links, rows) -> dict:
-    """The reference's sum for each node of ``rows``: links in order, sources, the parts' volumes."""
+    """The reference's sum for each node of ``rows``: sources, links in order, the parts' volumes."""
     terms: dict[int, list[str]] = {k: [] for k in rows}
+    for name, k in c.sources:
+        if k in terms:
+            terms[k].append(f" + {_signal(c, name)}")
     for L in links:
         j, a, b = L[1], L[2], L[3]
         if a in terms:
             terms[a].append(f" - q{j}")
         if b in terms:
             terms[b].append(f" + q{j}")
-    for name, k in c.sources:
-        if k in terms:
-            terms[k].append(f" + sig[{name!r}](t)")
     for i, _, _, full, *_r in c.parts:
         for k, area in full:
             if k in terms:
@@ -111,8 +123,9 @@ def _inflow_terms(c, links, rows) -> dict:
     return terms
 
 
-def _rates_and_forces(c, ns) -> list[str]:
-    """From the flows q_j to dp/dt of the capacities and the active forces h_i."""
+def _rates_and_forces(c, ns, rates: bool = True) -> list[str]:
+    """From the flows q_j to dp/dt of the capacities and the active forces h_i (``rates``: also the list dpdt
+    of every node, which a right-hand side without a transient flow force does not need)."""
     out = []
     terms = _inflow_terms(c, c.links, [k for k, *_ in c.cap_c])
     for k, vol, bulk, wall, cap in c.cap_c:
@@ -122,7 +135,8 @@ def _rates_and_forces(c, ns) -> list[str]:
         else:
             out.append(f"d{k} = r / {lit(cap)}")
     capset = {k for k, *_ in c.cap_c}
-    out.append("dpdt = [" + ", ".join(f"d{k}" if k in capset else "0.0" for k in range(c.nn)) + "]")
+    if rates or any(_tff(L) for L in c.force_links):
+        out.append("dpdt = [" + ", ".join(f"d{k}" if k in capset else "0.0" for k in range(c.nn)) + "]")
     for i, fc, areas, *_r in c.parts:
         out.append(f"h{i} = {lit(fc)}" + "".join(f" + {lit(area)} * p{k}" for k, area in areas))
     for L in c.force_links:
@@ -132,12 +146,21 @@ def _rates_and_forces(c, ns) -> list[str]:
     return out
 
 
-def _body(c, ns, rest=()) -> list[str]:
+def _tff(L) -> bool:
+    """The link's force on its part has a transient flow force term (it needs dp/dt of the nodes)."""
+    if L[0] == K_LUT:
+        return bool(L[9])
+    if L[0] == K_OTHER:
+        return bool(getattr(L[6], "tff", False) and L[6].rho_l > 0.0)
+    return False
+
+
+def _body(c, ns, rest=(), rates: bool = True) -> list[str]:
     """Statements from the state to h (the parts in ``rest`` at v = 0); no junctions."""
     out = _unpack(c, rest) + _pressures(c)
     for L in c.links:
         out += _link_lines(c, L, ns)
-    return out + _rates_and_forces(c, ns)
+    return out + _rates_and_forces(c, ns, rates)
 
 
 def _lists(c) -> tuple[str, str, str]:
@@ -227,7 +250,7 @@ def ev_source(c, ns) -> str:
 
 def rhs_source(c, ns, signs, name: str) -> str:
     rest = [i for i, s in enumerate(signs) if s == 0.0]
-    lines = _body(c, ns, rest) + _pipe_lines(c, ns)
+    lines = _body(c, ns, rest, rates=False) + _pipe_lines(c, ns)
     laws = [p.law for p in c.net.parts]
     outs = []
     for i, s in enumerate(signs):

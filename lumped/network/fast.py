@@ -15,10 +15,13 @@ to the last bit (with junctions: to their Newton's tolerance, which starts at th
   it twice);
 * junctions (nodes of volume 0): the reference's Newton, its residual on the junctions' links only;
 * the last evaluation is memoised by (t, y): the stick / release events of resting parts and the
-  event handlers ask ``active`` at the same point again.
+  event handlers ask ``active`` at the same point again;
+* the code objects are cached by their source text: a network built again with the same constants (the
+  relief valve's ``transient.simulate``, once per run) does not compile again.
 
-Signals are looked up in ``net.signals`` at every evaluation (``set_signal`` needs no recompile); a
-change of a part's or link's constants is seen at the next ``rhs`` call or ``net.recompile()``.
+Signals are looked up in ``net.signals`` at every evaluation, constant ones (``inputs.Constant``) are
+written as literals (``set_signal`` drops the compiled copy); a change of a part's or link's constants is
+seen at the next ``rhs`` call or ``net.recompile()``.
 """
 from __future__ import annotations
 
@@ -29,9 +32,13 @@ import numpy as np
 from valvelut.errors import CaseFailedError
 
 from ..hydraulics import node_capacity
+from ..inputs import Constant
 from . import codegen
 from .codegen import K_GAP, K_LUT, K_ORIFICE, K_OTHER, K_PIPE
 from .links import LaminarGap, LutOrifice, Orifice, flow_rate_of_change
+
+
+_CODE: dict = {}  # (source, name) -> code object: compiling the generated text costs ~1 ms per function
 
 
 class Compiled:
@@ -51,6 +58,8 @@ class Compiled:
                       for k in net.cap_nodes]
         self.a0, self.patm = a0, patm
         self.sources = list(net.sources)
+        # constant signals are written as literals (``Network.set_signal`` drops the compiled copy)
+        self.constants = {n: float(sg(0.0)) for n, sg in net.signals.items() if type(sg) is Constant}
         iq = {j: net.iq0 + m for m, j in enumerate(net.inertial)}
         self.links = [self._link(j, lk, iq.get(j)) for j, lk in enumerate(net.links)]
         self.parts = []
@@ -68,7 +77,7 @@ class Compiled:
         self.memo = None
         # what the generated code depends on: a recompile with an equal spec keeps this one
         self.spec = (self.bnd, self.caps, self.cap_c, self.air, self.a0, self.patm, self.sources, self.links,
-                     self.parts, self.pipes, js)
+                     self.parts, self.pipes, js, sorted(self.constants.items()))
         self.namespace = {"sqrt": math.sqrt, "log10": math.log10, "dqdt": dqdt, "capacity": node_capacity}
         self.sources_text: list[str] = []
         self._ev = None
@@ -78,7 +87,12 @@ class Compiled:
 
     def _compile(self, src: str, name: str):
         self.sources_text.append(src)
-        exec(compile(src, f"<network {name}>", "exec"), self.namespace)  # noqa: S102 - our own generated code
+        code = _CODE.get((src, name))
+        if code is None:  # the same constants (a network built again, e.g. per transient) reuse the code object
+            if len(_CODE) >= 512:
+                _CODE.clear()
+            code = _CODE[(src, name)] = compile(src, f"<network {name}>", "exec")
+        exec(code, self.namespace)  # noqa: S102 - our own generated code
         return self.namespace[name]
 
     @property
@@ -99,7 +113,7 @@ class Compiled:
             moving = part is not None
             return (K_ORIFICE, j, lk.a, lk.b, lk.force_on_part, part if moving else None,
                     lk.k, lk.area0, math.pi * lk.d, lk.down, lk.stroke_max, lk.overlap, lk.kbyp,
-                    lk.k * lk.area0, lk.rho, lk.cos, lk.cd)
+                    lk.kc, lk.rho, lk.cos, lk.cd)
         if t is LutOrifice:
             return (K_LUT, j, lk.a, lk.b, True, part, lk.qf1, lk.block, lk.cleak, lk.tff and lk.rho_l > 0.0,
                     lk.rho_l, lk)
@@ -149,6 +163,8 @@ class Compiled:
         the junctions' inflows at pv.  The last ``resid`` call is at the returned pressures."""
         nj = len(pj)
         scale = 1e-12 + max(abs(q) for q in Q) if Q else 1.0
+        if nj == 1:
+            return self._newton1(t, pj[0], scale, resid, r[0])
         for _ in range(100):
             if max(abs(v) for v in r) <= 1e-13 * scale:
                 break
@@ -176,6 +192,30 @@ class Compiled:
             r = r_new
         self.net._pj = np.array(pj)
         return pj
+
+    def _newton1(self, t, p, scale, resid, r):
+        """``_newton`` for one junction on floats (the 1 x 1 solve is the division -r / J: the same numbers)."""
+        tol = 1e-13 * scale
+        for _ in range(100):
+            if abs(r) <= tol:
+                break
+            hh = 1e-6 * max(abs(p), 1e3)
+            jac = (resid([p + hh])[0] - r) / hh
+            if jac == 0.0:  # np.linalg.solve: singular
+                raise CaseFailedError(f"network: the junction mass balance is singular at t = {t:.6g} s "
+                                      "(a junction with no flowing link)")
+            step = -r / jac
+            lam = 1.0
+            rmax = abs(r)
+            for _ in range(30):
+                r_new = resid([p + lam * step])[0]
+                if abs(r_new) < rmax or lam < 1e-6:
+                    break
+                lam *= 0.5
+            p = p + lam * step
+            r = r_new
+        self.net._pj = np.array([p])
+        return [p]
 
     def _evaluate_junctions(self, t, yl, sig):
         if self._jfun is None:

@@ -7,7 +7,7 @@ paper's eq. (19) is the same logic).  Segments between events are integrated by
 ``scipy.integrate.solve_ivp`` with terminal events of every part: v_i = 0 (stop: stick or reverse),
 x_i = stroke_min / stroke_max (impact: v -> -restitution v, rest below ``v_rest`` or when the hop would
 last < 1e-7 s), |h_i| = F_s (breakaway / release).  Input breakpoints restart the integrator.  These
-are the rules of the relief valve's simulator (``valvelut.lumped.transient``), per part.  The default
+are the rules the relief valve always had (``valvelut.lumped.transient`` runs it here), per part.  The default
 method is LSODA (the relief valve's), and Radau (implicit, L-stable) for a network with pipes: their have lightly damped water-hammer modes (laminar
 friction of water), on which LSODA's switching took 10x more steps (the regulator's command sweep:
 median step 6e-5 s against Radau's 5e-4 s, 8000 against 2100 evaluations for 1 s).
@@ -22,13 +22,38 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from valvelut.errors import CaseFailedError
 
 from .. import friction as fr_
 from ..friction import REST_HI, REST_LO, SLIDE, STICK
-from ..transient import EventCascadeError, output_times, run_keeping
+from ..ivp import solve_ivp  # scipy's loop, events checked on floats: the same results, faster
+
+
+class EventCascadeError(CaseFailedError):
+    """Events pile up at one instant (Zeno: a part chattering on a stop or in stick-slip faster than the
+    run resolves); ``valvelut.lumped.stability`` classes such a cell as chattering."""
+
+
+def output_times(t0: float, t_end: float, dt_out: float) -> np.ndarray:
+    """Uniform output times t0, t0 + dt_out, ... that end exactly at t_end (the last interval may be
+    shorter; a sample within 1e-9 dt_out of t_end is t_end itself)."""
+    n = int(math.floor((t_end - t0) / dt_out + 1e-9))
+    t = t0 + dt_out * np.arange(n + 1)
+    t = t[t < t_end - 1e-9 * dt_out]
+    return np.append(t, t_end)
+
+
+def run_keeping(run, bps, t_end: float, max_events: int, keep_partial: bool, **ivp) -> tuple[str, str]:
+    """Run a hybrid integration (``HybridRun``): ("complete", "") or, when it failed and ``keep_partial``,
+    ("failed", why, with the time the samples reach); else the failure raises."""
+    try:
+        run.run(bps, t_end, max_events, **ivp)
+    except CaseFailedError as exc:
+        if not keep_partial:
+            raise
+        return "failed", f"{exc}; samples kept up to t = {run.t:.6g} s of {t_end:g} s"
+    return "complete", ""
 
 
 @dataclass
@@ -75,8 +100,10 @@ class _Part:
 class HybridRun:
     """The state of one hybrid integration of a network: modes and signs per part, samples, events."""
 
-    def __init__(self, net, t0: float, y, t_end: float, dt_out, v_rest: float, until=None):
+    def __init__(self, net, t0: float, y, t_end: float, dt_out, v_rest: float, until=None,
+                 label: str = "network transient"):
         self.net = net
+        self.label = label  # the head of its error messages
         self.until = until  # (fun(t, y), direction, t_arm): a terminal event of the caller that ends the run
         self.stopped = None  # (t, y) where it did
         self.P = [_Part(p.law) for p in net.parts]
@@ -172,7 +199,7 @@ class HybridRun:
             sol, tags = self.segment(t_seg, **ivp)
             ev = self.events
             if sol.status == 1 and len(ev) > 20 and ev[-20]["t"] >= t - 1e-12 * max(1.0, abs(t)):
-                raise EventCascadeError(f"network transient: event cascade (Zeno) at t = {t:.9g} s; last events: "
+                raise EventCascadeError(f"{self.label}: event cascade (Zeno) at t = {t:.9g} s; last events: "
                                         + ", ".join(f"{e['part']}:{e['kind']}" for e in ev[-5:]))
             if sol.status == 1:
                 hit = [k for k, te in enumerate(sol.t_events) if te.size]
@@ -222,7 +249,7 @@ class HybridRun:
         self.segments += 1
         self.njev += int(getattr(sol, "njev", 0) or 0)
         if sol.status < 0:
-            raise CaseFailedError(f"network transient: integrator failed at t = {t:.6g} s ({sol.message})")
+            raise CaseFailedError(f"{self.label}: integrator failed at t = {t:.6g} s ({sol.message})")
         sol_t = np.asarray(sol.t, dtype=float)
         if sol_t.size:
             keep = sol_t > t if t_out is None else np.ones(sol_t.size, bool)
@@ -279,16 +306,19 @@ def default_atol(net) -> np.ndarray:
 def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=None, method: str | None = None,
              max_step: float = np.inf, dt_out: float | None = None, v_rest: float = 1e-5,
              max_events: int = 200000, keep_partial: bool = False, until=None,
-             outputs_wanted: bool = True) -> NetTransient:
+             outputs_wanted: bool = True, stop_at_max_events: bool = False, label: str = "network transient",
+             hint: str = ": raise --max-events, shorten --t-end or add damping") -> NetTransient:
     """Hybrid transient of ``net`` from the state ``y0`` at t0 to t_end [s] (see module doc).
 
     ``until=(fun, direction, t_arm)``: a terminal event fun(t, y) = 0 (crossed in ``direction``), armed from
-    t_arm on, that ends the run early (``NetTransient.stopped`` is then its (t, y))."""
+    t_arm on, that ends the run early (``NetTransient.stopped`` is then its (t, y)).  More than ``max_events``
+    events raise CaseFailedError (``label`` heads the message, ``hint`` ends it) unless ``keep_partial`` or
+    ``stop_at_max_events`` (then ``status`` is "truncated")."""
     wall0, nfev0 = time.perf_counter(), net.nfev
     net.recompile()  # the fast path's constants as they are now (a caller may have changed a link or part)
     method = method or ("Radau" if net.inertial else "LSODA")
     if not (t_end > t0):
-        raise CaseFailedError(f"network transient: t_end ({t_end:g} s) must exceed t0 ({t0:g} s)")
+        raise CaseFailedError(f"{label}: t_end ({t_end:g} s) must exceed t0 ({t0:g} s)")
     y0 = np.asarray(y0, dtype=float)
     for i, p in enumerate(net.parts):
         lo, hi = p.law.stroke_min, p.law.stroke_max
@@ -296,14 +326,14 @@ def simulate(net, t_end: float, y0, t0: float = 0.0, rtol: float = 1e-6, atol=No
     extra = [until[2]] if until is not None else []
     bps = sorted({b for b in net.breakpoints() + extra if t0 < b < t_end}) + [t_end]
     atol = default_atol(net) if atol is None else atol
-    run = HybridRun(net, t0, y0, t_end, dt_out, v_rest, until)
+    run = HybridRun(net, t0, y0, t_end, dt_out, v_rest, until, label)
     status, reason = run_keeping(run, bps, t_end, max_events, keep_partial, method=method, rtol=rtol, atol=atol,
                                  max_step=max_step)
     if status == "complete" and run.t < t_end and run.stopped is None:
         status = "truncated"
-        reason = (f"network transient: {len(run.events)} events before t = {run.t:.6g} s of {t_end:g} s "
-                  f"(max_events={max_events}): raise --max-events, shorten --t-end or add damping")
-        if not keep_partial:
+        reason = (f"{label}: {len(run.events)} events before t = {run.t:.6g} s of {t_end:g} s "
+                  f"(max_events={max_events}){hint}")
+        if not (keep_partial or stop_at_max_events):
             raise CaseFailedError(reason)
     tt = np.concatenate(run.ts)
     yy = np.concatenate(run.ys, axis=1)

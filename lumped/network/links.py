@@ -62,6 +62,12 @@ class Orifice(Link):
         self.cos = math.cos(math.radians(spec["jet_angle_deg"]))
         self.force_on_part = bool(spec["flow_force"]) and part is not None
 
+    @property
+    def kc(self) -> float:
+        """A fixed orifice's constant Cd A sqrt(2/rho), rounded as the relief valve's seat leak
+        (``hydraulics.leak_constant``), from the current constants (a flow sweep scales ``area0``)."""
+        return self.cd * self.area0 * math.sqrt(2.0 / self.rho)
+
     def area(self, x: float) -> float:
         if self.part is None:
             return self.area0
@@ -69,6 +75,8 @@ class Orifice(Link):
         return self.area0 + math.pi * self.d * min(max(xo, 0.0), self.stroke_max)
 
     def flow(self, dp, x):
+        if self.part is None:  # (Cd A sqrt(2/rho) dp) / root: the relief valve's seat-leak rounding (Hydraulics.leak)
+            return self.kc * dp / math.sqrt(math.sqrt(dp * dp + DP_REG * DP_REG)) + self.kbyp * dp
         return self.k * self.area(x) * sqrt_reg1(dp) + self.kbyp * dp
 
     def force(self, dp, x, q):

@@ -190,8 +190,7 @@ class Network:
             raise ConfigError(f"{name!r} is not a pressure part or flow source of this network "
                               f"(those: {', '.join(self.signals)})")
         self.signals[name] = Constant(float(signal)) if isinstance(signal, (int, float)) else signal
-        if self._compiled is not None:
-            self._compiled.memo = None
+        self._compiled = None  # the fast path writes constant signals as literals: rebuilt at the next use
 
     def recompile(self) -> Compiled:
         """Rebuild the fast path's copy of the constants (``valvelut.lumped.network.fast``); an unchanged
@@ -240,13 +239,14 @@ class Network:
         return Q
 
     def net_inflow(self, t, y, P, Q) -> np.ndarray:
-        """Volume inflow of each node [m3/s]: links, sources and the parts' displaced volume."""
+        """Volume inflow of each node [m3/s]: sources, links and the parts' displaced volume (in this order: the
+        relief valve's sum Q_in - Q_seat - Q_leak - A_seat v, to the last bit)."""
         r = np.zeros(len(self.node_names))
+        for name, k in self.sources:
+            r[k] += self.signals[name](t)
         for j, lk in enumerate(self.links):
             r[lk.a] -= Q[j]
             r[lk.b] += Q[j]
-        for name, k in self.sources:
-            r[k] += self.signals[name](t)
         for i, prt in enumerate(self.parts):
             v = y[2 * i + 1]
             if v != 0.0:

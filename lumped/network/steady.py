@@ -6,8 +6,9 @@
         capacity node's net inflow 0, every pipe segment's drop equal to its friction loss; a part pushed
         past a stop rests there (an active set: its equation becomes x = stop while the stop carries it).
         Newton (scipy ``root``, hybr) on scaled unknowns from ``guess`` (a previous state: continuation).
-    jacobian(net, y, t=0) -> (A, keep)  d f / d y of the frictionless right-hand side at y, the states of
-        parts resting on a stop removed (``keep`` the kept state indices)
+    jacobian(net, y, t=0, at=None, steps=None, one_sided=(), signs=None) -> (A, keep)  d f / d y of the
+        frictionless right-hand side at y, the states of parts resting on a stop removed (``keep`` the kept
+        state indices); the relief valve's linearisation (``valvelut.lumped.stability``) too
     eigen(net, y) -> eigenvalues of that A (unstable if any real part > 0)
 """
 from __future__ import annotations
@@ -173,22 +174,33 @@ def solve_or_raise(net, t: float = 0.0, branch=None, guess=None) -> NetSteady:
     return st
 
 
-def jacobian(net, y, t: float = 0.0, at=None):
-    """(A, keep): d f / d y of the frictionless right-hand side at y; states of parts at a stop removed."""
+def jacobian(net, y, t: float = 0.0, at=None, steps=None, one_sided=(), signs=None):
+    """(A, keep): d f / d y of the frictionless right-hand side at y; states of parts at a stop removed.
+
+    Central differences with ``steps`` per state (default: 1e-6 of each stroke range, 1e-6 m/s, 1e-6 of each
+    pressure / flow or 1 Pa / 1e-10 m3/s); the states in ``one_sided`` forward only (a stroke on its seat).
+    ``signs``: the slide signs of the right-hand side (default +1: the dry-friction term is a constant, it
+    drops out of d f / d y)."""
     at = at or ["free"] * net.n_parts
-    fun = net.rhs([1.0] * net.n_parts)  # the dry-friction term is a constant: it drops out of d f / d y
+    fun = net.rhs(signs if signs is not None else [1.0] * net.n_parts)
     y = np.asarray(y, dtype=float)
     n = y.size
     A = np.empty((n, n))
-    scale = np.ones(n)
-    for i, p in enumerate(net.parts):
-        scale[2 * i] = 1e-6 * (p.law.stroke_max - p.law.stroke_min)
-        scale[2 * i + 1] = 1e-6
-    scale[net.ip0:net.iq0] = np.maximum(1e-6 * np.abs(y[net.ip0:net.iq0]), 1.0)
-    scale[net.iq0:] = np.maximum(1e-6 * np.abs(y[net.iq0:]), 1e-10)
+    if steps is not None:
+        scale = np.asarray(steps, dtype=float)
+    else:
+        scale = np.ones(n)
+        for i, p in enumerate(net.parts):
+            scale[2 * i] = 1e-6 * (p.law.stroke_max - p.law.stroke_min)
+            scale[2 * i + 1] = 1e-6
+        scale[net.ip0:net.iq0] = np.maximum(1e-6 * np.abs(y[net.ip0:net.iq0]), 1.0)
+        scale[net.iq0:] = np.maximum(1e-6 * np.abs(y[net.iq0:]), 1e-10)
     for c in range(n):
         yp, ym = y.copy(), y.copy()
         yp[c] += scale[c]
+        if c in one_sided:
+            A[:, c] = (fun(t, yp) - fun(t, ym)) / scale[c]
+            continue
         ym[c] -= scale[c]
         A[:, c] = (fun(t, yp) - fun(t, ym)) / (2 * scale[c])
     keep = [k for k in range(n) if not (k < 2 * net.n_parts and at[k // 2] != "free")]

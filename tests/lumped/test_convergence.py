@@ -12,6 +12,7 @@ from valvelut import config
 from valvelut.cli import main
 from valvelut.errors import CaseFailedError
 from valvelut.lumped import inputs, steady, transient
+from valvelut.lumped.network import hybrid
 from valvelut.lumped.forces import AnalyticForceModel
 
 LPM = steady.LPM
@@ -211,7 +212,7 @@ def test_transient_integrator_failure_is_failed(monkeypatch):
     def broken(self, t_seg, **ivp):
         raise CaseFailedError(f"transient: integrator failed at t = {self.t:.6g} s (test)")
 
-    monkeypatch.setattr(transient._Run, "segment", broken)
+    monkeypatch.setattr(hybrid.HybridRun, "segment", broken)  # the one hybrid integrator's run
     with pytest.raises(CaseFailedError, match="integrator failed"):
         transient.simulate(cfg, m, 0.01, q_in=10 * LPM)
     tr = transient.simulate(cfg, m, 0.01, q_in=10 * LPM, keep_partial=True)

@@ -11,6 +11,7 @@ import scipy.integrate
 from valvelut import config, lutfile
 from valvelut.lumped import inputs, ivp, steady, transient
 from valvelut.lumped.forces import AnalyticForceModel, LutForceModel
+from valvelut.lumped.network import hybrid
 
 LPM = steady.LPM
 
@@ -82,7 +83,7 @@ def test_relief_valve_transient_is_scipys(models, monkeypatch, name, kw):
     cmd = inputs.PiecewiseLinear([0.01, 0.01, 0.04, 0.045, 0.07, 0.07],
                                  [30 * LPM, 60 * LPM, 60 * LPM, 0.0, 0.0, 20 * LPM])
     a = transient.simulate(c, ms[name], 0.1, q_in=cmd, **kw)
-    monkeypatch.setattr(transient, "solve_ivp", scipy.integrate.solve_ivp)
+    monkeypatch.setattr(hybrid, "solve_ivp", scipy.integrate.solve_ivp)  # the one hybrid integrator's
     b = transient.simulate(c, ms[name], 0.1, q_in=cmd, **kw)
     assert np.array_equal(a.t, b.t) and np.array_equal(a.x, b.x) and np.array_equal(a.v, b.v)
     assert np.array_equal(a.p, b.p) and np.array_equal(a.mode, b.mode)
