@@ -6,43 +6,45 @@ From a ``fast.Compiled`` (its flat constants) these write the source of
     rhs(t, y, sig) -> list             the right-hand side for one tuple of slide signs (``rhs_source``)
     flows / jres / tail                with junctions, around their Newton (``junction_sources``)
 
-with every constant written as its exact ``repr`` and every sum in the reference's order (so the
-numbers are the reference's to the last bit): no loop, no list indexing, no method call but the
+with every constant a name of the generated code's namespace (``const``: the text depends on the
+structure only, one compile serves every network of that structure) and every sum in the reference's
+order (so the numbers are the reference's to the last bit): no loop, no list indexing, no method call but the
 tables' ``qf1``, other link kinds' ``flow`` / ``force``, signals and (with entrained air) the node
 capacity.  ``source`` of a ``Compiled`` shows the generated text.
 """
 from __future__ import annotations
 
-import math
 
 from .links import PipeSegment
 
 K_ORIFICE, K_LUT, K_GAP, K_PIPE, K_OTHER = range(5)  # the link kinds of ``fast.Compiled.links``
 
 
-def lit(v: float) -> str:
-    """Exact literal of a float (parenthesised when negative)."""
-    v = float(v)
-    if not math.isfinite(v):
-        return f"float({repr(v)!r})"
-    s = repr(v)
-    return f"({s})" if s.startswith("-") else s
+def const(ns: dict, v: float) -> str:
+    """The name of a new constant of value v in the namespace ``ns`` of the generated code (``k0``, ``k1``, ...
+    in the order the text is written): the text depends on the network's structure only, so that
+    ``fast.Compiled`` compiles it once for every network of that structure (a fit varying a parameter
+    builds many) - the same numbers as literals (a float read from a name is the float)."""
+    n = ns.get("_nk", 0)
+    ns["_nk"] = n + 1
+    ns[f"k{n}"] = float(v)
+    return f"k{n}"
 
 
 def _sqrt_reg(dp: str) -> str:
     return f"({dp} / sqrt(sqrt({dp} * {dp} + 100.0)))"  # links.sqrt_reg1 (DP_REG = 10 Pa)
 
 
-def _plus(k: float, term: str) -> str:
+def _plus(ns: dict, k: float, term: str) -> str:
     """`` + k * term``, or nothing for k = 0 (the same number: adding 0.0 * a finite term changes no bit but a
     zero's sign)."""
-    return f" + {lit(k)} * {term}" if k != 0.0 else ""
+    return f" + {const(ns, k)} * {term}" if k != 0.0 else ""
 
 
 def _signal(c, name: str) -> str:
     """A signal's value at t: the literal of a constant one (``fast.Compiled.constants``), else its call."""
     v = c.constants.get(name)
-    return lit(v) if v is not None else f"sig[{name!r}](t)"
+    return const(c.namespace, v) if v is not None else f"sig[{name!r}](t)"
 
 
 def _link_lines(c, L, ns) -> list[str]:
@@ -52,23 +54,23 @@ def _link_lines(c, L, ns) -> list[str]:
     out = [f"dp = p{a} - p{b}"]
     if kind == K_ORIFICE:
         if L[5] is None:  # links.Orifice.flow of a fixed orifice: (K dp) / root
-            return out + [f"q{j} = {lit(L[13])} * dp / sqrt(sqrt(dp * dp + 100.0)){_plus(L[12], 'dp')}"]
+            return out + [f"q{j} = {const(ns, L[13])} * dp / sqrt(sqrt(dp * dp + 100.0)){_plus(ns, L[12], 'dp')}"]
         out.append(f"s = {_sqrt_reg('dp')}")
         x = f"y{2 * L[5]}"
-        xo = f"{lit(L[10])} - {x}" if L[9] else f"{x} - {lit(L[11])}"
+        xo = f"{const(ns, L[10])} - {x}" if L[9] else f"{x} - {const(ns, L[11])}"
         return out + [f"xo = {xo}",
                       "xo = 0.0 if 0.0 > xo else xo",  # max(xo, 0.0)
-                      f"xo = {lit(L[10])} if {lit(L[10])} < xo else xo",  # min(., stroke_max)
-                      f"a{j} = {lit(L[7])} + {lit(L[8])} * xo",
-                      f"q{j} = {lit(L[6])} * a{j} * s{_plus(L[12], 'dp')}"]
+                      f"xo = {const(ns, L[10])} if {const(ns, L[10])} < xo else xo",  # min(., stroke_max)
+                      f"a{j} = {const(ns, L[7])} + {const(ns, L[8])} * xo",
+                      f"q{j} = {const(ns, L[6])} * a{j} * s{_plus(ns, L[12], 'dp')}"]
     if kind == K_LUT:
         ns[f"qf{j}"] = L[6]
         neg = ["qq, ff = 0.0, 0.0"] if L[7] else [f"qq, ff = qf{j}(x, -dp, 'quiet')", "qq, ff = -qq, -ff"]
         return out + [f"x = y{2 * L[5]}", "if x < 0.0:", "    x = 0.0",
                       "if dp >= 0.0:", f"    qq, ff = qf{j}(x, dp, 'quiet')", "else:"] + ["    " + s for s in neg] + [
-                      f"q{j} = qq{_plus(L[8], _sqrt_reg('dp'))}", f"f{j} = ff"]
+                      f"q{j} = qq{_plus(ns, L[8], _sqrt_reg('dp'))}", f"f{j} = ff"]
     if kind == K_GAP:
-        return out + [f"q{j} = {lit(L[6])} * dp"]
+        return out + [f"q{j} = {const(ns, L[6])} * dp"]
     ns[f"L{j}"] = L[6]
     x = f"y{2 * L[5]}" if L[5] is not None else "0.0"
     return out + [f"q{j} = L{j}.flow(dp, {x})"]
@@ -78,18 +80,18 @@ def _force_lines(L, ns) -> list[str]:
     kind, j, a, b, i = L[0], L[1], L[2], L[3], L[5]
     if kind == K_ORIFICE:
         return [f"if a{j} > 0.0:",
-                f"    qo = q{j} - {lit(L[12])} * (p{a} - p{b})",
-                f"    h{i} += -{lit(L[14])} * qo * qo * {lit(L[15])} / ({lit(L[16])} * a{j})"]
+                f"    qo = q{j} - {const(ns, L[12])} * (p{a} - p{b})",
+                f"    h{i} += -{const(ns, L[14])} * qo * qo * {const(ns, L[15])} / ({const(ns, L[16])} * a{j})"]
     if kind == K_LUT:
         out = [f"h{i} += f{j}"]
         if L[9]:
             ns[f"L{j}"] = L[11]
-            out.append(f"h{i} -= {lit(L[10])} * dqdt(L{j}, y{2 * i}, p{a} - p{b}, y{2 * i + 1}, dpdt)")
+            out.append(f"h{i} -= {const(ns, L[10])} * dqdt(L{j}, y{2 * i}, p{a} - p{b}, y{2 * i + 1}, dpdt)")
         return out
     lk = L[6]
     out = [f"h{i} += L{j}.force(p{a} - p{b}, y{2 * i}, q{j})"]
     if getattr(lk, "tff", False) and lk.rho_l > 0.0:
-        out.append(f"h{i} -= {lit(lk.rho_l)} * dqdt(L{j}, y{2 * i}, p{a} - p{b}, y{2 * i + 1}, dpdt)")
+        out.append(f"h{i} -= {const(ns, lk.rho_l)} * dqdt(L{j}, y{2 * i}, p{a} - p{b}, y{2 * i + 1}, dpdt)")
     return out
 
 
@@ -119,7 +121,7 @@ def _inflow_terms(c, links, rows) -> dict:
     for i, _, _, full, *_r in c.parts:
         for k, area in full:
             if k in terms:
-                terms[k].append(f" - {lit(area)} * y{2 * i + 1}")
+                terms[k].append(f" - {const(c.namespace, area)} * y{2 * i + 1}")
     return terms
 
 
@@ -131,18 +133,18 @@ def _rates_and_forces(c, ns, rates: bool = True) -> list[str]:
     for k, vol, bulk, wall, cap in c.cap_c:
         out.append(f"r = 0.0{''.join(terms[k])}")
         if c.air:
-            out.append(f"d{k} = r / (capacity({lit(vol)}, {lit(bulk)}, {lit(c.a0)}, {lit(c.patm)}, p{k}) + {lit(wall)})")
+            out.append(f"d{k} = r / (capacity({const(ns, vol)}, {const(ns, bulk)}, {const(ns, c.a0)}, {const(ns, c.patm)}, p{k}) + {const(ns, wall)})")
         else:
-            out.append(f"d{k} = r / {lit(cap)}")
+            out.append(f"d{k} = r / {const(ns, cap)}")
     capset = {k for k, *_ in c.cap_c}
     if rates or any(_tff(L) for L in c.force_links):
         out.append("dpdt = [" + ", ".join(f"d{k}" if k in capset else "0.0" for k in range(c.nn)) + "]")
     for i, fc, areas, *_r in c.parts:
-        out.append(f"h{i} = {lit(fc)}" + "".join(f" + {lit(area)} * p{k}" for k, area in areas))
+        out.append(f"h{i} = {const(ns, fc)}" + "".join(f" + {const(ns, area)} * p{k}" for k, area in areas))
     for L in c.force_links:
         out += _force_lines(L, ns)
     for i, _, _, _, f0, k, damp, *_r in c.parts:
-        out.append(f"h{i} = h{i} - {lit(f0)} - {lit(k)} * y{2 * i} - {lit(damp)} * y{2 * i + 1}")
+        out.append(f"h{i} = h{i} - {const(ns, f0)} - {const(ns, k)} * y{2 * i} - {const(ns, damp)} * y{2 * i + 1}")
     return out
 
 
@@ -222,21 +224,21 @@ def _pipe_lines(c, ns) -> list[str]:
         iy = c.iq0 + m
         if type(lk) is not PipeSegment:
             ns[f"L{j}"] = lk
-            out.append(f"o{iy} = (p{lk.a} - p{lk.b} - L{j}.friction_dp(y{iy})) / {lit(lk.inertance)}")
+            out.append(f"o{iy} = (p{lk.a} - p{lk.b} - L{j}.friction_dp(y{iy})) / {const(ns, lk.inertance)}")
             continue
         q = f"y{iy}"
-        out += [f"re = abs({q}) * {lit(lk.d)} / {lit(lk.area * lk.nu)}",
+        out += [f"re = abs({q}) * {const(ns, lk.d)} / {const(ns, lk.area * lk.nu)}",
                 "if re < 1e-9:",
-                f"    fr = {lit(lk.r_lam)} * {q}",
+                f"    fr = {const(ns, lk.r_lam)} * {q}",
                 "else:",
                 "    lam_l = 64.0 / re"]
         if lk.rough > 0.0:
-            out.append(f"    lam_t = (-1.8 * log10({lit((lk.rough / lk.d / 3.7) ** 1.11)} + 6.9 / re)) ** -2")
+            out.append(f"    lam_t = (-1.8 * log10({const(ns, (lk.rough / lk.d / 3.7) ** 1.11)} + 6.9 / re)) ** -2")
         else:
             out.append("    lam_t = 0.3164 * re ** -0.25")
         out += ["    lam = lam_t if lam_t > lam_l else lam_l",  # max(lam_l, lam_t)
-                f"    fr = {lit(lk.k_dyn)} * (lam * {lit(lk.l_d)} + {lit(lk.zeta)}) * {q} * abs({q})",
-                f"o{iy} = (p{lk.a} - p{lk.b} - fr) / {lit(lk.inertance)}"]
+                f"    fr = {const(ns, lk.k_dyn)} * (lam * {const(ns, lk.l_d)} + {const(ns, lk.zeta)}) * {q} * abs({q})",
+                f"o{iy} = (p{lk.a} - p{lk.b} - fr) / {const(ns, lk.inertance)}"]
     return out
 
 
@@ -257,7 +259,7 @@ def rhs_source(c, ns, signs, name: str) -> str:
         if s == 0.0:
             outs += ["0.0", "0.0"]
         else:
-            outs += [f"y{2 * i + 1}", f"(h{i} - {lit(s * laws[i].dynamic_friction)}) / {lit(laws[i].mass)}"]
+            outs += [f"y{2 * i + 1}", f"(h{i} - {const(ns, s * laws[i].dynamic_friction)}) / {const(ns, laws[i].mass)}"]
     outs += [f"d{k}" for k, *_ in c.cap_c]
     outs += [f"o{c.iq0 + m}" for m in range(len(c.net.inertial))]
     lines.append("return [" + ", ".join(outs) + "]")

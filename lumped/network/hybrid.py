@@ -236,7 +236,8 @@ class HybridRun:
 
     def segment(self, t_seg, method, rtol, atol, max_step):
         net, t, y = self.net, self.t, self._masked(self.y)
-        fun = net.rhs(self._signs())
+        # the constants as compiled at the start (``simulate`` recompiles): no copy of them per segment
+        fun = net.compiled().rhs(self._signs()) if net.fast else net.rhs(self._signs())
         evs, tags = self._events()
         t_out = self.t_out
         te_ = None if t_out is None else t_out[(t_out > t) & (t_out <= t_seg)]
