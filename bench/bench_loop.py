@@ -1,4 +1,5 @@
-"""Benchmark of the closed loop: a 50-point static data set through the whole loop (target <= 10 s).
+"""Benchmark of the closed loop: a 50-point static data set through the whole loop (target <= 2 s), and with
+``--time-series`` step responses of 401 and 2,001 samples (target <= 30 s for the 2,001).
 
     .venv/bin/python bench/bench_loop.py [--repeat 5] [--time-series]
 
@@ -71,10 +72,15 @@ def main(argv=None):
     # a step response (401 samples over 10 ms, 0.2 l upstream): transient fits, not part of the 10 s target
     cfg_t = config.apply_overrides(cfg, {"hydraulics.volume": 2e-4})
     data_t, _ = synth.generate(cfg_t, model, "entrained_air", 3e8, mode="time")
-    time_case = ("step response 401 samples, entrained_air", data_t, cfg_t)
+    time_cases = [("step response 401 samples, entrained_air", data_t, cfg_t)]
+    # issue 25's case: 2,000 samples (target <= 30 s), the step between two readings
+    dt = 2.5e-5
+    data_2k, _ = synth.generate(cfg_t, model, "damping", 30.0, mode="time",
+                                time_opts={"n": 2001, "t_end": 2000 * dt, "t_step": 0.002 + 0.3 * dt})
+    time_cases.append(("step response 2001 samples, damping (target 30 s)", data_2k, cfg_t))
     print(f"{'case':50s} {'median s':>9s} {'min s':>7s} {'max s':>7s}  selected")
     with tempfile.TemporaryDirectory() as tmp:
-        for name, data, c in [(n, d, cfg) for n, d in datasets] + ([time_case] if args.time_series else []):
+        for name, data, c in [(n, d, cfg) for n, d in datasets] + (time_cases if args.time_series else []):
             times, sel = [], None
             for _ in range(args.repeat if c is cfg else 1):
                 t = time.perf_counter()
