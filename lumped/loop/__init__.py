@@ -38,6 +38,8 @@ of its own: an effect is a change of declared config parameters (:mod:`valvelut.
 
 Modules, in the order of the pipeline (:func:`run.run_loop`, re-exported here):
 
+- ``suspect``     the bad-row screen (robust trends, suspect rows); ``screened``  the loop run without the
+  suspects and with them (``suspect_rows`` of the report)
 - ``thresholds``  the decision numbers; ``mode``  mode detection (``resolve_mode``)
 - ``problem``     what is fitted: data + model + mode, predictions, normalised residuals (``Problem``)
 - ``noise``       the noise level; ``baseline``  the declared model at the data (``Baseline``)

@@ -19,6 +19,7 @@ from .mode import resolve_mode
 from .problem import Problem
 from .reference import flow_area_check, free_orifice_of
 from .report import HELD_STROKE_NOTE, core_report, per_point
+from .screened import run_screened
 from .scoring import chi2_sf, error_summary, norm_rms, within_noise
 from .selection import Selection, select
 from .stepresponse import identify_dynamics, static_levels, step_features
@@ -79,12 +80,15 @@ def run_loop(data: Measured, model, cfg0: dict, mode: str = "auto", accuracy: fl
     :func:`valvelut.lumped.plausible.refuse_outside`); True accepts it, clamped, and lists the rows in
     the report (``data_clamped``); None (callers of the library before the rule) only lists them.
 
+    Static data of 10 rows or more are screened for suspect rows (a mistyped reading): the report is the
+    loop's on the other rows, with ``suspect_rows`` (:mod:`.screened`, docs/closed_loop.md).
+
     The fits may wander outside the CFD table, so the model clamps (and counts) while the loop runs;
     its ``clamp`` setting is restored afterwards (a caller that then makes data with it still gets
     an error outside the table, not a silent clamp)."""
     opts = LoopOptions(mode, accuracy, effect_names, loo, workers, time_opts, max_effects, model_uncertainty, clamp)
     with clamping(model, True):  # the final evaluation reports the clamps
-        return run_steps(data, model, cfg0, opts, log or (lambda msg: None))
+        return run_screened(data, model, cfg0, opts, log or (lambda msg: None), run_steps)
 
 
 def run_steps(data: Measured, model, cfg0: dict, opts: LoopOptions, log) -> LoopResult:
@@ -253,7 +257,7 @@ def check_against_instruments(report: dict, data: Measured, model, cfg0: dict, o
     say against the instruments alone (the table taken as exact; a second run of the loop in the
     mode found), so that an effect the table's uncertainty hides is named, not lost."""
     sub_opts = dataclasses.replace(opts, mode=mode, model_uncertainty=False)
-    sr = run_loop(data, model, cfg0, **dataclasses.asdict(sub_opts)).report
+    sr = run_steps(data, model, cfg0, sub_opts, lambda msg: None).report
     report["against_instruments_only"] = {
         "selected": sr["selected"], "selected_effects": sr["selected_effects"], "unexplained": sr["unexplained"],
         "final": sr["final"], "final_params": sr.get("final_params"), "noise_p_pct": sr["noise"]["p_pct"],

@@ -18,6 +18,8 @@ def print_summary(rep: dict) -> None:
     for note in (rep.get("data") or {}).get("notes") or []:
         print(f"data: {note}")
     print(f"noise: p {rep['noise']['p_pct']:.3f} %, x {pct(rep['noise']['x_pct'])} % ({rep['noise']['source']})")
+    for line in suspect_lines(rep):
+        print(f"suspect rows: {line}")
     print(f"baseline: {fmt(rep['baseline'])}")
     print(f"{'effect':16s} {'score':>10s} {'d_score':>9s} {'p_rms%':>8s} {'x_rms%':>8s} {'sig.match':>9s}  size")
     for c in rep["candidates"]:
@@ -74,6 +76,9 @@ def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
     if rep.get("mode_note"):
         L += [rep["mode_note"], ""]
     L += _md_table_use(rep)
+    sl = suspect_lines(rep)
+    if sl:
+        L += ["**Suspect rows:**", ""] + [f"- {line}" for line in sl] + [""]
     fa = rep.get("flow_area_check")
     if fa and fa.get("zero_flow_stroke_mm") is not None:
         L += [f"**Flow-area check:** {fa['explanation']}: zero flow at x = {fa['zero_flow_stroke_mm']:.3f} mm "
@@ -94,6 +99,32 @@ def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
     if rep.get("plots"):
         L += ["", "Plots: " + ", ".join(f"[{Path(p).name}]({Path(p).name})" for p in rep["plots"])]
     return "\n".join(L) + "\n"
+
+
+def suspect_lines(rep: dict) -> list[str]:
+    """The suspect-row screen's account (``suspect_rows``): the rows left out, how far off, the result
+    without and with them; fewer than 10 rows: that a bad row cannot be told from an effect."""
+    sr = rep.get("suspect_rows")
+    if not sr:
+        return []
+    if not sr.get("rows"):
+        return [sr["statement"] + "."]
+    out = [f"line {r['row']}: {r['column']} {r['value']:.4g} (model {r['model']:.4g}), {r['off_noise_units']:+.1f} "
+           f"noise units off the rest: left out" for r in sr["rows"]]
+
+    def says(o):
+        eff = ", ".join(o["selected_effects"]) or "nothing selected"
+        fin = o["final"]
+        return (f"{eff}, {'unexplained' if o['unexplained'] else 'explained'} (p rms {pct(fin['p_rms_pct'], 3)} %, "
+                f"x rms {pct(fin['x_rms_pct'], 3)} %, normalised RMS {o['final_norm_rms']:.2f}, "
+                f"{o['n_points']} points)")
+
+    out.append(f"without them: {says(sr['without'])}")
+    w = sr["with"]
+    mode = (f"; the mode detected with them: {w['mode_detected']}" if w.get("mode_detected")
+            and w["mode_detected"] != sr["without"]["mode"] else "")
+    out.append(f"with them: {says(w)}{mode}")
+    return out
 
 
 def _md_table_use(rep: dict) -> list[str]:
