@@ -37,7 +37,8 @@ def run_screened(data: Measured, model, cfg0: dict, opts, log, run_steps):
             runs[key] = run_steps(sub, model, cfg0, opts, log)
         return runs[key]
 
-    sus = pre_screen(data, opts.accuracy)
+    sus = mode_decided_by(data, cfg0, model, opts, pre_screen(data, opts.accuracy))
+    first = [int(data.rows[i]) for i in sus]
     res = run_without(sus)
     for _ in range(2):
         new, det = screen(data, res)
@@ -48,7 +49,7 @@ def run_screened(data: Measured, model, cfg0: dict, opts, log, run_steps):
     else:
         det = screen(data, res)[1]
     entry = {"screened": True, "rule": RULE, "threshold_noise_units": SUSPECT_T, "max_rows": max_suspects(data.n),
-             "n_rows": data.n, "rows": [row_entry(data, i, det) for i in sus]}
+             "n_rows": data.n, "rows": [row_entry(data, i, det) for i in sus], "mode_pre_screen": first}
     if sus:
         entry["without"] = outcome(res.report)
         with_all = runs.get(()) or run_steps(data, model, cfg0, with_options(opts, res), log)
@@ -58,12 +59,23 @@ def run_screened(data: Measured, model, cfg0: dict, opts, log, run_steps):
             entry["with"]["mode_detected"] = m_all
             entry["with"]["mode_reason"] = why
         entry["statement"] = suspect_statement(entry)
-        res.report["selected_reason"] = entry["statement"] + " " + res.report["selected_reason"]
+        why = res.report["selected_reason"]
+        res.report["selected_reason"] = entry["statement"] + " " + why[:1].upper() + why[1:]
     else:
         entry["statement"] = (f"no suspect row: none of the {data.n} rows departs from the rest by more than "
                               f"{SUSPECT_T:g} noise units")
     res.report["suspect_rows"] = entry
     return res
+
+
+def mode_decided_by(data: Measured, cfg0: dict, model, opts, rows: list) -> list:
+    """``rows`` (the pre-screen's) when auto mode detection gives another mode without them, else []: the
+    first run leaves them out only where they would decide the mode (the screen after the fit decides
+    which rows are suspect)."""
+    if not rows or opts.mode != "auto":
+        return []
+    rest = data.subset(np.setdiff1d(np.arange(data.n), rows))
+    return rows if resolve_mode(data, cfg0, model, "auto")[0] != resolve_mode(rest, cfg0, model, "auto")[0] else []
 
 
 def with_options(opts, res):
@@ -84,7 +96,7 @@ def outcome(rep: dict) -> dict:
 
 def suspect_statement(entry: dict) -> str:
     """One sentence: the rows left out, and what the loop says with and without them."""
-    rows = "; ".join(f"line {r['row']} ({r['column']} {r['value']:.4g}, model {r['model']:.4g}, "
+    rows = "; ".join(f"line {r['row']} ({r['column']} {r['value']:.4g}, model {r['model']:.4g} {unit(r)}, "
                      f"{r['off_noise_units']:+.1f} noise units off the rest)" for r in entry["rows"])
     w, wo = entry["with"], entry["without"]
 
@@ -96,6 +108,11 @@ def suspect_statement(entry: dict) -> str:
     if w.get("mode_detected") and w["mode_detected"] != wo["mode"]:
         mode = f"; with them the mode detected would be {w['mode_detected']}"
     return (f"Suspect row(s) left out of the fit: {rows}. Without them: {says(wo)}; with them: {says(w)}{mode}.")
+
+
+def unit(r: dict) -> str:
+    """The unit of a suspect row's column."""
+    return r["column"].split("_")[-1]
 
 
 def not_screened(data: Measured, res) -> dict:

@@ -109,7 +109,8 @@ def suspect_lines(rep: dict) -> list[str]:
         return []
     if not sr.get("rows"):
         return [sr["statement"] + "."]
-    out = [f"line {r['row']}: {r['column']} {r['value']:.4g} (model {r['model']:.4g}), {r['off_noise_units']:+.1f} "
+    out = [f"line {r['row']}: {r['column']} {r['value']:.4g} (model {r['model']:.4g} {r['column'].split('_')[-1]}), "
+           f"{r['off_noise_units']:+.1f} "
            f"noise units off the rest: left out" for r in sr["rows"]]
 
     def says(o):

@@ -4,8 +4,8 @@ of ten, a row with two columns swapped) in static data (docs/closed_loop.md, "Su
 The rule, in two stages, each a departure from a robust smooth trend along the flow, per branch:
 
 - **pre-screen** (before mode detection, on the data alone): ln p and ln x against ln Q, a bisquare
-  polynomial fit (cubic from 10 points per branch) started from the best of the least-squares fits
-  that leave out up to two rows (least median of absolute residuals); a row departing by more than
+  polynomial fit (cubic from 10 points per branch) started from the least-squares fit that leaves out
+  the two rows whose omission lowers the sum of squares most (least trimmed squares); a row departing by more than
   ``PRE_T`` robust standard deviations (never fewer than the reading accuracy) is left out of the
   first run, so that mode detection and the first fits do not see it;
 - **screen** (after the fit): the normalised residual of every row (relative error / noise level)
@@ -31,7 +31,7 @@ from .problem import Problem
 SCREEN_MIN = 10  # rows needed before a row is named and left out
 SUSPECT_T = 5.0  # noise units (and robust scales of the others' departures) a suspect departs by
 PRE_T = 8.0  # robust standard deviations of the data-only pre-screen
-LMEDS_MAX = 60  # up to this many points per branch the robust start leaves out any two rows
+TRIM2_MAX = 60  # up to this many points per branch the robust start leaves out any two rows
 COLUMNS = {"p": ("p_bar", BAR), "x": ("x_mm", MM)}
 
 
@@ -45,31 +45,31 @@ def poly_degree(m: int) -> int:
     return 3 if m >= 10 else 2 if m >= 7 else 1 if m >= 4 else 0
 
 
-def robust_trend(s: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Bisquare (Tukey, c = 4.685) polynomial fit of ``y`` against ``s``, started from the least-median
-    fit among the least-squares fits that leave out up to two points; the fitted values."""
+def robust_trend(s: np.ndarray, y: np.ndarray, floor: float) -> np.ndarray:
+    """Bisquare (Tukey, c = 4.685) polynomial fit of ``y`` against ``s``, started from the least-squares
+    fit of all points but the two whose omission lowers the sum of squares most (least trimmed squares:
+    one or two bad points do not pull the start); the scale of the weights never below ``floor``; the
+    fitted values."""
     m = len(y)
     deg = poly_degree(m)
     if deg == 0:
         return np.full(m, float(np.median(y)))
     span = float(np.ptp(s)) or 1.0
     a = np.vander((s - float(np.mean(s))) / (0.5 * span), deg + 1)
-    outs = [()] + [(i,) for i in range(m)]
-    if m <= LMEDS_MAX and m - 2 > deg + 1:
-        outs += list(combinations(range(m), 2))
+    k_out = 2 if m - 2 > deg + 2 else 1 if m - 1 > deg + 1 else 0
+    outs = list(combinations(range(m), k_out)) if m <= TRIM2_MAX or k_out < 2 else \
+        [(i,) for i in range(m)]
     best, coef = np.inf, None
     for out in outs:
         keep = np.ones(m, bool)
         keep[list(out)] = False
         c = np.linalg.lstsq(a[keep], y[keep], rcond=None)[0]
-        med = float(np.median(np.abs(y - a @ c)))
-        if med < best:
-            best, coef = med, c
+        rss = float(np.sum((y[keep] - a[keep] @ c) ** 2))
+        if rss < best:
+            best, coef = rss, c
     for _ in range(30):
         r = y - a @ coef
-        sc = 1.4826 * float(np.median(np.abs(r)))
-        if sc <= 0:
-            break
+        sc = max(1.4826 * float(np.median(np.abs(r))), floor)
         w = np.clip(1.0 - (r / (4.685 * sc)) ** 2, 0.0, None) ** 2
         sw = np.sqrt(w)
         new = np.linalg.lstsq(a * sw[:, None], y * sw, rcond=None)[0]
@@ -89,9 +89,10 @@ def robust_scale(dev: np.ndarray, n_par: int) -> float:
     return mad * float(np.sqrt(m / max(m - n_par, 1)))
 
 
-def departures(data: Measured, values: dict, coord: np.ndarray) -> dict:
+def departures(data: Measured, values: dict, coord: np.ndarray, floor: float) -> dict:
     """Per output name: the departure of each row from the robust trend of its branch against ``coord``
-    and the robust scale of that branch's departures (arrays over the rows)."""
+    (:func:`robust_trend`, weights' scale never below ``floor``) and the robust scale of that branch's
+    departures (arrays over the rows)."""
     out = {}
     d = data.directions()
     for name, y in values.items():
@@ -102,7 +103,7 @@ def departures(data: Measured, values: dict, coord: np.ndarray) -> dict:
             if not len(idx):
                 continue
             order = idx[np.argsort(coord[idx], kind="stable")]
-            fit = robust_trend(coord[order], y[order])
+            fit = robust_trend(coord[order], y[order], floor)
             dev[order] = y[order] - fit
             scale[order] = robust_scale(dev[order], poly_degree(len(order)) + 1)
         out[name] = (dev, scale)
@@ -143,7 +144,7 @@ def pre_screen(data: Measured, accuracy: float) -> list:
     vals = {"p": np.log(data.p)}
     if data.has_x:
         vals["x"] = np.log(np.maximum(data.x, 1e-12))
-    return pick(data, off_units(departures(data, vals, np.log(data.q)), accuracy), PRE_T)
+    return pick(data, off_units(departures(data, vals, np.log(data.q), accuracy), accuracy), PRE_T)
 
 
 def full_problem(data: Measured, res) -> Problem:
@@ -176,7 +177,7 @@ def screen(data: Measured, res) -> tuple[list, dict]:
     if "x" in prob.fit_outputs:
         vals["x"] = ex / prob.sigma_x
     vals = {k: np.where(np.isfinite(v), v, 1e3) for k, v in vals.items()}
-    dev = departures(data, vals, data.q)
+    dev = departures(data, vals, data.q, 1.0)
     units = off_units(dev, 1.0, vals)
     idx = pick(data, units, SUSPECT_T) if applies(data) else []
     return idx, {"values": vals, "dev": dev, "units": units, "p": p, "x": x}

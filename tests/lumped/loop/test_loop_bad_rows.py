@@ -96,6 +96,7 @@ def test_a_row_with_swapped_columns_does_not_flip_the_mode(tmp_path, cfg, model)
     assert rep["mode"] == "spring"
     assert named(rep) == [8]
     assert sr["with"]["mode_detected"] == "held-stroke"  # what one row did before
+    assert sr["mode_pre_screen"] == [8]  # so the first run left it out
     assert "with them the mode detected would be held-stroke" in rep["selected_reason"]
     assert rep["selected"] is None and rep["unexplained"] is False
 
@@ -144,7 +145,7 @@ def test_clean_data_name_no_row(tmp_path, cfg, model, mode, n, branches, seed):
     rep = run_loop(data, model, cfg).report
     sr = rep["suspect_rows"]
     assert sr["screened"] is True and sr["rows"] == [] and "without" not in sr
-    assert sr["statement"].startswith("no suspect row")
+    assert sr["statement"].startswith("no suspect row") and sr["mode_pre_screen"] == []
     assert rep["n_points"] == n and rep["selected"] is None and rep["unexplained"] is False
 
 
