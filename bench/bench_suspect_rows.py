@@ -5,8 +5,9 @@
 Synthetic data made by the model with nothing changed and 0.2 % noise on Q, p and x (the test valve of
 tests/lumped/loop, the LUT-type table of valvelut.lumped.synth.reynolds_table_model), each set through the
 whole loop (``run_loop``).  Prints, per kind of data set: the sets in which a row was named (a false
-alarm: there is no bad row), the sets in which the data-only pre-screen left a row out of the first run
-(it costs a run, the screen after the fit puts it back), the largest off-measure of any row (noise
+alarm: there is no bad row), the sets in which the data-only pre-screen flagged a row, those in which
+that row moved the detected mode (then the first run leaves it out: a run more, the screen after the
+fit puts it back), the largest off-measure of any row (noise
 units: the smaller of the residual and the departure from the rest's trend, the quantity compared with
 the threshold) and the wall time.
 """
@@ -37,10 +38,11 @@ def main() -> None:
     cfg = config.resolve(TEST_VALVE, "test valve")
     model = synth.reynolds_table_model(cfg)
     print(f"threshold {SUSPECT_T:g} noise units; {args.sets} clean sets per kind, seeds from {args.first_seed}")
-    print(f"{'data':24s} {'named':>6s} {'pre-screen':>10s} {'max off':>8s} {'rows':>6s} {'s/set':>6s}")
+    print(f"{'data':24s} {'named':>6s} {'pre-screen':>10s} {'mode moved':>10s} {'max off':>8s} {'rows':>6s} "
+          f"{'s/set':>6s}")
     tot_sets = tot_named = tot_rows = 0
     for mode, n, branches in KINDS:
-        named = pre = rows = 0
+        named = pre = pre_used = rows = 0
         worst = 0.0
         t0 = time.perf_counter()
         for k in range(args.sets):
@@ -50,13 +52,15 @@ def main() -> None:
             sr = res.report["suspect_rows"]
             named += bool(sr["rows"])
             pre += bool(pre_screen(data, 0.002))
+            pre_used += bool(sr["mode_pre_screen"])
             rows += data.n
             if not sr["rows"]:  # the reported run is on all rows: the off-measure of each
                 with_units = screen(data, res)[1]["units"]
                 worst = max(worst, float(np.max(np.vstack(list(with_units.values())))))
         dt = (time.perf_counter() - t0) / args.sets
         label = f"{mode} {n}{' 2 branches' if branches else ''}"
-        print(f"{label:24s} {named:>3d}/{args.sets:<2d} {pre:>7d}/{args.sets:<2d} {worst:8.2f} {rows:6d} {dt:6.2f}")
+        print(f"{label:24s} {named:>3d}/{args.sets:<2d} {pre:>7d}/{args.sets:<2d} {pre_used:>7d}/{args.sets:<2d} "
+              f"{worst:8.2f} {rows:6d} {dt:6.2f}")
         tot_sets += args.sets
         tot_named += named
         tot_rows += rows

@@ -15,7 +15,8 @@ RULE = (f"a row's normalised residual (relative error / noise level) under the m
         f"suspect when both exceed {SUSPECT_T:g} noise units (the departure also {SUSPECT_T:g} robust scales of the "
         f"others' departures), at most "
         f"one row in six; before mode detection, rows departing from the robust trend of ln p and ln x against "
-        f"ln Q by more than {PRE_T:g} robust standard deviations are left out of the first run; sets of "
+        f"ln Q by more than {PRE_T:g} robust standard deviations are left out of the first run when the mode "
+        f"detected without them differs; sets of "
         f"{SCREEN_MIN} rows or more")
 
 

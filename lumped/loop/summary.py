@@ -110,8 +110,8 @@ def suspect_lines(rep: dict) -> list[str]:
     if not sr.get("rows"):
         return [sr["statement"] + "."]
     out = [f"line {r['row']}: {r['column']} {r['value']:.4g} (model {r['model']:.4g} {r['column'].split('_')[-1]}), "
-           f"{r['off_noise_units']:+.1f} "
-           f"noise units off the rest: left out" for r in sr["rows"]]
+           f"{r['off_noise_units']:+.1f} noise units off the rest: left out" + (f" ({r['note']})" if r.get("note") else "")
+           for r in sr["rows"]]
 
     def says(o):
         eff = ", ".join(o["selected_effects"]) or "nothing selected"

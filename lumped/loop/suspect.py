@@ -5,15 +5,17 @@ The rule, in two stages, each a departure from a robust smooth trend along the f
 
 - **pre-screen** (before mode detection, on the data alone): ln p and ln x against ln Q, a bisquare
   polynomial fit (cubic from 10 points per branch) started from the least-squares fit that leaves out
-  the two rows whose omission lowers the sum of squares most (least trimmed squares); a row departing by more than
-  ``PRE_T`` robust standard deviations (never fewer than the reading accuracy) is left out of the
-  first run, so that mode detection and the first fits do not see it;
+  the two rows whose omission lowers the sum of squares most (least trimmed squares); rows departing
+  by more than ``PRE_T`` robust standard deviations (never fewer than the reading accuracy) are left
+  out of the first run when auto mode detection gives another mode without them
+  (:func:`.screened.mode_decided_by`), so that they do not decide the mode;
 - **screen** (after the fit): the normalised residual of every row (relative error / noise level)
   under the model fitted to the other rows, and its departure from the same robust trend of the
   residuals of the others (an effect the library lacks leaves a smooth residual; a bad row does not
   follow it); a row is *suspect* when both exceed ``SUSPECT_T`` noise units (the departure also
-  ``SUSPECT_T`` robust scales of the others' departures).  At most ``n // 6`` rows (10-11 rows: one; 12-17: two); more departures
-  than that are a pattern, not bad rows, and none is named.
+  ``SUSPECT_T`` robust scales of the others' departures).  At most ``n // 6`` rows (10-11 rows: one;
+  12-17: two); more in one output (p or x) are a pattern, not bad rows, and name none.  The model is the
+  run's final one; when that names no row and leaves the run unexplained, its best candidate's fit.
 
 The loop is then run without the suspects (the result reported), and with them (``suspect_rows.with``);
 the data are called explained when the rest is.  Fewer than ``SCREEN_MIN`` rows: no row is left out,
@@ -33,6 +35,8 @@ SUSPECT_T = 5.0  # noise units (and robust scales of the others' departures) a s
 PRE_T = 8.0  # robust standard deviations of the data-only pre-screen
 TRIM2_MAX = 60  # up to this many points per branch the robust start leaves out any two rows
 COLUMNS = {"p": ("p_bar", BAR), "x": ("x_mm", MM)}
+HELD_NOTE = ("held stroke: p is predicted from the row's flow and stroke, so the bad reading may be any of "
+             "q_lpm, p_bar and x_mm")
 
 
 def max_suspects(n: int) -> int:
@@ -123,13 +127,15 @@ def off_units(dev: dict, floor: float, resid: dict | None = None) -> dict:
 
 
 def pick(data: Measured, units: dict, threshold: float) -> list:
-    """Rows (indices) more than ``threshold`` off (``units``, :func:`off_units`) in some output; [] when
-    more than :func:`max_suspects` are (a pattern, not bad rows)."""
-    worst = np.max(np.vstack(list(units.values())), axis=0)
-    over = np.flatnonzero(worst > threshold)
-    if len(over) > max_suspects(data.n):
-        return []
-    return sorted(int(i) for i in over)
+    """Rows (indices) more than ``threshold`` off (``units``, :func:`off_units`) in some output.  An output in
+    which more than :func:`max_suspects` rows are that far off shows a pattern, not bad rows, and names
+    none; [] when the outputs together name more than that."""
+    out = set()
+    for u in units.values():
+        over = np.flatnonzero(u > threshold)
+        if len(over) <= max_suspects(data.n):
+            out.update(int(i) for i in over)
+    return sorted(out) if len(out) <= max_suspects(data.n) else []
 
 
 def applies(data: Measured) -> bool:
@@ -169,9 +175,22 @@ def full_problem(data: Measured, res) -> Problem:
 
 
 def screen(data: Measured, res) -> tuple[list, dict]:
-    """(suspect indices, per-row detail) of all rows under the final model of run ``res`` (module doc)."""
+    """(suspect indices, per-row detail) of all rows under the final model of run ``res`` (module doc); when
+    that names none and leaves the run unexplained, under its best candidate's fit (a bad row can keep the
+    effect the rest shows from being selected)."""
     prob = full_problem(data, res)
-    p, x = prob.predict(res.cfg_final, want_x="x" in prob.fit_outputs)
+    idx, det = screen_under(data, prob, res.cfg_final)
+    best = res.rows[0].get("_fit") if res.rows else None
+    if not idx and res.report["unexplained"] and best is not None:
+        idx_b, det_b = screen_under(data, prob, best.cfg)
+        if idx_b:
+            return idx_b, det_b
+    return idx, det
+
+
+def screen_under(data: Measured, prob: Problem, cfg: dict) -> tuple[list, dict]:
+    """(suspect indices, per-row detail) of all rows under the model of config ``cfg``."""
+    p, x = prob.predict(cfg, want_x="x" in prob.fit_outputs)
     ep, ex = prob.rel_errors(p, x)
     vals = {"p": ep / prob.sigma_p}
     if "x" in prob.fit_outputs:
@@ -180,7 +199,7 @@ def screen(data: Measured, res) -> tuple[list, dict]:
     dev = departures(data, vals, data.q, 1.0)
     units = off_units(dev, 1.0, vals)
     idx = pick(data, units, SUSPECT_T) if applies(data) else []
-    return idx, {"values": vals, "dev": dev, "units": units, "p": p, "x": x}
+    return idx, {"values": vals, "dev": dev, "units": units, "p": p, "x": x, "mode": prob.mode}
 
 
 def row_entry(data: Measured, i: int, det: dict) -> dict:
@@ -194,4 +213,5 @@ def row_entry(data: Measured, i: int, det: dict) -> dict:
     return {"row": int(data.rows[i]), "column": name, "value": float(meas / unit), "model": float(model / unit),
             "q_lpm": float(data.q[i] / LPM), "off_noise_units": -float(det["values"][col][i]),
             "residual_noise_units": {COLUMNS[k][0]: -float(v[i]) for k, v in det["values"].items()},
-            "departure_noise_units": {COLUMNS[k][0]: -float(det["dev"][k][0][i]) for k in det["values"]}}
+            "departure_noise_units": {COLUMNS[k][0]: -float(det["dev"][k][0][i]) for k in det["values"]},
+            **({"note": HELD_NOTE} if det.get("mode") == "held-stroke" else {})}

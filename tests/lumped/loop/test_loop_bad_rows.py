@@ -101,17 +101,23 @@ def test_a_row_with_swapped_columns_does_not_flip_the_mode(tmp_path, cfg, model)
     assert rep["selected"] is None and rep["unexplained"] is False
 
 
-def test_an_undeclared_effect_is_still_found_at_its_size_with_a_bad_row(tmp_path, cfg, model):
-    """A spring preload error (160 N for the declared 150 N) and one mistyped pressure among 14 rows."""
-    data, _ = spoiled(tmp_path, cfg, model, 14, {4: ("p_bar", transpose)}, effect="preload_error", size=160.0)
+@pytest.mark.parametrize("effect,size", [("preload_error", 160.0), ("stroke_offset", 0.03e-3)])
+def test_an_undeclared_effect_is_still_found_at_its_size_with_a_bad_row(tmp_path, cfg, model, effect, size):
+    """A spring preload error (160 N for the declared 150 N) or a stroke sensor's zero 0.03 mm off, and one
+    mistyped pressure among 14 rows.  With the row, nothing is selected (no effect makes one row ~10 %
+    off); without it, the effect at its size."""
+    data, _ = spoiled(tmp_path, cfg, model, 14, {4: ("p_bar", transpose)}, effect=effect, size=size)
     rep = run_loop(data, model, cfg).report
     assert rep["mode"] == "spring"
     assert named(rep) == [6]
-    assert rep["selected"] == "preload_error" and rep["unexplained"] is False
-    key = fx.LIBRARY["preload_error"].params[0].key
-    assert (rep["final_params"][key] - 150.0) / (160.0 - 150.0) == pytest.approx(1.0, abs=0.2)
+    assert rep["selected"] == effect and rep["unexplained"] is False
+    key = fx.LIBRARY[effect].params[0].key
+    declared = cfg[key.split(".")[0]][key.split(".")[1]]
+    assert (rep["final_params"][key] - declared) / (size - declared) == pytest.approx(1.0, abs=0.2)
     assert rep["final_norm_rms"] < 1.3
-    assert rep["suspect_rows"]["without"]["selected_effects"] == ["preload_error"]
+    sr = rep["suspect_rows"]
+    assert sr["without"]["selected_effects"] == [effect]
+    assert sr["with"]["selected"] is None and sr["with"]["unexplained"] is True
 
 
 def test_two_bad_rows_among_15(tmp_path, cfg, model):
@@ -128,11 +134,16 @@ def test_two_bad_rows_among_15(tmp_path, cfg, model):
     assert rep["selected"] is None and rep["unexplained"] is False and rep["n_points"] == 13
 
 
-def test_held_stroke_data_with_a_mistyped_pressure(tmp_path, cfg, model):
-    data, _ = spoiled(tmp_path, cfg, model, 14, {8: ("p_bar", transpose)}, mode="held-stroke")
+@pytest.mark.parametrize("col,change", [("p_bar", transpose), ("x_mm", decimal_slip)])
+def test_held_stroke_data_with_a_bad_reading(tmp_path, cfg, model, col, change):
+    """Held stroke: p is predicted from the row's Q and x, so a stroke off by ten shows in p; the row is
+    named, and the report says the bad reading may be any of the three."""
+    data, _ = spoiled(tmp_path, cfg, model, 14, {8: (col, change)}, mode="held-stroke")
     rep = run_loop(data, model, cfg).report
     assert rep["mode"] == "held-stroke"
     assert named(rep) == [10]
+    row = rep["suspect_rows"]["rows"][0]
+    assert row["column"] == "p_bar" and "any of q_lpm, p_bar and x_mm" in row["note"]
     assert rep["selected"] is None and rep["unexplained"] is False
 
 
