@@ -114,15 +114,28 @@ def departures(data: Measured, values: dict, coord: np.ndarray, floor: float) ->
     return out
 
 
-def off_units(dev: dict, floor: float, resid: dict | None = None) -> dict:
-    """Per output: how far each row is off in units of max(scale, ``floor``) of its branch; with ``resid``
-    (normalised residuals under the model) the smaller of that and the residual itself: a suspect is off
-    both the model fitted to the other rows and the trend of their residuals (a polynomial trend is
-    loose at the ends of a branch, a model that leaves a smooth residual is loose everywhere)."""
+def off_units(dev: dict, floor: dict, resid: dict | None = None) -> dict:
+    """Per output: how far each row is off in units of its branch's scale s = max(robust scale of the
+    departures, ``floor[output]``); with ``resid`` (normalised residuals under the model) the smaller of
+    that and |residual| / s: a suspect is off both the model fitted to the other rows and the trend of
+    their residuals (a polynomial trend is loose at the ends of a branch, a model that leaves a smooth
+    residual is loose everywhere)."""
     out = {}
     for k, (d_, sc) in dev.items():
-        u = np.abs(d_) / np.maximum(sc, floor)
-        out[k] = np.minimum(u, np.abs(resid[k])) if resid is not None else u
+        s = np.maximum(sc, floor[k])
+        u = np.abs(d_) / s
+        out[k] = np.minimum(u, np.abs(resid[k]) / s) if resid is not None else u
+    return out
+
+
+def noise_floor(noise: dict, outputs) -> dict:
+    """Per output, the least scale of the screen in noise units: 1, or the instruments' share of the noise
+    level where the data's own scatter raised it (a bad row inflates that scatter: its residual in the
+    run's noise units is then too small)."""
+    out = {}
+    for k in outputs:
+        inst, pooled = noise.get(f"instrument_{k}_pct"), noise.get(f"{k}_pct")
+        out[k] = min(1.0, inst / pooled) if inst and pooled else 1.0
     return out
 
 
@@ -150,7 +163,8 @@ def pre_screen(data: Measured, accuracy: float) -> list:
     vals = {"p": np.log(data.p)}
     if data.has_x:
         vals["x"] = np.log(np.maximum(data.x, 1e-12))
-    return pick(data, off_units(departures(data, vals, np.log(data.q), accuracy), accuracy), PRE_T)
+    return pick(data, off_units(departures(data, vals, np.log(data.q), accuracy), dict.fromkeys(vals, accuracy)),
+                PRE_T)
 
 
 def full_problem(data: Measured, res) -> Problem:
@@ -179,17 +193,19 @@ def screen(data: Measured, res) -> tuple[list, dict]:
     that names none and leaves the run unexplained, under its best candidate's fit (a bad row can keep the
     effect the rest shows from being selected)."""
     prob = full_problem(data, res)
-    idx, det = screen_under(data, prob, res.cfg_final)
+    floor = noise_floor(res.report["noise"], prob.fit_outputs)
+    idx, det = screen_under(data, prob, res.cfg_final, floor)
     best = res.rows[0].get("_fit") if res.rows else None
     if not idx and res.report["unexplained"] and best is not None:
-        idx_b, det_b = screen_under(data, prob, best.cfg)
+        idx_b, det_b = screen_under(data, prob, best.cfg, floor)
         if idx_b:
             return idx_b, det_b
     return idx, det
 
 
-def screen_under(data: Measured, prob: Problem, cfg: dict) -> tuple[list, dict]:
-    """(suspect indices, per-row detail) of all rows under the model of config ``cfg``."""
+def screen_under(data: Measured, prob: Problem, cfg: dict, floor: dict) -> tuple[list, dict]:
+    """(suspect indices, per-row detail) of all rows under the model of config ``cfg`` (``floor``:
+    :func:`noise_floor`)."""
     p, x = prob.predict(cfg, want_x="x" in prob.fit_outputs)
     ep, ex = prob.rel_errors(p, x)
     vals = {"p": ep / prob.sigma_p}
@@ -197,7 +213,7 @@ def screen_under(data: Measured, prob: Problem, cfg: dict) -> tuple[list, dict]:
         vals["x"] = ex / prob.sigma_x
     vals = {k: np.where(np.isfinite(v), v, 1e3) for k, v in vals.items()}
     dev = departures(data, vals, data.q, 1.0)
-    units = off_units(dev, 1.0, vals)
+    units = off_units(dev, floor, vals)
     idx = pick(data, units, SUSPECT_T) if applies(data) else []
     return idx, {"values": vals, "dev": dev, "units": units, "p": p, "x": x, "mode": prob.mode}
 
