@@ -8,15 +8,14 @@ import numpy as np
 
 from ..measured import Measured
 from .mode import resolve_mode
-from .suspect import (PRE_T, SCREEN_MIN, SUSPECT_T, applies, max_suspects, pre_screen, row_entry, screen)
+from .suspect import PRE_T, SCREEN_MIN, SUSPECT_T, applies, max_suspects, pre_screen, row_entry, screen
 
 RULE = (f"a row's normalised residual (relative error / noise level) under the model fitted to the other rows, "
         f"and its departure from the robust (bisquare) trend of the others' residuals along the flow, per branch: "
-        f"suspect when both exceed {SUSPECT_T:g} noise units (the departure also {SUSPECT_T:g} robust scales of the "
-        f"others' departures), at most "
-        f"one row in six; before mode detection, rows departing from the robust trend of ln p and ln x against "
-        f"ln Q by more than {PRE_T:g} robust standard deviations are left out of the first run when the mode "
-        f"detected without them differs; sets of "
+        f"suspect when both exceed {SUSPECT_T:g} s, s the robust scale of the branch's departures, never below the "
+        f"instruments' share of the noise level (1 noise unit on clean data); at most one row in six; before mode "
+        f"detection, rows departing from the robust trend of ln p and ln x against ln Q by more than {PRE_T:g} robust "
+        f"standard deviations are left out of the first run when the mode detected without them differs; sets of "
         f"{SCREEN_MIN} rows or more")
 
 

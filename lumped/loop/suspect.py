@@ -12,10 +12,11 @@ The rule, in two stages, each a departure from a robust smooth trend along the f
 - **screen** (after the fit): the normalised residual of every row (relative error / noise level)
   under the model fitted to the other rows, and its departure from the same robust trend of the
   residuals of the others (an effect the library lacks leaves a smooth residual; a bad row does not
-  follow it); a row is *suspect* when both exceed ``SUSPECT_T`` noise units (the departure also
-  ``SUSPECT_T`` robust scales of the others' departures).  At most ``n // 6`` rows (10-11 rows: one;
-  12-17: two); more in one output (p or x) are a pattern, not bad rows, and name none.  The model is the
-  run's final one; when that names no row and leaves the run unexplained, its best candidate's fit.
+  follow it); a row is *suspect* when both exceed ``SUSPECT_T`` s, s the robust scale of the branch's
+  departures, never below the instruments' share of the noise level (:func:`noise_floor`: 1 noise unit
+  on clean data).  At most ``n // 6`` rows (10-11 rows: one; 12-17: two); more in one output (p or x)
+  are a pattern, not bad rows, and name none.  The model is the run's final one; when that names no row
+  and leaves the run unexplained, its best candidate's fit.
 
 The loop is then run without the suspects (the result reported), and with them (``suspect_rows.with``);
 the data are called explained when the rest is.  Fewer than ``SCREEN_MIN`` rows: no row is left out,
