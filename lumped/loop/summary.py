@@ -62,23 +62,31 @@ def print_summary(rep: dict) -> None:
 
 
 def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
-    """A short Markdown account of a loop report (for committed reference runs)."""
+    """A short Markdown account of a loop report, in the order a bench engineer reads it: the data (and
+    what is suspect in them), the mode, the noise, the declared model, the candidates, the one chosen
+    and the errors after it (with the residual plots)."""
     f = _f
-    L = [f"# {title}", ""]
+    L = [f"# {title}", "", "## 1. Data", ""]
     inp = rep.get("inputs", {})
     if inp:
         L += [f"Measured data `{inp.get('measured')}`, valve `{inp.get('valve')}`, force model "
               f"`{inp.get('force_model')}`" + (f", overrides {inp.get('set')}" if inp.get("set") else "") + ".", ""]
-    mr = rep["mode_reason"]
-    L += [f"**Mode: {rep['mode']}.** {mr[:1].upper() + mr[1:]}.", ""]
     for note in (rep.get("data") or {}).get("notes") or []:
         L += [f"**Data:** {note}.", ""]
-    if rep.get("mode_note"):
-        L += [rep["mode_note"], ""]
     L += _md_table_use(rep)
     sl = suspect_lines(rep)
     if sl:
         L += ["**Suspect rows:**", ""] + [f"- {line}" for line in sl] + [""]
+    steps = (rep.get("input_timing") or {}).get("steps") or []
+    if steps:
+        L += ["**Logged flow steps** (each happened at an unknown time between two readings: fitted):", ""]
+        L += [f"- rows {s_['rows'][0]}-{s_['rows'][1]} ({f(s_['q_before_lpm'], 1)} -> {f(s_['q_after_lpm'], 1)} "
+              f"l/min): at {1e3 * s_['t_step_s']:.5f} ms, phase {s_['phase']:.3f} of the interval" for s_ in steps]
+        L += [""]
+    mr = rep["mode_reason"]
+    L += ["## 2. Mode", "", f"**Mode: {rep['mode']}.** {mr[:1].upper() + mr[1:]}.", ""]
+    if rep.get("mode_note"):
+        L += [rep["mode_note"], ""]
     fa = rep.get("flow_area_check")
     if fa and fa.get("zero_flow_stroke_mm") is not None:
         L += [f"**Flow-area check:** {fa['explanation']}: zero flow at x = {fa['zero_flow_stroke_mm']:.3f} mm "
@@ -94,10 +102,14 @@ def markdown_summary(rep: dict, title: str = "Closed loop") -> str:
                                 if "loo_p_rms_pct" in r else ""))
         L += [f"**Free-orifice reference** ({fo['explanation']}): " + "; ".join(parts) + ".", ""]
     n = rep["noise"]
-    L += [f"**Noise level:** p {f(n['p_pct'])} %, x {f(n['x_pct'])} % ({n['explanation']}).", ""]
-    L += _md_result(rep) + _md_rounds(rep) + _md_per_point(rep)
+    L += ["## 3. Noise", "", f"**Noise level:** p {f(n['p_pct'])} %, x {f(n['x_pct'])} % ({n['explanation']}).", ""]
+    L += ["## 4. The declared model (baseline)", ""] + _md_errors(rep, ("baseline",)) + [""]
+    L += ["## 5. Candidates", ""] + _md_rounds(rep) + [""]
+    L += ["## 6. Chosen", ""] + _md_chosen(rep)
+    L += ["## 7. After", ""] + _md_errors(rep, ("baseline", "final", "final_loo")) + _md_per_point(rep)
     if rep.get("plots"):
-        L += ["", "Plots: " + ", ".join(f"[{Path(p).name}]({Path(p).name})" for p in rep["plots"])]
+        L += ["", "Plots (the residuals before and after: residuals.png): "
+              + ", ".join(f"[{Path(p).name}]({Path(p).name})" for p in rep["plots"])]
     return "\n".join(L) + "\n"
 
 
@@ -148,20 +160,25 @@ def _f(v, d=2):
     return pct(v, d)
 
 
-def _md_result(rep: dict) -> list[str]:
-    """Errors table, the decision and its reason, fitted parameters."""
+def _md_errors(rep: dict, keys: tuple) -> list[str]:
+    """The errors table of the report's summaries ``keys`` (baseline, final, final_loo)."""
     f = _f
-    L = []
-    L += ["| | p rms % | p max % | x rms % | x max % |", "|---|---|---|---|---|"]
-    for name, key in (("declared model (baseline)", "baseline"), ("final (fit to all points)", "final"),
-                      ("final, leave-one-out", "final_loo")):
+    names = {"baseline": "declared model (baseline)", "final": "final (fit to all points)",
+             "final_loo": "final, leave-one-out"}
+    L = ["| | p rms % | p max % | x rms % | x max % |", "|---|---|---|---|---|"]
+    for key in keys:
         if key in rep:
             s_ = rep[key]
-            L.append(f"| {name} | {f(s_['p_rms_pct'])} | {f(s_['p_max_pct'])} | {f(s_['x_rms_pct'])} | "
+            L.append(f"| {names[key]} | {f(s_['p_rms_pct'])} | {f(s_['p_max_pct'])} | {f(s_['x_rms_pct'])} | "
                      f"{f(s_['x_max_pct'])} |")
-    L += ["", f"**Selected: {rep['selected']}**" + (f" (+ {', '.join(rep['selected_effects'][1:])})"
-                                                  if len(rep.get('selected_effects', [])) > 1 else "")
-          + f"; unexplained: {str(rep['unexplained']).lower()}.", "", rep["selected_reason"], ""]
+    return L
+
+
+def _md_chosen(rep: dict) -> list[str]:
+    """The decision and its reason, fitted parameters."""
+    L = [f"**Selected: {rep['selected']}**" + (f" (+ {', '.join(rep['selected_effects'][1:])})"
+                                              if len(rep.get('selected_effects', [])) > 1 else "")
+         + f"; unexplained: {str(rep['unexplained']).lower()}.", "", rep["selected_reason"], ""]
     pus = rep.get("final_params_uncertainty") or {}
     if pus:
         L += ["Fitted parameters (linearised at the optimum, scaled by the reduced chi-square when above 1):", "",
