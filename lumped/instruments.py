@@ -28,6 +28,14 @@ def true_pressure(cfg: dict, p_read):
     return (np.asarray(p_read, float) - se["pressure_zero"]) / se["pressure_gain"]
 
 
+def reported_flow(cfg: dict, q):
+    """What the flow meter reports [m3/s] of the true inlet flow ``q`` [m3/s]."""
+    se = cfg["sensor"]
+    if se["flow_gain"] == 1.0 and se["flow_zero"] == 0.0:
+        return q
+    return se["flow_gain"] * np.asarray(q, float) + se["flow_zero"]
+
+
 def true_flow(cfg: dict, q_read):
     """The true inlet flow [m3/s] behind a flow meter reading ``q_read`` [m3/s]."""
     se = cfg["sensor"]

@@ -24,7 +24,7 @@ from . import effects as fx
 from . import forces, steady
 from .balance import Poppet
 from .forces import AnalyticForceModel, LutForceModel
-from .instruments import at_test_point, reported_pressure, test_order
+from .instruments import at_test_point, reported_flow, reported_pressure, test_order
 from .measured import LPM, Measured
 from .timeseries import simulate_signal, step_input
 
@@ -111,8 +111,7 @@ def generate(cfg: dict, model, effect: str | None = None, size: float | None = N
     if mode != "time" and np.any(x <= 0):
         raise ValveLutError("synthetic data: the valve is closed at some flows (x <= 0); raise the flows")
     # what the bench's instruments read (valvelut.lumped.instruments; the time series' pressure has it already)
-    se = truth_cfg["sensor"]
-    qt = se["flow_gain"] * np.asarray(qt, float) + se["flow_zero"]
+    qt = reported_flow(truth_cfg, np.asarray(qt, float))
     if mode != "time":
         p = reported_pressure(truth_cfg, p)
     truth["n"] = int(len(qt))

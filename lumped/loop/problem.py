@@ -56,7 +56,7 @@ class Problem:
         """Model p [Pa] and reported stroke x [m] at the measured points ``idx`` (default all)."""
         idx = np.arange(self.data.n) if idx is None else np.asarray(idx)
         js = json.dumps(cfg, sort_keys=True)
-        key = (js, tuple(idx.tolist()), bool(want_x), tuple(sorted(self.phases_for(cfg).items())))
+        key = (js, tuple(idx.tolist()), bool(want_x), tuple(sorted(self.phases_for(cfg, js).items())))
         hit = self._memo.get(key)
         if hit is None and not want_x:
             hit = self._memo.get((key[0], key[1], True, key[3]))
@@ -131,12 +131,13 @@ class Problem:
         p, x = simulate_time(cfg, self.model, data, phases=self.phases_for(cfg), **self.time_opts)
         return p[idx], x[idx]
 
-    def phases_for(self, cfg: dict) -> dict:
+    def phases_for(self, cfg: dict, js: str | None = None) -> dict:
         """The logged steps' phases a model is evaluated with: the best fitted with it (``cfg_phases``,
-        :func:`valvelut.lumped.loop.fit.fit_with_phases`), else the current ``input_phases``."""
+        :func:`valvelut.lumped.loop.fit.fit_with_phases`), else the current ``input_phases`` (``js``: the
+        config's JSON when the caller has it)."""
         if not self.cfg_phases:
             return self.input_phases
-        hit = self.cfg_phases.get(json.dumps(cfg, sort_keys=True))
+        hit = self.cfg_phases.get(js if js is not None else json.dumps(cfg, sort_keys=True))
         return self.input_phases if hit is None else hit[1]
 
     def remember_phases(self, cfg: dict, phases: dict | None, chi2: float) -> None:

@@ -60,10 +60,11 @@ class _Driven:
     def __getattr__(self, name):
         return getattr(self._net, name)
 
-    def rhs(self, signs):
+    def segment_rhs(self, signs):
+        """The network's segment rhs with part i's motion imposed (what ``hybrid`` integrates)."""
         signs = list(signs)
         signs[self._i] = 1.0
-        fun = self._net.rhs(signs)
+        fun = self._net.segment_rhs(signs)
         i, x0, amp, w = self._i, self._x0, self._amp, self._w
 
         def driven(t, y):

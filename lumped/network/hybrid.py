@@ -28,7 +28,6 @@ from valvelut.errors import CaseFailedError
 from .. import friction as fr_
 from ..friction import REST_HI, REST_LO, SLIDE, STICK
 from ..ivp import solve_ivp  # scipy's loop, events checked on floats: the same results, faster
-from .model import Network
 
 
 class EventCascadeError(CaseFailedError):
@@ -237,10 +236,7 @@ class HybridRun:
 
     def segment(self, t_seg, method, rtol, atol, max_step):
         net, t, y = self.net, self.t, self._masked(self.y)
-        # the constants as compiled at the start (``simulate`` recompiles): no copy of them per segment; a
-        # view of a network with its own rhs (the describing function's driven part) keeps its rhs
-        direct = isinstance(net, Network) and net.fast
-        fun = net.compiled().rhs(self._signs()) if direct else net.rhs(self._signs())
+        fun = net.segment_rhs(self._signs())  # the constants as compiled at the start: no copy per segment
         evs, tags = self._events()
         t_out = self.t_out
         te_ = None if t_out is None else t_out[(t_out > t) & (t_out <= t_seg)]

@@ -335,6 +335,11 @@ class Network:
             return self.rhs_reference(signs)
         return self.recompile().rhs(signs)
 
+    def segment_rhs(self, signs):
+        """``rhs`` on the constants as compiled now (no new copy of them): what the hybrid integrator
+        takes for each segment (``hybrid.simulate`` recompiles once at its start)."""
+        return self.compiled().rhs(signs) if self.fast else self.rhs_reference(signs)
+
     def rhs_reference(self, signs):
         """``rhs`` over ``evaluate_reference``."""
         signs = list(signs)
